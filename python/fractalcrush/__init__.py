@@ -1,0 +1,38 @@
+"""fractalcrush: one-dimensional compression of a crushable granular aggregate.
+
+A sample is a grid of right-angled isosceles triangles carved out of one master triangle by
+repeated bisection; under a rising macroscopic stress each triangle fractures with the Weibull
+probability of eq. (1) of Robertson, Bolton & McDowell (1997), *A numerical representation of
+fracturing granular materials*, Int. J. Numer. Anal. Meth. Geomech. 21, 825-843.
+
+>>> from fractalcrush import Sample
+>>> s = Sample(grid=(5, 5), m=5.0, a=4.0, seed=0)
+>>> s.n_in_sample, s.z
+(50, 28)
+"""
+
+from ._core import (
+    BOUNDARY,
+    DISCARDED,
+    IN_SAMPLE,
+    SPLIT,
+    CapacityError,
+    NotInSampleError,
+)
+from .history import FractalFit, History
+from .sample import Sample
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BOUNDARY",
+    "DISCARDED",
+    "IN_SAMPLE",
+    "SPLIT",
+    "CapacityError",
+    "FractalFit",
+    "History",
+    "NotInSampleError",
+    "Sample",
+    "__version__",
+]

@@ -1,0 +1,319 @@
+"""The record of a compression and the quantities derived from it.
+
+Only what the simulation decides is stored: the stress of each increment, its passes and its
+splits per size order (``B_r`` of eq. (9)). Everything else (counts per size order, particle-size
+distributions, void ratio, uniformity coefficient, fractal dimension) is computed from that, so
+it can be recomputed for other parameters (say another ``K``) without re-running.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["DEFAULT_K", "DEFAULT_E0", "FractalFit", "History"]
+
+#: Default ``e0`` of eq. (10): the paper's arbitrary initial void ratio.
+DEFAULT_E0 = 0.7
+#: Default ``K`` of eq. (10) (stress unit): chosen so that the paper's scene (5 × 5, m = 5,
+#: a = 4, to about 130,000 triangles) ends at a void ratio of about 0.3, near the bottom of the
+#: range of crushed sands; see ``docs/model.md``.
+DEFAULT_K = 5e-4
+
+
+@dataclass(frozen=True)
+class FractalFit:
+    """Least-squares fit of ``log N(≥ d) = c − D log d`` over the size orders ``r_min … r_max``
+    (sizes ``d_max = d0 2^(−r_min/2)`` down to ``d_min``). ``dimension`` is ``D``; ``r2`` the
+    coefficient of determination; ``points`` the number of size orders in the fit."""
+
+    dimension: float
+    intercept: float
+    r_min: int
+    r_max: int
+    d_min: float
+    d_max: float
+    points: int
+    r2: float
+
+    def __str__(self) -> str:
+        return (
+            f"D = {self.dimension:.3f} (fit over size orders {self.r_min}..{self.r_max}, "
+            f"d = {self.d_min:.3g}..{self.d_max:.3g}, {self.points} points, R² = {self.r2:.4f})"
+        )
+
+
+@dataclass
+class History:
+    """Per-increment record of a compression (increments in order; row ``k`` is the state
+    after increment ``k``).
+
+    Attributes
+    ----------
+    stress : ndarray of float64, (n,)
+        Macroscopic stress σ of each increment (stress unit of σ0).
+    n_triangles : ndarray of int64, (n,)
+        Triangles in the sample after each increment.
+    passes : ndarray of int64, (n,)
+        Passes made at each increment.
+    splits : ndarray of int64, (n, R)
+        ``B_r``: triangles of size order r that split during each increment.
+    hit_max_passes : ndarray of bool, (n,)
+        Increments stopped by the cap on passes rather than by the tolerance.
+    initial_counts : ndarray of int64, (R,)
+        Triangles per size order before the first increment.
+    d0 : float
+        Size of the initial triangles (length unit: the grid has unit area).
+    snapshot_every : int
+        Increments between particle-size snapshots (paper: 35).
+    stopped_by : str
+        What ended the last `Sample.compress` call.
+    parameters : dict
+        The sample's model and stepping parameters.
+    """
+
+    stress: np.ndarray
+    n_triangles: np.ndarray
+    passes: np.ndarray
+    splits: np.ndarray
+    hit_max_passes: np.ndarray
+    initial_counts: np.ndarray
+    d0: float
+    snapshot_every: int = 35
+    stopped_by: str = ""
+    parameters: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.stress)
+        width = max(self.splits.shape[1] if self.splits.ndim == 2 else 0, len(self.initial_counts))
+        # One more order than any split reached, for the children of the smallest splits.
+        width += 1
+        self.splits = _pad(self.splits.reshape(n, -1), width)
+        self.initial_counts = _pad(self.initial_counts.reshape(1, -1), width)[0]
+        for name in ("stress", "n_triangles", "passes", "splits", "hit_max_passes"):
+            getattr(self, name).flags.writeable = False
+
+    def __len__(self) -> int:
+        return len(self.stress)
+
+    def __repr__(self) -> str:
+        if not len(self):
+            return "<fractalcrush.History: no increments>"
+        return (
+            f"<fractalcrush.History: {len(self)} increments, stress {self.stress[0]:.4g} to "
+            f"{self.stress[-1]:.4g}, {self.n_triangles[-1]} triangles, {self.passes.sum()} "
+            f"passes, stopped by {self.stopped_by or '-'}>"
+        )
+
+    # -- sizes and counts -------------------------------------------------------------------
+    @property
+    def size_orders(self) -> np.ndarray:
+        """``r = 0, 1, …``: the columns of `splits` and `counts`."""
+        return np.arange(self.splits.shape[1])
+
+    @property
+    def sizes(self) -> np.ndarray:
+        """``d_r = d0 · 2^(−r/2)`` for every size order (length unit)."""
+        return self.d0 * np.exp2(-self.size_orders / 2.0)
+
+    def counts(self, increment: int | None = None) -> np.ndarray:
+        """Triangles per size order after `increment` (negative counts from the end; ``None``:
+        every state, shape ``(n + 1, R)`` with row 0 the initial sample). A split of order r
+        removes one triangle of order r and adds two of order r + 1."""
+        cum = np.cumsum(self.splits, axis=0)
+        gained = np.zeros_like(cum)
+        gained[:, 1:] = 2 * cum[:, :-1]
+        states = np.vstack([self.initial_counts, self.initial_counts - cum + gained])
+        if increment is None:
+            return states
+        return states[_state_index(increment, len(self))]
+
+    @property
+    def snapshot_increments(self) -> np.ndarray:
+        """Increments at which the particle-size distribution is drawn: every
+        `snapshot_every` (0-based indices ``snapshot_every − 1, 2 snapshot_every − 1, …``) and
+        the last."""
+        n = len(self)
+        idx = list(range(self.snapshot_every - 1, n, self.snapshot_every))
+        if n and (not idx or idx[-1] != n - 1):
+            idx.append(n - 1)
+        return np.asarray(idx, dtype=np.int64)
+
+    @property
+    def snapshots(self) -> np.ndarray:
+        """Counts per size order at each of `snapshot_increments`, shape ``(s, R)``."""
+        return self.counts()[self.snapshot_increments + 1]
+
+    # -- particle-size distributions --------------------------------------------------------
+    def percent_larger_by_number(self, increment: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """``(d, P)``: percentage by number of particles at least as large as ``d_r``, for each
+        size order r (Figure 13(a))."""
+        c = self.counts(increment).astype(float)
+        return self.sizes, 100.0 * np.cumsum(c) / c.sum()
+
+    def number_larger(self, increment: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """``(d, N)``: number of particles at least as large as ``d_r`` (Figure 13(c))."""
+        c = self.counts(increment)
+        return self.sizes, np.cumsum(c)
+
+    def percent_smaller_by_mass(self, increment: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """``(d, P)``: percentage by mass (mass ∝ d², the area of a triangle) of particles no
+        larger than ``d_r`` — the fraction passing a sieve of aperture ``d_r`` (Figure 13(d))."""
+        c = self.counts(increment).astype(float)
+        mass = c * self.sizes**2
+        finer = np.cumsum(mass[::-1])[::-1]
+        return self.sizes, 100.0 * finer / mass.sum()
+
+    def dxx(self, percent: float, increment: int | None = None) -> np.ndarray | float:
+        """Size ``d_xx`` than which ``percent`` % by mass is finer, interpolated linearly in
+        ``log d`` between size orders (``d60``, ``d10``: percent = 60, 10). When the finest
+        class alone holds more than ``percent`` %, its size is returned. ``increment=None``
+        gives the value after every increment."""
+        if not 0.0 < percent < 100.0:
+            raise ValueError(f"percent must be in (0, 100), got {percent!r}")
+        if increment is None:
+            return np.array([self.dxx(percent, k) for k in range(len(self))])
+        d, p = self.percent_smaller_by_mass(increment)
+        present = self.counts(increment) > 0
+        d, p = d[present][::-1], p[present][::-1]  # ascending size, ascending percentage
+        if p[0] >= percent:
+            return float(d[0])
+        k = int(np.searchsorted(p, percent))  # p[k-1] < percent <= p[k]
+        t = (percent - p[k - 1]) / (p[k] - p[k - 1])
+        return float(np.exp(np.log(d[k - 1]) + t * (np.log(d[k]) - np.log(d[k - 1]))))
+
+    def uniformity_coefficient(self) -> np.ndarray:
+        """``U_c = d60 / d10`` by mass after every increment (Figure 13(f))."""
+        return self.dxx(60.0) / self.dxx(10.0)
+
+    def d10_ratio(self) -> np.ndarray:
+        """``d10 / d0`` after every increment (Figure 13(g) plots its log2)."""
+        return self.dxx(10.0) / self.d0
+
+    # -- void ratio (eq. (10)) --------------------------------------------------------------
+    def void_ratio(self, k: float = DEFAULT_K, e0: float = DEFAULT_E0) -> np.ndarray:
+        """Void ratio after every increment by the work equation, eq. (10):
+        ``e ← e − (K / σ) Σ_r B_r (d_r / d0)`` per increment, from ``e0``. ``K`` has the unit of
+        stress; sizes are relative to ``d0``. The model predicts changes only: ``e0`` is
+        arbitrary (paper: 0.7)."""
+        if not (math.isfinite(k) and k >= 0):
+            raise ValueError(f"K must be a finite number >= 0, got {k!r}")
+        if not math.isfinite(e0):
+            raise ValueError(f"e0 must be finite, got {e0!r}")
+        surface = self.splits @ (self.sizes / self.d0)
+        return e0 - np.cumsum(k * surface / self.stress)
+
+    # -- fractal dimension ------------------------------------------------------------------
+    def fractal_dimension(
+        self, increment: int = -1, fit: tuple[int, int] | None = None
+    ) -> FractalFit:
+        """Fractal dimension ``D``: minus the slope of ``log N(≥ d)`` against ``log d``
+        (Figure 13(b), (c)), fitted by least squares over the size orders ``fit = (r_min,
+        r_max)`` inclusive. By default the fit spans every order from 0 to the order of
+        ``d10``: finer than that the classes are still filling, and their counts fall away
+        from the power law."""
+        d, n = self.number_larger(increment)
+        present = np.nonzero(self.counts(increment))[0]
+        if fit is None:
+            r10 = int(np.argmin(np.abs(d - self.dxx(10.0, increment))))
+            fit = (int(present[0]), max(r10, int(present[0]) + 1))
+        r_min, r_max = (int(fit[0]), int(fit[1]))
+        if not 0 <= r_min < r_max:
+            raise ValueError(f"fit must be (r_min, r_max) with 0 <= r_min < r_max, got {fit!r}")
+        sel = np.arange(r_min, min(r_max, len(d) - 1) + 1)
+        sel = sel[n[sel] > 0]
+        if len(sel) < 2:
+            raise ValueError(
+                f"fit range {fit} holds {len(sel)} populated size orders; at least 2 are needed"
+            )
+        x, y = np.log(d[sel]), np.log(n[sel].astype(float))
+        slope, intercept = np.polyfit(x, y, 1)
+        resid = y - (slope * x + intercept)
+        ss = float(np.sum((y - y.mean()) ** 2))
+        r2 = 1.0 - float(np.sum(resid**2)) / ss if ss > 0 else 1.0
+        return FractalFit(
+            dimension=float(-slope),
+            intercept=float(intercept),
+            r_min=int(sel[0]),
+            r_max=int(sel[-1]),
+            d_min=float(d[sel[-1]]),
+            d_max=float(d[sel[0]]),
+            points=len(sel),
+            r2=r2,
+        )
+
+
+def _pad(a: np.ndarray, width: int) -> np.ndarray:
+    out = np.zeros((a.shape[0], width), dtype=np.int64)
+    out[:, : a.shape[1]] = a
+    return out
+
+
+def _state_index(increment: int, n: int) -> int:
+    if not -n <= increment < n:
+        raise IndexError(f"increment {increment} out of range for a history of {n} increments")
+    return (increment % n) + 1
+
+
+class _Recorder:
+    """Accumulates increments as `Sample.compress` runs and hands out `History` views."""
+
+    def __init__(self, *, d0, initial_counts, first_stress, factor, snapshot_every, parameters):
+        self.d0 = d0
+        self.initial_counts = np.asarray(initial_counts, dtype=np.int64)
+        self.first_stress = first_stress
+        self.factor = factor
+        self.snapshot_every = snapshot_every
+        self.parameters = parameters
+        self.stress: list[float] = []
+        self.n_triangles: list[int] = []
+        self.passes: list[int] = []
+        self.splits: list[np.ndarray] = []
+        self.hit_max_passes: list[bool] = []
+        self.stopped_by = ""
+        self.capped_at: int | None = None
+
+    @property
+    def n_increments(self) -> int:
+        return len(self.stress)
+
+    def stress_of(self, k: int) -> float:
+        """σ of increment k: σ_1 · factor^k, by repeated multiplication as the paper's
+        σ ← 1.01 σ (so that a run in pieces and a run in one call agree to the bit)."""
+        while len(self._powers) <= k:
+            self._powers.append(self._powers[-1] * self.factor)
+        return self._powers[k]
+
+    @property
+    def _powers(self) -> list[float]:
+        if not hasattr(self, "_pw"):
+            self._pw = [self.first_stress]
+        return self._pw
+
+    def append(self, sigma, n_triangles, passes, splits, hit_max_passes) -> None:
+        self.stress.append(sigma)
+        self.n_triangles.append(n_triangles)
+        self.passes.append(passes)
+        self.splits.append(np.asarray(splits, dtype=np.int64))
+        self.hit_max_passes.append(bool(hit_max_passes))
+
+    def history(self) -> History:
+        n = len(self.stress)
+        width = max([len(s) for s in self.splits] + [len(self.initial_counts)])
+        splits = np.zeros((n, width), dtype=np.int64)
+        for k, s in enumerate(self.splits):
+            splits[k, : len(s)] = s
+        return History(
+            stress=np.asarray(self.stress, dtype=np.float64),
+            n_triangles=np.asarray(self.n_triangles, dtype=np.int64),
+            passes=np.asarray(self.passes, dtype=np.int64),
+            splits=splits,
+            hit_max_passes=np.asarray(self.hit_max_passes, dtype=bool),
+            initial_counts=self.initial_counts.copy(),
+            d0=self.d0,
+            snapshot_every=self.snapshot_every,
+            stopped_by=self.stopped_by,
+            parameters=dict(self.parameters),
+        )

@@ -1,0 +1,276 @@
+//! Weibull fracture under a macroscopic stress (paper, eq. (1) and the passes described after
+//! eq. (10)). The tree knows nothing of stress; this module reads sizes and co-ordination
+//! numbers from it and splits what fractures.
+
+use rand::RngCore;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+use crate::tree::{Tree, IN_SAMPLE};
+
+/// Parameters of eq. (1): `Ps = exp(−(d/d0)² (σ/σ0)^m / (C−2)^a)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Weibull {
+    /// Weibull modulus `m`, in (0, 1000].
+    pub m: f64,
+    /// Co-ordination exponent `a` (α of eq. (5)), in [0, 100].
+    pub a: f64,
+    /// Tensile strength `σ0` of the initial triangles (the paper sets it to 1), in
+    /// [1e−300, 1e300].
+    pub sigma0: f64,
+}
+
+pub const M_RANGE: (f64, f64) = (0.0, 1000.0);
+pub const A_RANGE: (f64, f64) = (0.0, 100.0);
+pub const SIGMA_RANGE: (f64, f64) = (1e-300, 1e300);
+
+fn invalid(name: &'static str, allowed: &str, got: f64) -> Error {
+    Error::InvalidParameter {
+        name,
+        allowed: allowed.to_string(),
+        got: format!("{got}"),
+    }
+}
+
+/// A stress (σ or σ0) in [1e−300, 1e300].
+pub fn check_stress(name: &'static str, s: f64) -> Result<()> {
+    if s.is_finite() && (SIGMA_RANGE.0..=SIGMA_RANGE.1).contains(&s) {
+        Ok(())
+    } else {
+        Err(invalid(name, "a finite number in [1e-300, 1e300]", s))
+    }
+}
+
+impl Weibull {
+    pub fn new(m: f64, a: f64, sigma0: f64) -> Result<Weibull> {
+        if !(m.is_finite() && m > M_RANGE.0 && m <= M_RANGE.1) {
+            return Err(invalid("m", "a finite number in (0, 1000]", m));
+        }
+        if !(a.is_finite() && (A_RANGE.0..=A_RANGE.1).contains(&a)) {
+            return Err(invalid("a", "a finite number in [0, 100]", a));
+        }
+        check_stress("sigma0", sigma0)?;
+        Ok(Weibull { m, a, sigma0 })
+    }
+
+    /// `ln x` with `x = (d/d0)² (σ/σ0)^m / (C−2)^a` the exponent of eq. (1), for a triangle of
+    /// size order `r` (`(d/d0)² = 2^−r`) and co-ordination `c ≥ 3`. Always finite: each term is
+    /// bounded for the allowed ranges (|ln x| < 2·10^6 + r ln 2).
+    pub fn log_exponent(&self, r: i64, c: u32, sigma: f64) -> f64 {
+        debug_assert!(c >= 3, "co-ordination below 3");
+        let coordination_term = if self.a == 0.0 {
+            0.0 // (C−2)^0 = 1 for every C, without forming 0 · ln(C−2)
+        } else {
+            self.a * f64::from(c.max(3) - 2).ln()
+        };
+        -(r as f64) * std::f64::consts::LN_2 + self.m * (sigma / self.sigma0).ln()
+            - coordination_term
+    }
+
+    /// Survival probability `Ps` of eq. (1) as `ln Ps = −x` (≤ 0, possibly −∞ when `x`
+    /// overflows, which is exact: Ps underflows to 0).
+    pub fn log_survival(&self, r: i64, c: u32, sigma: f64) -> f64 {
+        -self.log_exponent(r, c, sigma).exp()
+    }
+
+    /// Fracture probability `1 − Ps = −expm1(−x)`, accurate for tiny `x` and exactly 1 when `x`
+    /// overflows. Never NaN.
+    pub fn fracture_probability(&self, r: i64, c: u32, sigma: f64) -> f64 {
+        -(self.log_survival(r, c, sigma)).exp_m1()
+    }
+
+    /// The stress at which an initial triangle (`d = d0`, `C = 3`) survives with probability
+    /// `ps` (paper: `σ = (ln(1/0.98))^(1/m) = 0.458228` for m = 5 and σ0 = 1).
+    pub fn initial_stress(&self, ps: f64) -> Result<f64> {
+        if !(ps > 0.0 && ps < 1.0) {
+            return Err(invalid("initial_survival", "a number in (0, 1)", ps));
+        }
+        // ln(1/ps) = −ln ps, computed as −ln_1p(ps − 1) when ps is near 1.
+        let x = -(ps - 1.0).ln_1p();
+        let sigma = self.sigma0 * (x.ln() / self.m).exp();
+        check_stress("initial stress", sigma)?;
+        Ok(sigma)
+    }
+}
+
+/// A uniform variate on (0, 1) whose resolution near 0 is that of `f64` itself (not 2^−53): the
+/// selection test `v < 1 − Ps` then has probability `1 − Ps` even for fracture probabilities
+/// far below 2^−53. Leading zero words extend the exponent; a second word fills the mantissa
+/// when the first has too few significant bits. Same input stream → same value on any machine.
+#[inline]
+pub fn uniform_fine(rng: &mut ChaCha8Rng) -> f64 {
+    const TWO_M64: f64 = 1.0 / 18_446_744_073_709_551_616.0;
+    let mut scale = TWO_M64;
+    loop {
+        let x = rng.next_u64();
+        if x != 0 {
+            let low = if x.leading_zeros() > 10 {
+                rng.next_u64() as f64 * TWO_M64
+            } else {
+                0.5
+            };
+            // x close to 2^64 rounds up to 1.0 in the first call; keep the interval open.
+            return ((x as f64 + low) * scale).min(1.0 - f64::EPSILON / 2.0);
+        }
+        scale *= TWO_M64;
+        if scale == 0.0 {
+            return f64::MIN_POSITIVE; // 2^-1022: reached with probability 2^-1024
+        }
+    }
+}
+
+/// Fracture probabilities of every (size order, co-ordination) class present in a pass, so
+/// a pass evaluates eq. (1) once per class instead of once per triangle.
+struct ClassTable {
+    r_max: usize,
+    c_max: usize,
+    q: Vec<f64>,
+}
+
+impl ClassTable {
+    fn new(tree: &Tree, weibull: &Weibull, sigma: f64) -> ClassTable {
+        let (mut r_max, mut c_max) = (0usize, 3usize);
+        for t in 0..tree.len() {
+            if tree.f[t] == IN_SAMPLE {
+                r_max = r_max.max(tree.size_order(t as u32) as usize);
+                c_max = c_max.max(tree.coordination[t] as usize);
+            }
+        }
+        let mut q = vec![0.0; (r_max + 1) * (c_max + 1)];
+        for r in 0..=r_max {
+            for c in 3..=c_max {
+                q[r * (c_max + 1) + c] = weibull.fracture_probability(r as i64, c as u32, sigma);
+            }
+        }
+        ClassTable { r_max, c_max, q }
+    }
+
+    #[inline]
+    fn get(&self, r: usize, c: usize) -> f64 {
+        debug_assert!(r <= self.r_max && c <= self.c_max);
+        self.q[r * (self.c_max + 1) + c]
+    }
+}
+
+/// What one pass did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PassOutcome {
+    /// In-sample triangles at the start of the pass.
+    pub candidates: u64,
+    /// Splits per size order `r` (index r), i.e. `B_r` of eq. (9) for this pass.
+    pub splits: Vec<u64>,
+    /// Number of triangles split.
+    pub fractured: u64,
+    /// The pass selected triangles but splitting them would exceed the memory cap, so none
+    /// was split: the sample is as it was before the pass.
+    pub capped: bool,
+}
+
+/// One pass exactly as the paper: every in-sample triangle is selected with probability
+/// `1 − Ps` at stress `sigma` (one uniform draw each, in index order), and the selected
+/// triangles are fractured at the end of the pass, in index order, co-ordination numbers being
+/// updated as each one splits. If splitting them all would bring the sample above
+/// `max_triangles`, nothing is split and `capped` is set.
+pub fn paper_pass(
+    tree: &mut Tree,
+    rng: &mut ChaCha8Rng,
+    weibull: &Weibull,
+    sigma: f64,
+    max_triangles: u64,
+) -> Result<PassOutcome> {
+    let table = ClassTable::new(tree, weibull, sigma);
+    let mut selected = Vec::new();
+    let mut outcome = PassOutcome {
+        candidates: tree.n_in_sample(),
+        ..PassOutcome::default()
+    };
+    for t in 0..tree.len() {
+        if tree.f[t] != IN_SAMPLE {
+            continue;
+        }
+        let r = tree.size_order(t as u32) as usize;
+        let q = table.get(r, tree.coordination[t] as usize);
+        // Selected if u > Ps, written as v < 1 − Ps with v = 1 − u, so that it is exact for
+        // fracture probabilities below 2^−53 (see `uniform_fine`).
+        if uniform_fine(rng) < q {
+            selected.push(t as u32);
+        }
+    }
+    if tree.n_in_sample() + selected.len() as u64 > max_triangles {
+        outcome.capped = true;
+        return Ok(outcome);
+    }
+    outcome.splits = vec![0; table.r_max + 1];
+    for &t in &selected {
+        outcome.splits[tree.size_order(t) as usize] += 1;
+        tree.split(t)?;
+    }
+    outcome.fractured = selected.len() as u64;
+    Ok(outcome)
+}
+
+/// What one stress increment did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct IncrementOutcome {
+    pub passes: u32,
+    /// Splits per size order over all passes of the increment.
+    pub splits: Vec<u64>,
+    pub fractured: u64,
+    /// Stopped because `max_passes` passes were made while still above the tolerance.
+    pub hit_max_passes: bool,
+    /// Stopped because the next pass would exceed `max_triangles` (that pass was not applied).
+    pub capped: bool,
+}
+
+/// Passes at a fixed stress until fewer than `tolerance × (triangles in the sample)` fracture in
+/// a pass (paper: 2 per cent); `tolerance = 0` means until a pass with no fracture. At most
+/// `max_passes` passes.
+pub fn increment(
+    tree: &mut Tree,
+    rng: &mut ChaCha8Rng,
+    weibull: &Weibull,
+    sigma: f64,
+    tolerance: f64,
+    max_passes: u32,
+    max_triangles: u64,
+) -> Result<IncrementOutcome> {
+    check_stress("stress", sigma)?;
+    if !(tolerance.is_finite() && (0.0..=1.0).contains(&tolerance)) {
+        return Err(invalid("tolerance", "a number in [0, 1]", tolerance));
+    }
+    if max_passes == 0 {
+        return Err(Error::InvalidParameter {
+            name: "max_passes",
+            allowed: "an integer >= 1".into(),
+            got: "0".into(),
+        });
+    }
+    let mut out = IncrementOutcome::default();
+    loop {
+        let pass = paper_pass(tree, rng, weibull, sigma, max_triangles)?;
+        if pass.capped {
+            out.capped = true;
+            return Ok(out);
+        }
+        out.passes += 1;
+        if out.splits.len() < pass.splits.len() {
+            out.splits.resize(pass.splits.len(), 0);
+        }
+        for (acc, s) in out.splits.iter_mut().zip(&pass.splits) {
+            *acc += s;
+        }
+        out.fractured += pass.fractured;
+        let done = if tolerance == 0.0 {
+            pass.fractured == 0
+        } else {
+            (pass.fractured as f64) < tolerance * pass.candidates as f64
+        };
+        if done {
+            return Ok(out);
+        }
+        if out.passes >= max_passes {
+            out.hit_max_passes = true;
+            return Ok(out);
+        }
+    }
+}

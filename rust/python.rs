@@ -1,0 +1,348 @@
+//! The Python binding: converts types and errors, nothing else. Users import
+//! `fractalcrush.Sample`, which wraps the `Engine` class defined here.
+
+use numpy::ndarray::Array3;
+use numpy::{IntoPyArray, PyArray1, PyArray3, PyReadonlyArray1};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyIndexError, PyMemoryError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyBytes;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::Error;
+use crate::fracture::{self, Weibull};
+use crate::geometry;
+use crate::tree::{Tree, BOUNDARY, DISCARDED, IN_SAMPLE, SPLIT};
+
+create_exception!(
+    _core,
+    NotInSampleError,
+    PyValueError,
+    "An operation that needs an in-sample triangle (a leaf with flag IN_SAMPLE) was given \
+     another element."
+);
+create_exception!(
+    _core,
+    CapacityError,
+    PyMemoryError,
+    "The arrays would exceed what 32-bit element indices can address."
+);
+
+/// The one place where engine errors become Python exceptions.
+fn to_py(e: Error) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        Error::InvalidParameter { .. } => PyValueError::new_err(msg),
+        Error::IndexOutOfRange { .. } => PyIndexError::new_err(msg),
+        Error::NotInSample { .. } => NotInSampleError::new_err(msg),
+        Error::CapacityExceeded { .. } => CapacityError::new_err(msg),
+    }
+}
+
+/// The engine behind `fractalcrush.Sample`: the tree, the Weibull parameters and the seeded
+/// random number generator (ChaCha8, seeded by `seed_from_u64`).
+#[pyclass(module = "fractalcrush._core")]
+pub struct Engine {
+    tree: Tree,
+    weibull: Weibull,
+    rng: ChaCha8Rng,
+}
+
+impl Engine {
+    fn index(&self, t: i64) -> PyResult<u32> {
+        if t < 0 {
+            return Err(PyIndexError::new_err(format!(
+                "element {t} does not exist (indices start at 0)"
+            )));
+        }
+        self.tree.check_index(t as u64).map_err(to_py)
+    }
+    fn leaf(&self, t: i64) -> PyResult<u32> {
+        let t = self.index(t)?;
+        self.tree.check_in_sample(t).map_err(to_py)?;
+        Ok(t)
+    }
+}
+
+#[pymethods]
+impl Engine {
+    #[new]
+    #[pyo3(signature = (i, j, m, a, sigma0, seed))]
+    fn new(i: i64, j: i64, m: f64, a: f64, sigma0: f64, seed: u64) -> PyResult<Self> {
+        let side = |name: &'static str, v: i64| {
+            u32::try_from(v).map_err(|_| {
+                to_py(Error::InvalidParameter {
+                    name,
+                    allowed: format!("an integer in [1, {}]", crate::tree::MAX_GRID_SIDE),
+                    got: v.to_string(),
+                })
+            })
+        };
+        let tree = Tree::new(side("grid columns i", i)?, side("grid rows j", j)?).map_err(to_py)?;
+        let weibull = Weibull::new(m, a, sigma0).map_err(to_py)?;
+        Ok(Engine {
+            tree,
+            weibull,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        })
+    }
+
+    #[getter]
+    fn grid(&self) -> (u32, u32) {
+        self.tree.grid()
+    }
+    #[getter]
+    fn n(&self) -> u32 {
+        self.tree.n()
+    }
+    #[getter]
+    fn z(&self) -> u32 {
+        self.tree.outside()
+    }
+    #[getter]
+    fn n_in_sample(&self) -> u64 {
+        self.tree.n_in_sample()
+    }
+    #[getter]
+    fn n_elements(&self) -> usize {
+        self.tree.len()
+    }
+    #[getter]
+    fn master_height(&self) -> f64 {
+        self.tree.master_height()
+    }
+    #[getter]
+    fn d0(&self) -> f64 {
+        self.tree.d0()
+    }
+    #[getter]
+    fn m(&self) -> f64 {
+        self.weibull.m
+    }
+    #[getter]
+    fn a(&self) -> f64 {
+        self.weibull.a
+    }
+    #[getter]
+    fn sigma0(&self) -> f64 {
+        self.weibull.sigma0
+    }
+    #[getter]
+    fn heap_bytes(&self) -> usize {
+        self.tree.heap_bytes()
+    }
+
+    fn elements_for(&self, k: u64) -> PyResult<u64> {
+        self.tree.elements_for(k).map_err(to_py)
+    }
+    fn reserve_for(&mut self, k: u64) -> PyResult<()> {
+        self.tree.reserve_for(k).map_err(to_py)
+    }
+
+    fn parents<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        PyArray1::from_slice(py, self.tree.parents())
+    }
+    fn children0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        PyArray1::from_slice(py, self.tree.children0())
+    }
+    fn children1<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        PyArray1::from_slice(py, self.tree.children1())
+    }
+    fn digits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
+        PyArray1::from_slice(py, self.tree.last_digits())
+    }
+    fn flags<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
+        PyArray1::from_slice(py, self.tree.flags())
+    }
+    fn coordination<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        PyArray1::from_slice(py, self.tree.coordination())
+    }
+    /// Size order r of every element (negative above the initial grid).
+    fn size_orders<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i32>> {
+        let base = (2 * self.tree.n() + 1) as i32;
+        let v: Vec<i32> = self
+            .tree
+            .digit_counts()
+            .iter()
+            .map(|&d| i32::from(d) - base)
+            .collect();
+        v.into_pyarray(py)
+    }
+    fn leaves<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        self.tree.leaves().into_pyarray(py)
+    }
+
+    fn split(&mut self, t: i64) -> PyResult<(u32, u32)> {
+        let t = self.leaf(t)?;
+        self.tree.split(t).map_err(to_py)
+    }
+    fn neighbours(&mut self, t: i64) -> PyResult<(Vec<u32>, bool)> {
+        let t = self.leaf(t)?;
+        self.tree.neighbours(t).map_err(to_py)
+    }
+    fn search_coordination(&mut self, t: i64) -> PyResult<u32> {
+        let t = self.leaf(t)?;
+        Ok(self.tree.search_coordination(t))
+    }
+    fn affected_triangle(&mut self, t: i64) -> PyResult<Option<u32>> {
+        let t = self.leaf(t)?;
+        Ok(self.tree.affected_triangle(t))
+    }
+    fn binary_string(&self, t: i64) -> PyResult<String> {
+        let t = self.index(t)?;
+        Ok(self
+            .tree
+            .binary_string(t)
+            .iter()
+            .map(|&d| char::from(b'0' + d))
+            .collect())
+    }
+    fn depth(&self, t: i64) -> PyResult<u32> {
+        Ok(self.tree.depth(self.index(t)?))
+    }
+    fn size_order(&self, t: i64) -> PyResult<i64> {
+        Ok(self.tree.size_order(self.index(t)?))
+    }
+    fn size(&self, t: i64) -> PyResult<f64> {
+        Ok(self.tree.size(self.index(t)?))
+    }
+    fn orientation(&self, t: i64) -> PyResult<u8> {
+        Ok(geometry::orientation(&self.tree, self.index(t)?))
+    }
+    /// Vertices of the given elements, shape (k, 3, 2): right angle, clockwise 45° vertex,
+    /// anticlockwise 45° vertex.
+    fn vertices<'py>(
+        &self,
+        py: Python<'py>,
+        indices: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let idx = indices.as_slice()?;
+        let checked: Vec<u32> = idx
+            .iter()
+            .map(|&t| self.index(t))
+            .collect::<PyResult<_>>()?;
+        let tree = &self.tree;
+        let flat: Vec<f64> = py.allow_threads(|| {
+            checked
+                .iter()
+                .flat_map(|&t| geometry::vertices(tree, t))
+                .flatten()
+                .collect()
+        });
+        let arr = Array3::from_shape_vec((checked.len(), 3, 2), flat)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(arr.into_pyarray(py))
+    }
+
+    /// Counts of in-sample triangles per size order r (index r).
+    fn counts_by_order<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
+        self.tree.counts_by_order().into_pyarray(py)
+    }
+
+    fn log_survival(&self, r: i64, c: u32, sigma: f64) -> PyResult<f64> {
+        fracture::check_stress("stress", sigma).map_err(to_py)?;
+        check_c(c)?;
+        Ok(self.weibull.log_survival(r, c, sigma))
+    }
+    fn fracture_probability(&self, r: i64, c: u32, sigma: f64) -> PyResult<f64> {
+        fracture::check_stress("stress", sigma).map_err(to_py)?;
+        check_c(c)?;
+        Ok(self.weibull.fracture_probability(r, c, sigma))
+    }
+    fn initial_stress(&self, survival: f64) -> PyResult<f64> {
+        self.weibull.initial_stress(survival).map_err(to_py)
+    }
+
+    /// One stress increment of the paper's passes. Returns (passes, splits per size order,
+    /// fractured, hit_max_passes, capped).
+    fn increment<'py>(
+        &mut self,
+        py: Python<'py>,
+        sigma: f64,
+        tolerance: f64,
+        max_passes: u32,
+        max_triangles: u64,
+    ) -> PyResult<IncrementTuple<'py>> {
+        let (tree, rng, weibull) = (&mut self.tree, &mut self.rng, &self.weibull);
+        let out = py
+            .allow_threads(|| {
+                fracture::increment(
+                    tree,
+                    rng,
+                    weibull,
+                    sigma,
+                    tolerance,
+                    max_passes,
+                    max_triangles,
+                )
+            })
+            .map_err(to_py)?;
+        Ok((
+            out.passes,
+            out.splits.into_pyarray(py),
+            out.fractured,
+            out.hit_max_passes,
+            out.capped,
+        ))
+    }
+
+    /// One pass at stress sigma; returns (candidates, splits per size order, fractured, capped).
+    fn paper_pass<'py>(
+        &mut self,
+        py: Python<'py>,
+        sigma: f64,
+        max_triangles: u64,
+    ) -> PyResult<(u64, Bound<'py, PyArray1<u64>>, u64, bool)> {
+        fracture::check_stress("stress", sigma).map_err(to_py)?;
+        let out = fracture::paper_pass(
+            &mut self.tree,
+            &mut self.rng,
+            &self.weibull,
+            sigma,
+            max_triangles,
+        )
+        .map_err(to_py)?;
+        Ok((
+            out.candidates,
+            out.splits.into_pyarray(py),
+            out.fractured,
+            out.capped,
+        ))
+    }
+
+    /// The generator's position, for checks that a run is resumable: (seed bytes, stream,
+    /// word position).
+    fn rng_state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyBytes>, u64, u128) {
+        (
+            PyBytes::new(py, &self.rng.get_seed()),
+            self.rng.get_stream(),
+            self.rng.get_word_pos(),
+        )
+    }
+}
+
+/// (passes, splits per size order, fractured, hit_max_passes, capped)
+type IncrementTuple<'py> = (u32, Bound<'py, PyArray1<u64>>, u64, bool, bool);
+
+fn check_c(c: u32) -> PyResult<()> {
+    if c < 3 {
+        return Err(PyValueError::new_err(format!(
+            "co-ordination must be an integer >= 3, got {c}"
+        )));
+    }
+    Ok(())
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Engine>()?;
+    m.add("SPLIT", SPLIT)?;
+    m.add("IN_SAMPLE", IN_SAMPLE)?;
+    m.add("BOUNDARY", BOUNDARY)?;
+    m.add("DISCARDED", DISCARDED)?;
+    m.add("MAX_GRID_SIDE", crate::tree::MAX_GRID_SIDE)?;
+    m.add("NotInSampleError", m.py().get_type::<NotInSampleError>())?;
+    m.add("CapacityError", m.py().get_type::<CapacityError>())?;
+    Ok(())
+}

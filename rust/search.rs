@@ -1,0 +1,315 @@
+//! The paper's section "Searching for adjacent triangles" (Stages 1–3) and the affected-triangle
+//! routine of "Calculating the probabilities", walking `P`, `C0`, `C1`, `Z` and `F` only.
+//!
+//! The printed pseudo-code does not work as printed. Where this code departs from the text it
+//! says so at the spot, with the letter of the erratum (A–E) or slip (1–5) it applies; every
+//! departure was needed for the search to agree with the geometric definition of a neighbour
+//! (a triangle sharing a piece of edge of positive length), which the tests check
+//! independently.
+//!
+//! Notation: the string of a triangle is `a_1 a_2 … a_n` with `a_1 = 0` the master's digit.
+//! `digit_buffer` holds the digits read so far, last digit first.
+
+use crate::tree::{Tree, BOUNDARY, DISCARDED, IN_SAMPLE, MASTER, SPLIT};
+
+/// Co-ordination number of in-sample leaf `t` by the search: neighbours (IN_SAMPLE or BOUNDARY
+/// leaves sharing an edge), plus one for an edge on the base or left side of the sample.
+pub fn coordination(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> u32 {
+    let mut count = 0u32;
+    let base_or_left = search(tree, t, digit_buffer, &mut |_| count += 1);
+    count + u32::from(base_or_left)
+}
+
+/// Stage 1: find the divergence points of `t` (the candidates for `k`, the first digit in which
+/// a neighbour's string differs) and run Stage 2 from each. Calls `visit` with every neighbour;
+/// returns whether `t` lies on the base or left side (condition (14)).
+pub fn search(
+    tree: &Tree,
+    t: u32,
+    digit_buffer: &mut Vec<u8>,
+    visit: &mut impl FnMut(u32),
+) -> bool {
+    let (p, z) = (&tree.p, &tree.z);
+    // STEP 1
+    digit_buffer.clear();
+    let mut i = t;
+    let mut pair_index = 0usize;
+    let mut pair_found = [false; 2];
+    // STEP 2: k = n, the sibling.
+    stage2(tree, i, digit_buffer, visit);
+    // Every in-sample leaf is at least two splits below the master (the grid takes 2n ≥ 2
+    // passes), so the loop below never steps onto the master.
+    debug_assert!(p[t as usize] != MASTER);
+    loop {
+        // STEP 3
+        digit_buffer.push(z[i as usize]);
+        i = p[i as usize];
+        // STEP 4: a '00' or '11' pair starting at i's digit is a candidate for k unless an
+        // equal pair an even number of digits later was already found (condition (12)).
+        if !pair_found[pair_index] && z[i as usize] == digit_buffer[digit_buffer.len() - 1] {
+            stage2(tree, i, digit_buffer, visit);
+            pair_found[pair_index] = true;
+        }
+        // STEP 5
+        pair_index = 1 - pair_index;
+        // STEP 6. Erratum A: repeat STEPS 3–5, not 2–5. Running Stage 2 again at every
+        // ancestor would treat every ancestor's sibling as a divergence point and count false
+        // neighbours.
+        if p[i as usize] == MASTER {
+            break;
+        }
+    }
+    // STEP 7. Erratum B: the test is inverted in print. `pair_found[pair_index]` now records an
+    // equal pair starting at an odd position 3, 5, …; with none, the string is '00' or '01'
+    // followed by '01'/'10' pairs (condition (14)) and the triangle lies on the left or base.
+    !pair_found[pair_index]
+}
+
+#[inline]
+fn is_neighbour_flag(flag: u8) -> bool {
+    flag == IN_SAMPLE || flag == BOUNDARY
+}
+
+/// Stage 2: from divergence point `i` (whose digit is `a_k`), go to its sibling and follow the
+/// mirror image of the digits after `a_k` (condition (13)), stopping at the first leaf; then
+/// take one more forced digit (condition (11) or (12)) and hand over to Stage 3.
+///
+/// Slip 3: the printed `digit_counter`, `count` and `counter` are `digit_buffer.len()` (the
+/// number of buffered digits) and a loop counter; STEPS 6–7 test the former.
+fn stage2(tree: &Tree, i: u32, digit_buffer: &[u8], visit: &mut impl FnMut(u32)) {
+    let (p, c0, c1, z, f) = (&tree.p, &tree.c0, &tree.c1, &tree.z, &tree.f);
+    // STEP 1: the sibling of i.
+    let parent = p[i as usize] as usize;
+    let mut j = if z[i as usize] == 1 {
+        c0[parent]
+    } else {
+        c1[parent]
+    };
+    // STEPS 2–5
+    let mut counter = digit_buffer.len();
+    loop {
+        match f[j as usize] {
+            SPLIT => {}
+            flag => {
+                if is_neighbour_flag(flag) {
+                    visit(j);
+                }
+                return;
+            }
+        }
+        if counter == 0 {
+            break;
+        }
+        j = if digit_buffer[counter - 1] == 1 {
+            c0[j as usize]
+        } else {
+            c1[j as usize]
+        };
+        counter -= 1;
+    }
+    let digit_count = digit_buffer.len();
+    // STEP 6: k = n, so digit k+1 repeats digit k (condition (11)).
+    if digit_count == 0 {
+        j = if z[j as usize] == 0 {
+            c0[j as usize]
+        } else {
+            c1[j as usize]
+        };
+    }
+    // STEP 7: n − k even and non-zero, so digit n+1 completes a pair: it differs from digit n
+    // (condition (12)).
+    if digit_count > 0 && digit_count % 2 == 0 {
+        j = if z[j as usize] == 0 {
+            c1[j as usize]
+        } else {
+            c0[j as usize]
+        };
+    }
+    // STEPS 8–9 (a no-op re-check of the same split element when n − k is odd)
+    match f[j as usize] {
+        SPLIT => {}
+        flag => {
+            if is_neighbour_flag(flag) {
+                visit(j);
+            }
+            return;
+        }
+    }
+    // STEP 10
+    stage3(tree, j, visit);
+}
+
+/// Stage 3: every leaf below `start` reached by '01' ("left") and '10' ("right") pairs, or by
+/// the first digit of a pair, touches the given triangle along the divergence line. Depth-first,
+/// left branches first, as the paper's four-mode walk.
+fn stage3(tree: &Tree, start: u32, visit: &mut impl FnMut(u32)) {
+    let (p, c0, c1, z, f) = (&tree.p, &tree.c0, &tree.c1, &tree.z, &tree.f);
+    // Slip 2: `visited_start` and `visited_home` are one variable.
+    let mut visited_home = 0u8;
+    let mut mode = 0u8;
+    let mut i = start;
+    // Climb out of a finished right branch: go up pair by pair while the pair was '10' (its
+    // last digit 0); if that stops below the start, the pair was '01' and the next branch to
+    // search is the right one of the pair node above it.
+    let climb = |mut i: u32| -> u32 {
+        while i > start && z[i as usize] == 0 {
+            i = p[p[i as usize] as usize];
+        }
+        if i > start {
+            i = p[p[i as usize] as usize];
+        }
+        i
+    };
+    loop {
+        // STEP 2
+        i = if mode == 0 || mode == 3 {
+            c0[i as usize]
+        } else {
+            c1[i as usize]
+        };
+        let leaf = f[i as usize] != SPLIT;
+        // Erratum C: each branch that meets an un-split triangle counts it; the printed steps
+        // never count. DISCARDED leaves cannot be reached here (a split element overlaps the
+        // sample, so the line it shares with the given triangle is inside the sample), but the
+        // flag is checked rather than assumed.
+        if leaf && is_neighbour_flag(f[i as usize]) {
+            visit(i);
+        } else if leaf {
+            debug_assert!(f[i as usize] != DISCARDED, "stage 3 met a DISCARDED leaf");
+        }
+        // STEPS 3–4.3. Slip 5: the final "otherwise let mode = …" belongs to the outer
+        // `If F[i] ≠ SPLIT`; a leaf in mode 2 or 3 leaves the mode at 2 (or unchanged when the
+        // climb ends at the start, which ends the search). Slip 1: STEP 4.3's `PP[[i]]` is
+        // `P[P[i]]`.
+        match (mode, leaf) {
+            (0, true) => {
+                i = p[i as usize];
+                mode = 2;
+            }
+            (0, false) => mode = 1,
+            (1, true) => {
+                i = p[p[i as usize] as usize];
+                mode = 2;
+            }
+            (1, false) => mode = 0,
+            (2, true) => {
+                i = climb(p[i as usize]);
+                mode = 2;
+            }
+            (2, false) => mode = 3,
+            (3, true) => {
+                i = climb(p[p[i as usize] as usize]);
+                mode = 2;
+            }
+            (_, false) => mode = 0,
+            _ => unreachable!(),
+        }
+        // STEP 5. Erratum D: the test is `i ≤ start` (back at the start), not `i < start`,
+        // which never holds since the walk stays in start's subtree.
+        if i <= start {
+            visited_home += 1;
+            // STEP 6: the upper and the lower branches are both done.
+            if visited_home == 2 {
+                return;
+            }
+        }
+    }
+}
+
+/// The triangle that lies along the hypotenuse of in-sample leaf `t`, is at least as large and
+/// is IN_SAMPLE: the only triangle whose co-ordination changes (by +1) when `t` splits.
+/// BOUNDARY triangles return `None`: their co-ordination is not tracked.
+pub fn affected_triangle(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> Option<u32> {
+    let (p, c0, c1, z, f) = (&tree.p, &tree.c0, &tree.c1, &tree.z, &tree.f);
+    // STEP 1
+    digit_buffer.clear();
+    let mut i = t;
+    let mut pair_index = 1u8;
+    let mut pair_found = false;
+    loop {
+        // STEP 2. Erratum E: compare with the last digit stored, `digit_buffer[digit_count − 1]`;
+        // the printed `digit_buffer[digit_count]` is a slot not yet written.
+        if pair_index == 0 && z[i as usize] == digit_buffer[digit_buffer.len() - 1] {
+            pair_found = true;
+        }
+        // STEP 3
+        digit_buffer.push(z[i as usize]);
+        pair_index = 1 - pair_index;
+        i = p[i as usize];
+        // STEP 4
+        if i == MASTER || pair_found {
+            break;
+        }
+    }
+    // STEP 5
+    if !pair_found {
+        return None;
+    }
+    // STEPS 6–11: follow the complement of every stored digit, no further than t's own size.
+    while let Some(digit) = digit_buffer.pop() {
+        i = if digit == 0 {
+            c1[i as usize]
+        } else {
+            c0[i as usize]
+        };
+        match f[i as usize] {
+            IN_SAMPLE => return Some(i),
+            SPLIT => {}
+            _ => return None,
+        }
+    }
+    None
+}
+
+/// Adjacency of two leaves decided from their strings alone by conditions (11)–(13), with no
+/// use of the tree: the reference the brute-force search is built on.
+pub fn adjacent_by_strings(a: &[u8], b: &[u8]) -> bool {
+    let common = a.len().min(b.len());
+    // k: first differing digit (0-based index here).
+    let Some(k) = (0..common).find(|&q| a[q] != b[q]) else {
+        return false; // one is an ancestor of the other, or they are the same
+    };
+    let pattern = |s: &[u8]| {
+        // (11): the digit after k repeats digit k.
+        if k + 1 < s.len() && s[k + 1] != s[k] {
+            return false;
+        }
+        // (12): pairs (k+2, k+3), (k+4, k+5), … differ.
+        let mut q = k + 2;
+        while q + 1 < s.len() {
+            if s[q] == s[q + 1] {
+                return false;
+            }
+            q += 2;
+        }
+        true
+    };
+    // (13): digits after k differ where both exist.
+    pattern(a) && pattern(b) && (k + 1..common).all(|q| a[q] != b[q])
+}
+
+/// Condition (14) from the string alone: '00' or '01' followed by '01'/'10' pairs.
+pub fn base_or_left_by_string(s: &[u8]) -> bool {
+    let mut q = 2;
+    while q + 1 < s.len() {
+        if s[q] == s[q + 1] {
+            return false;
+        }
+        q += 2;
+    }
+    true
+}
+
+/// Brute-force co-ordination of `t`: conditions (11)–(13) tested against every IN_SAMPLE or
+/// BOUNDARY leaf, whose strings the caller supplies (`strings[e]` for element `e`, empty for
+/// elements that are not leaves). The baseline the benches compare the search with.
+pub fn brute_force_coordination(tree: &Tree, t: u32, strings: &[Vec<u8>]) -> u32 {
+    let own = &strings[t as usize];
+    let mut count = u32::from(base_or_left_by_string(own));
+    for (e, s) in strings.iter().enumerate() {
+        if e as u32 != t && is_neighbour_flag(tree.f[e]) && adjacent_by_strings(own, s) {
+            count += 1;
+        }
+    }
+    count
+}

@@ -1,0 +1,299 @@
+//! Independent geometric check of the search: neighbours are recomputed from exact vertex
+//! coordinates (edges sharing a positive length on a common line) and compared with the
+//! co-ordination numbers the engine stores and the neighbour lists its search returns. The
+//! vertices are derived here from the binary strings by midpoint splitting, sharing no code
+//! with the engine's search or its vertex recursion.
+
+use std::collections::{BTreeSet, HashMap};
+
+use _core::geometry;
+use _core::tree::{Tree, BOUNDARY, IN_SAMPLE, SPLIT};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Exact coordinates in units of h / 2^UNIT_BITS (h: the master's equal side).
+const UNIT_BITS: u32 = 110;
+type Pt = (i128, i128);
+/// (direction class, offset) of a lattice line.
+type Line = (u8, i128);
+/// (start, end, element) of an edge along its line.
+type EdgeSpan = (i128, i128, u32);
+
+/// Vertices (right angle R, then A, B counter-clockwise) from a binary string: the master is
+/// R = (0, 0), A = (h, 0), B = (0, h); digit 0 gives (M; B, R), digit 1 gives (M; R, A), with M
+/// the midpoint of AB (the paper's Figure 2: +135° and −135° rotations).
+fn vertices_from_string(s: &[u8]) -> [Pt; 3] {
+    let h: i128 = 1 << UNIT_BITS;
+    let (mut r, mut a, mut b) = ((0, 0), (h, 0), (0, h));
+    for &d in &s[1..] {
+        assert!(
+            (a.0 + b.0) % 2 == 0 && (a.1 + b.1) % 2 == 0,
+            "string too deep for UNIT_BITS"
+        );
+        let m = ((a.0 + b.0) / 2, (a.1 + b.1) / 2);
+        (r, a, b) = if d == 0 { (m, b, r) } else { (m, r, a) };
+    }
+    (r, a, b).into()
+}
+
+/// The line an edge lies on and the interval it covers along it.
+fn edge_key(p: Pt, q: Pt) -> ((u8, i128), (i128, i128)) {
+    let lo = |u: i128, v: i128| (u.min(v), u.max(v));
+    if p.1 == q.1 {
+        ((0, p.1), lo(p.0, q.0))
+    } else if p.0 == q.0 {
+        ((1, p.0), lo(p.1, q.1))
+    } else if p.0 - p.1 == q.0 - q.1 {
+        ((2, p.0 - p.1), lo(p.0, q.0))
+    } else {
+        assert_eq!(p.0 + p.1, q.0 + q.1, "edge in no direction of the lattice");
+        ((3, p.0 + p.1), lo(p.0, q.0))
+    }
+}
+
+struct Geometry {
+    /// For each in-sample leaf, its IN_SAMPLE/BOUNDARY neighbours by geometry.
+    neighbours: HashMap<u32, BTreeSet<u32>>,
+    /// In-sample leaves with an edge of positive length on the base (y = 0) or left (x = 0).
+    base_or_left: BTreeSet<u32>,
+    vertices: HashMap<u32, [Pt; 3]>,
+}
+
+fn geometry_of(tree: &Tree) -> Geometry {
+    let f = tree.flags();
+    let mut vertices = HashMap::new();
+    let mut lines: HashMap<Line, Vec<EdgeSpan>> = HashMap::new();
+    for e in 0..tree.len() as u32 {
+        let flag = f[e as usize];
+        if flag != IN_SAMPLE && flag != BOUNDARY {
+            continue;
+        }
+        let v = vertices_from_string(&tree.binary_string(e));
+        vertices.insert(e, v);
+        for k in 0..3 {
+            let (line, (lo, hi)) = edge_key(v[k], v[(k + 1) % 3]);
+            lines.entry(line).or_default().push((lo, hi, e));
+        }
+    }
+    let mut neighbours: HashMap<u32, BTreeSet<u32>> = HashMap::new();
+    let mut base_or_left = BTreeSet::new();
+    for (line, mut edges) in lines {
+        edges.sort();
+        for (x, &(lo, hi, e)) in edges.iter().enumerate() {
+            if (line.0 == 0 || line.0 == 1) && line.1 == 0 && f[e as usize] == IN_SAMPLE {
+                base_or_left.insert(e);
+            }
+            for &(lo2, _, e2) in &edges[x + 1..] {
+                if lo2 >= hi {
+                    break;
+                }
+                assert!(lo < hi && e != e2);
+                // Two leaves cannot overlap, so edges overlapping on one line lie on opposite
+                // sides of it: the leaves are neighbours.
+                for (u, w) in [(e, e2), (e2, e)] {
+                    if f[u as usize] == IN_SAMPLE {
+                        neighbours.entry(u).or_default().insert(w);
+                    }
+                }
+            }
+        }
+    }
+    Geometry {
+        neighbours,
+        base_or_left,
+        vertices,
+    }
+}
+
+/// Everything the geometric definition fixes, checked on every in-sample leaf.
+fn check_against_geometry(tree: &mut Tree) {
+    let g = geometry_of(tree);
+    let h: i128 = 1 << UNIT_BITS;
+    // Twice the in-sample area, in units², as counts of powers of two: leg² is 2^e exactly
+    // (legs are h · 2^(-q/2)) and too large for i128, so the sum is kept in binary.
+    let mut area2: std::collections::BTreeMap<u32, u64> = Default::default();
+    for t in tree.leaves() {
+        let geo = g.neighbours.get(&t).cloned().unwrap_or_default();
+        let expected = geo.len() as u32 + u32::from(g.base_or_left.contains(&t));
+        assert_eq!(
+            tree.coordination()[t as usize],
+            expected,
+            "stored co-ordination of {t} (string {:?})",
+            tree.binary_string(t)
+        );
+        let (found, base_or_left) = tree.neighbours(t).unwrap();
+        let found_set: BTreeSet<u32> = found.iter().copied().collect();
+        assert_eq!(found.len(), found_set.len(), "search met a neighbour twice");
+        assert_eq!(found_set, geo, "neighbours of {t}");
+        assert_eq!(base_or_left, g.base_or_left.contains(&t));
+        let [r, a, _] = g.vertices[&t];
+        let (dx, dy) = ((a.0 - r.0).unsigned_abs(), (a.1 - r.1).unsigned_abs());
+        let e = if dx == 0 || dy == 0 {
+            assert!((dx | dy).is_power_of_two());
+            2 * (dx | dy).trailing_zeros()
+        } else {
+            assert!(dx == dy && dx.is_power_of_two());
+            2 * dx.trailing_zeros() + 1
+        };
+        *area2.entry(e).or_default() += 1; // area = leg² / 2
+                                           // The engine's vertex recursion agrees with the exact geometry (same rounding path).
+        let unit = tree.master_height() * (2f64).powi(-(UNIT_BITS as i32));
+        let [er, ecw, eccw] = geometry::vertices(tree, t);
+        let [r, a, b] = g.vertices[&t];
+        let to_f = |p: Pt| [p.0 as f64 * unit, p.1 as f64 * unit];
+        // clockwise from R is B, anticlockwise is A (R, A, B run counter-clockwise)
+        assert_eq!(
+            [er, ecw, eccw],
+            [to_f(r), to_f(b), to_f(a)],
+            "vertices of {t}"
+        );
+    }
+    // In-sample area is exactly i·j grid squares of side h / 2^n.
+    let (i, j) = tree.grid();
+    let mut e = 0;
+    while e <= *area2.keys().last().unwrap() + 64 {
+        let c = area2.remove(&e).unwrap_or(0);
+        if c > 1 {
+            *area2.entry(e + 1).or_default() += c / 2;
+        }
+        if c % 2 == 1 {
+            area2.insert(e, 1);
+        }
+        e += 1;
+        if area2.range(e..).next().is_none() {
+            break;
+        }
+    }
+    // expected: 2 i j (h / 2^n)² = 2 i j · 2^(2 (UNIT_BITS − n))
+    let expected: std::collections::BTreeMap<u32, u64> = (0..64)
+        .filter(|b| (2 * u64::from(i) * u64::from(j)) >> b & 1 == 1)
+        .map(|b| (b + 2 * (UNIT_BITS - tree.n()), 1))
+        .collect();
+    assert_eq!(area2, expected, "in-sample area is not exactly the grid's");
+    let _ = h;
+    // Symmetry among in-sample triangles.
+    for (&t, ns) in &g.neighbours {
+        for &u in ns {
+            if tree.flags()[u as usize] == IN_SAMPLE {
+                assert!(g.neighbours[&u].contains(&t));
+            }
+        }
+    }
+}
+
+const GRIDS: [(u32, u32); 6] = [(1, 1), (5, 5), (6, 10), (7, 3), (16, 16), (2, 9)];
+
+/// Random splits: with probability `chain` the newest leaf (driving the tree deep), otherwise a
+/// uniformly chosen one. Checks the whole sample every `every` splits and at the end.
+fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize) -> u32 {
+    let mut tree = Tree::new(grid.0, grid.1).unwrap();
+    check_against_geometry(&mut tree);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut leaves = tree.leaves();
+    for s in 0..splits {
+        let pos = if rng.random::<f64>() < chain {
+            leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
+        } else {
+            rng.random_range(0..leaves.len())
+        };
+        let t = leaves.swap_remove(pos);
+        let parent_c = tree.coordination()[t as usize];
+        let (a, b) = tree.split(t).unwrap();
+        assert_eq!(tree.flags()[t as usize], SPLIT);
+        // Children never exceed the parent's co-ordination, and both equal it only at 3
+        // (paper, "Adjacency and co-ordination number").
+        let (ca, cb) = (
+            tree.coordination()[a as usize],
+            tree.coordination()[b as usize],
+        );
+        assert!(
+            ca <= parent_c && cb <= parent_c,
+            "children {ca}, {cb} of a parent with {parent_c}"
+        );
+        assert!(
+            !(ca == parent_c && cb == parent_c) || parent_c == 3,
+            "both children equal {parent_c}"
+        );
+        leaves.push(a);
+        leaves.push(b);
+        if (s + 1) % every == 0 {
+            check_against_geometry(&mut tree);
+        }
+    }
+    check_against_geometry(&mut tree);
+    leaves.iter().map(|&t| tree.depth(t)).max().unwrap()
+}
+
+#[test]
+fn initial_grids_have_coordination_three_and_the_papers_z() {
+    let t = Tree::new(5, 5).unwrap();
+    assert_eq!(
+        (t.n_in_sample(), t.outside(), t.len()),
+        (50, 28, 2 * (50 + 28) - 1)
+    );
+    assert!((t.master_height() - 3.2).abs() < 1e-15);
+    for (i, j) in GRIDS.iter().copied().chain([(1, 4096), (4096, 3), (13, 1)]) {
+        let mut t = Tree::new(i, j).unwrap();
+        assert_eq!(t.n_in_sample(), 2 * u64::from(i) * u64::from(j));
+        assert_eq!(t.len() as u64, t.elements_for(t.n_in_sample()).unwrap());
+        assert!(t
+            .leaves()
+            .iter()
+            .all(|&l| t.coordination()[l as usize] == 3));
+        if i * j <= 256 {
+            check_against_geometry(&mut t);
+        }
+    }
+}
+
+#[test]
+fn elements_follow_n_of_k_after_splits() {
+    let mut t = Tree::new(6, 10).unwrap();
+    for _ in 0..500 {
+        let l = *t.leaves().last().unwrap();
+        t.split(l).unwrap();
+        assert_eq!(t.len() as u64, t.elements_for(t.n_in_sample()).unwrap());
+    }
+}
+
+#[test]
+fn deep_chains_beyond_64_digits() {
+    for &grid in &GRIDS {
+        let depth = run_case(grid, 7, 180, 1.0, 1);
+        assert!(depth > 100, "{grid:?} reached only {depth} digits");
+    }
+}
+
+#[test]
+fn splitting_a_non_leaf_is_an_error() {
+    let mut t = Tree::new(5, 5).unwrap();
+    assert!(t.split(0).is_err());
+    assert!(t.split(10_000).is_err());
+    let l = t.leaves()[0];
+    t.split(l).unwrap();
+    assert!(t.split(l).is_err());
+    let boundary = (0..t.len() as u32)
+        .find(|&e| t.flags()[e as usize] == BOUNDARY)
+        .unwrap();
+    assert!(t.split(boundary).is_err());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 1500, failure_persistence: None, ..ProptestConfig::default() })]
+    #[test]
+    fn random_splits_agree_with_geometry(
+        g in 0..GRIDS.len(), seed in any::<u64>(), splits in 0usize..120, chain in 0.0f64..1.0
+    ) {
+        let grid = GRIDS[g];
+        let every = if grid.0 * grid.1 > 50 { 40 } else { 1 };
+        run_case(grid, seed, splits, chain, every);
+    }
+}
+
+#[test]
+fn long_random_runs_agree_with_geometry() {
+    for (n, &grid) in GRIDS.iter().enumerate() {
+        run_case(grid, 1000 + n as u64, 3000, 0.3, 500);
+    }
+}
