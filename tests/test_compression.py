@@ -1,0 +1,282 @@
+"""The compression: eq. (1), the paper's passes, stress stepping, determinism, and the
+quantities derived from the history."""
+
+import math
+
+import mpmath
+import numpy as np
+import pytest
+from test_sample import check_geometry
+
+from fractalcrush import History, Sample
+
+mpmath.mp.dps = 50
+
+
+def test_initial_stress_is_the_papers():
+    assert Sample(m=5).initial_stress() == pytest.approx(0.458228, abs=5e-7)
+    s = Sample(m=5)
+    assert s.survival_probability(0, 3, s.initial_stress()) == pytest.approx(0.98, rel=1e-14)
+    s = Sample(m=2.5, sigma0=3.0, initial_survival=0.5)
+    assert s.initial_stress() == pytest.approx(3.0 * math.log(2) ** (1 / 2.5), rel=1e-14)
+
+
+def reference(r, c, sigma, m, a, sigma0=1.0):
+    """ln Ps and 1 − Ps of eq. (1) in 50-digit arithmetic."""
+    x = mpmath.mpf(2) ** (-r) * (mpmath.mpf(sigma) / sigma0) ** m / mpmath.mpf(c - 2) ** a
+    # beyond x = 800, 1 − Ps = 1 − e^-800 is 1 to every double digit (and mpmath is slow)
+    return -x, (-mpmath.expm1(-x) if x < 800 else mpmath.mpf(1))
+
+
+@pytest.mark.parametrize("m", [1e-3, 0.5, 5.0, 1000.0])
+@pytest.mark.parametrize("a", [0.0, 4.0, 100.0])
+@pytest.mark.parametrize("sigma", [1e-300, 1e-5, 0.458228, 1.0, 7.0, 1e300])
+@pytest.mark.parametrize("r,c", [(0, 3), (1, 4), (40, 17), (1000, 3), (65000, 2**32 - 1)])
+def test_eq1_against_high_precision(m, a, sigma, r, c):
+    s = Sample(m=m, a=a)
+    log_ps = s.log_survival_probability(r, c, sigma)
+    q = s.fracture_probability(r, c, sigma)
+    ref_log, ref_q = reference(r, c, sigma, m, a)
+    assert not math.isnan(log_ps) and not math.isnan(q)
+    assert 0.0 <= q <= 1.0
+    if ref_log < -1e308:  # Ps underflows: ln Ps overflows to -inf, 1 - Ps is exactly 1
+        assert log_ps == -math.inf and q == 1.0
+    else:
+        # relative accuracy of 1e-12 wherever the value is a normal double
+        assert log_ps == pytest.approx(float(ref_log), rel=1e-12, abs=1e-300)
+        if ref_q > 1e-300:
+            assert q == pytest.approx(float(ref_q), rel=1e-12)
+        else:
+            assert q < 1e-290
+    assert math.isfinite(s.survival_probability(r, c, sigma))
+
+
+def test_eq1_parameter_errors():
+    s = Sample()
+    with pytest.raises(ValueError, match="stress"):
+        s.fracture_probability(0, 3, 0.0)
+    with pytest.raises(ValueError, match="stress"):
+        s.fracture_probability(0, 3, float("inf"))
+    with pytest.raises(ValueError, match="c must be"):
+        s.fracture_probability(0, 2, 1.0)
+
+
+def test_pass_selects_with_the_survival_probability():
+    """One pass over 8,192 initial triangles (r = 0, C = 3) at a stress where 1 − Ps = 0.1:
+    the number fractured is Binomial(8192, 0.1) (mean 819.2, sd 27.2) for each of 40 seeds, so
+    their total is Binomial(327,680, 0.1): sd 171.7. Tolerance 4 sd (false alarm 6e-5); the
+    seeds are fixed, so the test is deterministic."""
+    q = 0.1
+    total = 0
+    for seed in range(40):
+        s = Sample(grid=(64, 64), m=5.0, a=4.0, seed=seed)
+        sigma = (-math.log1p(-q)) ** (1 / 5.0)
+        assert s.fracture_probability(0, 3, sigma) == pytest.approx(q, rel=1e-14)
+        cand, splits, fractured, capped = s._engine.paper_pass(sigma, 10**9)
+        assert cand == 8192 and not capped and splits[0] == fractured
+        total += fractured
+    n = 40 * 8192
+    assert abs(total - n * q) < 4 * math.sqrt(n * q * (1 - q))
+
+
+def test_pass_at_certain_fracture_splits_everything_and_at_tiny_stress_nothing():
+    s = Sample(grid=(6, 10), m=5, a=0)
+    cand, splits, fractured, _ = s._engine.paper_pass(1e200, 10**9)
+    assert fractured == cand == 120 and s.n_in_sample == 240
+    s = Sample(grid=(6, 10), m=5, a=0)
+    assert s._engine.paper_pass(1e-200, 10**9)[2] == 0
+
+
+def test_compress_is_deterministic_and_resumable_in_pieces():
+    a = Sample(seed=3)
+    ha = a.compress(until_triangles=8000)
+    b = Sample(seed=3)
+    b.compress(increments=40)
+    b.compress(increments=17)
+    hb = b.compress(until_triangles=8000)
+    assert len(ha) == len(hb)
+    for name in ("stress", "n_triangles", "passes", "splits"):
+        np.testing.assert_array_equal(getattr(ha, name), getattr(hb, name))
+    np.testing.assert_array_equal(a.coordination, b.coordination)
+    np.testing.assert_array_equal(a.parents, b.parents)
+    c = Sample(seed=4)
+    hc = c.compress(until_triangles=8000)
+    assert not np.array_equal(hc.n_triangles[: len(ha)], ha.n_triangles[: len(hc)])
+
+
+def test_stress_steps_by_the_factor():
+    s = Sample(m=5, factor=1.01)
+    h = s.compress(increments=60)
+    assert h.stress[0] == s.initial_stress()
+    np.testing.assert_allclose(h.stress[1:] / h.stress[:-1], 1.01, rtol=1e-14)
+    h = s.compress(until_stress=h.stress[-1] * 1.05)
+    assert h.stress[-1] <= h.stress[59] * 1.05 and h.stress[-1] * 1.01 > h.stress[59] * 1.05
+    assert h.stopped_by == "until_stress"
+
+
+def test_history_counts_agree_with_the_engine():
+    s = Sample(seed=1)
+    h = s.compress(until_triangles=20000)
+    counts = s.counts_by_order()
+    np.testing.assert_array_equal(h.counts(-1)[: len(counts)], counts)
+    assert h.counts(-1)[len(counts) :].sum() == 0
+    assert h.counts(-1).sum() == h.n_triangles[-1] == s.n_in_sample
+    assert np.all(h.counts() >= 0)
+    # every increment: the rule "passes until fewer than 2 % fracture"
+    assert not h.hit_max_passes.any()
+    assert np.all(h.passes >= 1)
+
+
+def test_coordination_equals_geometry_after_compression():
+    s = Sample(grid=(5, 5), seed=2)
+    s.compress(until_triangles=2500)
+    assert s.coordination[s.leaves()].min() >= 3
+    check_geometry(s)
+
+
+def test_tolerance_zero_runs_until_a_pass_without_fracture_or_the_cap():
+    s = Sample(grid=(3, 3), tolerance=0.0, max_passes=3)
+    h = s.compress(increments=30)
+    assert h.hit_max_passes.any()  # small C = 3 triangles keep breaking: the cap is reported
+    assert np.all(h.passes[~h.hit_max_passes] >= 1) and np.all(h.passes <= 3)
+
+
+def test_memory_cap_leaves_the_sample_intact():
+    s = Sample(seed=0)
+    h = s.compress(until_triangles=10**6, max_triangles=5000)
+    assert h.stopped_by == "max_triangles"
+    assert s.n_in_sample <= 5000
+    assert h.n_triangles[-1] == s.n_in_sample
+    np.testing.assert_array_equal(h.counts(-1)[: len(s.counts_by_order())], s.counts_by_order())
+
+
+def test_compress_argument_errors():
+    s = Sample()
+    with pytest.raises(ValueError, match="until_triangles, until_stress or increments"):
+        s.compress()
+    with pytest.raises(ValueError, match="until_stress"):
+        s.compress(until_stress=-1.0)
+    with pytest.raises(ValueError, match="increments"):
+        s.compress(increments=-1)
+
+
+# -- derived quantities on hand-made histories ----------------------------------------------
+
+
+def handmade(splits, stress, initial=(50,), d0=0.2):
+    splits = np.atleast_2d(np.asarray(splits, dtype=np.int64))
+    n = len(stress)
+    init = np.asarray(initial, dtype=np.int64)
+    hist = History(
+        stress=np.asarray(stress, float),
+        n_triangles=np.zeros(n, np.int64),
+        passes=np.ones(n, np.int64),
+        splits=splits,
+        hit_max_passes=np.zeros(n, bool),
+        initial_counts=init,
+        d0=d0,
+    )
+    return hist
+
+
+def test_counts_and_distributions_of_a_handmade_history():
+    # 50 triangles of order 0; increment 1 splits 10 of them; increment 2 splits 4 of order 1.
+    h = handmade([[10, 0], [0, 4]], [1.0, 2.0])
+    np.testing.assert_array_equal(h.counts(0)[:3], [40, 20, 0])
+    np.testing.assert_array_equal(h.counts(1)[:3], [40, 16, 8])
+    d, p = h.percent_larger_by_number(1)
+    np.testing.assert_allclose(p[:3], [100 * 40 / 64, 100 * 56 / 64, 100.0])
+    # masses ∝ d²: 40 · 1, 16 · 1/2, 8 · 1/4 (in units of d0²), total 50
+    d, pm = h.percent_smaller_by_mass(1)
+    np.testing.assert_allclose(pm[:3], [100.0, 100 * 10 / 50, 100 * 2 / 50])
+    np.testing.assert_allclose(d[:3], 0.2 * np.array([1, 2**-0.5, 0.5]))
+    # void ratio, eq. (10): e ← e − (K/σ) Σ B_r d_r/d0
+    e = h.void_ratio(k=0.01, e0=0.7)
+    np.testing.assert_allclose(e, [0.7 - 0.01 * 10 / 1.0, 0.7 - 0.1 - 0.01 * 4 * 2**-0.5 / 2.0])
+
+
+def test_d10_d60_interpolate_in_log_d():
+    # after increment 1: 20 % of the mass is at order 1 (10 of 50 d0² units), the rest at 0
+    h = handmade([[10, 0], [0, 4]], [1.0, 2.0])
+    # increment 0: finest class (order 1) holds 20 % >= 10 %, so d10 = d1
+    assert h.dxx(10.0, 0) == pytest.approx(0.2 * 2**-0.5)
+    # d60 between d1 (20 %) and d0 (100 %): t = (60 − 20) / 80 in log d
+    expect = math.exp(math.log(0.2 * 2**-0.5) + 0.5 * (math.log(0.2) - math.log(0.2 * 2**-0.5)))
+    assert h.dxx(60.0, 0) == pytest.approx(expect)
+    uc = h.uniformity_coefficient()
+    assert uc[0] == pytest.approx(expect / (0.2 * 2**-0.5))
+    # uniform sample: U_c = 1
+    assert handmade([[0]], [1.0]).uniformity_coefficient()[0] == 1.0
+
+
+def test_fractal_dimension_of_an_exact_power_law():
+    # N(>= d_r) = 2^(D r / 2) ⇔ N ∝ d^(−D) with d_r = d0 2^(−r/2); choose D = 1.5, r = 0..8
+    D = 1.5
+    cum = np.round(2.0 ** (D * np.arange(0, 9) / 2) * 64).astype(np.int64)
+    counts = np.diff(np.concatenate([[0], cum]))
+    h = handmade(np.zeros((1, 9), np.int64), [1.0], initial=counts)
+    fit = h.fractal_dimension(fit=(0, 8))
+    assert fit.dimension == pytest.approx(D, abs=2e-3)
+    assert (fit.r_min, fit.r_max, fit.points) == (0, 8, 9) and fit.r2 > 0.9999
+    assert "D = 1.50" in str(fit) and "0..8" in str(fit)
+    with pytest.raises(ValueError, match="fit"):
+        h.fractal_dimension(fit=(5, 5))
+
+
+def test_void_ratio_recomputed_for_any_k_without_rerunning():
+    s = Sample(seed=5)
+    h = s.compress(until_triangles=5000)
+    e1, e2 = h.void_ratio(k=1e-3), h.void_ratio(k=2e-3, e0=0.9)
+    np.testing.assert_allclose(0.9 - e2, 2 * (0.7 - e1), rtol=1e-12)
+    assert np.all(np.diff(e1) <= 0)
+
+
+# -- the discussion's qualitative claims (fixed seeds) --------------------------------------
+
+
+def test_without_coordination_effect_the_largest_break_first():
+    """a = 0: size alone decides, so the initial triangles go first and the sample tends to a
+    uniform fine array (U_c stays near 1 as the distribution moves down as a block)."""
+    for seed in range(3):
+        s = Sample(a=0.0, seed=seed)
+        h = s.compress(until_triangles=20000)
+        counts = h.counts(-1)
+        assert counts[0] == 0 and counts[1] == 0  # no large triangle left
+        assert h.uniformity_coefficient()[-1] < 2.5
+
+
+def test_with_coordination_effect_the_largest_survive():
+    """a = 4: the largest triangles survive among many neighbours, and the spread of sizes
+    (U_c) grows."""
+    for seed in range(3):
+        s = Sample(a=4.0, seed=seed)
+        h = s.compress(until_triangles=60000)
+        counts = h.counts(-1)
+        assert counts[0] > 0  # some initial triangles intact
+        survivors = np.nonzero(s.size_orders[s.leaves()] == 0)[0]
+        big = s.leaves()[survivors]
+        assert s.coordination[big].mean() > 2 * s.coordination[s.leaves()].mean()
+        uc = h.uniformity_coefficient()
+        assert uc[-1] > 8
+
+
+def test_void_ratio_falls_faster_as_crushing_spreads():
+    """The paper's scene to 130,000 triangles, 4 seeds: the fall of e per increment (per unit
+    of log stress) over the last quarter exceeds that over the first quarter. The measured
+    ratio is about 1.15-1.3, not large: eq. (10) weights each split by d_r / σ, so the many
+    small late splits count little. Threshold 1.05."""
+    early, late = [], []
+    for seed in range(4):
+        h = Sample(seed=seed).compress(until_triangles=130_000)
+        de = -np.diff(np.concatenate([[0.7], h.void_ratio()]))
+        q = len(de) // 4
+        early.append(de[:q].mean())
+        late.append(de[-q:].mean())
+    assert np.mean(late) > 1.05 * np.mean(early)
+
+
+def test_no_triangle_has_coordination_below_three():
+    for a in (0.0, 4.0, 40.0):
+        s = Sample(a=a, seed=11)
+        s.compress(until_triangles=5000)
+        assert s.coordination[s.leaves()].min() >= 3
