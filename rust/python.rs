@@ -311,6 +311,63 @@ impl Engine {
         ))
     }
 
+    /// Everything needed to rebuild this engine: (grid, (m, a, sigma0), (seed bytes, stream,
+    /// word position), parents, children0, children1, digits, flags, coordination).
+    fn get_state<'py>(&self, py: Python<'py>) -> EngineState<'py> {
+        (
+            self.tree.grid(),
+            (self.weibull.m, self.weibull.a, self.weibull.sigma0),
+            self.rng_state(py),
+            PyArray1::from_slice(py, self.tree.parents()),
+            PyArray1::from_slice(py, self.tree.children0()),
+            PyArray1::from_slice(py, self.tree.children1()),
+            PyArray1::from_slice(py, self.tree.last_digits()),
+            PyArray1::from_slice(py, self.tree.flags()),
+            PyArray1::from_slice(py, self.tree.coordination()),
+        )
+    }
+
+    /// Rebuild an engine from `get_state`'s pieces; the arrays are checked (see
+    /// `Tree::from_parts`) and a bad state raises ValueError.
+    #[staticmethod]
+    #[allow(clippy::too_many_arguments)]
+    fn from_state(
+        grid: (u32, u32),
+        weibull: (f64, f64, f64),
+        rng: (Vec<u8>, u64, u128),
+        parents: PyReadonlyArray1<'_, u32>,
+        children0: PyReadonlyArray1<'_, u32>,
+        children1: PyReadonlyArray1<'_, u32>,
+        digits: PyReadonlyArray1<'_, u8>,
+        flags: PyReadonlyArray1<'_, u8>,
+        coordination: PyReadonlyArray1<'_, u32>,
+    ) -> PyResult<Engine> {
+        let tree = Tree::from_parts(
+            grid,
+            parents.as_slice()?.to_vec(),
+            children0.as_slice()?.to_vec(),
+            children1.as_slice()?.to_vec(),
+            digits.as_slice()?.to_vec(),
+            flags.as_slice()?.to_vec(),
+            coordination.as_slice()?.to_vec(),
+        )
+        .map_err(to_py)?;
+        let weibull = Weibull::new(weibull.0, weibull.1, weibull.2).map_err(to_py)?;
+        let seed: [u8; 32] = rng
+            .0
+            .as_slice()
+            .try_into()
+            .map_err(|_| PyValueError::new_err("the generator seed must be 32 bytes"))?;
+        let mut generator = ChaCha8Rng::from_seed(seed);
+        generator.set_stream(rng.1);
+        generator.set_word_pos(rng.2);
+        Ok(Engine {
+            tree,
+            weibull,
+            rng: generator,
+        })
+    }
+
     /// The generator's position, for checks that a run is resumable: (seed bytes, stream,
     /// word position).
     fn rng_state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyBytes>, u64, u128) {
@@ -321,6 +378,19 @@ impl Engine {
         )
     }
 }
+
+/// (grid, weibull, rng, P, C0, C1, Z, F, coordination)
+type EngineState<'py> = (
+    (u32, u32),
+    (f64, f64, f64),
+    (Bound<'py, PyBytes>, u64, u128),
+    Bound<'py, PyArray1<u32>>,
+    Bound<'py, PyArray1<u32>>,
+    Bound<'py, PyArray1<u32>>,
+    Bound<'py, PyArray1<u8>>,
+    Bound<'py, PyArray1<u8>>,
+    Bound<'py, PyArray1<u32>>,
+);
 
 /// (passes, splits per size order, fractured, hit_max_passes, capped)
 type IncrementTuple<'py> = (u32, Bound<'py, PyArray1<u64>>, u64, bool, bool);

@@ -156,6 +156,109 @@ impl Tree {
         Ok(tree)
     }
 
+    /// Rebuild a tree from saved arrays, checking that they describe a sample this engine
+    /// could have made: the initial grid of `i × j` as [`Tree::new`] derives it, then splits of
+    /// in-sample leaves only, each appending its two children. Anything else is an error, never
+    /// a panic, so a damaged file cannot produce a tree that breaks the search.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_parts(
+        grid: (u32, u32),
+        p: Vec<u32>,
+        c0: Vec<u32>,
+        c1: Vec<u32>,
+        z: Vec<u8>,
+        f: Vec<u8>,
+        coordination: Vec<u32>,
+    ) -> Result<Tree> {
+        let bad = |why: String| Error::InvalidParameter {
+            name: "saved sample",
+            allowed: "arrays of a sample made by this engine".into(),
+            got: why,
+        };
+        let mut tree = Tree::new(grid.0, grid.1)?;
+        let n = p.len();
+        if [c0.len(), c1.len(), z.len(), f.len(), coordination.len()] != [n; 5] {
+            return Err(bad("arrays of different lengths".into()));
+        }
+        let initial = tree.p.len();
+        if n < initial || n > u32::MAX as usize || (n - initial) % 2 != 0 {
+            return Err(bad(format!("{n} elements")));
+        }
+        if p[..initial] != tree.p[..] || z[..initial] != tree.z[..] {
+            return Err(bad("the initial grid differs from this grid's".into()));
+        }
+        let mut digits = std::mem::take(&mut tree.digits);
+        digits.resize(n, 0);
+        for e in initial..n {
+            let (parent, first) = (p[e] as usize, e - (e - initial) % 2);
+            let ok = parent < first
+                && c0[parent] as usize == first
+                && c1[parent] as usize == first + 1
+                && z[e] as usize == e - first
+                && p[first] == p[first + 1];
+            if !ok {
+                return Err(bad(format!(
+                    "element {e} is not a child appended by a split"
+                )));
+            }
+            if u32::from(digits[parent]) >= MAX_DIGITS {
+                return Err(bad(format!(
+                    "element {e} is deeper than {MAX_DIGITS} digits"
+                )));
+            }
+            digits[e] = digits[parent] + 1;
+        }
+        let (mut in_sample, mut outside) = (0u64, 0u32);
+        for e in 0..n {
+            let leaf = c0[e] == 0 && c1[e] == 0;
+            let expected_split = !leaf;
+            if expected_split != (f[e] == SPLIT) || f[e] > DISCARDED {
+                return Err(bad(format!("flag {} of element {e}", f[e])));
+            }
+            if e < initial && f[e] != tree.f[e] && !(tree.f[e] == IN_SAMPLE && f[e] == SPLIT) {
+                return Err(bad(format!("flag of initial element {e} changed")));
+            }
+            if e >= initial && f[e] != SPLIT && f[e] != IN_SAMPLE {
+                return Err(bad(format!("element {e} outside the sample")));
+            }
+            match f[e] {
+                IN_SAMPLE => in_sample += 1,
+                BOUNDARY | DISCARDED => outside += 1,
+                _ => {}
+            }
+            if (f[e] == IN_SAMPLE) != (coordination[e] != 0) {
+                return Err(bad(format!("co-ordination of element {e}")));
+            }
+        }
+        if outside != tree.outside {
+            return Err(bad(format!("{outside} triangles outside the sample")));
+        }
+        let mut rebuilt = Tree {
+            p,
+            c0,
+            c1,
+            z,
+            f,
+            coordination,
+            digits,
+            grid,
+            n: tree.n,
+            outside,
+            n_in_sample: in_sample,
+            scratch: Vec::new(),
+        };
+        // The stored co-ordination must be the search's: a cheap check of every leaf would
+        // cost a whole search pass, so check a spread of them.
+        let leaves = rebuilt.leaves();
+        let step = (leaves.len() / 1024).max(1);
+        for &t in leaves.iter().step_by(step) {
+            if rebuilt.search_coordination(t) != rebuilt.coordination[t as usize] {
+                return Err(bad(format!("stored co-ordination of element {t}")));
+            }
+        }
+        Ok(rebuilt)
+    }
+
     fn append_children(&mut self, t: u32) -> (u32, u32) {
         let first = self.p.len() as u32;
         let digits = self.digits[t as usize] + 1;

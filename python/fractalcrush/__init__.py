@@ -19,6 +19,7 @@ from ._core import (
     CapacityError,
     NotInSampleError,
 )
+from ._store import SampleFileError
 from .history import FractalFit, History
 from .sample import Sample
 
@@ -34,5 +35,6 @@ __all__ = [
     "History",
     "NotInSampleError",
     "Sample",
+    "SampleFileError",
     "__version__",
 ]

@@ -87,10 +87,11 @@ class History:
 
     def __post_init__(self) -> None:
         n = len(self.stress)
-        width = max(self.splits.shape[1] if self.splits.ndim == 2 else 0, len(self.initial_counts))
+        self.splits = np.asarray(self.splits, dtype=np.int64).reshape(n, -1 if n else 0)
+        width = max(self.splits.shape[1], len(self.initial_counts))
         # One more order than any split reached, for the children of the smallest splits.
         width += 1
-        self.splits = _pad(self.splits.reshape(n, -1), width)
+        self.splits = _pad(self.splits, width)
         self.initial_counts = _pad(self.initial_counts.reshape(1, -1), width)[0]
         for name in ("stress", "n_triangles", "passes", "splits", "hit_max_passes"):
             getattr(self, name).flags.writeable = False
@@ -299,12 +300,17 @@ class _Recorder:
         self.splits.append(np.asarray(splits, dtype=np.int64))
         self.hit_max_passes.append(bool(hit_max_passes))
 
-    def history(self) -> History:
+    def raw_splits(self) -> np.ndarray:
+        """Splits per increment and size order, as wide as the widest increment."""
         n = len(self.stress)
         width = max([len(s) for s in self.splits] + [len(self.initial_counts)])
         splits = np.zeros((n, width), dtype=np.int64)
         for k, s in enumerate(self.splits):
             splits[k, : len(s)] = s
+        return splits
+
+    def history(self) -> History:
+        splits = self.raw_splits()
         return History(
             stress=np.asarray(self.stress, dtype=np.float64),
             n_triangles=np.asarray(self.n_triangles, dtype=np.int64),

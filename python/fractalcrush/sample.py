@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import signal
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import _core
+from . import _core, _store
 from .history import History, _Recorder
 
 __all__ = ["Sample", "StopReason"]
@@ -404,6 +405,7 @@ class Sample:
         *,
         max_triangles: int | None = None,
         progress: bool = False,
+        callback: Callable[[Sample], object] | None = None,
     ) -> History:
         """Apply stress increments (paper: σ ← 1.01 σ, passes until fewer than 2 % of the
         triangles fracture) until one of the stopping rules holds; continue from where the last
@@ -423,6 +425,9 @@ class Sample:
             ``max(2 · until_triangles, 10^6)``, or 10^7 without `until_triangles`.
         progress : bool
             Show a progress bar (tqdm) with stress, triangles and rate.
+        callback : callable, optional
+            Called with the sample after every increment, once it is recorded (for
+            checkpoints or progress of one's own). Ctrl-C is held while it runs.
 
         Returns
         -------
@@ -479,6 +484,8 @@ class Sample:
                         break
                     rec.append(sigma, self.n_in_sample, passes, splits, hit_cap)
                     done += 1
+                    if callback is not None:
+                        callback(self)
                     if bar is not None:
                         bar.update(self.n_in_sample - bar.n if until_triangles is not None else 1)
                         bar.set_postfix(stress=f"{sigma:.4g}", triangles=self.n_in_sample)
@@ -489,6 +496,131 @@ class Sample:
         if stopped_by == StopReason.INTERRUPTED:
             raise KeyboardInterrupt
         return rec.history()
+
+    # -- keeping and resuming ---------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Save the whole state (arrays, parameters, generator position, history) to `path`:
+        a versioned file with a SHA-256 checksum, written to a temporary file and renamed, so a
+        crash during a save leaves any previous file intact. `Sample.load` restores it and a
+        compression continued from it is bit-identical to one never interrupted."""
+        header, arrays = self._state()
+        _store.write(path, header, arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Sample:
+        """Load a sample written by `save`. A truncated, corrupted or foreign file raises
+        `fractalcrush.SampleFileError` (a ValueError) and nothing is built."""
+        header, arrays = _store.read(path)
+        if header.get("format") != "fractalcrush.sample":
+            raise _store.SampleFileError(f"{os.fspath(path)!r} is not a fractalcrush sample")
+        try:
+            return cls._from_state(header, arrays)
+        except (KeyError, TypeError) as e:
+            raise _store.SampleFileError(f"{os.fspath(path)!r}: missing or bad field {e}") from None
+
+    def __getstate__(self) -> dict:
+        header, arrays = self._state()
+        return {"header": header, "arrays": arrays}
+
+    def __setstate__(self, state: dict) -> None:
+        other = self._from_state(state["header"], state["arrays"])
+        self.__dict__.update(other.__dict__)
+
+    def _state(self) -> tuple[dict, dict[str, np.ndarray]]:
+        from . import __version__
+
+        grid, weibull, (seed_bytes, stream, word_pos), p, c0, c1, z, f, c = self._engine.get_state()
+        arrays = {
+            "parents": p,
+            "children0": c0,
+            "children1": c1,
+            "digits": z,
+            "flags": f,
+            "coordination": c,
+        }
+        header = {
+            "format": "fractalcrush.sample",
+            "package_version": __version__,
+            "grid": list(grid),
+            "weibull": list(weibull),
+            "rng": {"seed": bytes(seed_bytes).hex(), "stream": stream, "word_pos": word_pos},
+            "seed": self._seed,
+            "stepping": self._stepping.__dict__,
+            "recorder": None,
+        }
+        rec = self._recorder
+        if rec is not None:
+            h = rec.history()
+            header["recorder"] = {
+                "first_stress": rec.first_stress,
+                "factor": rec.factor,
+                "snapshot_every": rec.snapshot_every,
+                "stopped_by": rec.stopped_by,
+                "capped_at": rec.capped_at,
+                "d0": rec.d0,
+                "parameters": rec.parameters,
+            }
+            arrays.update(
+                {
+                    "history_stress": h.stress,
+                    "history_n_triangles": h.n_triangles,
+                    "history_passes": h.passes,
+                    "history_splits": rec.raw_splits(),
+                    "history_hit_max_passes": h.hit_max_passes,
+                    "history_initial_counts": rec.initial_counts,
+                }
+            )
+        return header, arrays
+
+    @classmethod
+    def _from_state(cls, header: dict, arrays: dict[str, np.ndarray]) -> Sample:
+        rng = header["rng"]
+        engine = _core.Engine.from_state(
+            tuple(header["grid"]),
+            tuple(header["weibull"]),
+            (bytes.fromhex(rng["seed"]), int(rng["stream"]), int(rng["word_pos"])),
+            *(
+                np.ascontiguousarray(arrays[k], dtype=dt)
+                for k, dt in [
+                    ("parents", np.uint32),
+                    ("children0", np.uint32),
+                    ("children1", np.uint32),
+                    ("digits", np.uint8),
+                    ("flags", np.uint8),
+                    ("coordination", np.uint32),
+                ]
+            ),
+        )
+        self = cls.__new__(cls)
+        self._engine = engine
+        self._seed = int(header["seed"])
+        self._stepping = _Stepping(**header["stepping"])
+        self._recorder = None
+        meta = header["recorder"]
+        if meta is not None:
+            rec = _Recorder(
+                d0=meta["d0"],
+                initial_counts=arrays["history_initial_counts"],
+                first_stress=meta["first_stress"],
+                factor=meta["factor"],
+                snapshot_every=meta["snapshot_every"],
+                parameters=meta["parameters"],
+            )
+            n_rows = len(arrays["history_stress"])
+            for k in range(n_rows):
+                rec.append(
+                    float(arrays["history_stress"][k]),
+                    int(arrays["history_n_triangles"][k]),
+                    int(arrays["history_passes"][k]),
+                    arrays["history_splits"][k],
+                    bool(arrays["history_hit_max_passes"][k]),
+                )
+            rec.stopped_by = meta["stopped_by"]
+            rec.capped_at = meta["capped_at"]
+            if rec.history().n_triangles[-1:].tolist() not in ([], [engine.n_in_sample]):
+                raise _store.SampleFileError("the history does not end at the saved sample")
+            self._recorder = rec
+        return self
 
     def __repr__(self) -> str:
         i, j = self.grid
@@ -516,8 +648,9 @@ def _progress_bar(show: bool, until_triangles: int | None, increments: int | Non
 
 @contextlib.contextmanager
 def _deferred_interrupt() -> Iterator:
-    """Hold SIGINT while an increment and its record are applied, so that a Ctrl-C never
-    leaves the sample one increment ahead of its history; the caller polls the flag."""
+    """Hold SIGINT and SIGTERM while an increment and its record are applied, so that a Ctrl-C
+    or a polite kill never leaves the sample one increment ahead of its history; the caller
+    polls the flag between increments."""
     if threading.current_thread() is not threading.main_thread():
         yield lambda: False
         return
@@ -526,8 +659,9 @@ def _deferred_interrupt() -> Iterator:
     def handler(signum, frame):  # noqa: ARG001
         flag["hit"] = True
 
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield lambda: flag["hit"]
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)

@@ -1,0 +1,499 @@
+"""Matplotlib figures of a sample and of its compression: the paper's Figure 12 (the pattern of
+fractured triangles) and the seven panels of Figure 13 (particle-size distributions, void ratio,
+uniformity coefficient and d10 against stress).
+
+The engine never imports this module, and it imports matplotlib only inside its functions. Each
+panel function takes ``ax=None`` (a new figure and axes when None) and returns the axes; the
+``figure*`` functions return a `matplotlib.figure.Figure`. Nothing calls ``plt.show()``.
+
+Units: lengths are in the engine's unit, in which the grid has unit area (so a square grid has
+side 1 and the initial triangles have equal sides ``d0 = 1 / sqrt(i j)``); the size axes show
+``d / d0`` unless ``relative=False``. Stress is shown as ``σ / σ0``.
+
+>>> from fractalcrush import Sample, plot
+>>> s = Sample(seed=0)
+>>> h = s.compress(until_triangles=130_000)
+>>> plot.figure12(s).savefig("fig12.png", dpi=200)  # doctest: +SKIP
+>>> plot.figure13(h).savefig("fig13.png")  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .history import DEFAULT_E0, DEFAULT_K
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from .history import History
+    from .sample import Sample
+
+__all__ = [
+    "d10",
+    "figure12",
+    "figure13",
+    "fracture_pattern",
+    "log_number_larger",
+    "log_percent_larger",
+    "percent_larger_by_number",
+    "percent_smaller_by_mass",
+    "uniformity_coefficient",
+    "void_ratio",
+]
+
+#: Colormap of the snapshot curves, sampled from light (low stress) to dark (high stress), so
+#: that the last snapshot, the one the fractal dimension is fitted to, stands out.
+SNAPSHOT_CMAP = "viridis"
+_SNAPSHOT_RANGE = (0.85, 0.0)
+
+_STRESS_LABEL = r"macroscopic stress $\bar\sigma/\sigma_0$ (log scale)"
+_FIT_GID = "fractal-fit"
+
+
+# -- helpers --------------------------------------------------------------------------------
+def _pyplot():
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _new_axes(ax: Axes | None, figsize: tuple[float, float] = (6.0, 4.5)) -> Axes:
+    if ax is not None:
+        return ax
+    _, ax = _pyplot().subplots(figsize=figsize, layout="constrained")
+    return ax
+
+
+def _require_increments(history: History) -> None:
+    if len(history) == 0:
+        raise ValueError("the history has no increments: compress the sample first")
+
+
+def _sigma0(history: History) -> float:
+    return float(history.parameters.get("sigma0", 1.0))
+
+
+def _snapshot_colors(n: int) -> np.ndarray:
+    import matplotlib
+
+    cmap = matplotlib.colormaps[SNAPSHOT_CMAP]
+    lo, hi = _SNAPSHOT_RANGE
+    return cmap(np.linspace(lo, hi, n)) if n > 1 else cmap([hi])
+
+
+def _snapshot_label(history: History, increment: int) -> str:
+    return rf"$\bar\sigma/\sigma_0$ = {history.stress[increment] / _sigma0(history):.3g}"
+
+
+def _snapshots(history: History):
+    """``(increment, colour, label, populated)`` for each snapshot, ``populated`` the mask of
+    the size orders holding at least one triangle (the only classes drawn)."""
+    _require_increments(history)
+    incs = history.snapshot_increments
+    for inc, color in zip(incs, _snapshot_colors(len(incs))):
+        inc = int(inc)
+        yield inc, color, _snapshot_label(history, inc), history.counts(inc) > 0
+
+
+def _size_axis(history: History, d: np.ndarray, relative: bool) -> np.ndarray:
+    return d / history.d0 if relative else d
+
+
+def _size_label(relative: bool, log2: bool = False) -> str:
+    if relative:
+        return r"$\log_2(d/d_0)$" if log2 else r"particle size $d/d_0$ (log scale)"
+    unit = "length unit: grid of unit area"
+    return rf"$\log_2 d$ ({unit})" if log2 else f"particle size $d$ ({unit}; log scale)"
+
+
+def _integer_ticks(axis) -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    axis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
+
+
+def _log_stress_axis(ax: Axes) -> None:
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+    ax.xaxis.set_minor_locator(LogLocator(base=10.0, subs=np.arange(1.0, 10.0)))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel(_STRESS_LABEL)
+
+
+def _mark_snapshots(ax: Axes, history: History, x: np.ndarray, y: np.ndarray) -> None:
+    """Dots on a curve against stress at the snapshots of panels (a)-(d), in their colours."""
+    incs = history.snapshot_increments
+    ax.scatter(x[incs], y[incs], c=_snapshot_colors(len(incs)), s=22, zorder=3, linewidths=0)
+
+
+def _legend(ax: Axes, loc: str, **kw: Any) -> None:
+    ax.legend(loc=loc, fontsize="small", frameon=False, handlelength=1.8, **kw)
+
+
+# -- Figure 12 ------------------------------------------------------------------------------
+def fracture_pattern(
+    sample: Sample,
+    ax: Axes | None = None,
+    *,
+    color_by: str | None = None,
+    cmap: Any = None,
+    linewidth: float = 0.15,
+    edgecolor: Any = "black",
+    facecolor: Any = "white",
+    colorbar: bool = True,
+    **kwargs: Any,
+) -> Axes:
+    """The pattern of fractured triangles (the paper's Figure 12): every in-sample triangle,
+    drawn as one `matplotlib.collections.PolyCollection` straight from `Sample.vertices` (the
+    paths are in the order of `Sample.leaves`).
+
+    Parameters
+    ----------
+    sample : Sample
+    ax : Axes, optional
+    color_by : None, "size" or "coordination"
+        None: white faces (the paper's figure). "size": faces coloured by size order ``r``
+        (``d/d0 = 2^(−r/2)``), one colour per order. "coordination": by the current
+        co-ordination number ``C`` on a log colour scale (a few large survivors reach C of a
+        few hundred while most triangles have 3 to 6).
+    cmap : colormap or name, optional
+        Defaults: "viridis" for size, "magma_r" for coordination.
+    linewidth, edgecolor, facecolor
+        Edges (black, thin) and the face colour used when ``color_by`` is None. With 10^5 or
+        more triangles the finest crushed zones are mostly edge ink; pass ``linewidth=0`` with a
+        ``color_by`` to see only the faces.
+    colorbar : bool
+        Add a colour bar when ``color_by`` is given.
+    **kwargs
+        Passed to `PolyCollection` (e.g. ``rasterized=True`` for vector output of 10^6
+        triangles).
+    """
+    import matplotlib
+    from matplotlib.collections import PolyCollection
+    from matplotlib.colors import BoundaryNorm, LogNorm
+    from matplotlib.ticker import FixedLocator, FuncFormatter
+
+    if color_by not in (None, "size", "coordination"):
+        raise ValueError(f"color_by must be None, 'size' or 'coordination', got {color_by!r}")
+    ax = _new_axes(ax, figsize=(6.5, 6.0) if color_by else (6.0, 6.0))
+    verts = sample.vertices()
+    coll = PolyCollection(
+        verts,
+        closed=True,
+        facecolors=facecolor,
+        edgecolors=edgecolor,
+        linewidths=linewidth,
+        **kwargs,
+    )
+    label = None
+    if color_by is not None:
+        leaves = sample.leaves()
+        if color_by == "size":
+            values = sample.size_orders[leaves].astype(np.int64)
+            lo, hi = (int(values.min()), int(values.max())) if len(values) else (0, 0)
+            cm = matplotlib.colormaps[cmap or "viridis"] if not hasattr(cmap, "N") else cmap
+            cm = cm.resampled(hi - lo + 1)
+            norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), cm.N)
+            label = r"size order $r$   ($d/d_0 = 2^{-r/2}$)"
+        else:
+            values = sample.coordination[leaves].astype(np.int64)
+            hi = max(int(values.max()) if len(values) else 4, 4)
+            cm = matplotlib.colormaps[cmap or "magma_r"] if not hasattr(cmap, "N") else cmap
+            norm = LogNorm(vmin=3, vmax=hi)
+            label = "co-ordination number $C$ (log scale)"
+        coll.set_array(values)
+        coll.set_cmap(cm)
+        coll.set_norm(norm)
+    ax.add_collection(coll, autolim=False)
+    i, j = sample.grid
+    ax.set_xlim(0.0, i * sample.d0)
+    ax.set_ylim(0.0, j * sample.d0)
+    ax.set_aspect("equal")
+    ax.set_xlabel("$x$ (grid of unit area)")
+    ax.set_ylabel("$y$ (grid of unit area)")
+    if color_by is not None and colorbar:
+        cb = ax.figure.colorbar(coll, ax=ax, shrink=0.85, pad=0.02)
+        cb.set_label(label)
+        if color_by == "size":
+            step = max(1, int(np.ceil((hi - lo + 1) / 12)))
+            cb.set_ticks(np.arange(lo, hi + 1, step))
+            cb.minorticks_off()
+        else:
+            ticks = [t for t in (3, 4, 5, 6, 8, 10, 20, 50, 100, 200, 500, 1000) if t <= hi]
+            cb.ax.yaxis.set_major_locator(FixedLocator(ticks))
+            cb.ax.yaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+            cb.ax.yaxis.set_minor_locator(FixedLocator([]))
+    return ax
+
+
+def figure12(sample: Sample, fig: Figure | None = None, **kw: Any) -> Figure:
+    """The paper's Figure 12, "Pattern of fractured triangles at end of analysis", as a figure:
+    `fracture_pattern` (``**kw`` go to it) titled with the number of triangles and the last
+    stress."""
+    if fig is None:
+        size = (7.5, 7.0) if kw.get("color_by") else (7.0, 7.0)
+        fig = _pyplot().figure(figsize=size, layout="constrained")
+    ax = fig.add_subplot()
+    fracture_pattern(sample, ax=ax, **kw)
+    h = sample.history
+    state = f"{sample.n_in_sample:,} triangles"
+    if len(h):
+        state += rf", $\bar\sigma/\sigma_0$ = {h.stress[-1] / sample.sigma0:.3g}"
+    i, j = sample.grid
+    ax.set_title(
+        f"Pattern of fractured triangles at end of analysis\n{i} × {j} grid, "
+        f"m = {sample.m:g}, a = {sample.a:g}, seed {sample.seed}: {state}",
+        fontsize="medium",
+    )
+    return fig
+
+
+# -- Figure 13 ------------------------------------------------------------------------------
+def percent_larger_by_number(
+    history: History, ax: Axes | None = None, *, relative: bool = True, legend: bool = True
+) -> Axes:
+    """Figure 13(a): percentage by number of particles at least as large as ``d`` against
+    ``d`` (log scale), one curve per snapshot (`History.snapshot_increments`), labelled with
+    its stress. Only populated size classes are drawn."""
+    ax = _new_axes(ax)
+    for inc, color, label, populated in _snapshots(history):
+        d, p = history.percent_larger_by_number(inc)
+        x = _size_axis(history, d, relative)
+        ax.plot(x[populated], p[populated], "o-", color=color, ms=3, lw=1.3, label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel(_size_label(relative))
+    ax.set_ylabel("percentage by number larger than $d$ (%)")
+    ax.set_ylim(-3.0, 103.0)
+    ax.set_yticks(np.arange(0, 101, 20))
+    if legend:
+        _legend(ax, "lower left", title="snapshot")
+    return ax
+
+
+def log_percent_larger(
+    history: History,
+    ax: Axes | None = None,
+    fit: tuple[int, int] | bool | None = None,
+    *,
+    relative: bool = True,
+    legend: bool = True,
+) -> Axes:
+    """Figure 13(b): ``log2`` of the percentage by number larger than ``d`` against
+    ``log2 d``, one curve per snapshot, with the power law fitted to the last snapshot by
+    `History.fractal_dimension` (``fit`` = its size-order range; None: its default; False:
+    no fit line). The line's slope is ``−D``; its legend entry reads ``D = 1.33 (orders
+    0..9)``."""
+    ax = _new_axes(ax)
+    last = None
+    for inc, color, label, populated in _snapshots(history):
+        d, p = history.percent_larger_by_number(inc)
+        x = np.log2(_size_axis(history, d, relative))
+        ax.plot(x[populated], np.log2(p[populated]), "o-", color=color, ms=3, lw=1.3, label=label)
+        last = inc
+    if fit is not False:
+        ff = history.fractal_dimension(last, fit=None if fit is True else fit)
+        n_total = history.counts(last).sum()
+        d_fit = np.array([ff.d_max, ff.d_min])
+        # log N = intercept − D ln d, and P = 100 N / N_total.
+        log2_p = (ff.intercept - ff.dimension * np.log(d_fit)) / np.log(2) + np.log2(
+            100.0 / n_total
+        )
+        ax.plot(
+            np.log2(_size_axis(history, d_fit, relative)),
+            log2_p,
+            "--",
+            color="black",
+            lw=1.2,
+            zorder=4,
+            gid=_FIT_GID,
+            label=f"D = {ff.dimension:.2f} (orders {ff.r_min}..{ff.r_max})",
+        )
+    ax.set_xlabel(_size_label(relative, log2=True))
+    ax.set_ylabel("$\\log_2$(percentage by number larger than $d$)")
+    _integer_ticks(ax.xaxis)
+    _integer_ticks(ax.yaxis)
+    if legend:
+        _legend(ax, "lower left")
+    return ax
+
+
+def log_number_larger(
+    history: History, ax: Axes | None = None, *, relative: bool = True, legend: bool = True
+) -> Axes:
+    """Figure 13(c): ``log2`` of the absolute number of particles at least as large as ``d``
+    against ``log2 d``, one curve per snapshot: the large classes stop changing as only the
+    small particles go on fracturing."""
+    ax = _new_axes(ax)
+    for inc, color, label, populated in _snapshots(history):
+        d, n = history.number_larger(inc)
+        x = np.log2(_size_axis(history, d, relative))
+        y = np.log2(n[populated].astype(float))
+        ax.plot(x[populated], y, "o-", color=color, ms=3, lw=1.3, label=label)
+    ax.set_xlabel(_size_label(relative, log2=True))
+    ax.set_ylabel("$\\log_2$(number larger than $d$)")
+    _integer_ticks(ax.xaxis)
+    _integer_ticks(ax.yaxis)
+    if legend:
+        _legend(ax, "lower left")
+    return ax
+
+
+def percent_smaller_by_mass(
+    history: History, ax: Axes | None = None, *, relative: bool = True, legend: bool = True
+) -> Axes:
+    """Figure 13(d): percentage by mass (area, ∝ d²) of particles no larger than ``d``, the
+    grading curve of a sieve analysis, against ``d`` (log scale), one curve per snapshot."""
+    ax = _new_axes(ax)
+    for inc, color, label, populated in _snapshots(history):
+        d, p = history.percent_smaller_by_mass(inc)
+        x = _size_axis(history, d, relative)
+        ax.plot(x[populated], p[populated], "o-", color=color, ms=3, lw=1.3, label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel(_size_label(relative))
+    ax.set_ylabel("percentage by mass smaller than $d$ (%)")
+    ax.set_ylim(-3.0, 103.0)
+    ax.set_yticks(np.arange(0, 101, 20))
+    if legend:
+        _legend(ax, "upper left", title="snapshot")
+    return ax
+
+
+def void_ratio(
+    history: History,
+    ax: Axes | None = None,
+    k: float | None = None,
+    e0: float | None = None,
+    *,
+    snapshots: bool = True,
+) -> Axes:
+    """Figure 13(e): void ratio by the work equation, eq. (10) (`History.void_ratio`; ``K``
+    and ``e0`` default to `DEFAULT_K`, `DEFAULT_E0`: the paper's arbitrary e0 = 0.7), against
+    the stress (log scale). ``snapshots`` marks the states of panels (a)-(d)."""
+    _require_increments(history)
+    k = DEFAULT_K if k is None else k
+    e0 = DEFAULT_E0 if e0 is None else e0
+    ax = _new_axes(ax)
+    x = history.stress / _sigma0(history)
+    e = history.void_ratio(k=k, e0=e0)
+    ax.plot(x, e, "-", color="black", lw=1.3, label=f"eq. (10): $e_0$ = {e0:g}, K = {k:g} σ0")
+    if snapshots:
+        _mark_snapshots(ax, history, x, e)
+    _log_stress_axis(ax)
+    ax.set_ylabel("void ratio $e$")
+    _legend(ax, "lower left")
+    return ax
+
+
+def uniformity_coefficient(
+    history: History, ax: Axes | None = None, *, snapshots: bool = True
+) -> Axes:
+    """Figure 13(f): uniformity coefficient ``Uc = d60 / d10`` (by mass) against the stress
+    (log scale); it rises to a roughly constant value as the distribution turns fractal."""
+    _require_increments(history)
+    ax = _new_axes(ax)
+    x = history.stress / _sigma0(history)
+    uc = history.uniformity_coefficient()
+    ax.plot(x, uc, "-", color="black", lw=1.3)
+    if snapshots:
+        _mark_snapshots(ax, history, x, uc)
+    _log_stress_axis(ax)
+    ax.set_ylabel("uniformity coefficient $U_c = d_{60}/d_{10}$")
+    ax.set_ylim(bottom=0.0)
+    return ax
+
+
+def d10(history: History, ax: Axes | None = None, *, snapshots: bool = True) -> Axes:
+    """Figure 13(g): ``log2(d10 / d0)`` against the stress (log scale); d10, the size than which
+    10 % by mass is finer, tends to a constant at high stress."""
+    _require_increments(history)
+    ax = _new_axes(ax)
+    x = history.stress / _sigma0(history)
+    y = np.log2(history.d10_ratio())
+    ax.plot(x, y, "-", color="black", lw=1.3)
+    if snapshots:
+        _mark_snapshots(ax, history, x, y)
+    _log_stress_axis(ax)
+    ax.set_ylabel("$\\log_2(d_{10}/d_0)$")
+    _integer_ticks(ax.yaxis)
+    return ax
+
+
+def _summary(history: History) -> str:
+    p = history.parameters
+    lines = []
+    if p:
+        grid = p.get("grid", ("?", "?"))
+        lines.append(
+            f"{grid[0]} × {grid[1]} grid, m = {p.get('m', float('nan')):g}, "
+            f"a = {p.get('a', float('nan')):g}, seed {p.get('seed', '?')}"
+        )
+    s0 = _sigma0(history)
+    lines += [
+        f"{len(history)} increments, σ/σ0 = {history.stress[0] / s0:.3g} to "
+        f"{history.stress[-1] / s0:.3g}",
+        f"{int(history.n_triangles[-1]):,} triangles at the end",
+    ]
+    try:
+        ff = history.fractal_dimension()
+        lines.append(f"D = {ff.dimension:.3f} (orders {ff.r_min}..{ff.r_max}, R² = {ff.r2:.4f})")
+    except ValueError:
+        pass
+    lines += [
+        f"e = {history.void_ratio()[-1]:.3f}  (e0 = {DEFAULT_E0:g}, K = {DEFAULT_K:g} σ0)",
+        f"Uc = {history.uniformity_coefficient()[-1]:.3g},  "
+        f"d10/d0 = {history.d10_ratio()[-1]:.3g}",
+    ]
+    return "\n".join(lines)
+
+
+def figure13(history: History, fig: Figure | None = None) -> Figure:
+    """The paper's Figure 13, "Example of output from the numerical simulation": panels (a)-(g)
+    on a 4 × 2 grid; the eighth cell holds the snapshot legend shared by (a)-(d) (and marked
+    by the dots of (e)-(g)) and a summary of the run."""
+    _require_increments(history)
+    if fig is None:
+        fig = _pyplot().figure(figsize=(11.0, 15.0), layout="constrained")
+    axes = fig.subplots(4, 2).ravel()
+    percent_larger_by_number(history, axes[0], legend=False)
+    log_percent_larger(history, axes[1], legend=False)
+    log_number_larger(history, axes[2], legend=False)
+    percent_smaller_by_mass(history, axes[3], legend=False)
+    void_ratio(history, axes[4])
+    uniformity_coefficient(history, axes[5])
+    d10(history, axes[6])
+    fit_lines = [ln for ln in axes[1].get_lines() if ln.get_gid() == _FIT_GID]
+    if fit_lines:
+        _legend(axes[1], "lower left", handles=fit_lines)
+    titles = (
+        "(a) percentage by number larger than d",
+        "(b) log2(percentage by number larger than d)",
+        "(c) log2(number larger than d)",
+        "(d) percentage by mass smaller than d",
+        "(e) void ratio",
+        "(f) uniformity coefficient",
+        "(g) log2(d10/d0)",
+    )
+    for ax, title in zip(axes, titles):
+        ax.set_title(title, loc="left", fontsize="medium")
+    info = axes[7]
+    info.axis("off")
+    handles, labels = axes[0].get_legend_handles_labels()
+    info.legend(
+        handles,
+        labels,
+        loc="upper left",
+        title=f"snapshots (every {history.snapshot_every} increments, and the last)",
+        frameon=False,
+        ncols=2,
+        fontsize="small",
+    )
+    info.text(0.0, 0.0, _summary(history), transform=info.transAxes, va="bottom", ha="left")
+    fig.suptitle("Example of output from the numerical simulation (after Figure 13)")
+    return fig

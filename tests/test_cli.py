@@ -1,0 +1,141 @@
+"""The command line end to end, in temporary folders."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import fractalcrush
+
+CMD = [sys.executable, "-m", "fractalcrush"]
+
+
+def run(*args, **kw):
+    return subprocess.run([*CMD, *args], capture_output=True, text=True, timeout=300, **kw)
+
+
+def test_run_writes_every_output(tmp_path):
+    out = tmp_path / "out"
+    r = run("run", "--out", str(out), "--until-triangles", "4000", "--seed", "3", "--grid", "6x4")
+    assert r.returncode == 0, r.stderr
+    names = {p.name for p in out.iterdir()}
+    assert {"figure12.png", "figure13.png", "history.csv", "history.npz", "run.json"} <= names
+    assert "checkpoint.fcs" in names
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["parameters"]["grid"] == [6, 4] and meta["seed"] == 3
+    assert meta["package_version"] == fractalcrush.__version__
+    assert meta["complete"] is True and meta["wall_time_s"] > 0
+    final = meta["final"]
+    assert final["n_triangles"] >= 4000 and final["stopped_by"] == "until_triangles"
+    assert sum(final["counts_by_size_order"]) == final["n_triangles"]
+    assert final["fractal_dimension"]["dimension"] > 0
+    with open(out / "history.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == final["increments"]
+    for col in ("stress", "n_triangles", "passes", "void_ratio", "uniformity_coefficient"):
+        assert col in rows[0]
+    assert int(rows[-1]["n_triangles"]) == final["n_triangles"]
+    npz = np.load(out / "history.npz")
+    assert npz["splits"].shape[0] == final["increments"]
+    np.testing.assert_allclose(npz["stress"], [float(r["stress"]) for r in rows])
+    assert "results in" in r.stdout
+
+
+def test_help_gives_units_and_defaults():
+    r = run("run", "--help")
+    assert r.returncode == 0
+    for text in (
+        "--grid",
+        "--m",
+        "--a",
+        "--seed",
+        "--until-triangles",
+        "--tolerance",
+        "--factor",
+        "--k",
+        "--e0",
+        "default: 0.02",
+        "default: 1.01",
+    ):
+        assert text in r.stdout
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "--grid", "5y5"],
+        ["run", "--m", "-1"],
+        ["run", "--a", "nan"],
+        ["run", "--tolerance", "2"],
+        ["run", "--until-triangles", "many"],
+        ["run", "--k", "-3"],
+        ["launch"],
+        ["resume", "/nonexistent/folder"],
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(args):
+    r = run(*args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fractalcrush")
+    assert "Traceback" not in r.stderr
+
+
+def wait_for(path, proc, timeout=60):
+    t0 = time.time()
+    while not path.exists():
+        assert proc.poll() is None, "the run ended before its first checkpoint"
+        assert time.time() - t0 < timeout
+        time.sleep(0.002)
+
+
+SCENE = ["--until-triangles", "400000", "--seed", "5", "--no-figures", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("straight")
+    r = run("run", "--out", str(out), *SCENE)
+    assert r.returncode == 0, r.stderr
+    return np.load(out / "history.npz")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, uninterrupted, sig):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [*CMD, "run", "--out", str(out), "--checkpoint-every", "10", *SCENE],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    wait_for(out / "checkpoint.fcs", proc)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "fractalcrush resume" in err
+        assert "Traceback" not in err
+    else:
+        assert proc.returncode == -signal.SIGKILL
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["complete"] is False  # the kill landed mid-run
+    r = run("resume", str(out), "--no-figures", "--quiet")
+    assert r.returncode == 0, r.stderr
+    resumed = np.load(out / "history.npz")
+    for name in ("stress", "n_triangles", "passes", "splits", "hit_max_passes"):
+        np.testing.assert_array_equal(resumed[name], uninterrupted[name], err_msg=name)
+    assert json.loads((out / "run.json").read_text())["complete"] is True
+
+
+def test_module_and_console_script_agree(tmp_path):
+    exe = os.path.join(os.path.dirname(sys.executable), "fractalcrush")
+    if not os.path.exists(exe):
+        pytest.fail("the console script fractalcrush is not installed beside python")
+    r = subprocess.run([exe, "run", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "--until-triangles" in r.stdout
