@@ -139,7 +139,7 @@ fn report(sample: &mut Sample, grow_time: Duration) {
         let c = tree.search_coordination(t);
         assert_eq!(
             c,
-            tree.coordination()[t as usize],
+            tree.coordination_of(t),
             "search vs stored, leaf {t}"
         );
         depth_sum += u64::from(tree.depth(t));
@@ -212,7 +212,7 @@ fn bench_brute_force(c: &mut Criterion, samples: &[Sample]) {
             let c = search::brute_force_coordination(tree, t, &strings);
             assert_eq!(
                 c,
-                tree.coordination()[t as usize],
+                tree.coordination_of(t),
                 "brute force vs stored, leaf {t}"
             );
         }

@@ -130,10 +130,10 @@ struct ClassTable {
 impl ClassTable {
     fn new(tree: &Tree, weibull: &Weibull, sigma: f64) -> ClassTable {
         let (mut r_max, mut c_max) = (0usize, 3usize);
-        for t in 0..tree.len() {
-            if tree.f[t] == IN_SAMPLE {
-                r_max = r_max.max(tree.size_order(t as u32) as usize);
-                c_max = c_max.max(tree.coordination[t] as usize);
+        for t in 0..tree.len() as u32 {
+            if tree.flag(t) == IN_SAMPLE {
+                r_max = r_max.max(tree.size_order(t) as usize);
+                c_max = c_max.max(tree.coordination_of(t) as usize);
             }
         }
         let mut q = vec![0.0; (r_max + 1) * (c_max + 1)];
@@ -184,16 +184,16 @@ pub fn paper_pass(
         candidates: tree.n_in_sample(),
         ..PassOutcome::default()
     };
-    for t in 0..tree.len() {
-        if tree.f[t] != IN_SAMPLE {
+    for t in 0..tree.len() as u32 {
+        if tree.flag(t) != IN_SAMPLE {
             continue;
         }
-        let r = tree.size_order(t as u32) as usize;
-        let q = table.get(r, tree.coordination[t] as usize);
+        let r = tree.size_order(t) as usize;
+        let q = table.get(r, tree.coordination_of(t) as usize);
         // Selected if u > Ps, written as v < 1 − Ps with v = 1 − u, so that it is exact for
         // fracture probabilities below 2^−53 (see `uniform_fine`).
         if uniform_fine(rng) < q {
-            selected.push(t as u32);
+            selected.push(t);
         }
     }
     if tree.n_in_sample() + selected.len() as u64 > max_triangles {

@@ -33,8 +33,8 @@ pub fn orientation(tree: &Tree, t: u32) -> u8 {
     let mut ttype: i64 = 0;
     let mut i = t;
     while i != MASTER {
-        ttype += if tree.z[i as usize] == 0 { 1 } else { -1 };
-        i = tree.p[i as usize];
+        ttype += if tree.digit(i) == 0 { 1 } else { -1 };
+        i = tree.parent(i);
     }
     ttype.rem_euclid(8) as u8
 }
@@ -63,7 +63,7 @@ fn vertices_exact(tree: &Tree, t: u32, steps: u32, h: f64) -> [[f64; 2]; 3] {
     let mut i = t;
     while i != MASTER {
         // STEP 2
-        let (xn, yn) = if tree.z[i as usize] == 0 {
+        let (xn, yn) = if tree.digit(i) == 0 {
             ttype += 1;
             (-x - y + hh, x - y + hh)
         } else {
@@ -78,7 +78,7 @@ fn vertices_exact(tree: &Tree, t: u32, steps: u32, h: f64) -> [[f64; 2]; 3] {
         count = 1 - count;
         x = xn / 2;
         y = yn / 2;
-        i = tree.p[i as usize];
+        i = tree.parent(i);
     }
     // STEP 7
     let [a, b, c, d] = FIGURE_11[ttype.rem_euclid(8) as usize].map(i128::from);
@@ -93,7 +93,7 @@ fn vertices_f64(tree: &Tree, t: u32, h: f64) -> [[f64; 2]; 3] {
     let mut ttype: i64 = 0;
     let mut i = t;
     while i != MASTER {
-        let (xn, yn) = if tree.z[i as usize] == 0 {
+        let (xn, yn) = if tree.digit(i) == 0 {
             ttype += 1;
             ((-x - y + h) / 2.0, (x - y + h) / 2.0)
         } else {
@@ -106,7 +106,7 @@ fn vertices_f64(tree: &Tree, t: u32, h: f64) -> [[f64; 2]; 3] {
         count = 1 - count;
         x = xn;
         y = yn;
-        i = tree.p[i as usize];
+        i = tree.parent(i);
     }
     let [a, b, c, d] = FIGURE_11[ttype.rem_euclid(8) as usize].map(f64::from);
     [[x, y], [x + a * l, y + b * l], [x + c * l, y + d * l]]

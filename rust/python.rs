@@ -141,22 +141,22 @@ impl Engine {
     }
 
     fn parents<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        PyArray1::from_slice(py, self.tree.parents())
+        self.tree.parents().into_pyarray(py)
     }
     fn children0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        PyArray1::from_slice(py, self.tree.children0())
+        self.tree.children0().into_pyarray(py)
     }
     fn children1<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        PyArray1::from_slice(py, self.tree.children1())
+        self.tree.children1().into_pyarray(py)
     }
     fn digits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
-        PyArray1::from_slice(py, self.tree.last_digits())
+        self.tree.last_digits().into_pyarray(py)
     }
     fn flags<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
-        PyArray1::from_slice(py, self.tree.flags())
+        self.tree.flags().into_pyarray(py)
     }
     fn coordination<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        PyArray1::from_slice(py, self.tree.coordination())
+        self.tree.coordination().into_pyarray(py)
     }
     /// Size order r of every element (negative above the initial grid).
     fn size_orders<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i32>> {
@@ -318,12 +318,12 @@ impl Engine {
             self.tree.grid(),
             (self.weibull.m, self.weibull.a, self.weibull.sigma0),
             self.rng_state(py),
-            PyArray1::from_slice(py, self.tree.parents()),
-            PyArray1::from_slice(py, self.tree.children0()),
-            PyArray1::from_slice(py, self.tree.children1()),
-            PyArray1::from_slice(py, self.tree.last_digits()),
-            PyArray1::from_slice(py, self.tree.flags()),
-            PyArray1::from_slice(py, self.tree.coordination()),
+            self.tree.parents().into_pyarray(py),
+            self.tree.children0().into_pyarray(py),
+            self.tree.children1().into_pyarray(py),
+            self.tree.last_digits().into_pyarray(py),
+            self.tree.flags().into_pyarray(py),
+            self.tree.coordination().into_pyarray(py),
         )
     }
 

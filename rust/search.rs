@@ -29,7 +29,6 @@ pub fn search(
     digit_buffer: &mut Vec<u8>,
     visit: &mut impl FnMut(u32),
 ) -> bool {
-    let (p, z) = (&tree.p, &tree.z);
     // STEP 1
     digit_buffer.clear();
     let mut i = t;
@@ -39,14 +38,14 @@ pub fn search(
     stage2(tree, i, digit_buffer, visit);
     // Every in-sample leaf is at least two splits below the master (the grid takes 2n ≥ 2
     // passes), so the loop below never steps onto the master.
-    debug_assert!(p[t as usize] != MASTER);
+    debug_assert!(tree.parent(t) != MASTER);
     loop {
         // STEP 3
-        digit_buffer.push(z[i as usize]);
-        i = p[i as usize];
+        digit_buffer.push(tree.digit(i));
+        i = tree.parent(i);
         // STEP 4: a '00' or '11' pair starting at i's digit is a candidate for k unless an
         // equal pair an even number of digits later was already found (condition (12)).
-        if !pair_found[pair_index] && z[i as usize] == digit_buffer[digit_buffer.len() - 1] {
+        if !pair_found[pair_index] && tree.digit(i) == digit_buffer[digit_buffer.len() - 1] {
             stage2(tree, i, digit_buffer, visit);
             pair_found[pair_index] = true;
         }
@@ -55,7 +54,7 @@ pub fn search(
         // STEP 6. Erratum A: repeat STEPS 3–5, not 2–5. Running Stage 2 again at every
         // ancestor would treat every ancestor's sibling as a divergence point and count false
         // neighbours.
-        if p[i as usize] == MASTER {
+        if tree.parent(i) == MASTER {
             break;
         }
     }
@@ -77,18 +76,13 @@ fn is_neighbour_flag(flag: u8) -> bool {
 /// Slip 3: the printed `digit_counter`, `count` and `counter` are `digit_buffer.len()` (the
 /// number of buffered digits) and a loop counter; STEPS 6–7 test the former.
 fn stage2(tree: &Tree, i: u32, digit_buffer: &[u8], visit: &mut impl FnMut(u32)) {
-    let (p, c0, c1, z, f) = (&tree.p, &tree.c0, &tree.c1, &tree.z, &tree.f);
     // STEP 1: the sibling of i.
-    let parent = p[i as usize] as usize;
-    let mut j = if z[i as usize] == 1 {
-        c0[parent]
-    } else {
-        c1[parent]
-    };
+    // The children of a split are adjacent (C1 = C0 + 1), so the sibling needs no look-up.
+    let mut j = if tree.digit(i) == 1 { i - 1 } else { i + 1 };
     // STEPS 2–5
     let mut counter = digit_buffer.len();
     loop {
-        match f[j as usize] {
+        match tree.flag(j) {
             SPLIT => {}
             flag => {
                 if is_neighbour_flag(flag) {
@@ -101,32 +95,32 @@ fn stage2(tree: &Tree, i: u32, digit_buffer: &[u8], visit: &mut impl FnMut(u32))
             break;
         }
         j = if digit_buffer[counter - 1] == 1 {
-            c0[j as usize]
+            tree.child0(j)
         } else {
-            c1[j as usize]
+            tree.child1(j)
         };
         counter -= 1;
     }
     let digit_count = digit_buffer.len();
     // STEP 6: k = n, so digit k+1 repeats digit k (condition (11)).
     if digit_count == 0 {
-        j = if z[j as usize] == 0 {
-            c0[j as usize]
+        j = if tree.digit(j) == 0 {
+            tree.child0(j)
         } else {
-            c1[j as usize]
+            tree.child1(j)
         };
     }
     // STEP 7: n − k even and non-zero, so digit n+1 completes a pair: it differs from digit n
     // (condition (12)).
     if digit_count > 0 && digit_count % 2 == 0 {
-        j = if z[j as usize] == 0 {
-            c1[j as usize]
+        j = if tree.digit(j) == 0 {
+            tree.child1(j)
         } else {
-            c0[j as usize]
+            tree.child0(j)
         };
     }
     // STEPS 8–9 (a no-op re-check of the same split element when n − k is odd)
-    match f[j as usize] {
+    match tree.flag(j) {
         SPLIT => {}
         flag => {
             if is_neighbour_flag(flag) {
@@ -143,7 +137,6 @@ fn stage2(tree: &Tree, i: u32, digit_buffer: &[u8], visit: &mut impl FnMut(u32))
 /// the first digit of a pair, touches the given triangle along the divergence line. Depth-first,
 /// left branches first, as the paper's four-mode walk.
 fn stage3(tree: &Tree, start: u32, visit: &mut impl FnMut(u32)) {
-    let (p, c0, c1, z, f) = (&tree.p, &tree.c0, &tree.c1, &tree.z, &tree.f);
     // Slip 2: `visited_start` and `visited_home` are one variable.
     let mut visited_home = 0u8;
     let mut mode = 0u8;
@@ -152,30 +145,30 @@ fn stage3(tree: &Tree, start: u32, visit: &mut impl FnMut(u32)) {
     // last digit 0); if that stops below the start, the pair was '01' and the next branch to
     // search is the right one of the pair node above it.
     let climb = |mut i: u32| -> u32 {
-        while i > start && z[i as usize] == 0 {
-            i = p[p[i as usize] as usize];
+        while i > start && tree.digit(i) == 0 {
+            i = tree.parent(tree.parent(i));
         }
         if i > start {
-            i = p[p[i as usize] as usize];
+            i = tree.parent(tree.parent(i));
         }
         i
     };
     loop {
         // STEP 2
         i = if mode == 0 || mode == 3 {
-            c0[i as usize]
+            tree.child0(i)
         } else {
-            c1[i as usize]
+            tree.child1(i)
         };
-        let leaf = f[i as usize] != SPLIT;
+        let leaf = tree.flag(i) != SPLIT;
         // Erratum C: each branch that meets an un-split triangle counts it; the printed steps
         // never count. DISCARDED leaves cannot be reached here (a split element overlaps the
         // sample, so the line it shares with the given triangle is inside the sample), but the
         // flag is checked rather than assumed.
-        if leaf && is_neighbour_flag(f[i as usize]) {
+        if leaf && is_neighbour_flag(tree.flag(i)) {
             visit(i);
         } else if leaf {
-            debug_assert!(f[i as usize] != DISCARDED, "stage 3 met a DISCARDED leaf");
+            debug_assert!(tree.flag(i) != DISCARDED, "stage 3 met a DISCARDED leaf");
         }
         // STEPS 3–4.3. Slip 5: the final "otherwise let mode = …" belongs to the outer
         // `If F[i] ≠ SPLIT`; a leaf in mode 2 or 3 leaves the mode at 2 (or unchanged when the
@@ -183,22 +176,22 @@ fn stage3(tree: &Tree, start: u32, visit: &mut impl FnMut(u32)) {
         // `P[P[i]]`.
         match (mode, leaf) {
             (0, true) => {
-                i = p[i as usize];
+                i = tree.parent(i);
                 mode = 2;
             }
             (0, false) => mode = 1,
             (1, true) => {
-                i = p[p[i as usize] as usize];
+                i = tree.parent(tree.parent(i));
                 mode = 2;
             }
             (1, false) => mode = 0,
             (2, true) => {
-                i = climb(p[i as usize]);
+                i = climb(tree.parent(i));
                 mode = 2;
             }
             (2, false) => mode = 3,
             (3, true) => {
-                i = climb(p[p[i as usize] as usize]);
+                i = climb(tree.parent(tree.parent(i)));
                 mode = 2;
             }
             (_, false) => mode = 0,
@@ -220,7 +213,6 @@ fn stage3(tree: &Tree, start: u32, visit: &mut impl FnMut(u32)) {
 /// is IN_SAMPLE: the only triangle whose co-ordination changes (by +1) when `t` splits.
 /// BOUNDARY triangles return `None`: their co-ordination is not tracked.
 pub fn affected_triangle(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> Option<u32> {
-    let (p, c0, c1, z, f) = (&tree.p, &tree.c0, &tree.c1, &tree.z, &tree.f);
     // STEP 1
     digit_buffer.clear();
     let mut i = t;
@@ -229,13 +221,13 @@ pub fn affected_triangle(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> Opt
     loop {
         // STEP 2. Erratum E: compare with the last digit stored, `digit_buffer[digit_count − 1]`;
         // the printed `digit_buffer[digit_count]` is a slot not yet written.
-        if pair_index == 0 && z[i as usize] == digit_buffer[digit_buffer.len() - 1] {
+        if pair_index == 0 && tree.digit(i) == digit_buffer[digit_buffer.len() - 1] {
             pair_found = true;
         }
         // STEP 3
-        digit_buffer.push(z[i as usize]);
+        digit_buffer.push(tree.digit(i));
         pair_index = 1 - pair_index;
-        i = p[i as usize];
+        i = tree.parent(i);
         // STEP 4
         if i == MASTER || pair_found {
             break;
@@ -248,11 +240,11 @@ pub fn affected_triangle(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> Opt
     // STEPS 6–11: follow the complement of every stored digit, no further than t's own size.
     while let Some(digit) = digit_buffer.pop() {
         i = if digit == 0 {
-            c1[i as usize]
+            tree.child1(i)
         } else {
-            c0[i as usize]
+            tree.child0(i)
         };
-        match f[i as usize] {
+        match tree.flag(i) {
             IN_SAMPLE => return Some(i),
             SPLIT => {}
             _ => return None,
@@ -307,7 +299,7 @@ pub fn brute_force_coordination(tree: &Tree, t: u32, strings: &[Vec<u8>]) -> u32
     let own = &strings[t as usize];
     let mut count = u32::from(base_or_left_by_string(own));
     for (e, s) in strings.iter().enumerate() {
-        if e as u32 != t && is_neighbour_flag(tree.f[e]) && adjacent_by_strings(own, s) {
+        if e as u32 != t && is_neighbour_flag(tree.flag(e as u32)) && adjacent_by_strings(own, s) {
             count += 1;
         }
     }

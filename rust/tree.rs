@@ -49,23 +49,56 @@ pub const MAX_GRID_SIDE: u32 = 4096;
 /// two bytes; a string this long would describe a grain 2^-32000 times the initial size.
 pub const MAX_DIGITS: u32 = u16::MAX as u32;
 
+/// One element of the paper's arrays. The engine keeps the arrays interleaved, one 16-byte
+/// record per element, because the search reads `P`, `C0`, `Z` and `F` of the same element
+/// together: one cache line per step of the walk instead of four. `C1` is not stored: the
+/// children of a split are appended together, so `C1[t] = C0[t] + 1` (paper, "Derivation of the
+/// initial grid"). The Python arrays are rebuilt from these records and are unchanged.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[repr(C)]
+pub(crate) struct Node {
+    /// `P[]`: the parent (`P[0] = 0`).
+    pub(crate) p: u32,
+    /// `C0[]`: the child with last digit 0; 0 for a leaf.
+    pub(crate) c0: u32,
+    /// Co-ordination number of an in-sample leaf, kept current by [`Tree::split`]; 0 elsewhere.
+    pub(crate) coordination: u32,
+    /// Number of digits of the element's string (master = 1). Stored because the fracture
+    /// probability needs the size of every triangle in every pass.
+    pub(crate) digits: u16,
+    /// `Z[]` in bit 0 and `F[]` in bits 1–2.
+    pub(crate) zf: u8,
+    /// Free for the samplers' bookkeeping (a triangle selected in the current pass).
+    pub(crate) mark: u8,
+}
+
+impl Node {
+    #[inline]
+    pub(crate) fn z(&self) -> u8 {
+        self.zf & 1
+    }
+    #[inline]
+    pub(crate) fn f(&self) -> u8 {
+        (self.zf >> 1) & 3
+    }
+    #[inline]
+    pub(crate) fn set_f(&mut self, flag: u8) {
+        self.zf = (self.zf & 1) | (flag << 1);
+    }
+    #[inline]
+    pub(crate) fn c1(&self) -> u32 {
+        if self.c0 == 0 {
+            0
+        } else {
+            self.c0 + 1
+        }
+    }
+}
+
 /// A sample: the paper's arrays plus the stored co-ordination number of every in-sample leaf.
 #[derive(Debug, Clone)]
 pub struct Tree {
-    /// `P[]`: parent of each element (`P[0] = 0`).
-    pub(crate) p: Vec<u32>,
-    /// `C0[]`, `C1[]`: children with last digit 0 and 1 (0 for a leaf).
-    pub(crate) c0: Vec<u32>,
-    pub(crate) c1: Vec<u32>,
-    /// `Z[]`: last digit of each element's binary string.
-    pub(crate) z: Vec<u8>,
-    /// `F[]`: one of the [`Flag`] values.
-    pub(crate) f: Vec<u8>,
-    /// Co-ordination number of each in-sample leaf, kept current by [`Tree::split`]; 0 elsewhere.
-    pub(crate) coordination: Vec<u32>,
-    /// Number of digits of each element's string (master = 1). Stored because the fracture
-    /// probability needs the size of every triangle in every pass.
-    pub(crate) digits: Vec<u16>,
+    pub(crate) nodes: Vec<Node>,
     grid: (u32, u32),
     /// Smallest `n` with `i + j <= 2^n`; the grid takes `2n` passes.
     n: u32,
@@ -99,14 +132,13 @@ impl Tree {
             n += 1;
         }
         let side = 1i64 << n;
+        let mut master = Node {
+            digits: 1,
+            ..Node::default()
+        };
+        master.set_f(IN_SAMPLE);
         let mut tree = Tree {
-            p: vec![MASTER],
-            c0: vec![0],
-            c1: vec![0],
-            z: vec![0],
-            f: vec![IN_SAMPLE],
-            coordination: vec![0],
-            digits: vec![1],
+            nodes: vec![master],
             grid: (i, j),
             n,
             outside: 0,
@@ -118,9 +150,9 @@ impl Tree {
         let (w, hgt) = (i64::from(i), i64::from(j));
         let overlaps = |v: &[(i64, i64); 3]| triangle_overlaps_rectangle(v, w, hgt);
         for _pass in 0..2 * n {
-            let end = tree.p.len();
+            let end = tree.nodes.len();
             for t in 0..end {
-                if tree.f[t] == SPLIT || !overlaps(&vertices[t]) {
+                if tree.nodes[t].f() == SPLIT || !overlaps(&vertices[t]) {
                     continue;
                 }
                 let [r, a, b] = vertices[t];
@@ -130,14 +162,14 @@ impl Tree {
                 vertices.push([m, b, r]);
                 vertices.push([m, r, a]);
                 tree.append_children(t as u32);
-                tree.f[t] = SPLIT;
+                tree.nodes[t].set_f(SPLIT);
             }
         }
         for (t, v) in vertices.iter().enumerate() {
-            if tree.f[t] == SPLIT {
+            if tree.nodes[t].f() == SPLIT {
                 continue;
             }
-            tree.f[t] = if overlaps(v) {
+            let flag = if overlaps(v) {
                 tree.n_in_sample += 1;
                 IN_SAMPLE
             } else if touches_top_or_right(v, w, hgt) {
@@ -147,10 +179,11 @@ impl Tree {
                 tree.outside += 1;
                 DISCARDED
             };
+            tree.nodes[t].set_f(flag);
         }
-        for t in 0..tree.p.len() as u32 {
-            if tree.f[t as usize] == IN_SAMPLE {
-                tree.coordination[t as usize] = tree.search_coordination(t);
+        for t in 0..tree.nodes.len() as u32 {
+            if tree.flag(t) == IN_SAMPLE {
+                tree.nodes[t as usize].coordination = tree.search_coordination(t);
             }
         }
         Ok(tree)
@@ -175,52 +208,55 @@ impl Tree {
             allowed: "arrays of a sample made by this engine".into(),
             got: why,
         };
-        let mut tree = Tree::new(grid.0, grid.1)?;
+        let tree = Tree::new(grid.0, grid.1)?;
         let n = p.len();
         if [c0.len(), c1.len(), z.len(), f.len(), coordination.len()] != [n; 5] {
             return Err(bad("arrays of different lengths".into()));
         }
-        let initial = tree.p.len();
+        let initial = tree.nodes.len();
         if n < initial || n > u32::MAX as usize || (n - initial) % 2 != 0 {
             return Err(bad(format!("{n} elements")));
         }
-        if p[..initial] != tree.p[..] || z[..initial] != tree.z[..] {
-            return Err(bad("the initial grid differs from this grid's".into()));
-        }
-        let mut digits = std::mem::take(&mut tree.digits);
-        digits.resize(n, 0);
-        for e in initial..n {
-            let (parent, first) = (p[e] as usize, e - (e - initial) % 2);
-            let ok = parent < first
-                && c0[parent] as usize == first
-                && c1[parent] as usize == first + 1
-                && z[e] as usize == e - first
-                && p[first] == p[first + 1];
-            if !ok {
-                return Err(bad(format!(
-                    "element {e} is not a child appended by a split"
-                )));
+        for e in 0..initial {
+            let node = &tree.nodes[e];
+            if p[e] != node.p || z[e] != node.z() {
+                return Err(bad("the initial grid differs from this grid's".into()));
             }
-            if u32::from(digits[parent]) >= MAX_DIGITS {
-                return Err(bad(format!(
-                    "element {e} is deeper than {MAX_DIGITS} digits"
-                )));
-            }
-            digits[e] = digits[parent] + 1;
         }
+        let mut nodes = Vec::with_capacity(n);
         let (mut in_sample, mut outside) = (0u64, 0u32);
         for e in 0..n {
-            let leaf = c0[e] == 0 && c1[e] == 0;
-            let expected_split = !leaf;
-            if expected_split != (f[e] == SPLIT) || f[e] > DISCARDED {
-                return Err(bad(format!("flag {} of element {e}", f[e])));
+            let leaf = c0[e] == 0;
+            if f[e] > DISCARDED || leaf != (f[e] != SPLIT) || (!leaf && c1[e] != c0[e] + 1) {
+                return Err(bad(format!("flag or children of element {e}")));
             }
-            if e < initial && f[e] != tree.f[e] && !(tree.f[e] == IN_SAMPLE && f[e] == SPLIT) {
-                return Err(bad(format!("flag of initial element {e} changed")));
+            if leaf && c1[e] != 0 {
+                return Err(bad(format!("children of leaf {e}")));
             }
-            if e >= initial && f[e] != SPLIT && f[e] != IN_SAMPLE {
-                return Err(bad(format!("element {e} outside the sample")));
-            }
+            let digits = if e < initial {
+                let f0 = tree.nodes[e].f();
+                if f[e] != f0 && !(f0 == IN_SAMPLE && f[e] == SPLIT) {
+                    return Err(bad(format!("flag of initial element {e} changed")));
+                }
+                tree.nodes[e].digits
+            } else {
+                let (parent, first) = (p[e] as usize, e - (e - initial) % 2);
+                let ok = parent < first
+                    && c0[parent] as usize == first
+                    && z[e] as usize == e - first
+                    && p[first] == p[first + 1];
+                if !ok {
+                    return Err(bad(format!("element {e} is not a child appended by a split")));
+                }
+                if f[e] != SPLIT && f[e] != IN_SAMPLE {
+                    return Err(bad(format!("element {e} outside the sample")));
+                }
+                let d: &Node = &nodes[parent];
+                if u32::from(d.digits) >= MAX_DIGITS {
+                    return Err(bad(format!("element {e} is deeper than {MAX_DIGITS} digits")));
+                }
+                d.digits + 1
+            };
             match f[e] {
                 IN_SAMPLE => in_sample += 1,
                 BOUNDARY | DISCARDED => outside += 1,
@@ -229,30 +265,34 @@ impl Tree {
             if (f[e] == IN_SAMPLE) != (coordination[e] != 0) {
                 return Err(bad(format!("co-ordination of element {e}")));
             }
+            let mut node = Node {
+                p: p[e],
+                c0: c0[e],
+                coordination: coordination[e],
+                digits,
+                zf: z[e] & 1,
+                mark: 0,
+            };
+            node.set_f(f[e]);
+            nodes.push(node);
         }
         if outside != tree.outside {
             return Err(bad(format!("{outside} triangles outside the sample")));
         }
         let mut rebuilt = Tree {
-            p,
-            c0,
-            c1,
-            z,
-            f,
-            coordination,
-            digits,
+            nodes,
             grid,
             n: tree.n,
             outside,
             n_in_sample: in_sample,
             scratch: Vec::new(),
         };
-        // The stored co-ordination must be the search's: a cheap check of every leaf would
-        // cost a whole search pass, so check a spread of them.
+        // The stored co-ordination must be the search's: checking every leaf would cost a
+        // whole search pass, so check a spread of them.
         let leaves = rebuilt.leaves();
         let step = (leaves.len() / 1024).max(1);
         for &t in leaves.iter().step_by(step) {
-            if rebuilt.search_coordination(t) != rebuilt.coordination[t as usize] {
+            if rebuilt.search_coordination(t) != rebuilt.coordination_of(t) {
                 return Err(bad(format!("stored co-ordination of element {t}")));
             }
         }
@@ -260,19 +300,19 @@ impl Tree {
     }
 
     fn append_children(&mut self, t: u32) -> (u32, u32) {
-        let first = self.p.len() as u32;
-        let digits = self.digits[t as usize] + 1;
+        let first = self.nodes.len() as u32;
+        let digits = self.nodes[t as usize].digits + 1;
         for digit in 0..2u8 {
-            self.p.push(t);
-            self.c0.push(0);
-            self.c1.push(0);
-            self.z.push(digit);
-            self.f.push(IN_SAMPLE);
-            self.coordination.push(0);
-            self.digits.push(digits);
+            self.nodes.push(Node {
+                p: t,
+                c0: 0,
+                coordination: 0,
+                digits,
+                zf: digit | (IN_SAMPLE << 1),
+                mark: 0,
+            });
         }
-        self.c0[t as usize] = first;
-        self.c1[t as usize] = first + 1;
+        self.nodes[t as usize].c0 = first;
         (first, first + 1)
     }
 
@@ -282,14 +322,14 @@ impl Tree {
     /// probabilities"). Returns the children's indices.
     pub fn split(&mut self, t: u32) -> Result<(u32, u32)> {
         self.check_in_sample(t)?;
-        let len = self.p.len() as u64;
+        let len = self.nodes.len() as u64;
         if len + 2 > u64::from(u32::MAX) {
             return Err(Error::CapacityExceeded {
                 requested: len + 2,
                 limit: u64::from(u32::MAX),
             });
         }
-        if u32::from(self.digits[t as usize]) >= MAX_DIGITS {
+        if u32::from(self.nodes[t as usize].digits) >= MAX_DIGITS {
             return Err(Error::InvalidParameter {
                 name: "string length",
                 allowed: format!("at most {MAX_DIGITS} digits"),
@@ -298,12 +338,12 @@ impl Tree {
         }
         let affected = self.affected_triangle(t);
         let (a, b) = self.append_children(t);
-        self.f[t as usize] = SPLIT;
-        self.coordination[t as usize] = 0;
-        self.coordination[a as usize] = self.search_coordination(a);
-        self.coordination[b as usize] = self.search_coordination(b);
+        self.nodes[t as usize].set_f(SPLIT);
+        self.nodes[t as usize].coordination = 0;
+        self.nodes[a as usize].coordination = self.search_coordination(a);
+        self.nodes[b as usize].coordination = self.search_coordination(b);
         if let Some(x) = affected {
-            self.coordination[x as usize] += 1;
+            self.nodes[x as usize].coordination += 1;
         }
         self.n_in_sample += 1;
         Ok((a, b))
@@ -313,14 +353,8 @@ impl Tree {
     /// reallocating: `N(k) = 2(k + z) − 1` elements (paper, "Derivation of the initial grid").
     pub fn reserve_for(&mut self, k: u64) -> Result<()> {
         let need = self.elements_for(k)?;
-        let extra = (need as usize).saturating_sub(self.p.len());
-        self.p.reserve_exact(extra);
-        self.c0.reserve_exact(extra);
-        self.c1.reserve_exact(extra);
-        self.z.reserve_exact(extra);
-        self.f.reserve_exact(extra);
-        self.coordination.reserve_exact(extra);
-        self.digits.reserve_exact(extra);
+        let extra = (need as usize).saturating_sub(self.nodes.len());
+        self.nodes.reserve_exact(extra);
         Ok(())
     }
 
@@ -337,10 +371,10 @@ impl Tree {
     }
 
     pub(crate) fn check_index(&self, t: u64) -> Result<u32> {
-        if t >= self.p.len() as u64 {
+        if t >= self.nodes.len() as u64 {
             return Err(Error::IndexOutOfRange {
                 index: t,
-                len: self.p.len() as u64,
+                len: self.nodes.len() as u64,
             });
         }
         Ok(t as u32)
@@ -348,10 +382,10 @@ impl Tree {
 
     pub(crate) fn check_in_sample(&self, t: u32) -> Result<()> {
         self.check_index(u64::from(t))?;
-        if self.f[t as usize] != IN_SAMPLE {
+        if self.flag(t) != IN_SAMPLE {
             return Err(Error::NotInSample {
                 index: t,
-                flag: self.f[t as usize],
+                flag: self.flag(t),
             });
         }
         Ok(())
@@ -386,25 +420,25 @@ impl Tree {
 
     /// Binary string of element `t`, first digit (the master's "0") first.
     pub fn binary_string(&self, t: u32) -> Vec<u8> {
-        let mut s = Vec::with_capacity(self.digits[t as usize] as usize);
+        let mut s = Vec::with_capacity(self.depth(t) as usize);
         let mut i = t;
         while i != MASTER {
-            s.push(self.z[i as usize]);
-            i = self.p[i as usize];
+            s.push(self.digit(i));
+            i = self.parent(i);
         }
-        s.push(self.z[MASTER as usize]);
+        s.push(self.digit(MASTER));
         s.reverse();
         s
     }
 
     /// Number of digits of `t`'s string (the master has 1).
     pub fn depth(&self, t: u32) -> u32 {
-        u32::from(self.digits[t as usize])
+        u32::from(self.nodes[t as usize].digits)
     }
 
     /// Size order `r`: splits since the initial grid (negative for the grid's ancestors).
     pub fn size_order(&self, t: u32) -> i64 {
-        i64::from(self.digits[t as usize]) - i64::from(2 * self.n + 1)
+        i64::from(self.nodes[t as usize].digits) - i64::from(2 * self.n + 1)
     }
 
     /// Equal side `d = d0 · 2^(−r/2)` of element `t`, in units where the grid has unit area.
@@ -432,10 +466,10 @@ impl Tree {
     }
 
     pub fn len(&self) -> usize {
-        self.p.len()
+        self.nodes.len()
     }
     pub fn is_empty(&self) -> bool {
-        self.p.is_empty()
+        self.nodes.is_empty()
     }
     pub fn grid(&self) -> (u32, u32) {
         self.grid
@@ -450,39 +484,78 @@ impl Tree {
     pub fn n_in_sample(&self) -> u64 {
         self.n_in_sample
     }
-    pub fn parents(&self) -> &[u32] {
-        &self.p
+
+    /// `P[t]`.
+    #[inline]
+    pub fn parent(&self, t: u32) -> u32 {
+        self.nodes[t as usize].p
     }
-    pub fn children0(&self) -> &[u32] {
-        &self.c0
+    /// `C0[t]` (0 for a leaf).
+    #[inline]
+    pub fn child0(&self, t: u32) -> u32 {
+        self.nodes[t as usize].c0
     }
-    pub fn children1(&self) -> &[u32] {
-        &self.c1
+    /// `C1[t] = C0[t] + 1` (0 for a leaf).
+    #[inline]
+    pub fn child1(&self, t: u32) -> u32 {
+        self.nodes[t as usize].c1()
     }
-    pub fn last_digits(&self) -> &[u8] {
-        &self.z
+    /// `Z[t]`.
+    #[inline]
+    pub fn digit(&self, t: u32) -> u8 {
+        self.nodes[t as usize].z()
     }
-    pub fn flags(&self) -> &[u8] {
-        &self.f
+    /// `F[t]`.
+    #[inline]
+    pub fn flag(&self, t: u32) -> u8 {
+        self.nodes[t as usize].f()
     }
-    pub fn coordination(&self) -> &[u32] {
-        &self.coordination
+    /// Stored co-ordination of `t` (0 unless `t` is an in-sample leaf).
+    #[inline]
+    pub fn coordination_of(&self, t: u32) -> u32 {
+        self.nodes[t as usize].coordination
     }
-    pub fn digit_counts(&self) -> &[u16] {
-        &self.digits
+
+    /// `P[]` of every element (a new vector).
+    pub fn parents(&self) -> Vec<u32> {
+        self.nodes.iter().map(|n| n.p).collect()
+    }
+    /// `C0[]` of every element.
+    pub fn children0(&self) -> Vec<u32> {
+        self.nodes.iter().map(|n| n.c0).collect()
+    }
+    /// `C1[]` of every element.
+    pub fn children1(&self) -> Vec<u32> {
+        self.nodes.iter().map(Node::c1).collect()
+    }
+    /// `Z[]` of every element.
+    pub fn last_digits(&self) -> Vec<u8> {
+        self.nodes.iter().map(Node::z).collect()
+    }
+    /// `F[]` of every element.
+    pub fn flags(&self) -> Vec<u8> {
+        self.nodes.iter().map(Node::f).collect()
+    }
+    /// Co-ordination of every element (0 for those not in the sample).
+    pub fn coordination(&self) -> Vec<u32> {
+        self.nodes.iter().map(|n| n.coordination).collect()
+    }
+    /// String length of every element.
+    pub fn digit_counts(&self) -> Vec<u16> {
+        self.nodes.iter().map(|n| n.digits).collect()
     }
     /// Indices of the in-sample leaves, in creation order.
     pub fn leaves(&self) -> Vec<u32> {
-        (0..self.f.len() as u32)
-            .filter(|&t| self.f[t as usize] == IN_SAMPLE)
+        (0..self.nodes.len() as u32)
+            .filter(|&t| self.flag(t) == IN_SAMPLE)
             .collect()
     }
     /// Triangles in the sample per size order r (index r).
     pub fn counts_by_order(&self) -> Vec<u64> {
         let mut counts: Vec<u64> = Vec::new();
-        for (t, &flag) in self.f.iter().enumerate() {
-            if flag == IN_SAMPLE {
-                let r = self.size_order(t as u32) as usize;
+        for t in 0..self.nodes.len() as u32 {
+            if self.flag(t) == IN_SAMPLE {
+                let r = self.size_order(t) as usize;
                 if counts.len() <= r {
                     counts.resize(r + 1, 0);
                 }
@@ -494,13 +567,7 @@ impl Tree {
 
     /// Bytes held by the arrays (capacity, not length), for memory reports.
     pub fn heap_bytes(&self) -> usize {
-        self.p.capacity() * 4
-            + self.c0.capacity() * 4
-            + self.c1.capacity() * 4
-            + self.z.capacity()
-            + self.f.capacity()
-            + self.coordination.capacity() * 4
-            + self.digits.capacity() * 2
+        self.nodes.capacity() * std::mem::size_of::<Node>()
     }
 }
 

@@ -117,7 +117,7 @@ fn check_against_geometry(tree: &mut Tree) {
         let geo = g.neighbours.get(&t).cloned().unwrap_or_default();
         let expected = geo.len() as u32 + u32::from(g.base_or_left.contains(&t));
         assert_eq!(
-            tree.coordination()[t as usize],
+            tree.coordination_of(t),
             expected,
             "stored co-ordination of {t} (string {:?})",
             tree.binary_string(t)
@@ -175,7 +175,7 @@ fn check_against_geometry(tree: &mut Tree) {
     // Symmetry among in-sample triangles.
     for (&t, ns) in &g.neighbours {
         for &u in ns {
-            if tree.flags()[u as usize] == IN_SAMPLE {
+            if tree.flag(u) == IN_SAMPLE {
                 assert!(g.neighbours[&u].contains(&t));
             }
         }
@@ -198,14 +198,14 @@ fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize
             rng.random_range(0..leaves.len())
         };
         let t = leaves.swap_remove(pos);
-        let parent_c = tree.coordination()[t as usize];
+        let parent_c = tree.coordination_of(t);
         let (a, b) = tree.split(t).unwrap();
-        assert_eq!(tree.flags()[t as usize], SPLIT);
+        assert_eq!(tree.flag(t), SPLIT);
         // Children never exceed the parent's co-ordination, and both equal it only at 3
         // (paper, "Adjacency and co-ordination number").
         let (ca, cb) = (
-            tree.coordination()[a as usize],
-            tree.coordination()[b as usize],
+            tree.coordination_of(a),
+            tree.coordination_of(b),
         );
         assert!(
             ca <= parent_c && cb <= parent_c,
@@ -240,7 +240,7 @@ fn initial_grids_have_coordination_three_and_the_papers_z() {
         assert!(t
             .leaves()
             .iter()
-            .all(|&l| t.coordination()[l as usize] == 3));
+            .all(|&l| t.coordination_of(l) == 3));
         if i * j <= 256 {
             check_against_geometry(&mut t);
         }
@@ -274,7 +274,7 @@ fn splitting_a_non_leaf_is_an_error() {
     t.split(l).unwrap();
     assert!(t.split(l).is_err());
     let boundary = (0..t.len() as u32)
-        .find(|&e| t.flags()[e as usize] == BOUNDARY)
+        .find(|&e| t.flag(e) == BOUNDARY)
         .unwrap();
     assert!(t.split(boundary).is_err());
 }

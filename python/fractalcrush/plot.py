@@ -144,7 +144,7 @@ def fracture_pattern(
     *,
     color_by: str | None = None,
     cmap: Any = None,
-    linewidth: float = 0.15,
+    linewidth: float | None = None,
     edgecolor: Any = "black",
     facecolor: Any = "white",
     colorbar: bool = True,
@@ -164,11 +164,11 @@ def fracture_pattern(
         co-ordination number ``C`` on a log colour scale (a few large survivors reach C of a
         few hundred while most triangles have 3 to 6).
     cmap : colormap or name, optional
-        Defaults: "viridis" for size, "magma_r" for coordination.
+        Defaults: "viridis" for size, "plasma" for coordination.
     linewidth, edgecolor, facecolor
-        Edges (black, thin) and the face colour used when ``color_by`` is None. With 10^5 or
-        more triangles the finest crushed zones are mostly edge ink; pass ``linewidth=0`` with a
-        ``color_by`` to see only the faces.
+        Edges (black; 0.15 pt, or 0.05 pt when coloured) and the face colour used when
+        ``color_by`` is None. With 10^5 or more triangles the finest crushed zones are mostly
+        edge ink; pass ``linewidth=0`` with a ``color_by`` to see only the faces.
     colorbar : bool
         Add a colour bar when ``color_by`` is given.
     **kwargs
@@ -184,6 +184,8 @@ def fracture_pattern(
         raise ValueError(f"color_by must be None, 'size' or 'coordination', got {color_by!r}")
     ax = _new_axes(ax, figsize=(6.5, 6.0) if color_by else (6.0, 6.0))
     verts = sample.vertices()
+    if linewidth is None:
+        linewidth = 0.05 if color_by else 0.15
     coll = PolyCollection(
         verts,
         closed=True,
@@ -205,7 +207,7 @@ def fracture_pattern(
         else:
             values = sample.coordination[leaves].astype(np.int64)
             hi = max(int(values.max()) if len(values) else 4, 4)
-            cm = matplotlib.colormaps[cmap or "magma_r"] if not hasattr(cmap, "N") else cmap
+            cm = matplotlib.colormaps[cmap or "plasma"] if not hasattr(cmap, "N") else cmap
             norm = LogNorm(vmin=3, vmax=hi)
             label = "co-ordination number $C$ (log scale)"
         coll.set_array(values)
@@ -309,8 +311,8 @@ def log_percent_larger(
             np.log2(_size_axis(history, d_fit, relative)),
             log2_p,
             "--",
-            color="black",
-            lw=1.2,
+            color="tab:red",
+            lw=1.6,
             zorder=4,
             gid=_FIT_GID,
             label=f"D = {ff.dimension:.2f} (orders {ff.r_min}..{ff.r_max})",
@@ -406,6 +408,7 @@ def uniformity_coefficient(
     _log_stress_axis(ax)
     ax.set_ylabel("uniformity coefficient $U_c = d_{60}/d_{10}$")
     ax.set_ylim(bottom=0.0)
+    _integer_ticks(ax.yaxis)
     return ax
 
 
@@ -425,7 +428,7 @@ def d10(history: History, ax: Axes | None = None, *, snapshots: bool = True) -> 
     return ax
 
 
-def _summary(history: History) -> str:
+def _summary(history: History, k: float, e0: float) -> str:
     p = history.parameters
     lines = []
     if p:
@@ -446,18 +449,26 @@ def _summary(history: History) -> str:
     except ValueError:
         pass
     lines += [
-        f"e = {history.void_ratio()[-1]:.3f}  (e0 = {DEFAULT_E0:g}, K = {DEFAULT_K:g} σ0)",
-        f"Uc = {history.uniformity_coefficient()[-1]:.3g},  "
-        f"d10/d0 = {history.d10_ratio()[-1]:.3g}",
+        f"e = {history.void_ratio(k=k, e0=e0)[-1]:.3f}  (e0 = {e0:g}, K = {k:g} σ0)",
+        f"Uc = {history.uniformity_coefficient()[-1]:.3g},  d10/d0 = {history.d10_ratio()[-1]:.3g}",
     ]
     return "\n".join(lines)
 
 
-def figure13(history: History, fig: Figure | None = None) -> Figure:
+def figure13(
+    history: History,
+    fig: Figure | None = None,
+    *,
+    k: float | None = None,
+    e0: float | None = None,
+) -> Figure:
     """The paper's Figure 13, "Example of output from the numerical simulation": panels (a)-(g)
     on a 4 × 2 grid; the eighth cell holds the snapshot legend shared by (a)-(d) (and marked
-    by the dots of (e)-(g)) and a summary of the run."""
+    by the dots of (e)-(g)) and a summary of the run. ``k`` and ``e0`` are eq. (10)'s, for
+    panel (e) (defaults `DEFAULT_K`, `DEFAULT_E0`)."""
     _require_increments(history)
+    k = DEFAULT_K if k is None else k
+    e0 = DEFAULT_E0 if e0 is None else e0
     if fig is None:
         fig = _pyplot().figure(figsize=(11.0, 15.0), layout="constrained")
     axes = fig.subplots(4, 2).ravel()
@@ -465,20 +476,20 @@ def figure13(history: History, fig: Figure | None = None) -> Figure:
     log_percent_larger(history, axes[1], legend=False)
     log_number_larger(history, axes[2], legend=False)
     percent_smaller_by_mass(history, axes[3], legend=False)
-    void_ratio(history, axes[4])
+    void_ratio(history, axes[4], k=k, e0=e0)
     uniformity_coefficient(history, axes[5])
     d10(history, axes[6])
     fit_lines = [ln for ln in axes[1].get_lines() if ln.get_gid() == _FIT_GID]
     if fit_lines:
         _legend(axes[1], "lower left", handles=fit_lines)
     titles = (
-        "(a) percentage by number larger than d",
-        "(b) log2(percentage by number larger than d)",
-        "(c) log2(number larger than d)",
-        "(d) percentage by mass smaller than d",
+        "(a) percentage by number larger than $d$",
+        "(b) $\\log_2$(percentage by number larger than $d$)",
+        "(c) $\\log_2$(number larger than $d$)",
+        "(d) percentage by mass smaller than $d$",
         "(e) void ratio",
         "(f) uniformity coefficient",
-        "(g) log2(d10/d0)",
+        "(g) $\\log_2(d_{10}/d_0)$",
     )
     for ax, title in zip(axes, titles):
         ax.set_title(title, loc="left", fontsize="medium")
@@ -494,6 +505,6 @@ def figure13(history: History, fig: Figure | None = None) -> Figure:
         ncols=2,
         fontsize="small",
     )
-    info.text(0.0, 0.0, _summary(history), transform=info.transAxes, va="bottom", ha="left")
+    info.text(0.0, 0.0, _summary(history, k, e0), transform=info.transAxes, va="bottom", ha="left")
     fig.suptitle("Example of output from the numerical simulation (after Figure 13)")
     return fig

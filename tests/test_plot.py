@@ -1,0 +1,324 @@
+"""The figures: Figure 12 (one PolyCollection of the in-sample triangles) and the seven panels
+of Figure 13, checked against the History they draw (Agg backend, set by conftest)."""
+
+import subprocess
+import sys
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.collections import PolyCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from fractalcrush import Sample, plot
+
+
+@pytest.fixture(scope="module")
+def scene():
+    s = Sample(seed=0)
+    h = s.compress(until_triangles=5000)
+    assert len(h.snapshot_increments) >= 3  # several curves per panel
+    return s, h
+
+
+@pytest.fixture(autouse=True)
+def close_figures():
+    yield
+    plt.close("all")
+
+
+def rendered(fig):
+    """Draw with Agg and return the pixels (H, W, 4)."""
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())
+
+
+def data_lines(ax):
+    return [ln for ln in ax.get_lines() if isinstance(ln, Line2D)]
+
+
+def legend_texts(ax):
+    leg = ax.get_legend()
+    assert leg is not None
+    return [t.get_text() for t in leg.get_texts()]
+
+
+# -- Figure 12 ------------------------------------------------------------------------------
+def test_fracture_pattern_is_one_polycollection_of_the_leaves(scene):
+    s, _ = scene
+    ax = plot.fracture_pattern(s)
+    assert len(ax.collections) == 1
+    (coll,) = ax.collections
+    assert isinstance(coll, PolyCollection)
+    paths = coll.get_paths()
+    assert len(paths) == len(s.leaves()) == s.n_in_sample
+    # each path is its triangle, closed, in the order of leaves()
+    verts = np.stack([p.vertices[:3] for p in paths])
+    np.testing.assert_array_equal(verts, s.vertices())
+    np.testing.assert_array_equal(np.stack([p.vertices[3] for p in paths]), verts[:, 0])
+    np.testing.assert_array_equal(coll.get_facecolor(), [[1.0, 1.0, 1.0, 1.0]])
+    np.testing.assert_array_equal(coll.get_edgecolor(), [[0.0, 0.0, 0.0, 1.0]])
+    assert coll.get_array() is None
+    assert ax.get_xlim() == (0.0, 1.0) and ax.get_ylim() == (0.0, 1.0)
+    assert ax.get_aspect() == 1.0
+    assert len(ax.figure.axes) == 1  # no colour bar
+    px = rendered(ax.figure)[..., :3].reshape(-1, 3)
+    assert (px == 255).all(axis=1).any() and (px < 64).all(axis=1).any()
+
+
+def test_fracture_pattern_limits_follow_a_rectangular_grid():
+    s = Sample(grid=(3, 7), seed=1)
+    s.compress(increments=40)
+    ax = plot.fracture_pattern(s)
+    np.testing.assert_allclose(ax.get_xlim(), (0.0, 3 * s.d0))
+    np.testing.assert_allclose(ax.get_ylim(), (0.0, 7 * s.d0))
+    verts = s.vertices()
+    assert verts[..., 0].max() == pytest.approx(3 * s.d0)
+    assert verts[..., 1].max() == pytest.approx(7 * s.d0)
+
+
+@pytest.mark.parametrize("color_by", ["size", "coordination"])
+def test_fracture_pattern_coloured(scene, color_by):
+    s, _ = scene
+    ax = plot.fracture_pattern(s, color_by=color_by)
+    (coll,) = ax.collections
+    values = coll.get_array()
+    leaves = s.leaves()
+    assert len(values) == len(leaves) == len(coll.get_paths())
+    expected = s.size_orders[leaves] if color_by == "size" else s.coordination[leaves]
+    np.testing.assert_array_equal(values, expected)
+    assert coll.colorbar is not None
+    assert len(ax.figure.axes) == 2
+    # every triangle gets its own face colour, from the mapped values
+    faces = coll.to_rgba(values)
+    assert faces.shape == (len(leaves), 4)
+    assert len(np.unique(faces, axis=0)) == len(np.unique(values))
+    rendered(ax.figure)
+
+
+def test_fracture_pattern_colourless_colour_bar_and_options(scene):
+    s, _ = scene
+    ax = plot.fracture_pattern(s, color_by="size", colorbar=False, cmap="magma", linewidth=0)
+    (coll,) = ax.collections
+    assert coll.colorbar is None and len(ax.figure.axes) == 1
+    assert coll.get_cmap().name.startswith("magma")
+    np.testing.assert_array_equal(coll.get_linewidth(), [0.0])
+    with pytest.raises(ValueError, match="color_by"):
+        plot.fracture_pattern(s, color_by="stress")
+
+
+def test_fracture_pattern_draws_on_a_given_axes(scene):
+    s, _ = scene
+    fig, ax = plt.subplots()
+    assert plot.fracture_pattern(s, ax=ax) is ax
+    assert len(ax.collections) == 1
+
+
+def test_figure12(scene, tmp_path):
+    s, _ = scene
+    fig = plot.figure12(s)
+    assert isinstance(fig, Figure)
+    assert len(fig.axes) == 1
+    assert f"{s.n_in_sample:,} triangles" in fig.axes[0].get_title()
+    fig.savefig(tmp_path / "fig12.png", dpi=60)
+    assert (tmp_path / "fig12.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    fig = plot.figure12(s, color_by="coordination")
+    assert len(fig.axes) == 2
+    rendered(fig)
+
+
+# -- Figure 13 panels -----------------------------------------------------------------------
+def test_percent_larger_by_number_one_curve_per_snapshot(scene):
+    _, h = scene
+    ax = plot.percent_larger_by_number(h)
+    lines = data_lines(ax)
+    snaps = h.snapshot_increments
+    assert len(lines) == len(snaps)
+    for ln, inc in zip(lines, snaps):
+        populated = h.counts(inc) > 0
+        d, p = h.percent_larger_by_number(inc)
+        np.testing.assert_allclose(ln.get_xdata(), d[populated] / h.d0)
+        np.testing.assert_allclose(ln.get_ydata(), p[populated])
+        assert ln.get_ydata()[-1] == pytest.approx(100.0)
+    assert ax.get_xscale() == "log"
+    texts = legend_texts(ax)
+    assert texts == [f"$\\bar\\sigma/\\sigma_0$ = {h.stress[i]:.3g}" for i in snaps]
+    # later snapshots reach smaller sizes
+    assert [len(ln.get_xdata()) for ln in lines] == sorted(len(ln.get_xdata()) for ln in lines)
+    rendered(ax.figure)
+
+
+def test_log_percent_larger_has_the_fit_of_the_last_snapshot(scene):
+    _, h = scene
+    ax = plot.log_percent_larger(h)
+    lines = data_lines(ax)
+    snaps = h.snapshot_increments
+    assert len(lines) == len(snaps) + 1
+    for ln, inc in zip(lines, snaps):
+        populated = h.counts(inc) > 0
+        d, p = h.percent_larger_by_number(inc)
+        np.testing.assert_allclose(ln.get_xdata(), np.log2(d[populated] / h.d0))
+        np.testing.assert_allclose(ln.get_ydata(), np.log2(p[populated]))
+    fit_line = lines[-1]
+    ff = h.fractal_dimension()
+    label = fit_line.get_label()
+    assert f"D = {ff.dimension:.2f}" in label
+    assert f"orders {ff.r_min}..{ff.r_max}" in label
+    assert label in legend_texts(ax)
+    # the line is the fit: slope −D, through the fitted values at both ends of the range
+    x, y = fit_line.get_xdata(), fit_line.get_ydata()
+    assert (y[1] - y[0]) / (x[1] - x[0]) == pytest.approx(-ff.dimension)
+    np.testing.assert_allclose(x, np.log2(np.array([ff.d_max, ff.d_min]) / h.d0))
+    n_total = h.counts(-1).sum()
+    log2_n = (ff.intercept - ff.dimension * np.log([ff.d_max, ff.d_min])) / np.log(2)
+    np.testing.assert_allclose(y, log2_n + np.log2(100.0 / n_total))
+    rendered(ax.figure)
+
+
+def test_log_percent_larger_fit_options(scene):
+    _, h = scene
+    ax = plot.log_percent_larger(h, fit=(0, 5))
+    ff = h.fractal_dimension(fit=(0, 5))
+    assert ff.dimension != pytest.approx(h.fractal_dimension().dimension, abs=5e-3)
+    assert data_lines(ax)[-1].get_label() == f"D = {ff.dimension:.2f} (orders 0..5)"
+    ax = plot.log_percent_larger(h, fit=False)
+    assert len(data_lines(ax)) == len(h.snapshot_increments)
+    assert not any(t.startswith("D =") for t in legend_texts(ax))
+
+
+def test_log_number_larger(scene):
+    _, h = scene
+    ax = plot.log_number_larger(h)
+    lines = data_lines(ax)
+    assert len(lines) == len(h.snapshot_increments)
+    for ln, inc in zip(lines, h.snapshot_increments):
+        populated = h.counts(inc) > 0
+        d, n = h.number_larger(inc)
+        np.testing.assert_allclose(ln.get_xdata(), np.log2(d[populated] / h.d0))
+        np.testing.assert_allclose(ln.get_ydata(), np.log2(n[populated]))
+    assert lines[-1].get_ydata()[-1] == pytest.approx(np.log2(h.n_triangles[-1]))
+
+
+def test_percent_smaller_by_mass_in_grid_units(scene):
+    _, h = scene
+    ax = plot.percent_smaller_by_mass(h, relative=False)
+    lines = data_lines(ax)
+    assert len(lines) == len(h.snapshot_increments)
+    for ln, inc in zip(lines, h.snapshot_increments):
+        populated = h.counts(inc) > 0
+        d, p = h.percent_smaller_by_mass(inc)
+        np.testing.assert_allclose(ln.get_xdata(), d[populated])
+        np.testing.assert_allclose(ln.get_ydata(), p[populated])
+        assert ln.get_ydata()[0] == pytest.approx(100.0)  # everything is no larger than d0
+    assert "unit area" in ax.get_xlabel()
+    assert ax.get_xscale() == "log"
+
+
+def test_void_ratio_panel(scene):
+    _, h = scene
+    ax = plot.void_ratio(h)
+    (ln,) = data_lines(ax)
+    np.testing.assert_allclose(ln.get_xdata(), h.stress)
+    np.testing.assert_allclose(ln.get_ydata(), h.void_ratio())
+    assert ax.get_xscale() == "log"
+    ax = plot.void_ratio(h, k=2e-3, e0=0.9)
+    (ln,) = data_lines(ax)
+    np.testing.assert_allclose(ln.get_ydata(), h.void_ratio(k=2e-3, e0=0.9))
+    # the snapshot dots sit on the curve
+    (dots,) = ax.collections
+    np.testing.assert_allclose(
+        dots.get_offsets(),
+        np.column_stack([h.stress, h.void_ratio(k=2e-3, e0=0.9)])[h.snapshot_increments],
+    )
+
+
+def test_uniformity_coefficient_and_d10_panels(scene):
+    _, h = scene
+    ax = plot.uniformity_coefficient(h)
+    (ln,) = data_lines(ax)
+    np.testing.assert_allclose(ln.get_ydata(), h.uniformity_coefficient())
+    assert ax.get_xscale() == "log"
+    ax = plot.d10(h, snapshots=False)
+    (ln,) = data_lines(ax)
+    np.testing.assert_allclose(ln.get_ydata(), np.log2(h.d10_ratio()))
+    assert ax.get_xscale() == "log" and not ax.collections
+
+
+def test_stress_is_shown_relative_to_sigma0():
+    h = Sample(seed=0, sigma0=4.0).compress(increments=80)
+    ax = plot.void_ratio(h)
+    np.testing.assert_allclose(data_lines(ax)[0].get_xdata(), h.stress / 4.0)
+    ax = plot.percent_larger_by_number(h)
+    assert legend_texts(ax)[-1].endswith(f"{h.stress[-1] / 4.0:.3g}")
+
+
+def test_panels_need_increments():
+    h = Sample().history
+    for panel in (plot.percent_larger_by_number, plot.log_percent_larger, plot.void_ratio):
+        with pytest.raises(ValueError, match="no increments"):
+            panel(h)
+
+
+def test_panels_draw_on_given_axes(scene):
+    _, h = scene
+    fig, axes = plt.subplots(1, 7)
+    panels = (
+        plot.percent_larger_by_number,
+        plot.log_percent_larger,
+        plot.log_number_larger,
+        plot.percent_smaller_by_mass,
+        plot.void_ratio,
+        plot.uniformity_coefficient,
+        plot.d10,
+    )
+    for panel, ax in zip(panels, axes):
+        assert panel(h, ax) is ax
+    assert len(fig.axes) == 7
+
+
+def test_figure13(scene, tmp_path):
+    _, h = scene
+    fig = plot.figure13(h)
+    assert isinstance(fig, Figure)
+    visible = [ax for ax in fig.axes if ax.axison]
+    assert len(fig.axes) == 8 and len(visible) == 7
+    assert [ax.get_title(loc="left")[:3] for ax in visible] == [f"({c})" for c in "abcdefg"]
+    for ax in visible:
+        assert ax.get_xlabel() and ax.get_ylabel()
+        assert data_lines(ax)
+    # (b) keeps the fit in its legend; the snapshot legend is shared in the eighth cell
+    ff = h.fractal_dimension()
+    assert legend_texts(visible[1]) == [f"D = {ff.dimension:.2f} (orders {ff.r_min}..{ff.r_max})"]
+    assert len(legend_texts(fig.axes[7])) == len(h.snapshot_increments)
+    rendered(fig)
+    fig.savefig(tmp_path / "fig13.png", dpi=50)
+    assert (tmp_path / "fig13.png").stat().st_size > 0
+
+
+def test_figure13_passes_k_and_e0_to_the_void_ratio(scene):
+    _, h = scene
+    fig = plot.figure13(h, k=2e-3, e0=0.9)
+    (ln,) = data_lines(fig.axes[4])
+    np.testing.assert_allclose(ln.get_ydata(), h.void_ratio(k=2e-3, e0=0.9))
+    summary = fig.axes[7].texts[0].get_text()
+    assert f"e = {h.void_ratio(k=2e-3, e0=0.9)[-1]:.3f}" in summary
+
+
+def test_figure13_on_a_given_figure(scene):
+    _, h = scene
+    fig = plt.figure()
+    assert plot.figure13(h, fig=fig) is fig
+    assert len(fig.axes) == 8
+
+
+def test_the_engine_does_not_import_matplotlib(tmp_path):
+    code = (
+        "import sys\n"
+        "from fractalcrush import Sample\n"
+        "h = Sample(seed=0).compress(until_triangles=500)\n"
+        "h.fractal_dimension(); h.void_ratio(); h.uniformity_coefficient()\n"
+        "bad = [m for m in sys.modules if m.startswith(('matplotlib', 'fractalcrush.plot'))]\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True)
