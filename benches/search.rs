@@ -137,11 +137,7 @@ fn report(sample: &mut Sample, grow_time: Duration) {
     let (mut depth_sum, mut coord_sum) = (0u64, 0u64);
     for &t in &sample.queries {
         let c = tree.search_coordination(t);
-        assert_eq!(
-            c,
-            tree.coordination_of(t),
-            "search vs stored, leaf {t}"
-        );
+        assert_eq!(c, tree.coordination_of(t), "search vs stored, leaf {t}");
         depth_sum += u64::from(tree.depth(t));
         coord_sum += u64::from(c);
     }

@@ -5,6 +5,7 @@
 use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
 
+use crate::classes::{classes_pass, ClassBuckets};
 use crate::error::{Error, Result};
 use crate::tree::{Tree, IN_SAMPLE};
 
@@ -61,22 +62,22 @@ impl Weibull {
         let coordination_term = if self.a == 0.0 {
             0.0 // (C−2)^0 = 1 for every C, without forming 0 · ln(C−2)
         } else {
-            self.a * f64::from(c.max(3) - 2).ln()
+            self.a * libm::log(f64::from(c.max(3) - 2))
         };
-        -(r as f64) * std::f64::consts::LN_2 + self.m * (sigma / self.sigma0).ln()
+        -(r as f64) * std::f64::consts::LN_2 + self.m * libm::log(sigma / self.sigma0)
             - coordination_term
     }
 
     /// Survival probability `Ps` of eq. (1) as `ln Ps = −x` (≤ 0, possibly −∞ when `x`
     /// overflows, which is exact: Ps underflows to 0).
     pub fn log_survival(&self, r: i64, c: u32, sigma: f64) -> f64 {
-        -self.log_exponent(r, c, sigma).exp()
+        -libm::exp(self.log_exponent(r, c, sigma))
     }
 
     /// Fracture probability `1 − Ps = −expm1(−x)`, accurate for tiny `x` and exactly 1 when `x`
     /// overflows. Never NaN.
     pub fn fracture_probability(&self, r: i64, c: u32, sigma: f64) -> f64 {
-        -(self.log_survival(r, c, sigma)).exp_m1()
+        -libm::expm1(self.log_survival(r, c, sigma))
     }
 
     /// The stress at which an initial triangle (`d = d0`, `C = 3`) survives with probability
@@ -86,8 +87,8 @@ impl Weibull {
             return Err(invalid("initial_survival", "a number in (0, 1)", ps));
         }
         // ln(1/ps) = −ln ps, computed as −ln_1p(ps − 1) when ps is near 1.
-        let x = -(ps - 1.0).ln_1p();
-        let sigma = self.sigma0 * (x.ln() / self.m).exp();
+        let x = -libm::log1p(ps - 1.0);
+        let sigma = self.sigma0 * libm::exp(libm::log(x) / self.m);
         check_stress("initial stress", sigma)?;
         Ok(sigma)
     }
@@ -119,36 +120,34 @@ pub fn uniform_fine(rng: &mut ChaCha8Rng) -> f64 {
     }
 }
 
-/// Fracture probabilities of every (size order, co-ordination) class present in a pass, so
-/// a pass evaluates eq. (1) once per class instead of once per triangle.
-struct ClassTable {
-    r_max: usize,
-    c_max: usize,
+/// Fracture probabilities of the (size order, co-ordination) classes met in a pass, each
+/// evaluated once: eq. (1) depends on nothing else.
+struct ClassTable<'w> {
+    weibull: &'w Weibull,
+    sigma: f64,
+    stride: usize,
     q: Vec<f64>,
 }
 
-impl ClassTable {
-    fn new(tree: &Tree, weibull: &Weibull, sigma: f64) -> ClassTable {
-        let (mut r_max, mut c_max) = (0usize, 3usize);
-        for t in 0..tree.len() as u32 {
-            if tree.flag(t) == IN_SAMPLE {
-                r_max = r_max.max(tree.size_order(t) as usize);
-                c_max = c_max.max(tree.coordination_of(t) as usize);
-            }
+impl<'w> ClassTable<'w> {
+    fn new(tree: &Tree, weibull: &'w Weibull, sigma: f64) -> ClassTable<'w> {
+        let rows = tree.max_size_order().max(0) as usize + 1;
+        let stride = tree.max_coordination() as usize + 1;
+        ClassTable {
+            weibull,
+            sigma,
+            stride,
+            q: vec![f64::NAN; rows * stride],
         }
-        let mut q = vec![0.0; (r_max + 1) * (c_max + 1)];
-        for r in 0..=r_max {
-            for c in 3..=c_max {
-                q[r * (c_max + 1) + c] = weibull.fracture_probability(r as i64, c as u32, sigma);
-            }
-        }
-        ClassTable { r_max, c_max, q }
     }
 
     #[inline]
-    fn get(&self, r: usize, c: usize) -> f64 {
-        debug_assert!(r <= self.r_max && c <= self.c_max);
-        self.q[r * (self.c_max + 1) + c]
+    fn get(&mut self, r: i64, c: u32) -> f64 {
+        let slot = &mut self.q[r as usize * self.stride + c as usize];
+        if slot.is_nan() {
+            *slot = self.weibull.fracture_probability(r, c, self.sigma);
+        }
+        *slot
     }
 }
 
@@ -178,7 +177,7 @@ pub fn paper_pass(
     sigma: f64,
     max_triangles: u64,
 ) -> Result<PassOutcome> {
-    let table = ClassTable::new(tree, weibull, sigma);
+    let mut table = ClassTable::new(tree, weibull, sigma);
     let mut selected = Vec::new();
     let mut outcome = PassOutcome {
         candidates: tree.n_in_sample(),
@@ -188,8 +187,7 @@ pub fn paper_pass(
         if tree.flag(t) != IN_SAMPLE {
             continue;
         }
-        let r = tree.size_order(t) as usize;
-        let q = table.get(r, tree.coordination_of(t) as usize);
+        let q = table.get(tree.size_order(t), tree.coordination_of(t));
         // Selected if u > Ps, written as v < 1 − Ps with v = 1 − u, so that it is exact for
         // fracture probabilities below 2^−53 (see `uniform_fine`).
         if uniform_fine(rng) < q {
@@ -200,13 +198,48 @@ pub fn paper_pass(
         outcome.capped = true;
         return Ok(outcome);
     }
-    outcome.splits = vec![0; table.r_max + 1];
+    outcome.splits = vec![0; tree.max_size_order().max(0) as usize + 1];
     for &t in &selected {
         outcome.splits[tree.size_order(t) as usize] += 1;
         tree.split(t)?;
     }
     outcome.fractured = selected.len() as u64;
     Ok(outcome)
+}
+
+/// How a pass selects the triangles that fracture. Both have the distribution of the paper's
+/// pass; they consume the random stream differently, so their runs differ draw by draw.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Sampler {
+    /// One uniform draw per in-sample triangle per pass, in index order (the paper).
+    Paper,
+    /// One binomial draw per (size order, co-ordination) class per pass (see
+    /// [`crate::classes`]).
+    Classes(ClassBuckets),
+}
+
+impl Sampler {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Sampler::Paper => "paper",
+            Sampler::Classes(_) => "classes",
+        }
+    }
+
+    /// One pass at stress `sigma`.
+    pub fn pass(
+        &mut self,
+        tree: &mut Tree,
+        rng: &mut ChaCha8Rng,
+        weibull: &Weibull,
+        sigma: f64,
+        max_triangles: u64,
+    ) -> Result<PassOutcome> {
+        match self {
+            Sampler::Paper => paper_pass(tree, rng, weibull, sigma, max_triangles),
+            Sampler::Classes(b) => classes_pass(tree, b, rng, weibull, sigma, max_triangles),
+        }
+    }
 }
 
 /// What one stress increment did.
@@ -225,8 +258,10 @@ pub struct IncrementOutcome {
 /// Passes at a fixed stress until fewer than `tolerance × (triangles in the sample)` fracture in
 /// a pass (paper: 2 per cent); `tolerance = 0` means until a pass with no fracture. At most
 /// `max_passes` passes.
+#[allow(clippy::too_many_arguments)]
 pub fn increment(
     tree: &mut Tree,
+    sampler: &mut Sampler,
     rng: &mut ChaCha8Rng,
     weibull: &Weibull,
     sigma: f64,
@@ -247,7 +282,7 @@ pub fn increment(
     }
     let mut out = IncrementOutcome::default();
     loop {
-        let pass = paper_pass(tree, rng, weibull, sigma, max_triangles)?;
+        let pass = sampler.pass(tree, rng, weibull, sigma, max_triangles)?;
         if pass.capped {
             out.capped = true;
             return Ok(out);

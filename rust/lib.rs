@@ -12,6 +12,7 @@
 //! - [`geometry`]: vertex positions from `P` and `Z` by the paper's recursion, in exact integer
 //!   arithmetic.
 
+pub mod classes;
 pub mod error;
 pub mod fracture;
 pub mod geometry;

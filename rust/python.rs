@@ -10,8 +10,9 @@ use pyo3::types::PyBytes;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::classes::ClassBuckets;
 use crate::error::Error;
-use crate::fracture::{self, Weibull};
+use crate::fracture::{self, Sampler, Weibull};
 use crate::geometry;
 use crate::tree::{Tree, BOUNDARY, DISCARDED, IN_SAMPLE, SPLIT};
 
@@ -47,6 +48,7 @@ pub struct Engine {
     tree: Tree,
     weibull: Weibull,
     rng: ChaCha8Rng,
+    sampler: Sampler,
 }
 
 impl Engine {
@@ -68,8 +70,16 @@ impl Engine {
 #[pymethods]
 impl Engine {
     #[new]
-    #[pyo3(signature = (i, j, m, a, sigma0, seed))]
-    fn new(i: i64, j: i64, m: f64, a: f64, sigma0: f64, seed: u64) -> PyResult<Self> {
+    #[pyo3(signature = (i, j, m, a, sigma0, seed, sampler = "paper"))]
+    fn new(
+        i: i64,
+        j: i64,
+        m: f64,
+        a: f64,
+        sigma0: f64,
+        seed: u64,
+        sampler: &str,
+    ) -> PyResult<Self> {
         let side = |name: &'static str, v: i64| {
             u32::try_from(v).map_err(|_| {
                 to_py(Error::InvalidParameter {
@@ -81,11 +91,18 @@ impl Engine {
         };
         let tree = Tree::new(side("grid columns i", i)?, side("grid rows j", j)?).map_err(to_py)?;
         let weibull = Weibull::new(m, a, sigma0).map_err(to_py)?;
+        let sampler = make_sampler(sampler, &tree)?;
         Ok(Engine {
             tree,
             weibull,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            sampler,
         })
+    }
+
+    #[getter]
+    fn sampler(&self) -> &'static str {
+        self.sampler.name()
     }
 
     #[getter]
@@ -264,11 +281,17 @@ impl Engine {
         max_passes: u32,
         max_triangles: u64,
     ) -> PyResult<IncrementTuple<'py>> {
-        let (tree, rng, weibull) = (&mut self.tree, &mut self.rng, &self.weibull);
+        let (tree, sampler, rng, weibull) = (
+            &mut self.tree,
+            &mut self.sampler,
+            &mut self.rng,
+            &self.weibull,
+        );
         let out = py
             .allow_threads(|| {
                 fracture::increment(
                     tree,
+                    sampler,
                     rng,
                     weibull,
                     sigma,
@@ -288,7 +311,7 @@ impl Engine {
     }
 
     /// One pass at stress sigma; returns (candidates, splits per size order, fractured, capped).
-    fn paper_pass<'py>(
+    fn one_pass<'py>(
         &mut self,
         py: Python<'py>,
         sigma: f64,
@@ -325,6 +348,30 @@ impl Engine {
             self.tree.flags().into_pyarray(py),
             self.tree.coordination().into_pyarray(py),
         )
+    }
+
+    /// The class sampler's member lists, flattened for saving: (r, C, live, entries) per
+    /// class, or None for the paper's sampler.
+    #[allow(clippy::type_complexity)]
+    fn sampler_state(&self) -> Option<Vec<(u32, u32, u64, Vec<u32>)>> {
+        match &self.sampler {
+            Sampler::Paper => None,
+            Sampler::Classes(b) => Some(b.export()),
+        }
+    }
+
+    /// Restore the class sampler's lists saved by `sampler_state` (a mismatch with the tree
+    /// raises ValueError).
+    #[allow(clippy::type_complexity)]
+    fn set_sampler_state(&mut self, lists: Option<Vec<(u32, u32, u64, Vec<u32>)>>) -> PyResult<()> {
+        self.sampler = match lists {
+            None => Sampler::Paper,
+            Some(lists) => Sampler::Classes(
+                ClassBuckets::import(&self.tree, lists)
+                    .ok_or_else(|| PyValueError::new_err("class lists do not match the sample"))?,
+            ),
+        };
+        Ok(())
     }
 
     /// Rebuild an engine from `get_state`'s pieces; the arrays are checked (see
@@ -365,6 +412,7 @@ impl Engine {
             tree,
             weibull,
             rng: generator,
+            sampler: Sampler::Paper,
         })
     }
 
@@ -394,6 +442,16 @@ type EngineState<'py> = (
 
 /// (passes, splits per size order, fractured, hit_max_passes, capped)
 type IncrementTuple<'py> = (u32, Bound<'py, PyArray1<u64>>, u64, bool, bool);
+
+fn make_sampler(name: &str, tree: &Tree) -> PyResult<Sampler> {
+    match name {
+        "paper" => Ok(Sampler::Paper),
+        "classes" => Ok(Sampler::Classes(ClassBuckets::new(tree))),
+        other => Err(PyValueError::new_err(format!(
+            "sampler must be 'paper' or 'classes', got {other:?}"
+        ))),
+    }
+}
 
 fn check_c(c: u32) -> PyResult<()> {
     if c < 3 {

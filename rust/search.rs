@@ -35,7 +35,7 @@ pub fn search(
     let mut pair_index = 0usize;
     let mut pair_found = [false; 2];
     // STEP 2: k = n, the sibling.
-    stage2(tree, i, digit_buffer, visit);
+    stage2(tree, i, tree.digit(i), digit_buffer, visit);
     // Every in-sample leaf is at least two splits below the master (the grid takes 2n ≥ 2
     // passes), so the loop below never steps onto the master.
     debug_assert!(tree.parent(t) != MASTER);
@@ -45,8 +45,9 @@ pub fn search(
         i = tree.parent(i);
         // STEP 4: a '00' or '11' pair starting at i's digit is a candidate for k unless an
         // equal pair an even number of digits later was already found (condition (12)).
-        if !pair_found[pair_index] && tree.digit(i) == digit_buffer[digit_buffer.len() - 1] {
-            stage2(tree, i, digit_buffer, visit);
+        let z_i = tree.digit(i);
+        if !pair_found[pair_index] && z_i == digit_buffer[digit_buffer.len() - 1] {
+            stage2(tree, i, z_i, digit_buffer, visit);
             pair_found[pair_index] = true;
         }
         // STEP 5
@@ -64,6 +65,126 @@ pub fn search(
     !pair_found[pair_index]
 }
 
+/// The ancestors of a triangle with their last digits, read from `P[]` and `Z[]` only as far
+/// as a search asks: the three searches of a split (the affected triangle and the two children)
+/// share one walk, and each stops as soon as its answer is known. Entry 0 is the triangle.
+#[derive(Debug, Clone, Default)]
+pub struct Ancestors {
+    items: Vec<(u32, u8)>,
+}
+
+impl Ancestors {
+    /// Start the walk at `t` (not the master).
+    pub fn start(&mut self, tree: &Tree, t: u32) {
+        self.items.clear();
+        self.items.push((t, tree.digit(t)));
+    }
+
+    /// The `q`-th ancestor (0: the triangle itself) and its digit; the caller stays below
+    /// the master (`q` < the triangle's depth − 1).
+    #[inline]
+    fn get(&mut self, tree: &Tree, q: usize) -> (u32, u8) {
+        while self.items.len() <= q {
+            let p = tree.parent(self.items[self.items.len() - 1].0);
+            self.items.push((p, tree.digit(p)));
+        }
+        self.items[q]
+    }
+}
+
+/// [`search`] for a child (`child`, last digit `z_child`) of the triangle whose walk is
+/// `parent`: the same Stages 1–3, reading ancestors from the shared walk, and stopping Stage 1
+/// once equal pairs of both parities are found. That stop changes nothing: no further Stage 2
+/// can start (each parity starts at most one), and condition (14) then fails whatever the
+/// remaining digits are, so STEP 7 adds nothing.
+pub fn search_child(
+    tree: &Tree,
+    (child, z_child): (u32, u8),
+    parent: &mut Ancestors,
+    digit_buffer: &mut Vec<u8>,
+    visit: &mut impl FnMut(u32),
+) -> bool {
+    digit_buffer.clear();
+    // Position q of the child's walk: 0 is the child, q ≥ 1 the parent's walk at q − 1. The
+    // child of the master is at q = depth − 2.
+    let last = tree.depth(child) as usize - 2;
+    debug_assert!(
+        last >= 1,
+        "in-sample leaves lie two or more splits below the master"
+    );
+    let mut pair_index = 0usize;
+    let mut pair_found = [false; 2];
+    stage2(tree, child, z_child, digit_buffer, visit);
+    let mut z_prev = z_child;
+    for q in 1..=last {
+        digit_buffer.push(z_prev);
+        let (i, z_i) = parent.get(tree, q - 1);
+        if !pair_found[pair_index] && z_i == z_prev {
+            stage2(tree, i, z_i, digit_buffer, visit);
+            pair_found[pair_index] = true;
+            if pair_found == [true, true] {
+                return false;
+            }
+        }
+        pair_index = 1 - pair_index;
+        z_prev = z_i;
+    }
+    !pair_found[pair_index]
+}
+
+/// Co-ordination number by [`search_child`].
+pub fn coordination_of_child(
+    tree: &Tree,
+    child: (u32, u8),
+    parent: &mut Ancestors,
+    digit_buffer: &mut Vec<u8>,
+) -> u32 {
+    let mut count = 0u32;
+    let base_or_left = search_child(tree, child, parent, digit_buffer, &mut |_| count += 1);
+    count + u32::from(base_or_left)
+}
+
+/// [`affected_triangle`] for the triangle whose walk is `walk` (started at it), reading its
+/// ancestors from the shared walk.
+pub fn affected_from(tree: &Tree, walk: &mut Ancestors, digit_buffer: &mut Vec<u8>) -> Option<u32> {
+    digit_buffer.clear();
+    let t = walk.get(tree, 0).0;
+    let depth = tree.depth(t) as usize; // digits; position depth − 1 is the master
+    let mut pair_index = 1u8;
+    let mut pair_found = false;
+    let mut q = 0;
+    while q < depth - 1 && !pair_found {
+        let z_i = walk.get(tree, q).1;
+        if pair_index == 0 && z_i == digit_buffer[digit_buffer.len() - 1] {
+            pair_found = true;
+        }
+        digit_buffer.push(z_i);
+        pair_index = 1 - pair_index;
+        q += 1;
+    }
+    if !pair_found {
+        return None;
+    }
+    let mut i = if q == depth - 1 {
+        MASTER
+    } else {
+        walk.get(tree, q).0
+    };
+    while let Some(digit) = digit_buffer.pop() {
+        i = if digit == 0 {
+            tree.child1(i)
+        } else {
+            tree.child0(i)
+        };
+        match tree.flag(i) {
+            IN_SAMPLE => return Some(i),
+            SPLIT => {}
+            _ => return None,
+        }
+    }
+    None
+}
+
 #[inline]
 fn is_neighbour_flag(flag: u8) -> bool {
     flag == IN_SAMPLE || flag == BOUNDARY
@@ -75,10 +196,10 @@ fn is_neighbour_flag(flag: u8) -> bool {
 ///
 /// Slip 3: the printed `digit_counter`, `count` and `counter` are `digit_buffer.len()` (the
 /// number of buffered digits) and a loop counter; STEPS 6–7 test the former.
-fn stage2(tree: &Tree, i: u32, digit_buffer: &[u8], visit: &mut impl FnMut(u32)) {
-    // STEP 1: the sibling of i.
-    // The children of a split are adjacent (C1 = C0 + 1), so the sibling needs no look-up.
-    let mut j = if tree.digit(i) == 1 { i - 1 } else { i + 1 };
+fn stage2(tree: &Tree, i: u32, z_i: u8, digit_buffer: &[u8], visit: &mut impl FnMut(u32)) {
+    // STEP 1: the sibling of i. The children of a split are adjacent (C1 = C0 + 1), so the
+    // sibling needs no look-up.
+    let mut j = if z_i == 1 { i - 1 } else { i + 1 };
     // STEPS 2–5
     let mut counter = digit_buffer.len();
     loop {

@@ -105,8 +105,13 @@ pub struct Tree {
     /// Un-split elements outside the sample after the initial grid (BOUNDARY + DISCARDED).
     outside: u32,
     n_in_sample: u64,
-    /// Reused digit buffer of the search, so a query allocates nothing.
+    /// Upper bounds on the co-ordination and string length of any in-sample leaf (running
+    /// maxima: they never decrease), so a pass can size its table of probabilities.
+    max_coordination: u32,
+    max_digits: u16,
+    /// Reused buffers of the search, so a query allocates nothing.
     scratch: Vec<u8>,
+    chain: search::Ancestors,
 }
 
 impl Tree {
@@ -143,7 +148,10 @@ impl Tree {
             n,
             outside: 0,
             n_in_sample: 0,
+            max_coordination: 3,
+            max_digits: 1,
             scratch: Vec::new(),
+            chain: search::Ancestors::default(),
         };
         // Vertices (right angle R, then A, B counter-clockwise) of each element, used only here.
         let mut vertices: Vec<[(i64, i64); 3]> = vec![[(0, 0), (side, 0), (0, side)]];
@@ -184,6 +192,7 @@ impl Tree {
         for t in 0..tree.nodes.len() as u32 {
             if tree.flag(t) == IN_SAMPLE {
                 tree.nodes[t as usize].coordination = tree.search_coordination(t);
+                tree.max_digits = tree.max_digits.max(tree.nodes[t as usize].digits);
             }
         }
         Ok(tree)
@@ -246,14 +255,18 @@ impl Tree {
                     && z[e] as usize == e - first
                     && p[first] == p[first + 1];
                 if !ok {
-                    return Err(bad(format!("element {e} is not a child appended by a split")));
+                    return Err(bad(format!(
+                        "element {e} is not a child appended by a split"
+                    )));
                 }
                 if f[e] != SPLIT && f[e] != IN_SAMPLE {
                     return Err(bad(format!("element {e} outside the sample")));
                 }
                 let d: &Node = &nodes[parent];
                 if u32::from(d.digits) >= MAX_DIGITS {
-                    return Err(bad(format!("element {e} is deeper than {MAX_DIGITS} digits")));
+                    return Err(bad(format!(
+                        "element {e} is deeper than {MAX_DIGITS} digits"
+                    )));
                 }
                 d.digits + 1
             };
@@ -285,8 +298,17 @@ impl Tree {
             n: tree.n,
             outside,
             n_in_sample: in_sample,
+            max_coordination: 3,
+            max_digits: 1,
             scratch: Vec::new(),
+            chain: search::Ancestors::default(),
         };
+        for node in &rebuilt.nodes {
+            if node.f() == IN_SAMPLE {
+                rebuilt.max_coordination = rebuilt.max_coordination.max(node.coordination);
+                rebuilt.max_digits = rebuilt.max_digits.max(node.digits);
+            }
+        }
         // The stored co-ordination must be the search's: checking every leaf would cost a
         // whole search pass, so check a spread of them.
         let leaves = rebuilt.leaves();
@@ -300,6 +322,12 @@ impl Tree {
     }
 
     fn append_children(&mut self, t: u32) -> (u32, u32) {
+        if self.nodes.capacity() - self.nodes.len() < 2 {
+            // Grow by an eighth rather than doubling: past a reservation for N(k) the sample
+            // usually needs only a few per cent more, and doubling would waste up to half.
+            let extra = (self.nodes.len() / 8).max(1024);
+            self.nodes.reserve_exact(extra);
+        }
         let first = self.nodes.len() as u32;
         let digits = self.nodes[t as usize].digits + 1;
         for digit in 0..2u8 {
@@ -321,6 +349,11 @@ impl Tree {
     /// `t`'s hypotenuse that is at least as large, if it is in the sample (paper, "Calculating the
     /// probabilities"). Returns the children's indices.
     pub fn split(&mut self, t: u32) -> Result<(u32, u32)> {
+        self.split_reporting(t).map(|(a, b, _)| (a, b))
+    }
+
+    /// [`Tree::split`], also returning the triangle whose co-ordination rose by one.
+    pub fn split_reporting(&mut self, t: u32) -> Result<(u32, u32, Option<u32>)> {
         self.check_in_sample(t)?;
         let len = self.nodes.len() as u64;
         if len + 2 > u64::from(u32::MAX) {
@@ -336,17 +369,27 @@ impl Tree {
                 got: format!("a split of element {t}, which already has {MAX_DIGITS}"),
             });
         }
-        let affected = self.affected_triangle(t);
+        let (mut buf, mut chain) = (
+            std::mem::take(&mut self.scratch),
+            std::mem::take(&mut self.chain),
+        );
+        chain.start(self, t);
+        let affected = search::affected_from(self, &mut chain, &mut buf);
         let (a, b) = self.append_children(t);
         self.nodes[t as usize].set_f(SPLIT);
         self.nodes[t as usize].coordination = 0;
-        self.nodes[a as usize].coordination = self.search_coordination(a);
-        self.nodes[b as usize].coordination = self.search_coordination(b);
+        for (child, digit) in [(a, 0u8), (b, 1u8)] {
+            self.nodes[child as usize].coordination =
+                search::coordination_of_child(self, (child, digit), &mut chain, &mut buf);
+        }
+        (self.scratch, self.chain) = (buf, chain);
         if let Some(x) = affected {
             self.nodes[x as usize].coordination += 1;
+            self.max_coordination = self.max_coordination.max(self.coordination_of(x));
         }
+        self.max_digits = self.max_digits.max(self.nodes[a as usize].digits);
         self.n_in_sample += 1;
-        Ok((a, b))
+        Ok((a, b, affected))
     }
 
     /// Reserve room for the arrays to hold a sample of `k` in-sample triangles without
@@ -483,6 +526,31 @@ impl Tree {
     }
     pub fn n_in_sample(&self) -> u64 {
         self.n_in_sample
+    }
+
+    /// No in-sample leaf has a larger co-ordination (a bound, not always attained).
+    pub fn max_coordination(&self) -> u32 {
+        self.max_coordination
+    }
+    /// No in-sample leaf has a larger size order (a bound).
+    pub fn max_size_order(&self) -> i64 {
+        i64::from(self.max_digits) - i64::from(2 * self.n + 1)
+    }
+
+    /// Ask the processor to bring element `t`'s record into cache (a hint; no effect on
+    /// results, and nothing on targets without the instruction).
+    #[inline]
+    pub fn prefetch(&self, t: u32) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(node) = self.nodes.get(t as usize) {
+            // SAFETY: prefetching is a hint that never faults, and the pointer is valid.
+            unsafe {
+                use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                _mm_prefetch::<_MM_HINT_T0>((node as *const Node).cast::<i8>());
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = t;
     }
 
     /// `P[t]`.

@@ -199,14 +199,15 @@ fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize
         };
         let t = leaves.swap_remove(pos);
         let parent_c = tree.coordination_of(t);
-        let (a, b) = tree.split(t).unwrap();
+        // The paper's affected-triangle routine (its own ancestor walk) and the one the split
+        // runs (the shared ancestor chain) agree; geometry checks the result below.
+        let paper_affected = tree.affected_triangle(t);
+        let (a, b, affected) = tree.split_reporting(t).unwrap();
+        assert_eq!(affected, paper_affected);
         assert_eq!(tree.flag(t), SPLIT);
         // Children never exceed the parent's co-ordination, and both equal it only at 3
         // (paper, "Adjacency and co-ordination number").
-        let (ca, cb) = (
-            tree.coordination_of(a),
-            tree.coordination_of(b),
-        );
+        let (ca, cb) = (tree.coordination_of(a), tree.coordination_of(b));
         assert!(
             ca <= parent_c && cb <= parent_c,
             "children {ca}, {cb} of a parent with {parent_c}"
@@ -237,10 +238,7 @@ fn initial_grids_have_coordination_three_and_the_papers_z() {
         let mut t = Tree::new(i, j).unwrap();
         assert_eq!(t.n_in_sample(), 2 * u64::from(i) * u64::from(j));
         assert_eq!(t.len() as u64, t.elements_for(t.n_in_sample()).unwrap());
-        assert!(t
-            .leaves()
-            .iter()
-            .all(|&l| t.coordination_of(l) == 3));
+        assert!(t.leaves().iter().all(|&l| t.coordination_of(l) == 3));
         if i * j <= 256 {
             check_against_geometry(&mut t);
         }

@@ -72,7 +72,7 @@ def test_pass_selects_with_the_survival_probability():
         s = Sample(grid=(64, 64), m=5.0, a=4.0, seed=seed)
         sigma = (-math.log1p(-q)) ** (1 / 5.0)
         assert s.fracture_probability(0, 3, sigma) == pytest.approx(q, rel=1e-14)
-        cand, splits, fractured, capped = s._engine.paper_pass(sigma, 10**9)
+        cand, splits, fractured, capped = s.fracture_pass(sigma)
         assert cand == 8192 and not capped and splits[0] == fractured
         total += fractured
     n = 40 * 8192
@@ -81,10 +81,10 @@ def test_pass_selects_with_the_survival_probability():
 
 def test_pass_at_certain_fracture_splits_everything_and_at_tiny_stress_nothing():
     s = Sample(grid=(6, 10), m=5, a=0)
-    cand, splits, fractured, _ = s._engine.paper_pass(1e200, 10**9)
+    cand, splits, fractured, _ = s.fracture_pass(1e200)
     assert fractured == cand == 120 and s.n_in_sample == 240
     s = Sample(grid=(6, 10), m=5, a=0)
-    assert s._engine.paper_pass(1e-200, 10**9)[2] == 0
+    assert s.fracture_pass(1e-200).fractured == 0
 
 
 def test_compress_is_deterministic_and_resumable_in_pieces():

@@ -78,6 +78,13 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--snapshot-every", type=int, default=35, help="increments between size distributions"
     )
+    g.add_argument(
+        "--sampler",
+        choices=["paper", "classes"],
+        default="paper",
+        help="paper: a uniform draw per triangle per pass; classes: a binomial draw per "
+        "(size, co-ordination) class, same distribution, cost proportional to fractures",
+    )
     g = run.add_argument_group("stopping (default: --until-triangles 130000)")
     g.add_argument("--until-triangles", type=int, help="stop once the sample has this many")
     g.add_argument("--until-stress", type=float, help="stop before exceeding this stress (s/s0)")
@@ -139,6 +146,7 @@ def _run(args: argparse.Namespace) -> int:
         tolerance=args.tolerance,
         max_passes=args.max_passes,
         snapshot_every=args.snapshot_every,
+        sampler=args.sampler,
     )
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

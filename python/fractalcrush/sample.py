@@ -10,13 +10,14 @@ import signal
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from . import _core, _store
 from .history import History, _Recorder
 
-__all__ = ["Sample", "StopReason"]
+__all__ = ["PassResult", "Sample", "StopReason"]
 
 
 def _check_real(name: str, value: object, lo: float, hi: float, *, lo_open: bool = False) -> float:
@@ -52,6 +53,17 @@ def _check_class(r: object, c: object, stress: object) -> tuple[int, int, float]
 def _read_only(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
+
+
+class PassResult(NamedTuple):
+    """What `Sample.fracture_pass` did."""
+
+    candidates: int
+    """Triangles in the sample at the start of the pass."""
+    splits: np.ndarray
+    """Splits per size order r."""
+    fractured: int
+    capped: bool
 
 
 class StopReason:
@@ -107,6 +119,13 @@ class Sample:
     snapshot_every : int
         Increments between particle-size snapshots of the history (paper: 35, a stress ratio
         of about sqrt(2)).
+    sampler : {"paper", "classes"}
+        How a pass selects the triangles that fracture. ``"paper"``: one uniform draw per
+        triangle per pass, selected if ``u > Ps`` (the paper's procedure). ``"classes"``: one
+        Binomial(n, 1 − Ps) draw per class of triangles sharing a size order and
+        co-ordination, then that many members chosen uniformly — the same distribution at a
+        cost proportional to the fractures. The two consume random numbers differently, so a
+        seed gives different (equally distributed) runs.
 
     Examples
     --------
@@ -129,6 +148,7 @@ class Sample:
         tolerance: float = 0.02,
         max_passes: int = 10_000,
         snapshot_every: int = 35,
+        sampler: str = "paper",
     ) -> None:
         try:
             i, j = grid
@@ -151,7 +171,9 @@ class Sample:
         )
         if initial_survival >= 1.0:
             raise ValueError(f"initial_survival must be in (0, 1), got {initial_survival!r}")
-        self._engine = _core.Engine(i, j, m, a, sigma0, seed)
+        if sampler not in ("paper", "classes"):
+            raise ValueError(f"sampler must be 'paper' or 'classes', got {sampler!r}")
+        self._engine = _core.Engine(i, j, m, a, sigma0, seed, sampler)
         self._seed = seed
         self._recorder: _Recorder | None = None
 
@@ -179,6 +201,11 @@ class Sample:
     @property
     def seed(self) -> int:
         return self._seed
+
+    @property
+    def sampler(self) -> str:
+        """``"paper"`` or ``"classes"`` (see the class docstring)."""
+        return self._engine.sampler
 
     @property
     def factor(self) -> float:
@@ -355,6 +382,16 @@ class Sample:
         it with probability `initial_survival`: ``σ0 (ln(1/Ps))^(1/m)``."""
         return self._engine.initial_stress(self._stepping.initial_survival)
 
+    def fracture_pass(self, stress: float, max_triangles: int = 2**31 - 1) -> PassResult:
+        """One pass at `stress` outside the stress stepping (not recorded in the history):
+        every triangle fractures with probability ``1 − Ps`` of eq. (1), the selected ones
+        splitting at the end of the pass. If they would bring the sample above
+        `max_triangles`, nothing splits and ``capped`` is true."""
+        stress = _check_real("stress", stress, 1e-300, 1e300)
+        max_triangles = _check_int("max_triangles", max_triangles, 1, 2**32 - 1)
+        cand, splits, fractured, capped = self._engine.one_pass(stress, max_triangles)
+        return PassResult(cand, np.asarray(splits, dtype=np.int64), fractured, capped)
+
     def counts_by_order(self) -> np.ndarray:
         """Triangles in the sample per size order r (index r)."""
         return self._engine.counts_by_order()
@@ -390,6 +427,7 @@ class Sample:
             "tolerance": self.tolerance,
             "max_passes": self.max_passes,
             "snapshot_every": self.snapshot_every,
+            "sampler": self.sampler,
         }
 
     @property
@@ -451,6 +489,10 @@ class Sample:
         max_triangles = _check_int("max_triangles", max_triangles, 1, 2**31 - 1)
         rec = self._get_recorder()
         st = self._stepping
+        if until_triangles is not None and until_triangles > self.n_in_sample:
+            # Allocate N(k) elements at once rather than growing (paper: the storage for k
+            # triangles is known in advance); the last increment's overshoot grows by 1/8.
+            self._engine.reserve_for(min(until_triangles, max_triangles))
         done = 0
         bar = _progress_bar(progress, until_triangles, increments)
         stopped_by = StopReason.INCREMENTS
@@ -548,6 +590,11 @@ class Sample:
             "stepping": self._stepping.__dict__,
             "recorder": None,
         }
+        lists = self._engine.sampler_state()
+        if lists is not None:
+            arrays["class_keys"] = np.array([(r, c, live) for r, c, live, _ in lists], np.uint64)
+            arrays["class_sizes"] = np.array([len(e) for *_, e in lists], np.uint64)
+            arrays["class_entries"] = np.array([t for *_, e in lists for t in e], dtype=np.uint32)
         rec = self._recorder
         if rec is not None:
             h = rec.history()
@@ -591,6 +638,15 @@ class Sample:
                 ]
             ),
         )
+        if "class_keys" in arrays:
+            keys, sizes = arrays["class_keys"], arrays["class_sizes"]
+            ends = np.cumsum(sizes.astype(np.int64))
+            entries = arrays["class_entries"]
+            lists = [
+                (int(r), int(c), int(live), entries[end - size : end].tolist())
+                for (r, c, live), size, end in zip(keys, sizes, ends)
+            ]
+            engine.set_sampler_state(lists)
         self = cls.__new__(cls)
         self._engine = engine
         self._seed = int(header["seed"])
