@@ -309,8 +309,18 @@ class Sample:
         """Fracture in-sample triangle ``i``; returns its children (digit 0, digit 1). The
         children's co-ordination numbers come from the search, and the one triangle on ``i``'s
         hypotenuse that is at least as large gains one (paper, "Calculating the
-        probabilities")."""
-        return self._engine.split(_check_int("i", i, -(2**63)))
+        probabilities").
+
+        Only before the first `compress`: the history records every split from then on, and
+        a split outside the stress stepping would make it disagree with the sample."""
+        if self._recorder is not None and self._recorder.n_increments:
+            raise RuntimeError(
+                "split() after compress() would put the sample out of step with its history; "
+                "split before compressing, or start a new Sample"
+            )
+        children = self._engine.split(_check_int("i", i, -(2**63)))
+        self._recorder = None  # an empty record: remade from the current counts when needed
+        return children
 
     def neighbours(self, i: int) -> list[int]:
         """In-sample and BOUNDARY triangles sharing a piece of edge with in-sample triangle
@@ -400,18 +410,23 @@ class Sample:
     @property
     def history(self) -> History:
         """The record of every increment applied so far (an empty history before any)."""
-        return self._get_recorder().history()
+        if self._recorder is None:
+            return self._new_recorder().history()
+        return self._recorder.history()
+
+    def _new_recorder(self) -> _Recorder:
+        return _Recorder(
+            d0=self.d0,
+            initial_counts=self.counts_by_order(),
+            first_stress=self.initial_stress(),
+            factor=self.factor,
+            snapshot_every=self.snapshot_every,
+            parameters=self.parameters(),
+        )
 
     def _get_recorder(self) -> _Recorder:
         if self._recorder is None:
-            self._recorder = _Recorder(
-                d0=self.d0,
-                initial_counts=self.counts_by_order(),
-                first_stress=self.initial_stress(),
-                factor=self.factor,
-                snapshot_every=self.snapshot_every,
-                parameters=self.parameters(),
-            )
+            self._recorder = self._new_recorder()
         return self._recorder
 
     def parameters(self) -> dict[str, object]:
@@ -433,7 +448,8 @@ class Sample:
     @property
     def next_stress(self) -> float:
         """The stress of the next increment: ``σ_1 · factor^k`` after ``k`` increments."""
-        return self._get_recorder().stress_of(self._get_recorder().n_increments)
+        rec = self._recorder or self._new_recorder()
+        return rec.stress_of(rec.n_increments)
 
     def compress(
         self,
@@ -639,8 +655,8 @@ class Sample:
             ),
         )
         if "class_keys" in arrays:
-            keys, sizes = arrays["class_keys"], arrays["class_sizes"]
-            ends = np.cumsum(sizes.astype(np.int64))
+            keys, sizes = arrays["class_keys"], arrays["class_sizes"].astype(np.int64)
+            ends = np.cumsum(sizes)
             entries = arrays["class_entries"]
             lists = [
                 (int(r), int(c), int(live), entries[end - size : end].tolist())

@@ -1,0 +1,146 @@
+"""Wall time, splits per second and memory of the compression against sample size, for both
+samplers and for the pure-Python reference (`benches/reference.py`) where it can finish.
+
+    python benches/scaling.py [--sizes 1.3e5,1e6,1e7] [--repeats 3] [--reference-max 1.3e5]
+
+Each run is a fresh process (the paper's 5 x 5 scene, m = 5, a = 4, compressed until the
+sample holds N triangles) so that its peak resident memory is its own. Prints a Markdown table
+with the median wall time of `Sample.compress` over the repeats (seeds 0, 1, ...), splits per
+second, and bytes per in-sample triangle at peak RSS, whole process and above the interpreter's
+own footprint (measured before the sample grows).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+ONE_RUN = r"""
+import json, resource, sys, time
+from fractalcrush import Sample
+n, sampler, seed, strength = int(sys.argv[1]), sys.argv[2], int(sys.argv[3]), sys.argv[4]
+kw = {} if strength == "paper" else {"strength": strength}
+s = Sample(seed=seed, sampler=sampler, **kw)
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+t0 = time.perf_counter()
+h = s.compress(until_triangles=n, max_triangles=4 * n)
+dt = time.perf_counter() - t0
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print(json.dumps({"seconds": dt, "triangles": s.n_in_sample, "splits": s.n_in_sample - 50,
+                  "peak": peak, "base": base, "increments": len(h),
+                  "passes": int(h.passes.sum())}))
+"""
+
+
+def one(n: int, sampler: str, seed: int, strength: str = "paper") -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", ONE_RUN, str(n), sampler, str(seed), strength],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(out.stdout)
+
+
+def reference(n: int, seed: int) -> dict:
+    out = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(HERE, "reference.py"),
+            "--until-triangles",
+            str(n),
+            "--seed",
+            str(seed),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    r = json.loads(out.stdout)
+    return {
+        "seconds": r["seconds"],
+        "triangles": r["n_triangles"],
+        "splits": r["n_triangles"] - 50,
+        "peak": None,
+        "base": None,
+    }
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--sizes", default="1.3e5,1e6,1e7", help="comma-separated triangle counts")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--samplers", default="paper,classes")
+    p.add_argument("--strengths", default="paper", help="paper and/or quenched")
+    p.add_argument(
+        "--reference-max",
+        type=float,
+        default=1.3e5,
+        help="largest N for the pure-Python reference (0: skip it)",
+    )
+    args = p.parse_args()
+    sizes = [int(float(v)) for v in args.sizes.split(",")]
+    print(f"Machine: {machine()}\n")
+    print(
+        "| run | N | triangles | wall s (median) | splits/s | bytes/triangle (peak RSS) "
+        "| above interpreter |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    medians: dict[tuple[str, int], float] = {}
+    for n in sizes:
+        rows = []
+        if n <= args.reference_max:
+            rows.append(("pure-Python reference", [reference(n, s) for s in range(args.repeats)]))
+        for strength in args.strengths.split(","):
+            for sampler in args.samplers.split(","):
+                label = f"{strength} strengths, {sampler} sampler"
+                rows.append((label, [one(n, sampler, s, strength) for s in range(args.repeats)]))
+        for label, runs in rows:
+            wall = statistics.median(r["seconds"] for r in runs)
+            medians[(label, n)] = wall
+            splits = statistics.median(r["splits"] for r in runs)
+            tri = statistics.median(r["triangles"] for r in runs)
+            if runs[0]["peak"] is not None:
+                bpt = statistics.median(r["peak"] / r["triangles"] for r in runs)
+                above = statistics.median((r["peak"] - r["base"]) / r["triangles"] for r in runs)
+                mem = f"{bpt:.1f} | {above:.1f}"
+            else:
+                mem = "- | -"
+            print(
+                f"| {label} | {n:.3g} | {tri:.0f} | {wall:.3f} | {splits / wall:.3g} | {mem} |",
+                flush=True,
+            )
+    ref = [(n, w) for (lbl, n), w in medians.items() if lbl == "pure-Python reference"]
+    for n, w in ref:
+        for (lbl, m), w2 in medians.items():
+            if m == n and lbl != "pure-Python reference":
+                print(
+                    f"\nspeed-up over the pure-Python reference at N = {n:.3g}, {lbl}: "
+                    f"{w / w2:.0f}x",
+                    end="",
+                )
+    print()
+
+
+if __name__ == "__main__":
+    main()
