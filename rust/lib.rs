@@ -16,6 +16,7 @@ pub mod classes;
 pub mod error;
 pub mod fracture;
 pub mod geometry;
+pub mod quenched;
 pub mod search;
 pub mod tree;
 

@@ -14,6 +14,7 @@ use crate::classes::ClassBuckets;
 use crate::error::Error;
 use crate::fracture::{self, Sampler, Weibull};
 use crate::geometry;
+use crate::quenched::{self, Quenched};
 use crate::tree::{Tree, BOUNDARY, DISCARDED, IN_SAMPLE, SPLIT};
 
 create_exception!(
@@ -49,9 +50,21 @@ pub struct Engine {
     weibull: Weibull,
     rng: ChaCha8Rng,
     sampler: Sampler,
+    /// Thresholds and event queue when grain strengths are drawn once.
+    quenched: Option<Quenched>,
+    /// With quenched strengths: events in continuous stress (true) or batch passes (false).
+    continuous: bool,
 }
 
 impl Engine {
+    fn quenched_ref(&self) -> PyResult<&Quenched> {
+        self.quenched.as_ref().ok_or_else(|| {
+            PyValueError::new_err(
+                "this sample has the paper's strengths (strength='paper'): no thresholds",
+            )
+        })
+    }
+
     fn index(&self, t: i64) -> PyResult<u32> {
         if t < 0 {
             return Err(PyIndexError::new_err(format!(
@@ -70,7 +83,8 @@ impl Engine {
 #[pymethods]
 impl Engine {
     #[new]
-    #[pyo3(signature = (i, j, m, a, sigma0, seed, sampler = "paper"))]
+    #[pyo3(signature = (i, j, m, a, sigma0, seed, sampler = "paper", strength = "paper", stepping = "increments"))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         i: i64,
         j: i64,
@@ -79,6 +93,8 @@ impl Engine {
         sigma0: f64,
         seed: u64,
         sampler: &str,
+        strength: &str,
+        stepping: &str,
     ) -> PyResult<Self> {
         let side = |name: &'static str, v: i64| {
             u32::try_from(v).map_err(|_| {
@@ -92,12 +108,80 @@ impl Engine {
         let tree = Tree::new(side("grid columns i", i)?, side("grid rows j", j)?).map_err(to_py)?;
         let weibull = Weibull::new(m, a, sigma0).map_err(to_py)?;
         let sampler = make_sampler(sampler, &tree)?;
+        let quenched = match strength {
+            "paper" => None,
+            "quenched" => Some(Quenched::new(&tree, &weibull, seed)),
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "strength must be 'paper' or 'quenched', got {other:?}"
+                )))
+            }
+        };
+        let continuous =
+            match stepping {
+                "increments" => false,
+                "continuous" if quenched.is_some() => true,
+                "continuous" => return Err(PyValueError::new_err(
+                    "stepping='continuous' needs strength='quenched': with the paper's strengths \
+                     every pass is a fresh trial and there is no event to step to",
+                )),
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "stepping must be 'increments' or 'continuous', got {other:?}"
+                    )))
+                }
+            };
         Ok(Engine {
             tree,
             weibull,
             rng: ChaCha8Rng::seed_from_u64(seed),
             sampler,
+            quenched,
+            continuous,
         })
+    }
+
+    #[getter]
+    fn strength(&self) -> &'static str {
+        if self.quenched.is_some() {
+            "quenched"
+        } else {
+            "paper"
+        }
+    }
+
+    #[getter]
+    fn stepping(&self) -> &'static str {
+        if self.continuous {
+            "continuous"
+        } else {
+            "increments"
+        }
+    }
+
+    /// With quenched strengths: the stress reached so far (largest σ_c split), 0 before any.
+    #[getter]
+    fn event_stress(&self) -> Option<f64> {
+        self.quenched.as_ref().map(|q| q.stress)
+    }
+
+    /// Threshold x* of element t (quenched strengths only).
+    fn threshold(&self, t: i64) -> PyResult<f64> {
+        let t = self.index(t)?;
+        let q = self.quenched_ref()?;
+        Ok(q.threshold_of(&self.tree, t))
+    }
+
+    /// Critical stress σ_c of in-sample triangle t at its current co-ordination (quenched).
+    fn critical_stress(&self, t: i64) -> PyResult<f64> {
+        let t = self.leaf(t)?;
+        let q = self.quenched_ref()?;
+        Ok(q.critical_stress(&self.tree, &self.weibull, t))
+    }
+
+    #[getter]
+    fn queue_bytes(&self) -> usize {
+        self.quenched.as_ref().map_or(0, Quenched::heap_bytes)
     }
 
     #[getter]
@@ -271,8 +355,9 @@ impl Engine {
         self.weibull.initial_stress(survival).map_err(to_py)
     }
 
-    /// One stress increment of the paper's passes. Returns (passes, splits per size order,
-    /// fractured, hit_max_passes, capped).
+    /// One stress increment: the paper's passes, or with quenched strengths the events up to
+    /// `sigma` (continuous) or batch passes at `sigma`. Returns (passes, splits per size
+    /// order, fractured, hit_max_passes, capped).
     fn increment<'py>(
         &mut self,
         py: Python<'py>,
@@ -287,9 +372,25 @@ impl Engine {
             &mut self.rng,
             &self.weibull,
         );
+        let (quenched, continuous) = (&mut self.quenched, self.continuous);
         let out = py
-            .allow_threads(|| {
-                fracture::increment(
+            .allow_threads(|| match quenched {
+                Some(q) if continuous => {
+                    fracture::check_stress("stress", sigma)?;
+                    let ev = q.advance(tree, weibull, sigma, max_triangles)?;
+                    Ok(fracture::IncrementOutcome {
+                        passes: 0,
+                        splits: ev.splits,
+                        fractured: ev.fractured,
+                        hit_max_passes: false,
+                        capped: ev.capped,
+                    })
+                }
+                Some(q) => {
+                    fracture::check_stress("stress", sigma)?;
+                    quenched::batch_increment(q, tree, weibull, sigma, max_passes, max_triangles)
+                }
+                None => fracture::increment(
                     tree,
                     sampler,
                     rng,
@@ -298,7 +399,7 @@ impl Engine {
                     tolerance,
                     max_passes,
                     max_triangles,
-                )
+                ),
             })
             .map_err(to_py)?;
         Ok((
@@ -374,6 +475,27 @@ impl Engine {
         Ok(())
     }
 
+    /// Quenched state for saving: (seed key, stress reached, continuous), or None.
+    fn quenched_state(&self) -> Option<(u64, f64, bool)> {
+        self.quenched
+            .as_ref()
+            .map(|q| (q.seed_key(), q.stress, self.continuous))
+    }
+
+    /// Restore quenched strengths saved by `quenched_state` (the queue is rebuilt).
+    fn set_quenched_state(&mut self, state: Option<(u64, f64, bool)>) {
+        match state {
+            None => {
+                self.quenched = None;
+                self.continuous = false;
+            }
+            Some((key, stress, continuous)) => {
+                self.quenched = Some(Quenched::restore(&self.tree, &self.weibull, key, stress));
+                self.continuous = continuous;
+            }
+        }
+    }
+
     /// Rebuild an engine from `get_state`'s pieces; the arrays are checked (see
     /// `Tree::from_parts`) and a bad state raises ValueError.
     #[staticmethod]
@@ -413,6 +535,8 @@ impl Engine {
             weibull,
             rng: generator,
             sampler: Sampler::Paper,
+            quenched: None,
+            continuous: false,
         })
     }
 

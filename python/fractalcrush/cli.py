@@ -85,6 +85,19 @@ def _parser() -> argparse.ArgumentParser:
         help="paper: a uniform draw per triangle per pass; classes: a binomial draw per "
         "(size, co-ordination) class, same distribution, cost proportional to fractures",
     )
+    g.add_argument(
+        "--strength",
+        choices=["paper", "quenched"],
+        default="paper",
+        help="paper: every pass a fresh trial; quenched: each grain draws its strength once",
+    )
+    g.add_argument(
+        "--stepping",
+        choices=["increments", "continuous"],
+        default=None,
+        help="quenched only: continuous (exact, event-driven; the default) or increments "
+        "(passes at each stress until none is past its threshold)",
+    )
     g = run.add_argument_group("stopping (default: --until-triangles 130000)")
     g.add_argument("--until-triangles", type=int, help="stop once the sample has this many")
     g.add_argument("--until-stress", type=float, help="stop before exceeding this stress (s/s0)")
@@ -147,6 +160,8 @@ def _run(args: argparse.Namespace) -> int:
         max_passes=args.max_passes,
         snapshot_every=args.snapshot_every,
         sampler=args.sampler,
+        strength=args.strength,
+        stepping=args.stepping,
     )
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

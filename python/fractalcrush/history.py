@@ -275,6 +275,9 @@ class _Recorder:
         self.hit_max_passes: list[bool] = []
         self.stopped_by = ""
         self.capped_at: int | None = None
+        #: Increments that reached their grid stress (a capped continuous run ends with one
+        #: that did not).
+        self.grid_steps = 0
 
     @property
     def n_increments(self) -> int:
@@ -293,7 +296,8 @@ class _Recorder:
             self._pw = [self.first_stress]
         return self._pw
 
-    def append(self, sigma, n_triangles, passes, splits, hit_max_passes) -> None:
+    def append(self, sigma, n_triangles, passes, splits, hit_max_passes, complete=True) -> None:
+        self.grid_steps += bool(complete)
         self.stress.append(sigma)
         self.n_triangles.append(n_triangles)
         self.passes.append(passes)

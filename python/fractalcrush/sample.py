@@ -126,6 +126,19 @@ class Sample:
         co-ordination, then that many members chosen uniformly — the same distribution at a
         cost proportional to the fractures. The two consume random numbers differently, so a
         seed gives different (equally distributed) runs.
+    strength : {"paper", "quenched"}
+        ``"paper"``: every pass is a fresh trial with the full survival probability, as in the
+        paper. ``"quenched"``: each triangle draws its strength once, a threshold
+        ``x* = −ln u`` (u uniform in (0, 1]), and breaks when the exponent of eq. (1) reaches
+        it, i.e. at the critical stress ``σ_c = σ0 (x* (C−2)^a / (d/d0)²)^(1/m)``. The
+        threshold is a function of the seed and of the triangle's binary string.
+    stepping : {"increments", "continuous"}
+        With quenched strengths, ``"continuous"`` (the default) is the exact event-driven
+        compression: triangles break one at a time in increasing ``σ_c``, the stress rising
+        continuously; the stress grid (`factor`) only says when the history is recorded.
+        ``"increments"`` steps the stress by `factor` and makes passes in the paper's manner
+        (all triangles past their threshold selected at the start of a pass, split at its
+        end) until none is past it. The paper's strengths only have ``"increments"``.
 
     Examples
     --------
@@ -149,6 +162,8 @@ class Sample:
         max_passes: int = 10_000,
         snapshot_every: int = 35,
         sampler: str = "paper",
+        strength: str = "paper",
+        stepping: str | None = None,
     ) -> None:
         try:
             i, j = grid
@@ -173,7 +188,23 @@ class Sample:
             raise ValueError(f"initial_survival must be in (0, 1), got {initial_survival!r}")
         if sampler not in ("paper", "classes"):
             raise ValueError(f"sampler must be 'paper' or 'classes', got {sampler!r}")
-        self._engine = _core.Engine(i, j, m, a, sigma0, seed, sampler)
+        if strength not in ("paper", "quenched"):
+            raise ValueError(f"strength must be 'paper' or 'quenched', got {strength!r}")
+        if stepping is None:
+            stepping = "continuous" if strength == "quenched" else "increments"
+        if stepping not in ("increments", "continuous"):
+            raise ValueError(f"stepping must be 'increments' or 'continuous', got {stepping!r}")
+        if strength == "quenched" and sampler != "paper":
+            raise ValueError(
+                "sampler applies to strength='paper' only: quenched strengths need no draws "
+                "per pass"
+            )
+        if stepping == "continuous" and strength == "paper":
+            raise ValueError(
+                "stepping='continuous' needs strength='quenched': with the paper's strengths "
+                "every pass is a fresh trial and there is no event to step to"
+            )
+        self._engine = _core.Engine(i, j, m, a, sigma0, seed, sampler, strength, stepping)
         self._seed = seed
         self._recorder: _Recorder | None = None
 
@@ -201,6 +232,27 @@ class Sample:
     @property
     def seed(self) -> int:
         return self._seed
+
+    @property
+    def strength(self) -> str:
+        """``"paper"`` (a fresh trial every pass) or ``"quenched"`` (strengths drawn once)."""
+        return self._engine.strength
+
+    @property
+    def stepping(self) -> str:
+        """``"increments"`` (passes at stresses σ_1 · factor^k) or ``"continuous"``
+        (event-driven, quenched strengths only)."""
+        return self._engine.stepping
+
+    def threshold(self, i: int) -> float:
+        """Quenched strengths: the threshold ``x*`` of element ``i`` (the same for the life of
+        the triangle; its children have their own)."""
+        return self._engine.threshold(_check_int("i", i, -(2**63)))
+
+    def critical_stress(self, i: int) -> float:
+        """Quenched strengths: ``σ_c = σ0 (x* (C−2)^a / (d/d0)²)^(1/m)`` of in-sample triangle
+        ``i`` at its current co-ordination (stress unit of σ0)."""
+        return self._engine.critical_stress(_check_int("i", i, -(2**63)))
 
     @property
     def sampler(self) -> str:
@@ -443,13 +495,15 @@ class Sample:
             "max_passes": self.max_passes,
             "snapshot_every": self.snapshot_every,
             "sampler": self.sampler,
+            "strength": self.strength,
+            "stepping": self.stepping,
         }
 
     @property
     def next_stress(self) -> float:
         """The stress of the next increment: ``σ_1 · factor^k`` after ``k`` increments."""
         rec = self._recorder or self._new_recorder()
-        return rec.stress_of(rec.n_increments)
+        return rec.stress_of(rec.grid_steps)
 
     def compress(
         self,
@@ -521,7 +575,7 @@ class Sample:
                     if until_triangles is not None and self.n_in_sample >= until_triangles:
                         stopped_by = StopReason.UNTIL_TRIANGLES
                         break
-                    sigma = rec.stress_of(rec.n_increments)
+                    sigma = rec.stress_of(rec.grid_steps)
                     if until_stress is not None and sigma > until_stress:
                         stopped_by = StopReason.UNTIL_STRESS
                         break
@@ -539,6 +593,17 @@ class Sample:
                     if capped:
                         stopped_by = StopReason.MAX_TRIANGLES
                         rec.capped_at = rec.n_increments
+                        if fractured:
+                            # Continuous stepping applied the events below the cap: they are
+                            # real and recorded, at the stress of the last one.
+                            rec.append(
+                                self._engine.event_stress,
+                                self.n_in_sample,
+                                passes,
+                                splits,
+                                hit_cap,
+                                complete=False,
+                            )
                         break
                     rec.append(sigma, self.n_in_sample, passes, splits, hit_cap)
                     done += 1
@@ -606,6 +671,7 @@ class Sample:
             "stepping": self._stepping.__dict__,
             "recorder": None,
         }
+        header["quenched"] = self._engine.quenched_state()
         lists = self._engine.sampler_state()
         if lists is not None:
             arrays["class_keys"] = np.array([(r, c, live) for r, c, live, _ in lists], np.uint64)
@@ -620,6 +686,7 @@ class Sample:
                 "snapshot_every": rec.snapshot_every,
                 "stopped_by": rec.stopped_by,
                 "capped_at": rec.capped_at,
+                "grid_steps": rec.grid_steps,
                 "d0": rec.d0,
                 "parameters": rec.parameters,
             }
@@ -654,6 +721,8 @@ class Sample:
                 ]
             ),
         )
+        q = header.get("quenched")
+        engine.set_quenched_state(None if q is None else (int(q[0]), float(q[1]), bool(q[2])))
         if "class_keys" in arrays:
             keys, sizes = arrays["class_keys"], arrays["class_sizes"].astype(np.int64)
             ends = np.cumsum(sizes)
@@ -689,6 +758,7 @@ class Sample:
                 )
             rec.stopped_by = meta["stopped_by"]
             rec.capped_at = meta["capped_at"]
+            rec.grid_steps = int(meta["grid_steps"])
             if rec.history().n_triangles[-1:].tolist() not in ([], [engine.n_in_sample]):
                 raise _store.SampleFileError("the history does not end at the saved sample")
             self._recorder = rec

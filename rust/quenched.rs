@@ -1,0 +1,424 @@
+//! Grain strengths drawn once ("quenched"): every in-sample triangle has a fixed threshold
+//! `x* = −ln u`, `u` uniform in (0, 1], and breaks when the exponent of eq. (1) reaches it,
+//! i.e. at the critical stress
+//!
+//! ```text
+//! σ_c = σ0 · (x* (C − 2)^a / (d/d0)²)^(1/m),   ln σ_c = ln σ0 + (ln x* + a ln(C−2) + r ln 2)/m.
+//! ```
+//!
+//! A split never lowers anyone's co-ordination (only the affected triangle's rises, raising its
+//! `σ_c`), so the compression is exactly a sequence of events in increasing `σ_c`: take the
+//! weakest triangle, raise the stress to its `σ_c` if higher, split it; its children bring their
+//! own thresholds and break at once if their `σ_c` is already below the stress.
+//!
+//! **Thresholds.** A triangle's threshold is a function of the seed and of the triangle itself
+//! (its binary string), not of the order in which the sample reached it: each initial triangle
+//! has a 64-bit key drawn from the seeded ChaCha8 generator (a stream of its own), each child's
+//! key is a bijective mix of its parent's key and its digit, and `u` comes from the key. So the
+//! same triangle has the same strength in an event-driven run and in a run by increments, which
+//! is what lets the two be compared realisation by realisation.
+//!
+//! **Queue.** Entries are (element, key) pairs in buckets of width [`BUCKET_WIDTH`] in `ln σ_c`;
+//! only the lowest buckets are held in an exact binary heap. A rise of co-ordination is not
+//! chased: the triangle's entry keeps its old, lower position and is corrected when it is met
+//! (its `σ_c` is recomputed from its key and current `C`, and it moves up). Keys only rise, so
+//! every entry sits at or below its true place, and the minimum of the heap, once verified, is
+//! the true weakest triangle.
+
+use std::cmp::Ordering;
+use std::collections::{BTreeMap, BinaryHeap};
+
+use rand::RngCore;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::Result;
+use crate::fracture::Weibull;
+use crate::tree::{Tree, IN_SAMPLE};
+
+/// Width of a bucket in `ln σ_c` (about ln 1.01).
+pub const BUCKET_WIDTH: f64 = 0.01;
+
+/// SplitMix64's finaliser: a bijection of 64-bit words with good avalanche.
+#[inline]
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Key of a child from its parent's key and its digit.
+#[inline]
+pub fn child_key(parent: u64, digit: u8) -> u64 {
+    mix(parent ^ (0x9e37_79b9_7f4a_7c15u64.wrapping_mul(u64::from(digit) + 1)))
+}
+
+/// The threshold `x* = −ln u` of a key, with `u = (⌊h / 2^11⌋ + 1) / 2^53` uniform in (0, 1],
+/// `h` the key mixed once more (so that parent and child thresholds are unrelated).
+#[inline]
+pub fn threshold(key: u64) -> f64 {
+    let u = ((mix(key ^ 0x6a09_e667_f3bc_c909) >> 11) + 1) as f64 * (1.0 / 9_007_199_254_740_992.0);
+    -libm::log(u)
+}
+
+/// `ln σ_c` of a triangle of size order `r`, co-ordination `c` and threshold `x` (−∞ when
+/// `x = 0`, a triangle that breaks at any stress).
+#[inline]
+pub fn log_critical_stress(weibull: &Weibull, r: i64, c: u32, x: f64) -> f64 {
+    let coordination_term = if weibull.a == 0.0 {
+        0.0
+    } else {
+        weibull.a * libm::log(f64::from(c.max(3) - 2))
+    };
+    libm::log(weibull.sigma0)
+        + (libm::log(x) + coordination_term + r as f64 * std::f64::consts::LN_2) / weibull.m
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Entry {
+    log_sigma: f64,
+    t: u32,
+    key: u64,
+}
+
+impl Eq for Entry {}
+impl Ord for Entry {
+    /// Reversed, so that `BinaryHeap` is a min-heap; ties (vanishingly rare) go to the lower
+    /// index, so the order is total and the same on every run.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .log_sigma
+            .total_cmp(&self.log_sigma)
+            .then_with(|| other.t.cmp(&self.t))
+    }
+}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+struct Bucket {
+    t: Vec<u32>,
+    key: Vec<u64>,
+}
+
+/// The thresholds and the event queue of a quenched sample.
+#[derive(Debug, Clone)]
+pub struct Quenched {
+    seed_key: u64,
+    /// Elements of the initial grid: keys of those are drawn, the others derived.
+    initial: u32,
+    heap: BinaryHeap<Entry>,
+    /// Buckets above the heap's, by index `⌊ln σ_c / BUCKET_WIDTH⌋`.
+    buckets: BTreeMap<i64, Bucket>,
+    /// Highest bucket index moved into the heap so far.
+    loaded: i64,
+    /// The stress reached so far (the largest `σ_c` of a split; 0 before any).
+    pub stress: f64,
+    /// Elements and triangles of the tree the queue describes (a mismatch triggers a rebuild).
+    synced: (usize, u64),
+}
+
+fn bucket_of(log_sigma: f64) -> i64 {
+    if log_sigma.is_finite() {
+        (log_sigma / BUCKET_WIDTH).floor() as i64
+    } else {
+        i64::MIN
+    }
+}
+
+impl Quenched {
+    /// Thresholds for `tree`'s triangles from `seed`, and a queue holding them all.
+    pub fn new(tree: &Tree, weibull: &Weibull, seed: u64) -> Quenched {
+        // The strengths have a generator stream of their own (stream 1; passes use stream 0).
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(1);
+        let mut q = Quenched {
+            seed_key: rng.next_u64(),
+            initial: 0,
+            heap: BinaryHeap::new(),
+            buckets: BTreeMap::new(),
+            loaded: i64::MIN,
+            stress: 0.0,
+            synced: (0, 0),
+        };
+        q.initial = initial_elements(tree);
+        q.rebuild(tree, weibull);
+        q
+    }
+
+    /// Key of any element: drawn for the initial grid's elements, derived below them.
+    pub fn key_of(&self, tree: &Tree, t: u32) -> u64 {
+        let mut digits = Vec::new();
+        let mut i = t;
+        while i >= self.initial {
+            digits.push(tree.digit(i));
+            i = tree.parent(i);
+        }
+        let mut key = mix(self.seed_key ^ mix(u64::from(i) + 1));
+        for &d in digits.iter().rev() {
+            key = child_key(key, d);
+        }
+        key
+    }
+
+    /// `x*` of element `t`.
+    pub fn threshold_of(&self, tree: &Tree, t: u32) -> f64 {
+        threshold(self.key_of(tree, t))
+    }
+
+    /// `σ_c` of in-sample triangle `t` at its current co-ordination.
+    pub fn critical_stress(&self, tree: &Tree, weibull: &Weibull, t: u32) -> f64 {
+        libm::exp(self.log_sigma(tree, weibull, t, self.key_of(tree, t)))
+    }
+
+    #[inline]
+    fn log_sigma(&self, tree: &Tree, weibull: &Weibull, t: u32, key: u64) -> f64 {
+        log_critical_stress(
+            weibull,
+            tree.size_order(t),
+            tree.coordination_of(t),
+            threshold(key),
+        )
+    }
+
+    fn rebuild(&mut self, tree: &Tree, weibull: &Weibull) {
+        self.heap.clear();
+        self.buckets.clear();
+        self.loaded = i64::MIN;
+        for t in 0..tree.len() as u32 {
+            if tree.flag(t) == IN_SAMPLE {
+                let key = self.key_of(tree, t);
+                self.insert(tree, weibull, t, key);
+            }
+        }
+        self.synced = (tree.len(), tree.n_in_sample());
+    }
+
+    fn insert(&mut self, tree: &Tree, weibull: &Weibull, t: u32, key: u64) {
+        let log_sigma = self.log_sigma(tree, weibull, t, key);
+        let b = bucket_of(log_sigma);
+        if b <= self.loaded {
+            self.heap.push(Entry { log_sigma, t, key });
+        } else {
+            let bucket = self.buckets.entry(b).or_default();
+            if bucket.t.len() == bucket.t.capacity() {
+                let extra = (bucket.t.len() / 8).max(16);
+                bucket.t.reserve_exact(extra);
+                bucket.key.reserve_exact(extra);
+            }
+            bucket.t.push(t);
+            bucket.key.push(key);
+        }
+    }
+
+    /// The weakest triangle, verified against its current co-ordination, left in the heap.
+    fn peek(&mut self, tree: &Tree, weibull: &Weibull) -> Option<Entry> {
+        loop {
+            // Bring in every bucket that could hold something below the heap's minimum.
+            while let Some((&b, _)) = self.buckets.first_key_value() {
+                let below = match self.heap.peek() {
+                    None => true,
+                    Some(e) => b <= bucket_of(e.log_sigma),
+                };
+                if !below {
+                    break;
+                }
+                let bucket = self.buckets.remove(&b).unwrap_or_default();
+                self.loaded = self.loaded.max(b);
+                for (&t, &key) in bucket.t.iter().zip(&bucket.key) {
+                    let log_sigma = self.log_sigma(tree, weibull, t, key);
+                    if bucket_of(log_sigma) <= self.loaded {
+                        self.heap.push(Entry { log_sigma, t, key });
+                    } else {
+                        self.insert(tree, weibull, t, key); // its C rose: it moves up
+                    }
+                }
+            }
+            let top = *self.heap.peek()?;
+            let now = self.log_sigma(tree, weibull, top.t, top.key);
+            if now == top.log_sigma {
+                return Some(top);
+            }
+            // Its co-ordination rose since it was queued: re-queue at its true place.
+            self.heap.pop();
+            self.insert(tree, weibull, top.t, top.key);
+        }
+    }
+
+    fn sync(&mut self, tree: &Tree, weibull: &Weibull) {
+        if self.synced != (tree.len(), tree.n_in_sample()) {
+            self.rebuild(tree, weibull);
+        }
+    }
+
+    fn split(&mut self, tree: &mut Tree, weibull: &Weibull, e: Entry) -> Result<()> {
+        let (a, b, _affected) = tree.split_reporting(e.t)?;
+        // The affected triangle's σ_c rose; its entry is corrected when met (see the module).
+        self.insert(tree, weibull, a, child_key(e.key, 0));
+        self.insert(tree, weibull, b, child_key(e.key, 1));
+        Ok(())
+    }
+
+    /// Split, in increasing `σ_c`, every triangle whose `σ_c` is at most `sigma` (children
+    /// that are already past it included), raising the running stress to each `σ_c`. Stops
+    /// early, with `capped`, before a split that would bring the sample above `max_triangles`.
+    pub fn advance(
+        &mut self,
+        tree: &mut Tree,
+        weibull: &Weibull,
+        sigma: f64,
+        max_triangles: u64,
+    ) -> Result<EventOutcome> {
+        self.sync(tree, weibull);
+        let limit = libm::log(sigma);
+        let mut out = EventOutcome::default();
+        while let Some(e) = self.peek(tree, weibull) {
+            if e.log_sigma > limit {
+                break;
+            }
+            if tree.n_in_sample() + 1 > max_triangles {
+                out.capped = true;
+                break;
+            }
+            self.heap.pop();
+            self.stress = self.stress.max(libm::exp(e.log_sigma));
+            let r = tree.size_order(e.t) as usize;
+            if out.splits.len() <= r {
+                out.splits.resize(r + 1, 0);
+            }
+            out.splits[r] += 1;
+            out.fractured += 1;
+            self.split(tree, weibull, e)?;
+        }
+        self.synced = (tree.len(), tree.n_in_sample());
+        Ok(out)
+    }
+
+    /// A pass in the paper's manner with these thresholds: every triangle past its threshold
+    /// at `sigma` (σ_c ≤ σ) is selected at the start, and all split at the end of the pass, in
+    /// index order, whatever the splits do to their co-ordination meanwhile.
+    pub fn batch_pass(
+        &mut self,
+        tree: &mut Tree,
+        weibull: &Weibull,
+        sigma: f64,
+        max_triangles: u64,
+    ) -> Result<EventOutcome> {
+        self.sync(tree, weibull);
+        let limit = libm::log(sigma);
+        let mut selected = Vec::new();
+        while let Some(e) = self.peek(tree, weibull) {
+            if e.log_sigma > limit {
+                break;
+            }
+            self.heap.pop();
+            selected.push(e);
+        }
+        let mut out = EventOutcome::default();
+        if tree.n_in_sample() + selected.len() as u64 > max_triangles {
+            for e in selected {
+                self.heap.push(e);
+            }
+            out.capped = true;
+            return Ok(out);
+        }
+        selected.sort_unstable_by_key(|e| e.t);
+        for &e in &selected {
+            let r = tree.size_order(e.t) as usize;
+            if out.splits.len() <= r {
+                out.splits.resize(r + 1, 0);
+            }
+            out.splits[r] += 1;
+            self.split(tree, weibull, e)?;
+        }
+        out.fractured = selected.len() as u64;
+        if out.fractured > 0 {
+            self.stress = self.stress.max(sigma);
+        }
+        self.synced = (tree.len(), tree.n_in_sample());
+        Ok(out)
+    }
+
+    /// Bytes held by the queue (capacity).
+    pub fn heap_bytes(&self) -> usize {
+        self.heap.capacity() * std::mem::size_of::<Entry>()
+            + self
+                .buckets
+                .values()
+                .map(|b| b.t.capacity() * 4 + b.key.capacity() * 8 + 64)
+                .sum::<usize>()
+    }
+
+    /// The seed key (saved with the sample; everything else is rebuilt from the tree).
+    pub fn seed_key(&self) -> u64 {
+        self.seed_key
+    }
+
+    /// Restore from a saved seed key and running stress: the queue is rebuilt from the tree.
+    pub fn restore(tree: &Tree, weibull: &Weibull, seed_key: u64, stress: f64) -> Quenched {
+        let mut q = Quenched {
+            seed_key,
+            initial: initial_elements(tree),
+            heap: BinaryHeap::new(),
+            buckets: BTreeMap::new(),
+            loaded: i64::MIN,
+            stress,
+            synced: (0, 0),
+        };
+        q.rebuild(tree, weibull);
+        q
+    }
+}
+
+/// Number of elements the initial grid of `tree` has.
+fn initial_elements(tree: &Tree) -> u32 {
+    let (i, j) = tree.grid();
+    // N(k) with k = 2ij: the grid's own elements come first in the arrays.
+    (2 * (2 * u64::from(i) * u64::from(j) + u64::from(tree.outside())) - 1) as u32
+}
+
+/// What [`Quenched::advance`] or [`Quenched::batch_pass`] did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EventOutcome {
+    pub splits: Vec<u64>,
+    pub fractured: u64,
+    pub capped: bool,
+}
+
+/// One stress increment with quenched thresholds in the paper's manner: batch passes at
+/// `sigma` until a pass finds no triangle past its threshold, at most `max_passes`.
+pub fn batch_increment(
+    q: &mut Quenched,
+    tree: &mut Tree,
+    weibull: &Weibull,
+    sigma: f64,
+    max_passes: u32,
+    max_triangles: u64,
+) -> Result<crate::fracture::IncrementOutcome> {
+    let mut out = crate::fracture::IncrementOutcome::default();
+    loop {
+        let pass = q.batch_pass(tree, weibull, sigma, max_triangles)?;
+        if pass.capped {
+            out.capped = true;
+            return Ok(out);
+        }
+        if pass.fractured == 0 {
+            return Ok(out);
+        }
+        out.passes += 1;
+        if out.splits.len() < pass.splits.len() {
+            out.splits.resize(pass.splits.len(), 0);
+        }
+        for (acc, s) in out.splits.iter_mut().zip(&pass.splits) {
+            *acc += s;
+        }
+        out.fractured += pass.fractured;
+        if out.passes >= max_passes {
+            out.hit_max_passes = true;
+            return Ok(out);
+        }
+    }
+}
