@@ -122,14 +122,23 @@ class History:
     def counts(self, increment: int | None = None) -> np.ndarray:
         """Triangles per size order after `increment` (negative counts from the end; ``None``:
         every state, shape ``(n + 1, R)`` with row 0 the initial sample). A split of order r
-        removes one triangle of order r and adds two of order r + 1."""
-        cum = np.cumsum(self.splits, axis=0)
-        gained = np.zeros_like(cum)
-        gained[:, 1:] = 2 * cum[:, :-1]
-        states = np.vstack([self.initial_counts, self.initial_counts - cum + gained])
+        removes one triangle of order r and adds two of order r + 1. Computed once from
+        `splits` and kept (read-only)."""
+        states = self._states()
         if increment is None:
             return states
         return states[_state_index(increment, len(self))]
+
+    def _states(self) -> np.ndarray:
+        cached = self.__dict__.get("_states_cache")
+        if cached is None:
+            cum = np.cumsum(self.splits, axis=0)
+            gained = np.zeros_like(cum)
+            gained[:, 1:] = 2 * cum[:, :-1]
+            cached = np.vstack([self.initial_counts, self.initial_counts - cum + gained])
+            cached.flags.writeable = False
+            self.__dict__["_states_cache"] = cached
+        return cached
 
     @property
     def snapshot_increments(self) -> np.ndarray:
@@ -174,16 +183,26 @@ class History:
         gives the value after every increment."""
         if not 0.0 < percent < 100.0:
             raise ValueError(f"percent must be in (0, 100), got {percent!r}")
-        if increment is None:
-            return np.array([self.dxx(percent, k) for k in range(len(self))])
-        d, p = self.percent_smaller_by_mass(increment)
-        present = self.counts(increment) > 0
-        d, p = d[present][::-1], p[present][::-1]  # ascending size, ascending percentage
-        if p[0] >= percent:
-            return float(d[0])
-        k = int(np.searchsorted(p, percent))  # p[k-1] < percent <= p[k]
-        t = (percent - p[k - 1]) / (p[k] - p[k - 1])
-        return float(np.exp(np.log(d[k - 1]) + t * (np.log(d[k]) - np.log(d[k - 1]))))
+        states = self._states()[1:] if increment is None else self.counts(increment)[None, :]
+        if len(states) == 0:
+            return np.zeros(0)
+        d = self.sizes
+        mass = states * d**2
+        # percentage finer than or equal to d_r, each row ascending in size from the finest
+        finer = 100.0 * np.cumsum(mass[:, ::-1], axis=1) / mass.sum(axis=1, keepdims=True)
+        logd = np.log(d[::-1])
+        present = states[:, ::-1] > 0
+        out = np.empty(len(states))
+        for k in range(len(states)):
+            p, x = finer[k][present[k]], logd[present[k]]
+            if p[0] >= percent:
+                out[k] = x[0]
+                continue
+            j = int(np.searchsorted(p, percent))  # p[j-1] < percent <= p[j]
+            t = (percent - p[j - 1]) / (p[j] - p[j - 1])
+            out[k] = x[j - 1] + t * (x[j] - x[j - 1])
+        out = np.exp(out)
+        return out if increment is None else float(out[0])
 
     def uniformity_coefficient(self) -> np.ndarray:
         """``U_c = d60 / d10`` by mass after every increment (Figure 13(f))."""

@@ -1,0 +1,378 @@
+"""Speed against accuracy, measured: the paper's scene under every setting of the tolerance,
+the stress factor, the sampler and the formulation, over many seeds, and the model at the
+extremes of m and a.
+
+    python benches/accuracy.py [--seeds 10] [--out docs]      # the full study (about 15 min)
+    python benches/accuracy.py --quick --out /tmp/acc        # a few minutes
+
+Writes ``accuracy.md`` (tables and findings) and ``accuracy.png`` (deviation against cost) in
+``--out``, and prints the tables.
+
+Reference of each row: for quenched strengths the exact event-driven run with the same seed
+(and so the same thresholds); for the paper's formulation, which has no exact limit, its own
+finest setting (tolerance 0.001 at factor 1.001, same sampler), compared through seed
+averages since the random streams differ from setting to setting. Deviations are of the seed
+averages over a common stress grid; the spread beside each is the seed-to-seed standard
+deviation, and the noise of a difference of two averages of n seeds is about
+spread · sqrt(2/n).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fractalcrush import Sample
+
+GRID_POINTS = 60
+
+
+@dataclass
+class Setting:
+    label: str
+    group: str
+    kw: dict
+    reference: str  # "events" or "paper-finest-<sampler>"
+    runs: list = field(default_factory=list)
+
+
+def settings(quick: bool) -> list[Setting]:
+    tols = [0.1, 0.05, 0.02, 0.01, 0.005, 0.001, 0.0]
+    factors = [1.1, 1.03, 1.01, 1.003, 1.001]
+    if quick:
+        tols = [0.1, 0.02, 0.001, 0.0]
+        factors = [1.1, 1.01, 1.001]
+    out = []
+    for sampler in ("paper", "classes"):
+        ref = f"paper-finest-{sampler}"
+        for tol in tols:
+            out.append(
+                Setting(
+                    f"paper strengths, {sampler} sampler, tolerance {tol:g}, factor 1.01",
+                    "tolerance",
+                    {"sampler": sampler, "tolerance": tol, "factor": 1.01, "max_passes": 50},
+                    ref,
+                )
+            )
+        for f in factors:
+            if f == 1.01:
+                continue
+            out.append(
+                Setting(
+                    f"paper strengths, {sampler} sampler, tolerance 0.02, factor {f:g}",
+                    "factor",
+                    {"sampler": sampler, "tolerance": 0.02, "factor": f, "max_passes": 50},
+                    ref,
+                )
+            )
+        out.append(
+            Setting(
+                f"paper strengths, {sampler} sampler, tolerance 0.001, factor 1.001 (finest)",
+                "finest",
+                {"sampler": sampler, "tolerance": 0.001, "factor": 1.001, "max_passes": 50},
+                ref,
+            )
+        )
+    for f in factors:
+        out.append(
+            Setting(
+                f"quenched strengths, increments, factor {f:g}",
+                "quenched",
+                {
+                    "strength": "quenched",
+                    "stepping": "increments",
+                    "factor": f,
+                    "max_passes": 10_000,
+                },
+                "events",
+            )
+        )
+    out.append(
+        Setting(
+            "quenched strengths, continuous (exact, event-driven)",
+            "events",
+            {"strength": "quenched", "stepping": "continuous", "factor": 1.01},
+            "events",
+        )
+    )
+    return out
+
+
+def run_one(kw: dict, seed: int, until: int, grid) -> dict:
+    s = Sample(grid=grid, seed=seed, **kw)
+    t0 = time.perf_counter()
+    h = s.compress(until_triangles=until)
+    dt = time.perf_counter() - t0
+    try:
+        dim = h.fractal_dimension().dimension
+    except ValueError:
+        dim = float("nan")
+    return {
+        "seconds": dt,
+        "stress": h.stress,
+        "n": h.n_triangles.astype(float),
+        "e": h.void_ratio(),
+        "uc": h.uniformity_coefficient(),
+        "D": dim,
+        "passes": int(h.passes.sum()),
+        "fractures": int(h.splits.sum()),
+        "capped_increments": int(h.hit_max_passes.sum()),
+        "increments": len(h),
+    }
+
+
+def on_grid(run: dict, grid: np.ndarray) -> dict[str, np.ndarray]:
+    x = np.log(run["stress"])
+    return {
+        "n": np.interp(np.log(grid), x, np.log(run["n"])),
+        "e": np.interp(np.log(grid), x, run["e"]),
+        "uc": np.interp(np.log(grid), x, run["uc"]),
+    }
+
+
+def summarise(st: Setting, ref: Setting, grid: np.ndarray) -> dict:
+    mine = [on_grid(r, grid) for r in st.runs]
+    theirs = [on_grid(r, grid) for r in ref.runs]
+    row = {
+        "label": st.label,
+        "group": st.group,
+        "seconds": statistics.median(r["seconds"] for r in st.runs),
+        "passes": statistics.mean(r["passes"] for r in st.runs),
+        "fractures": statistics.mean(r["fractures"] for r in st.runs),
+        "capped": sum(r["capped_increments"] for r in st.runs),
+        "increments": statistics.mean(r["increments"] for r in st.runs),
+    }
+    d_mine = np.array([r["D"] for r in st.runs])
+    d_ref = np.array([r["D"] for r in ref.runs])
+    if st.reference == "events":
+        # same seeds, same thresholds: compare realisation by realisation
+        row["D_dev"] = float(np.mean(np.abs(d_mine - d_ref)))
+        for q in ("n", "e", "uc"):
+            diffs = np.array([np.abs(a[q] - b[q]) for a, b in zip(mine, theirs)])
+            row[f"{q}_max"] = float(diffs.max(axis=1).mean())
+            row[f"{q}_mean"] = float(diffs.mean())
+    else:
+        row["D_dev"] = float(abs(d_mine.mean() - d_ref.mean()))
+        for q in ("n", "e", "uc"):
+            a = np.mean([m[q] for m in mine], axis=0)
+            b = np.mean([t[q] for t in theirs], axis=0)
+            row[f"{q}_max"] = float(np.max(np.abs(a - b)))
+            row[f"{q}_mean"] = float(np.mean(np.abs(a - b)))
+    row["D_sd"] = float(np.std(d_ref, ddof=1)) if len(d_ref) > 1 else 0.0
+    for q in ("n", "e", "uc"):
+        row[f"{q}_sd"] = (
+            float(np.mean(np.std([t[q] for t in theirs], axis=0, ddof=1)))
+            if len(theirs) > 1
+            else 0.0
+        )
+    row["D"] = float(d_mine.mean())
+    return row
+
+
+def extremes(seeds: int, until: int) -> list[dict]:
+    rows = []
+    for strength in ("paper", "quenched"):
+        for m in (0.5, 1.0, 5.0, 20.0, 100.0):
+            for a in (0.0, 1.0, 4.0, 10.0, 40.0):
+                finals, dims, ucs, stops, finite = [], [], [], set(), True
+                for seed in range(seeds):
+                    s = Sample(grid=(3, 3), m=m, a=a, seed=seed, strength=strength)
+                    try:
+                        h = s.compress(until_triangles=until, max_triangles=4 * until)
+                        stops.add(h.stopped_by)
+                    except OverflowError:
+                        stops.add("stress beyond 1e300")
+                        h = s.history
+                    for arr in (h.stress, h.void_ratio(), h.uniformity_coefficient()):
+                        finite &= bool(np.all(np.isfinite(arr)))
+                    finals.append(s.n_in_sample)
+                    try:
+                        dims.append(h.fractal_dimension().dimension)
+                    except ValueError:
+                        dims.append(float("nan"))
+                    ucs.append(h.uniformity_coefficient()[-1] if len(h) else 1.0)
+                rows.append(
+                    {
+                        "strength": strength,
+                        "m": m,
+                        "a": a,
+                        "n": statistics.mean(finals),
+                        "D": float(np.nanmean(dims))
+                        if not all(map(math.isnan, dims))
+                        else float("nan"),
+                        "uc": statistics.mean(ucs),
+                        "stops": ",".join(sorted(stops)),
+                        "finite": finite,
+                    }
+                )
+    return rows
+
+
+def table(rows: list[dict]) -> str:
+    head = (
+        "| setting | wall s (median) | passes | fractures | increments at pass cap "
+        "| D (mean) | ΔD (sd) | ln n: max / mean Δ (sd) | e: max / mean Δ (sd) "
+        "| U_c: max / mean Δ (sd) |\n|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    body = ""
+    for r in rows:
+        body += (
+            f"| {r['label']} | {r['seconds']:.3f} | {r['passes']:.0f} | {r['fractures']:.0f}"
+            f" | {r['capped']} | {r['D']:.3f} | {r['D_dev']:.3f} ({r['D_sd']:.3f}) "
+            f"| {r['n_max']:.3f} / {r['n_mean']:.3f} ({r['n_sd']:.3f}) "
+            f"| {r['e_max']:.3f} / {r['e_mean']:.3f} ({r['e_sd']:.3f}) "
+            f"| {r['uc_max']:.2f} / {r['uc_mean']:.2f} ({r['uc_sd']:.2f}) |\n"
+        )
+    return head + body
+
+
+def figure(rows: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    markers = {"tolerance": "o", "factor": "s", "finest": "*", "quenched": "^", "events": "D"}
+    for r in rows:
+        colour = (
+            "C0" if "paper sampler" in r["label"] else ("C1" if "classes" in r["label"] else "C2")
+        )
+        ax.scatter(r["seconds"], max(r["n_mean"], 1e-4), marker=markers[r["group"]], c=colour, s=40)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time of one compression (s, median over seeds)")
+    ax.set_ylabel("mean |Δ ln n(σ)| from the reference")
+    ax.set_title("Cost against deviation, one point per setting")
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], ls="", marker=mk, c="k", label=g) for g, mk in markers.items()]
+    handles += [
+        Line2D([], [], ls="", marker="o", c=c, label=lbl)
+        for c, lbl in [("C0", "paper sampler"), ("C1", "class sampler"), ("C2", "quenched")]
+    ]
+    ax.legend(handles=handles, fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--quick", action="store_true", help="2 seeds, fewer settings, a small scene")
+    p.add_argument("--out", default="docs")
+    p.add_argument("--until-triangles", type=int, default=None)
+    args = p.parse_args()
+    seeds = 2 if args.quick else args.seeds
+    until = args.until_triangles or (8000 if args.quick else 130_000)
+    grid = (5, 5)
+    os.makedirs(args.out, exist_ok=True)
+    all_settings = settings(args.quick)
+    t_start = time.perf_counter()
+    for st in all_settings:
+        st.runs = [run_one(st.kw, seed, until, grid) for seed in range(seeds)]
+        print(
+            f"  {st.label}: {statistics.median(r['seconds'] for r in st.runs):.3f} s",
+            file=sys.stderr,
+            flush=True,
+        )
+    refs = {"events": next(s for s in all_settings if s.group == "events")}
+    for sampler in ("paper", "classes"):
+        refs[f"paper-finest-{sampler}"] = next(
+            s for s in all_settings if s.group == "finest" and f"{sampler} sampler" in s.label
+        )
+    rows = []
+    for st in all_settings:
+        ref = refs[st.reference]
+        top = min(min(r["stress"][-1] for r in st.runs), min(r["stress"][-1] for r in ref.runs))
+        bottom = max(max(r["stress"][0] for r in st.runs), max(r["stress"][0] for r in ref.runs))
+        grid_s = np.exp(np.linspace(np.log(bottom), np.log(top), GRID_POINTS))
+        rows.append(summarise(st, ref, grid_s))
+    ext = extremes(seeds, 2000 if args.quick else 5000)
+    md = render(rows, ext, seeds, until, time.perf_counter() - t_start, args.quick)
+    with open(os.path.join(args.out, "accuracy.md"), "w") as fh:
+        fh.write(md)
+    with open(os.path.join(args.out, "accuracy.json"), "w") as fh:
+        json.dump({"rows": rows, "extremes": ext, "seeds": seeds, "until": until}, fh, indent=1)
+    figure(rows, os.path.join(args.out, "accuracy.png"))
+    print(md)
+
+
+def within_noise(r: dict, seeds: int) -> bool:
+    k = math.sqrt(2 / seeds)
+    return all(r[f"{q}_mean"] <= k * r[f"{q}_sd"] for q in ("n", "e", "uc")) and (
+        r["D_dev"] <= k * r["D_sd"]
+    )
+
+
+def render(rows, ext, seeds, until, seconds, quick) -> str:
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from scaling import machine
+
+    cmd = "python benches/accuracy.py" + (" --quick" if quick else f" --seeds {seeds}")
+    out = [
+        "# Speed against accuracy\n",
+        f"Produced by `{cmd}` in {seconds / 60:.1f} min on {machine()}.\n",
+        f"Scene: the paper's (5 × 5 grid, m = 5, a = 4), each run compressed until {until} "
+        f"triangles, seeds 0–{seeds - 1} for every setting. Columns: median wall time of one "
+        "compression; mean passes and fractures per run; increments that hit the pass cap "
+        "(50 passes; only `tolerance 0` reaches it) summed over seeds; the fractal dimension D "
+        "at the end (mean) and its deviation from the reference; and for the triangle count "
+        "(as ln n), the void ratio e and the uniformity coefficient U_c as functions of stress, "
+        "the maximum and the mean absolute deviation from the reference over a common stress "
+        "grid. In brackets: the seed-to-seed standard deviation of the reference; a difference "
+        f"of two averages over {seeds} seeds has noise about that times "
+        f"{math.sqrt(2 / seeds):.2f}.\n",
+        "References: quenched rows are compared seed by seed with the exact event-driven run "
+        "(same thresholds); the paper's rows with the seed average of the paper's own finest "
+        "setting (tolerance 0.001, factor 1.001, same sampler), since that formulation has no "
+        "exact limit.\n",
+        table(rows),
+        "\n![deviation against cost](accuracy.png)\n",
+        "## Which settings are indistinguishable from their reference\n",
+    ]
+    good = [r for r in rows if within_noise(r, seeds) and r["group"] not in ("events", "finest")]
+    bad = [r for r in rows if not within_noise(r, seeds) and r["group"] not in ("events", "finest")]
+    out.append(
+        "Within the noise on every quantity (mean deviations of ln n, e, U_c and the "
+        "deviation of D each below the noise level above):\n"
+    )
+    out += [f"- {r['label']} ({r['seconds']:.3f} s)" for r in good] or ["- none"]
+    out.append("\nAbove the noise on at least one quantity:\n")
+    out += [f"- {r['label']} ({r['seconds']:.3f} s)" for r in bad] or ["- none"]
+    paper_ok = [r for r in good if r["label"].startswith("paper strengths")]
+    if paper_ok:
+        best = min(paper_ok, key=lambda r: r["seconds"])
+        out.append(
+            f"\nCheapest setting of the paper's formulation within the noise of its "
+            f"finest: **{best['label']}** ({best['seconds']:.3f} s).\n"
+        )
+    out.append("\n## The model at its extremes\n")
+    out.append(
+        "A 3 × 3 grid compressed until "
+        f"{2000 if quick else 5000} triangles (cap 4 × that), seeds 0–{seeds - 1}: mean "
+        "final triangle count, fractal dimension and U_c, how the runs stopped, and "
+        "whether every recorded stress, void ratio and U_c is finite.\n"
+    )
+    out.append("| strength | m | a | triangles | D | U_c | stopped by | all finite |")
+    out.append("|---|---|---|---|---|---|---|---|")
+    for r in ext:
+        d = "—" if math.isnan(r["D"]) else f"{r['D']:.3f}"
+        out.append(
+            f"| {r['strength']} | {r['m']:g} | {r['a']:g} | {r['n']:.0f} | {d} "
+            f"| {r['uc']:.2f} | {r['stops']} | {'yes' if r['finite'] else 'NO'} |"
+        )
+    return "\n".join(out) + "\n"
+
+
+if __name__ == "__main__":
+    main()
