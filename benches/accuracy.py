@@ -297,24 +297,71 @@ def main() -> None:
         bottom = max(max(r["stress"][0] for r in st.runs), max(r["stress"][0] for r in ref.runs))
         grid_s = np.exp(np.linspace(np.log(bottom), np.log(top), GRID_POINTS))
         rows.append(summarise(st, ref, grid_s))
+    drift = refinement_drift(all_settings)
     ext = extremes(seeds, 2000 if args.quick else 5000)
-    md = render(rows, ext, seeds, until, time.perf_counter() - t_start, args.quick)
+    md = render(rows, ext, seeds, until, time.perf_counter() - t_start, args.quick, drift)
     with open(os.path.join(args.out, "accuracy.md"), "w") as fh:
         fh.write(md)
     with open(os.path.join(args.out, "accuracy.json"), "w") as fh:
-        json.dump({"rows": rows, "extremes": ext, "seeds": seeds, "until": until}, fh, indent=1)
+        json.dump(
+            {"rows": rows, "extremes": ext, "seeds": seeds, "until": until, "drift": drift},
+            fh,
+            indent=1,
+        )
     figure(rows, os.path.join(args.out, "accuracy.png"))
     print(md)
 
 
-def within_noise(r: dict, seeds: int) -> bool:
+QUANTITIES = {
+    "D": "fractal dimension D at the end",
+    "n": "triangle count ln n(σ)",
+    "e": "void ratio e(σ)",
+    "uc": "uniformity coefficient U_c(σ)",
+}
+
+
+def within_noise(r: dict, seeds: int, q: str) -> bool:
     k = math.sqrt(2 / seeds)
-    return all(r[f"{q}_mean"] <= k * r[f"{q}_sd"] for q in ("n", "e", "uc")) and (
-        r["D_dev"] <= k * r["D_sd"]
-    )
+    if q == "D":
+        return r["D_dev"] <= k * r["D_sd"]
+    return r[f"{q}_mean"] <= k * r[f"{q}_sd"]
 
 
-def render(rows, ext, seeds, until, seconds, quick) -> str:
+def refinement_drift(all_settings: list[Setting]) -> list[dict]:
+    """Mean |Δ ln n(σ)| between seed averages of successive refinements of the stress factor
+    (tolerance 0.02), with the noise of such a difference: does the paper's formulation
+    settle as the step is refined?"""
+    out = []
+    for sampler in ("paper", "classes"):
+        chain = [
+            s
+            for s in all_settings
+            if s.group in ("factor", "tolerance")
+            and f"{sampler} sampler" in s.label
+            and "tolerance 0.02," in s.label
+        ]
+        chain.sort(key=lambda s: -s.kw["factor"])
+        for a, b in zip(chain, chain[1:]):
+            top = min(min(r["stress"][-1] for r in a.runs), min(r["stress"][-1] for r in b.runs))
+            bottom = max(max(r["stress"][0] for r in a.runs), max(r["stress"][0] for r in b.runs))
+            grid = np.exp(np.linspace(np.log(bottom), np.log(top), GRID_POINTS))
+            ga = [on_grid(r, grid)["n"] for r in a.runs]
+            gb = [on_grid(r, grid)["n"] for r in b.runs]
+            diff = float(np.mean(np.abs(np.mean(ga, axis=0) - np.mean(gb, axis=0))))
+            sd = float(np.mean(np.std(gb, axis=0, ddof=1))) if len(gb) > 1 else 0.0
+            out.append(
+                {
+                    "sampler": sampler,
+                    "from": a.kw["factor"],
+                    "to": b.kw["factor"],
+                    "mean_dln_n": diff,
+                    "noise": sd * math.sqrt(2 / len(gb)),
+                }
+            )
+    return out
+
+
+def render(rows, ext, seeds, until, seconds, quick, drift) -> str:
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from scaling import machine
 
@@ -339,22 +386,75 @@ def render(rows, ext, seeds, until, seconds, quick) -> str:
         table(rows),
         "\n![deviation against cost](accuracy.png)\n",
         "## Which settings are indistinguishable from their reference\n",
+        "A setting is within the noise on a quantity when its mean deviation from the "
+        f"reference is below the noise of a difference of two {seeds}-seed averages "
+        f"(the bracketed spread × {math.sqrt(2 / seeds):.2f}).\n",
     ]
-    good = [r for r in rows if within_noise(r, seeds) and r["group"] not in ("events", "finest")]
-    bad = [r for r in rows if not within_noise(r, seeds) and r["group"] not in ("events", "finest")]
+    compared = [r for r in rows if r["group"] not in ("events", "finest")]
+    for q, name in QUANTITIES.items():
+        good = [r for r in compared if within_noise(r, seeds, q)]
+        bad = [r for r in compared if not within_noise(r, seeds, q)]
+        out.append(f"**{name}**: within the noise for {len(good)} of {len(compared)} settings.\n")
+        if bad and good:
+            shorter = bad if len(bad) <= len(good) else good
+            word = "Above the noise" if shorter is bad else "Within the noise"
+            out.append(f"{word}: " + "; ".join(r["label"] for r in shorter) + ".\n")
+    out.append("## Does the paper's formulation converge?\n")
     out.append(
-        "Within the noise on every quantity (mean deviations of ln n, e, U_c and the "
-        "deviation of D each below the noise level above):\n"
+        "Mean |Δ ln n(σ)| between the seed averages of successive refinements of the "
+        "stress factor, tolerance 0.02, with the noise of that difference:\n"
     )
-    out += [f"- {r['label']} ({r['seconds']:.3f} s)" for r in good] or ["- none"]
-    out.append("\nAbove the noise on at least one quantity:\n")
-    out += [f"- {r['label']} ({r['seconds']:.3f} s)" for r in bad] or ["- none"]
-    paper_ok = [r for r in good if r["label"].startswith("paper strengths")]
-    if paper_ok:
-        best = min(paper_ok, key=lambda r: r["seconds"])
+    out.append("| sampler | factor | refined to | mean Δ ln n | noise |")
+    out.append("|---|---|---|---|---|")
+    for d in drift:
         out.append(
-            f"\nCheapest setting of the paper's formulation within the noise of its "
-            f"finest: **{best['label']}** ({best['seconds']:.3f} s).\n"
+            f"| {d['sampler']} | {d['from']:g} | {d['to']:g} | {d['mean_dln_n']:.3f} "
+            f"| {d['noise']:.3f} |"
+        )
+    settled = all(d["mean_dln_n"] <= d["noise"] for d in drift[-2:]) if drift else True
+    d_agrees = all(within_noise(r, seeds, "D") for r in compared if r["group"] != "quenched")
+    if not settled:
+        d_text = (
+            "the fractal dimension agrees within the noise across every setting"
+            if d_agrees
+            else "the fractal dimension moves far less than the curves do"
+        )
+        out.append(
+            "\nIt does not converge. Every refinement of the stress step moves the compression "
+            "curve n(σ) (and with it e(σ) and U_c(σ)) by more than the noise, with no sign of "
+            "settling: each increment is at least one fresh trial of every triangle, so a finer "
+            "step means more trials per unit of log stress and more breakage at any given "
+            "stress. The same holds for the tolerance: lowering it adds passes, and passes at "
+            "one stress never run dry (tolerance 0 runs into the cap on passes). What the "
+            "paper's formulation fixes is the distribution of sizes at a given number of "
+            f"triangles — {d_text} — not the stress at which that number is reached.\n"
+        )
+    else:
+        out.append("\nThe last refinements differ by less than the noise.\n")
+    q_rows = [r for r in rows if r["group"] == "quenched"]
+    if q_rows:
+        fine = min(q_rows, key=lambda r: float(r["label"].rsplit(" ", 1)[1]))
+        if within_noise(fine, seeds, "n"):
+            verdict = "within the noise."
+        else:
+            verdict = (
+                "above the noise: they settle, as the factor is refined, onto a limit of "
+                "their own. At a given stress a cascade is resolved in synchronous rounds, and "
+                "triangles that a neighbour's split would have protected break in the same "
+                "round (docs/model.md)."
+            )
+        out.append(
+            "With quenched strengths the exact event-driven run is the reference, seed by seed. "
+            "At the finest factor the paper-style increments with the same thresholds still "
+            f"differ from it by a mean |Δ ln n| of {fine['n_mean']:.3f} and |Δe| of "
+            f"{fine['e_mean']:.3f}, {verdict}\n"
+        )
+    best_d = [r for r in compared if within_noise(r, seeds, "D")]
+    if best_d:
+        cheapest = min(best_d, key=lambda r: r["seconds"])
+        out.append(
+            f"For the fractal dimension alone the cheapest setting within the noise is "
+            f"**{cheapest['label']}** ({cheapest['seconds']:.3f} s).\n"
         )
     out.append("\n## The model at its extremes\n")
     out.append(

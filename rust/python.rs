@@ -179,6 +179,16 @@ impl Engine {
         Ok(q.critical_stress(&self.tree, &self.weibull, t))
     }
 
+    /// Quenched strengths: σ_c of the weakest in-sample triangle (the next event).
+    fn next_critical_stress(&mut self) -> PyResult<f64> {
+        let (tree, weibull) = (&self.tree, &self.weibull);
+        let q = self
+            .quenched
+            .as_mut()
+            .ok_or_else(|| PyValueError::new_err("this sample has the paper's strengths"))?;
+        Ok(q.next_critical_stress(tree, weibull))
+    }
+
     #[getter]
     fn queue_bytes(&self) -> usize {
         self.quenched.as_ref().map_or(0, Quenched::heap_bytes)

@@ -342,6 +342,13 @@ impl Quenched {
         Ok(out)
     }
 
+    /// `σ_c` of the weakest triangle (infinite for an empty sample).
+    pub fn next_critical_stress(&mut self, tree: &Tree, weibull: &Weibull) -> f64 {
+        self.sync(tree, weibull);
+        self.peek(tree, weibull)
+            .map_or(f64::INFINITY, |e| libm::exp(e.log_sigma))
+    }
+
     /// Bytes held by the queue (capacity).
     pub fn heap_bytes(&self) -> usize {
         self.heap.capacity() * std::mem::size_of::<Entry>()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from test_sample import check_geometry
 
+import fractalcrush as fc
 from fractalcrush import History, Sample
 
 mpmath.mp.dps = 50
@@ -143,7 +144,8 @@ def test_tolerance_zero_runs_until_a_pass_without_fracture_or_the_cap():
 
 def test_memory_cap_leaves_the_sample_intact():
     s = Sample(seed=0)
-    h = s.compress(until_triangles=10**6, max_triangles=5000)
+    with pytest.warns(fc.CapacityWarning, match="memory cap"):
+        h = s.compress(until_triangles=10**6, max_triangles=5000)
     assert h.stopped_by == "max_triangles"
     assert s.n_in_sample <= 5000
     assert h.n_triangles[-1] == s.n_in_sample

@@ -55,7 +55,7 @@ def test_events_follow_critical_stress_order():
         brute.split(int(leaves[k]))
     fast = Sample(seed=3, strength="quenched")
     h = fast.compress(until_triangles=50 + n, max_triangles=50 + n)
-    assert h.stopped_by == "max_triangles" and fast.n_in_sample == 50 + n
+    assert h.stopped_by == "until_triangles" and fast.n_in_sample == 50 + n
     strings = sorted(brute.binary_string(int(t)) for t in brute.leaves())
     assert strings == sorted(fast.binary_string(int(t)) for t in fast.leaves())
     assert fast._engine.event_stress == pytest.approx(last, rel=1e-14)
@@ -94,6 +94,17 @@ def test_quenched_runs_are_deterministic_and_resumable(tmp_path):
         assert (c.strength, c.stepping) == ("quenched", stepping)
         c.compress(until_triangles=15000)
         assert_same(a, c)
+
+
+def test_a_sample_that_never_breaks_says_so():
+    # σ_c = σ0 (x* (C−2)^a / (d/d0)²)^(1/m): with σ0 = 1e300 and m = 1000 only triangles with
+    # x* < 1 break below the largest stress a run can reach; their children are stronger.
+    for stepping in ("continuous", "increments"):
+        s = Sample(strength="quenched", stepping=stepping, m=1000, sigma0=1e300)
+        with pytest.raises(OverflowError, match="1e300"):
+            s.compress(until_triangles=10_000)
+        assert s.n_in_sample < 200
+        assert s.history.n_triangles[-1] == s.n_in_sample  # the record is intact
 
 
 def test_quenched_parameter_errors():

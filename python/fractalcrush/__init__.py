@@ -21,16 +21,18 @@ from ._core import (
 )
 from ._store import SampleFileError
 from .history import FractalFit, History
-from .sample import Sample
+from .sample import PRESETS, CapacityWarning, Sample
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "PRESETS",
     "BOUNDARY",
     "DISCARDED",
     "IN_SAMPLE",
     "SPLIT",
     "CapacityError",
+    "CapacityWarning",
     "FractalFit",
     "History",
     "NotInSampleError",

@@ -34,6 +34,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Defaults in the help, except where there is none to show (None, or said in the text)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default is None or "default:" in text:
+            return text
+        return super()._get_help_string(action)
+
+
 def _grid(text: str) -> tuple[int, int]:
     try:
         i, j = (int(v) for v in text.lower().split("x"))
@@ -52,27 +62,46 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run",
         help="run a scene (default: the paper's 5x5 grid, m = 5, a = 4, to 130,000 triangles)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_Help,
+    )
+    run.add_argument(
+        "--preset",
+        choices=["paper-1997", "recommended", "quenched"],
+        default=None,
+        help="named settings (docs/accuracy.md); explicit options below override them",
     )
     g = run.add_argument_group("model (eq. (1): Ps = exp(-(d/d0)^2 (s/s0)^m / (C-2)^a))")
-    g.add_argument("--grid", type=_grid, default=(5, 5), help="squares along x and y, IxJ")
+    g.add_argument(
+        "--grid",
+        type=_grid,
+        default=(5, 5),
+        help="squares along x and y, IxJ, each side in [1, 4096]",
+    )
     g.add_argument("--m", type=float, default=5.0, help="Weibull modulus m, in (0, 1000]")
     g.add_argument("--a", type=float, default=4.0, help="co-ordination exponent a, in [0, 100]")
-    g.add_argument("--sigma0", type=float, default=1.0, help="strength of initial triangles")
+    g.add_argument(
+        "--sigma0",
+        type=float,
+        default=1.0,
+        help="tensile strength of the initial triangles; every stress is in its unit",
+    )
     g.add_argument("--seed", type=int, default=0, help="seed of the random number generator")
     g = run.add_argument_group("stress stepping")
     g.add_argument(
         "--initial-survival",
         type=float,
-        default=0.98,
-        help="survival probability of an initial triangle at the first stress",
+        default=None,
+        help="survival probability of an initial triangle at the first stress (default: 0.98)",
     )
-    g.add_argument("--factor", type=float, default=1.01, help="stress ratio per increment")
+    g.add_argument(
+        "--factor", type=float, default=None, help="stress ratio per increment (default: 1.01)"
+    )
     g.add_argument(
         "--tolerance",
         type=float,
-        default=0.02,
-        help="passes repeat until fewer than this fraction of triangles fracture (0: none)",
+        default=None,
+        help="passes repeat until fewer than this fraction of triangles fracture (0: none) "
+        "(default: 0.02)",
     )
     g.add_argument("--max-passes", type=int, default=10_000, help="cap on passes per increment")
     g.add_argument(
@@ -81,15 +110,17 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--sampler",
         choices=["paper", "classes"],
-        default="paper",
+        default=None,
         help="paper: a uniform draw per triangle per pass; classes: a binomial draw per "
-        "(size, co-ordination) class, same distribution, cost proportional to fractures",
+        "(size, co-ordination) class, same distribution, cost proportional to fractures "
+        "(default: paper)",
     )
     g.add_argument(
         "--strength",
         choices=["paper", "quenched"],
-        default="paper",
-        help="paper: every pass a fresh trial; quenched: each grain draws its strength once",
+        default=None,
+        help="paper: every pass a fresh trial; quenched: each grain draws its strength once "
+        "(default: paper)",
     )
     g.add_argument(
         "--stepping",
@@ -100,7 +131,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     g = run.add_argument_group("stopping (default: --until-triangles 130000)")
     g.add_argument("--until-triangles", type=int, help="stop once the sample has this many")
-    g.add_argument("--until-stress", type=float, help="stop before exceeding this stress (s/s0)")
+    g.add_argument(
+        "--until-stress", type=float, help="stop before exceeding this stress (unit: sigma0)"
+    )
     g.add_argument("--increments", type=int, help="stop after this many increments")
     g.add_argument(
         "--max-triangles",
@@ -109,8 +142,10 @@ def _parser() -> argparse.ArgumentParser:
         "(default: max(2 x until-triangles, 10^6))",
     )
     g = run.add_argument_group("derived quantities (eq. (10))")
-    g.add_argument("--k", type=float, default=None, help="K of the void ratio (stress unit)")
-    g.add_argument("--e0", type=float, default=None, help="initial void ratio")
+    g.add_argument(
+        "--k", type=float, default=None, help="K of eq. (10), unit: sigma0 (default: 0.0005)"
+    )
+    g.add_argument("--e0", type=float, default=None, help="initial void ratio e0 (default: 0.7)")
     g = run.add_argument_group("output")
     g.add_argument("--out", type=Path, default=Path("fractalcrush-out"), help="output folder")
     g.add_argument(
@@ -142,32 +177,41 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: argparse.Namespace) -> int:
     from . import __version__
     from .history import DEFAULT_E0, DEFAULT_K
-    from .sample import Sample
+    from .sample import PRESETS, Sample
 
     if args.until_triangles is None and args.until_stress is None and args.increments is None:
         args.until_triangles = 130_000
     if args.checkpoint_every < 0:
         raise ValueError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
+    chosen = {
+        k: v
+        for k, v in {
+            "initial_survival": args.initial_survival,
+            "factor": args.factor,
+            "tolerance": args.tolerance,
+            "sampler": args.sampler,
+            "strength": args.strength,
+            "stepping": args.stepping,
+        }.items()
+        if v is not None
+    }
+    settings = {**(PRESETS[args.preset] if args.preset else {}), **chosen}
     sample = Sample(
         grid=args.grid,
         m=args.m,
         a=args.a,
         seed=args.seed,
         sigma0=args.sigma0,
-        initial_survival=args.initial_survival,
-        factor=args.factor,
-        tolerance=args.tolerance,
         max_passes=args.max_passes,
         snapshot_every=args.snapshot_every,
-        sampler=args.sampler,
-        strength=args.strength,
-        stepping=args.stepping,
+        **settings,
     )
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     run = {
         "command": "fractalcrush run",
         "package_version": __version__,
+        "preset": args.preset,
         "parameters": sample.parameters(),
         "seed": sample.seed,
         "stopping": {

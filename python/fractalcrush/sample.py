@@ -8,6 +8,7 @@ import math
 import os
 import signal
 import threading
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -17,7 +18,11 @@ import numpy as np
 from . import _core, _store
 from .history import History, _Recorder
 
-__all__ = ["PassResult", "Sample", "StopReason"]
+__all__ = ["PRESETS", "CapacityWarning", "PassResult", "Sample", "StopReason"]
+
+
+class CapacityWarning(UserWarning):
+    """A compression stopped at its memory cap (`max_triangles`) with the sample intact."""
 
 
 def _check_real(name: str, value: object, lo: float, hi: float, *, lo_open: bool = False) -> float:
@@ -53,6 +58,31 @@ def _check_class(r: object, c: object, stress: object) -> tuple[int, int, float]
 def _read_only(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
+
+
+#: Named settings. ``"paper-1997"`` is the paper's procedure exactly (and the defaults of
+#: `Sample`); ``"recommended"`` is what the speed/accuracy study (docs/accuracy.md) recommends
+#: for the paper's formulation: the class sampler, which has the paper's distribution at a
+#: fraction of the cost, with the paper's tolerance and stress factor (finer steps do not
+#: converge, they change the model's answer); ``"quenched"`` is the exact event-driven
+#: formulation with strengths drawn once.
+PRESETS: dict[str, dict] = {
+    "paper-1997": {
+        "sampler": "paper",
+        "strength": "paper",
+        "tolerance": 0.02,
+        "factor": 1.01,
+        "initial_survival": 0.98,
+    },
+    "recommended": {
+        "sampler": "classes",
+        "strength": "paper",
+        "tolerance": 0.02,
+        "factor": 1.01,
+        "initial_survival": 0.98,
+    },
+    "quenched": {"sampler": "paper", "strength": "quenched", "stepping": "continuous"},
+}
 
 
 class PassResult(NamedTuple):
@@ -207,6 +237,14 @@ class Sample:
         self._engine = _core.Engine(i, j, m, a, sigma0, seed, sampler, strength, stepping)
         self._seed = seed
         self._recorder: _Recorder | None = None
+
+    @classmethod
+    def from_preset(cls, name: str, **overrides) -> Sample:
+        """A sample with the settings of preset `name` (see `PRESETS`: ``"paper-1997"``,
+        ``"recommended"``, ``"quenched"``), any of which `overrides` may replace."""
+        if name not in PRESETS:
+            raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}")
+        return cls(**{**PRESETS[name], **overrides})
 
     # -- parameters -------------------------------------------------------------------------
     @property
@@ -591,8 +629,15 @@ class Sample:
                         sigma, st.tolerance, st.max_passes, max_triangles
                     )
                     if capped:
-                        stopped_by = StopReason.MAX_TRIANGLES
-                        rec.capped_at = rec.n_increments
+                        reached = until_triangles is not None and (
+                            self.n_in_sample >= until_triangles
+                        )
+                        # (continuous stepping with max_triangles = until_triangles stops at
+                        # exactly that many triangles: the target, not the cap)
+                        stopped_by = (
+                            StopReason.UNTIL_TRIANGLES if reached else StopReason.MAX_TRIANGLES
+                        )
+                        rec.capped_at = None if reached else rec.n_increments
                         if fractured:
                             # Continuous stepping applied the events below the cap: they are
                             # real and recorded, at the stress of the last one.
@@ -607,6 +652,13 @@ class Sample:
                         break
                     rec.append(sigma, self.n_in_sample, passes, splits, hit_cap)
                     done += 1
+                    if fractured == 0 and self.stepping == "continuous":
+                        nxt = self._engine.next_critical_stress()
+                        if nxt > 1e300:
+                            raise OverflowError(
+                                f"the weakest triangle breaks at a stress of {nxt:g}, beyond "
+                                "1e300: no triangle of this sample ever breaks"
+                            )
                     if callback is not None:
                         callback(self)
                     if bar is not None:
@@ -616,6 +668,16 @@ class Sample:
             if bar is not None:
                 bar.close()
         rec.stopped_by = stopped_by
+        if stopped_by == StopReason.MAX_TRIANGLES:
+            warnings.warn(
+                CapacityWarning(
+                    f"stopped at the memory cap: {self.n_in_sample} triangles, and the next "
+                    f"{'event' if self.stepping == 'continuous' else 'pass'} would exceed "
+                    f"max_triangles={max_triangles}; the sample and its history are intact "
+                    "(raise max_triangles to go on)"
+                ),
+                stacklevel=2,
+            )
         if stopped_by == StopReason.INTERRUPTED:
             raise KeyboardInterrupt
         return rec.history()

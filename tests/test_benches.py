@@ -1,0 +1,61 @@
+"""The study scripts run and their output parses (small scenes)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+import fractalcrush as fc
+from fractalcrush import Sample
+
+BENCHES = os.path.join(os.path.dirname(__file__), "..", "benches")
+
+
+def test_accuracy_quick_runs_and_parses(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(BENCHES, "accuracy.py"),
+            "--quick",
+            "--out",
+            str(tmp_path),
+            "--until-triangles",
+            "2500",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    data = json.loads((tmp_path / "accuracy.json").read_text())
+    assert data["seeds"] == 2
+    labels = [row["label"] for row in data["rows"]]
+    assert any("tolerance 0," in lbl for lbl in labels)
+    assert any("classes sampler" in lbl for lbl in labels)
+    assert any("continuous" in lbl for lbl in labels)
+    for row in data["rows"]:
+        for key in ("seconds", "D_dev", "n_mean", "e_mean", "uc_mean", "n_sd"):
+            assert row[key] == row[key] and row[key] >= 0  # finite, not NaN
+    # the reference rows deviate from themselves by exactly nothing
+    for row in data["rows"]:
+        if row["group"] in ("finest", "events"):
+            assert row["n_max"] == 0 and row["e_max"] == 0
+    ext = data["extremes"]
+    assert len(ext) == 2 * 5 * 5 and all(e["finite"] for e in ext)
+    md = (tmp_path / "accuracy.md").read_text()
+    assert "| setting |" in md and "## The model at its extremes" in md
+    assert (tmp_path / "accuracy.png").stat().st_size > 10_000
+
+
+def test_presets():
+    s = Sample.from_preset("recommended", seed=3)
+    assert (s.sampler, s.tolerance, s.factor) == ("classes", 0.02, 1.01)
+    p = Sample.from_preset("paper-1997")
+    assert p.parameters() == Sample().parameters()
+    q = Sample.from_preset("quenched", factor=1.02)
+    assert (q.strength, q.stepping, q.factor) == ("quenched", "continuous", 1.02)
+    assert set(fc.PRESETS) == {"paper-1997", "recommended", "quenched"}
+    with pytest.raises(ValueError, match="preset"):
+        Sample.from_preset("fastest")
