@@ -112,6 +112,10 @@ def main() -> None:
         if n <= args.reference_max:
             rows.append(("pure-Python reference", [reference(n, s) for s in range(args.repeats)]))
         for strength in args.strengths.split(","):
+            if strength == "quenched":  # no sampler: the exact event-driven run
+                label = "quenched strengths, event-driven"
+                rows.append((label, [one(n, "paper", s, strength) for s in range(args.repeats)]))
+                continue
             for sampler in args.samplers.split(","):
                 label = f"{strength} strengths, {sampler} sampler"
                 rows.append((label, [one(n, sampler, s, strength) for s in range(args.repeats)]))

@@ -282,3 +282,25 @@ def test_no_triangle_has_coordination_below_three():
         s = Sample(a=a, seed=11)
         s.compress(until_triangles=5000)
         assert s.coordination[s.leaves()].min() >= 3
+
+
+def test_saturated_breakage_stops_at_the_memory_cap():
+    """m = 1000: one step of 1.01 raises (σ/σ0)^m by 1.01^1000 ≈ 2·10^4, and every triangle
+    down to size order 8 then breaks in every pass. The run stops at the cap, intact, with a
+    clear warning, rather than growing without bound."""
+    for strength in ("paper", "quenched"):
+        s = Sample(m=1000.0, a=4.0, strength=strength)
+        with pytest.warns(fc.CapacityWarning, match="memory cap"):
+            h = s.compress(until_triangles=10**7, max_triangles=20_000)
+        assert h.stopped_by == "max_triangles"
+        assert s.n_in_sample <= 20_000
+        assert np.all(np.isfinite(h.stress)) and np.all(np.isfinite(h.void_ratio()))
+        assert h.counts(-1).sum() == s.n_in_sample == h.n_triangles[-1]
+        # with a larger cap the interrupted increment resumes at its stress
+        if strength == "paper":
+            h = s.compress(increments=1, max_triangles=5_000_000)
+        else:  # events stop exactly at a count
+            h = s.compress(until_triangles=40_000, max_triangles=40_000)
+            assert s.n_in_sample == 40_000
+        assert h.counts(-1).sum() == s.n_in_sample == h.n_triangles[-1]
+        assert np.all(np.diff(h.stress) >= 0)

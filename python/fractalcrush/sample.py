@@ -639,10 +639,14 @@ class Sample:
                         )
                         rec.capped_at = None if reached else rec.n_increments
                         if fractured:
-                            # Continuous stepping applied the events below the cap: they are
-                            # real and recorded, at the stress of the last one.
+                            # The passes (or, stepping continuously, the events) before the
+                            # one that would exceed the cap were applied: they are recorded,
+                            # at the increment's stress (or the last event's), as an increment
+                            # that did not finish; a later call resumes it at the same stress.
                             rec.append(
-                                self._engine.event_stress,
+                                self._engine.event_stress
+                                if self.stepping == "continuous"
+                                else sigma,
                                 self.n_in_sample,
                                 passes,
                                 splits,
