@@ -234,32 +234,57 @@ def table(rows: list[dict]) -> str:
     return head + body
 
 
-def figure(rows: list[dict], path: str) -> None:
+def figure(rows: list[dict], path: str, seeds: int) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     fig, ax = plt.subplots(figsize=(8, 5.5))
-    markers = {"tolerance": "o", "factor": "s", "finest": "*", "quenched": "^", "events": "D"}
+    markers = {"tolerance": "o", "factor": "s", "quenched": "^"}
     for r in rows:
+        if r["group"] not in markers:
+            continue  # the references themselves (zero deviation)
         colour = (
             "C0" if "paper sampler" in r["label"] else ("C1" if "classes" in r["label"] else "C2")
         )
-        ax.scatter(r["seconds"], max(r["n_mean"], 1e-4), marker=markers[r["group"]], c=colour, s=40)
+        ax.scatter(r["seconds"], r["n_mean"], marker=markers[r["group"]], c=colour, s=40)
+    for r in rows:
+        if r["group"] in ("finest", "events"):
+            ax.axvline(r["seconds"], ls="--", lw=0.8, c="grey")
+            ax.annotate(
+                r["label"].split(",")[0] + (" finest" if r["group"] == "finest" else " events"),
+                (r["seconds"], 0.98),
+                xycoords=("data", "axes fraction"),
+                rotation=90,
+                va="top",
+                ha="right",
+                fontsize=7,
+                color="grey",
+            )
+    noise = np.median([r["n_sd"] for r in rows]) * math.sqrt(2 / seeds)
+    ax.axhline(noise, ls=":", c="k")
+    ax.annotate(
+        "noise of a difference of seed averages",
+        (ax.get_xlim()[0], noise),
+        xytext=(4, 3),
+        textcoords="offset points",
+        fontsize=8,
+    )
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("wall time of one compression (s, median over seeds)")
+    ax.set_xlabel("wall time of one compression (s, median over seeds); dashed: references")
     ax.set_ylabel("mean |Δ ln n(σ)| from the reference")
-    ax.set_title("Cost against deviation, one point per setting")
-    from matplotlib.lines import Line2D
-
-    handles = [Line2D([], [], ls="", marker=mk, c="k", label=g) for g, mk in markers.items()]
+    ax.set_title("Cost against deviation of the compression curve, one point per setting")
+    handles = [
+        Line2D([], [], ls="", marker=mk, c="k", label=f"varying {g}") for g, mk in markers.items()
+    ]
     handles += [
         Line2D([], [], ls="", marker="o", c=c, label=lbl)
         for c, lbl in [("C0", "paper sampler"), ("C1", "class sampler"), ("C2", "quenched")]
     ]
-    ax.legend(handles=handles, fontsize=8, loc="best")
+    ax.legend(handles=handles, fontsize=8, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -308,7 +333,7 @@ def main() -> None:
             fh,
             indent=1,
         )
-    figure(rows, os.path.join(args.out, "accuracy.png"))
+    figure(rows, os.path.join(args.out, "accuracy.png"), seeds)
     print(md)
 
 

@@ -6,8 +6,9 @@ samplers and for the pure-Python reference (`benches/reference.py`) where it can
 Each run is a fresh process (the paper's 5 x 5 scene, m = 5, a = 4, compressed until the
 sample holds N triangles) so that its peak resident memory is its own. Prints a Markdown table
 with the median wall time of `Sample.compress` over the repeats (seeds 0, 1, ...), splits per
-second, and bytes per in-sample triangle at peak RSS, whole process and above the interpreter's
-own footprint (measured before the sample grows).
+second, the paper's search over 10^5 random in-sample triangles afterwards (queries per second),
+and bytes per in-sample triangle at peak RSS, whole process and above the interpreter's own
+footprint (measured before the sample grows).
 """
 
 from __future__ import annotations
@@ -33,7 +34,15 @@ t0 = time.perf_counter()
 h = s.compress(until_triangles=n, max_triangles=4 * n)
 dt = time.perf_counter() - t0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-print(json.dumps({"seconds": dt, "triangles": s.n_in_sample, "splits": s.n_in_sample - 50,
+import numpy as np
+leaves = s.leaves()
+pick = np.random.default_rng(seed).choice(leaves, size=min(100_000, len(leaves)), replace=False)
+t1 = time.perf_counter()
+c = s.search_coordination(pick)
+qdt = time.perf_counter() - t1
+assert (c == s.coordination[pick]).all()
+print(json.dumps({"seconds": dt, "queries_per_s": len(pick) / qdt,
+                  "triangles": s.n_in_sample, "splits": s.n_in_sample - 50,
                   "peak": peak, "base": base, "increments": len(h),
                   "passes": int(h.passes.sum())}))
 """

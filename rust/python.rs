@@ -296,6 +296,24 @@ impl Engine {
         let t = self.leaf(t)?;
         Ok(self.tree.search_coordination(t))
     }
+    /// Co-ordination numbers of the given in-sample triangles by the paper's search, computed
+    /// afresh (not the stored values), without the GIL.
+    fn search_coordination_many<'py>(
+        &mut self,
+        py: Python<'py>,
+        indices: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<Bound<'py, PyArray1<u32>>> {
+        let idx: Vec<u32> = indices
+            .as_slice()?
+            .iter()
+            .map(|&t| self.leaf(t))
+            .collect::<PyResult<_>>()?;
+        let tree = &mut self.tree;
+        let out: Vec<u32> =
+            py.allow_threads(|| idx.iter().map(|&t| tree.search_coordination(t)).collect());
+        Ok(out.into_pyarray(py))
+    }
+
     fn affected_triangle(&mut self, t: i64) -> PyResult<Option<u32>> {
         let t = self.leaf(t)?;
         Ok(self.tree.affected_triangle(t))

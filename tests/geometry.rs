@@ -172,6 +172,28 @@ fn check_against_geometry(tree: &mut Tree) {
         .collect();
     assert_eq!(area2, expected, "in-sample area is not exactly the grid's");
     let _ = h;
+    // Children tile their parent: by the engine's own vertex recursion, each child has its
+    // right angle at the midpoint M of the parent's hypotenuse AB and keeps one 45° vertex and
+    // the right angle R of the parent, so (M, R, B) and (M, A, R) cover (R, A, B) exactly.
+    let close =
+        |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).abs() < 1e-12 && (p[1] - q[1]).abs() < 1e-12;
+    for e in 0..tree.len() as u32 {
+        if tree.flag(e) != SPLIT {
+            continue;
+        }
+        let [r, b, a] = geometry::vertices(tree, e); // right angle, clockwise, anticlockwise
+        let m = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+        let [r0, cw0, ccw0] = geometry::vertices(tree, tree.child0(e));
+        let [r1, cw1, ccw1] = geometry::vertices(tree, tree.child1(e));
+        assert!(
+            close(r0, m) && close(cw0, r) && close(ccw0, b),
+            "child 0 of {e}"
+        );
+        assert!(
+            close(r1, m) && close(cw1, a) && close(ccw1, r),
+            "child 1 of {e}"
+        );
+    }
     // Symmetry among in-sample triangles.
     for (&t, ns) in &g.neighbours {
         for &u in ns {

@@ -419,6 +419,13 @@ class Sample:
         `on_base_or_left`)."""
         return self._engine.neighbours(_check_int("i", i, -(2**63)))[0]
 
+    def search_coordination(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Co-ordination numbers of in-sample triangles `indices`, recomputed by the paper's
+        search (Stages 1-3) rather than read from the stored `coordination` (which the split
+        keeps current; the two always agree). uint32 array, one per index."""
+        idx = np.ascontiguousarray(np.asarray(indices).reshape(-1), dtype=np.int64)
+        return self._engine.search_coordination_many(idx)
+
     def on_base_or_left(self, i: int) -> bool:
         """Whether in-sample triangle ``i`` has an edge on the base or left side (condition
         (14)); that side counts as one neighbour."""
