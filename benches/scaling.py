@@ -111,10 +111,10 @@ def main() -> None:
     sizes = [int(float(v)) for v in args.sizes.split(",")]
     print(f"Machine: {machine()}\n")
     print(
-        "| run | N | triangles | wall s (median) | splits/s | bytes/triangle (peak RSS) "
-        "| above interpreter |"
+        "| run | N | triangles | wall s (median) | splits/s | co-ordination queries/s "
+        "| bytes/triangle (peak RSS) | above interpreter |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     medians: dict[tuple[str, int], float] = {}
     for n in sizes:
         rows = []
@@ -139,8 +139,13 @@ def main() -> None:
                 mem = f"{bpt:.1f} | {above:.1f}"
             else:
                 mem = "- | -"
+            if runs[0]["queries_per_s"] is None:
+                q = "-"
+            else:
+                q = f"{statistics.median(r['queries_per_s'] for r in runs):.3g}"
             print(
-                f"| {label} | {n:.3g} | {tri:.0f} | {wall:.3f} | {splits / wall:.3g} | {mem} |",
+                f"| {label} | {n:.3g} | {tri:.0f} | {wall:.3f} | {splits / wall:.3g} | {q} "
+                f"| {mem} |",
                 flush=True,
             )
     ref = [(n, w) for (lbl, n), w in medians.items() if lbl == "pure-Python reference"]

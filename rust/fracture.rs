@@ -255,6 +255,20 @@ pub struct IncrementOutcome {
     pub capped: bool,
 }
 
+impl IncrementOutcome {
+    /// Count one more pass that split `fractured` triangles, `splits[r]` of size order r.
+    pub fn absorb(&mut self, splits: &[u64], fractured: u64) {
+        self.passes += 1;
+        if self.splits.len() < splits.len() {
+            self.splits.resize(splits.len(), 0);
+        }
+        for (acc, s) in self.splits.iter_mut().zip(splits) {
+            *acc += s;
+        }
+        self.fractured += fractured;
+    }
+}
+
 /// Passes at a fixed stress until fewer than `tolerance × (triangles in the sample)` fracture in
 /// a pass (paper: 2 per cent); `tolerance = 0` means until a pass with no fracture. At most
 /// `max_passes` passes.
@@ -287,14 +301,7 @@ pub fn increment(
             out.capped = true;
             return Ok(out);
         }
-        out.passes += 1;
-        if out.splits.len() < pass.splits.len() {
-            out.splits.resize(pass.splits.len(), 0);
-        }
-        for (acc, s) in out.splits.iter_mut().zip(&pass.splits) {
-            *acc += s;
-        }
-        out.fractured += pass.fractured;
+        out.absorb(&pass.splits, pass.fractured);
         let done = if tolerance == 0.0 {
             pass.fractured == 0
         } else {

@@ -415,14 +415,7 @@ pub fn batch_increment(
         if pass.fractured == 0 {
             return Ok(out);
         }
-        out.passes += 1;
-        if out.splits.len() < pass.splits.len() {
-            out.splits.resize(pass.splits.len(), 0);
-        }
-        for (acc, s) in out.splits.iter_mut().zip(&pass.splits) {
-            *acc += s;
-        }
-        out.fractured += pass.fractured;
+        out.absorb(&pass.splits, pass.fractured);
         if out.passes >= max_passes {
             out.hit_max_passes = true;
             return Ok(out);

@@ -165,11 +165,18 @@ pub fn affected_from(tree: &Tree, walk: &mut Ancestors, digit_buffer: &mut Vec<u
     if !pair_found {
         return None;
     }
-    let mut i = if q == depth - 1 {
+    let i = if q == depth - 1 {
         MASTER
     } else {
         walk.get(tree, q).0
     };
+    descend_complement(tree, i, digit_buffer)
+}
+
+/// STEPS 6–11 of the affected-triangle routine: from `i`, follow the complement of every
+/// stored digit (last stored first), no further than the split triangle's own size; the first
+/// leaf met is the answer if it is IN_SAMPLE.
+fn descend_complement(tree: &Tree, mut i: u32, digit_buffer: &mut Vec<u8>) -> Option<u32> {
     while let Some(digit) = digit_buffer.pop() {
         i = if digit == 0 {
             tree.child1(i)
@@ -358,20 +365,8 @@ pub fn affected_triangle(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> Opt
     if !pair_found {
         return None;
     }
-    // STEPS 6–11: follow the complement of every stored digit, no further than t's own size.
-    while let Some(digit) = digit_buffer.pop() {
-        i = if digit == 0 {
-            tree.child1(i)
-        } else {
-            tree.child0(i)
-        };
-        match tree.flag(i) {
-            IN_SAMPLE => return Some(i),
-            SPLIT => {}
-            _ => return None,
-        }
-    }
-    None
+    // STEPS 6–11
+    descend_complement(tree, i, digit_buffer)
 }
 
 /// Adjacency of two leaves decided from their strings alone by conditions (11)–(13), with no
