@@ -397,7 +397,7 @@ def render(rows, ext, seeds, until, seconds, quick, drift) -> str:
         f"Scene: the paper's (5 × 5 grid, m = 5, a = 4), each run compressed until {until} "
         f"triangles, seeds 0–{seeds - 1} for every setting. Columns: median wall time of one "
         "compression; mean passes and fractures per run; increments that hit the pass cap "
-        "(50 passes; only `tolerance 0` reaches it) summed over seeds; the fractal dimension D "
+        "(50 passes; the lowest tolerances reach it) summed over seeds; the fractal dimension D "
         "at the end (mean) and its deviation from the reference; and for the triangle count "
         "(as ln n), the void ratio e and the uniformity coefficient U_c as functions of stress, "
         "the maximum and the mean absolute deviation from the reference over a common stress "

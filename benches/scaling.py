@@ -139,7 +139,7 @@ def main() -> None:
                 mem = f"{bpt:.1f} | {above:.1f}"
             else:
                 mem = "- | -"
-            if runs[0]["queries_per_s"] is None:
+            if runs[0].get("queries_per_s") is None:
                 q = "-"
             else:
                 q = f"{statistics.median(r['queries_per_s'] for r in runs):.3g}"

@@ -17,6 +17,8 @@ pub enum Error {
     NotInSample { index: u32, flag: u8 },
     /// The arrays would exceed what `u32` indices can address.
     CapacityExceeded { requested: u64, limit: u64 },
+    /// The arrays could not be allocated.
+    OutOfMemory { bytes: u64 },
 }
 
 impl fmt::Display for Error {
@@ -40,6 +42,11 @@ impl fmt::Display for Error {
             Error::CapacityExceeded { requested, limit } => write!(
                 f,
                 "{requested} elements requested, but element indices are 32-bit: at most {limit}"
+            ),
+            Error::OutOfMemory { bytes } => write!(
+                f,
+                "could not allocate {bytes} bytes for the arrays: lower max_triangles or \
+                 until_triangles"
             ),
         }
     }

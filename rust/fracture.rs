@@ -55,8 +55,12 @@ impl Weibull {
     }
 
     /// `ln x` with `x = (d/d0)² (σ/σ0)^m / (C−2)^a` the exponent of eq. (1), for a triangle of
-    /// size order `r` (`(d/d0)² = 2^−r`) and co-ordination `c ≥ 3`. Always finite: each term is
-    /// bounded for the allowed ranges (|ln x| < 2·10^6 + r ln 2).
+    /// size order `r` (`(d/d0)² = 2^−r`) and co-ordination `c ≥ 3`. Finite for the allowed
+    /// ranges (|ln x| < 1.4·10^6 + r ln 2): the ratio σ/σ0 is formed in log space.
+    ///
+    /// Every in-sample triangle has C ≥ 3 (three edges, each touching a neighbour or a side of
+    /// the sample; the tests assert it); `c.max(3)` only keeps a caller's C < 3 from taking the
+    /// logarithm of zero or of a negative number.
     pub fn log_exponent(&self, r: i64, c: u32, sigma: f64) -> f64 {
         debug_assert!(c >= 3, "co-ordination below 3");
         let coordination_term = if self.a == 0.0 {
@@ -64,7 +68,7 @@ impl Weibull {
         } else {
             self.a * libm::log(f64::from(c.max(3) - 2))
         };
-        -(r as f64) * std::f64::consts::LN_2 + self.m * libm::log(sigma / self.sigma0)
+        -(r as f64) * std::f64::consts::LN_2 + self.m * (libm::log(sigma) - libm::log(self.sigma0))
             - coordination_term
     }
 

@@ -38,7 +38,7 @@ fn to_py(e: Error) -> PyErr {
         Error::InvalidParameter { .. } => PyValueError::new_err(msg),
         Error::IndexOutOfRange { .. } => PyIndexError::new_err(msg),
         Error::NotInSample { .. } => NotInSampleError::new_err(msg),
-        Error::CapacityExceeded { .. } => CapacityError::new_err(msg),
+        Error::CapacityExceeded { .. } | Error::OutOfMemory { .. } => CapacityError::new_err(msg),
     }
 }
 

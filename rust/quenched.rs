@@ -61,8 +61,9 @@ pub fn threshold(key: u64) -> f64 {
     -libm::log(u)
 }
 
-/// `ln σ_c` of a triangle of size order `r`, co-ordination `c` and threshold `x` (−∞ when
-/// `x = 0`, a triangle that breaks at any stress).
+/// `ln σ_c` of a triangle of size order `r`, co-ordination `c` (≥ 3 for every in-sample
+/// triangle; `max(3)` only guards the logarithm) and threshold `x` (−∞ when `x = 0`, a triangle
+/// that breaks at any stress).
 #[inline]
 pub fn log_critical_stress(weibull: &Weibull, r: i64, c: u32, x: f64) -> f64 {
     let coordination_term = if weibull.a == 0.0 {
@@ -122,10 +123,11 @@ pub struct Quenched {
 }
 
 fn bucket_of(log_sigma: f64) -> i64 {
-    if log_sigma.is_finite() {
-        (log_sigma / BUCKET_WIDTH).floor() as i64
-    } else {
+    if log_sigma.is_nan() || log_sigma == f64::NEG_INFINITY {
         i64::MIN
+    } else {
+        // `as` saturates: +∞ (a triangle that never breaks) goes to the last bucket
+        (log_sigma / BUCKET_WIDTH).floor() as i64
     }
 }
 

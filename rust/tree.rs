@@ -236,8 +236,17 @@ impl Tree {
         let (mut in_sample, mut outside) = (0u64, 0u32);
         for e in 0..n {
             let leaf = c0[e] == 0;
-            if f[e] > DISCARDED || leaf != (f[e] != SPLIT) || (!leaf && c1[e] != c0[e] + 1) {
+            let children_ok = leaf
+                || ((c0[e] as usize) > e
+                    && (c0[e] as usize) + 1 < n
+                    && c1[e] == c0[e] + 1
+                    && p[c0[e] as usize] as usize == e
+                    && p[c0[e] as usize + 1] as usize == e);
+            if f[e] > DISCARDED || leaf != (f[e] != SPLIT) || !children_ok {
                 return Err(bad(format!("flag or children of element {e}")));
+            }
+            if coordination[e] as usize > n {
+                return Err(bad(format!("co-ordination of element {e}")));
             }
             if leaf && c1[e] != 0 {
                 return Err(bad(format!("children of leaf {e}")));
@@ -397,17 +406,25 @@ impl Tree {
     pub fn reserve_for(&mut self, k: u64) -> Result<()> {
         let need = self.elements_for(k)?;
         let extra = (need as usize).saturating_sub(self.nodes.len());
-        self.nodes.reserve_exact(extra);
-        Ok(())
+        // A failed allocation is an error, not an abort of the interpreter.
+        self.nodes
+            .try_reserve_exact(extra)
+            .map_err(|_| Error::OutOfMemory {
+                bytes: extra as u64 * std::mem::size_of::<Node>() as u64,
+            })
     }
 
     /// `N(k) = 2(k + z) − 1`: elements needed for `k` in-sample triangles.
     pub fn elements_for(&self, k: u64) -> Result<u64> {
-        let need = 2 * (k + u64::from(self.outside)) - 1;
-        if need > u64::from(u32::MAX) {
+        let limit = u64::from(u32::MAX);
+        let need = k
+            .checked_add(u64::from(self.outside))
+            .and_then(|x| x.checked_mul(2))
+            .map_or(u64::MAX, |x| x - 1);
+        if need > limit {
             return Err(Error::CapacityExceeded {
                 requested: need,
-                limit: u64::from(u32::MAX),
+                limit,
             });
         }
         Ok(need)

@@ -137,5 +137,7 @@ def test_module_and_console_script_agree(tmp_path):
     exe = os.path.join(os.path.dirname(sys.executable), "fractalcrush")
     if not os.path.exists(exe):
         pytest.fail("the console script fractalcrush is not installed beside python")
-    r = subprocess.run([exe, "run", "--help"], capture_output=True, text=True)
-    assert r.returncode == 0 and "--until-triangles" in r.stdout
+    script = subprocess.run([exe, "run", "--help"], capture_output=True, text=True)
+    module = run("run", "--help")
+    assert script.returncode == module.returncode == 0
+    assert script.stdout == module.stdout and "--until-triangles" in script.stdout

@@ -136,10 +136,17 @@ def test_coordination_equals_geometry_after_compression():
 
 
 def test_tolerance_zero_runs_until_a_pass_without_fracture_or_the_cap():
+    # Where nothing can break (Ps = 1 − 1e-12 for the largest), one pass without fracture ends
+    # the increment at once...
+    s = Sample(tolerance=0.0, max_passes=1000, initial_survival=1 - 1e-12)
+    h = s.compress(increments=3)
+    assert h.passes.tolist() == [1, 1, 1] and h.splits.sum() == 0
+    # ... while in the paper's scene small C = 3 triangles keep breaking: passes run to the cap,
+    # and the increments that reached it are flagged.
     s = Sample(grid=(3, 3), tolerance=0.0, max_passes=3)
     h = s.compress(increments=30)
-    assert h.hit_max_passes.any()  # small C = 3 triangles keep breaking: the cap is reported
-    assert np.all(h.passes[~h.hit_max_passes] >= 1) and np.all(h.passes <= 3)
+    assert h.hit_max_passes.any()
+    assert np.all(h.passes[h.hit_max_passes] == 3) and np.all(h.passes <= 3)
 
 
 def test_memory_cap_leaves_the_sample_intact():
@@ -150,6 +157,15 @@ def test_memory_cap_leaves_the_sample_intact():
     assert s.n_in_sample <= 5000
     assert h.n_triangles[-1] == s.n_in_sample
     np.testing.assert_array_equal(h.counts(-1)[: len(s.counts_by_order())], s.counts_by_order())
+
+
+def test_fracture_pass_only_before_compress():
+    s = Sample(seed=1)
+    s.fracture_pass(0.6)
+    h = s.compress(increments=5)  # the history starts from the sample as fracture_pass left it
+    assert h.counts(-1).sum() == s.n_in_sample
+    with pytest.raises(RuntimeError, match="out of step"):
+        s.fracture_pass(0.6)
 
 
 def test_compress_argument_errors():
@@ -238,7 +254,7 @@ def test_void_ratio_recomputed_for_any_k_without_rerunning():
 
 def test_without_coordination_effect_the_largest_break_first():
     """a = 0: size alone decides, so the initial triangles go first and the sample tends to a
-    uniform fine array (U_c stays near 1 as the distribution moves down as a block)."""
+    uniform fine array (U_c stays small, below 2.5, as the distribution moves down as a block)."""
     for seed in range(3):
         s = Sample(a=0.0, seed=seed)
         h = s.compress(until_triangles=20000)

@@ -83,6 +83,17 @@ def test_record_grid_does_not_change_the_simulation():
     )
 
 
+def test_event_order_does_not_depend_on_m():
+    """ln σ_c is increasing in x* (C−2)^a 2^r for every m, so the events, and the sample after
+    any number of them, are the same for any m (only their stresses differ)."""
+    samples = []
+    for m in (0.5, 5.0, 100.0):
+        s = Sample(seed=2, m=m, strength="quenched")
+        s.compress(until_triangles=4000, max_triangles=4000)
+        samples.append(sorted(s.binary_string(int(t)) for t in s.leaves()))
+    assert samples[0] == samples[1] == samples[2]
+
+
 def test_quenched_runs_are_deterministic_and_resumable(tmp_path):
     for stepping in ("continuous", "increments"):
         a = Sample(seed=9, strength="quenched", stepping=stepping)

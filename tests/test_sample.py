@@ -107,12 +107,20 @@ def test_bad_input_errors_name_the_parameter():
         ({"factor": 1.0}, "factor"),
         ({"initial_survival": 1.0}, "initial_survival"),
     ]:
-        with pytest.raises(ValueError, match=name):
+        with pytest.raises(ValueError, match=f"^{name} must"):
             Sample(**kwargs)
     with pytest.raises(TypeError, match="grid"):
         Sample(grid=5)
     with pytest.raises(TypeError, match="integer"):
         s.split(1.5)
+    with pytest.raises(ValueError, match="^i must"):
+        s.split(2**70)
+    with pytest.raises(fc.CapacityError):
+        s._engine.elements_for(2**63)  # N(k) would overflow: an error, not a wrapped number
+    with pytest.raises(ValueError, match="^k must"):
+        s.elements_for(2**63)
+    with pytest.raises(ValueError, match="m=0.001, sigma0=1"):
+        Sample(m=0.001).compress(increments=1)  # the first stress underflows: said, naming them
 
 
 def test_repr_says_what_the_sample_is():

@@ -104,7 +104,7 @@ def test_a_consistent_but_wrong_state_is_rejected(compressed):
     parents = arrays["parents"].copy()
     parents[-1] = 0
     arrays["parents"] = parents
-    with pytest.raises(ValueError, match="not a child"):
+    with pytest.raises(ValueError, match="child"):
         Sample._from_state(state["header"], arrays)
 
 

@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             return _run(args)
         return _resume(args)
-    except (ValueError, TypeError, OverflowError, OSError) as e:
+    except (ValueError, TypeError, OverflowError, OSError, MemoryError, RuntimeError) as e:
         print(f"fractalcrush: error: {e}", file=sys.stderr)
         return EXIT_USAGE if isinstance(e, (ValueError, TypeError)) else 1
 
@@ -243,6 +243,9 @@ def _resume(args: argparse.Namespace) -> int:
         raise ValueError(f"{out} holds no run.json: not the output folder of a run") from None
     except json.JSONDecodeError as e:
         raise ValueError(f"{out / 'run.json'} is not valid JSON: {e}") from None
+    missing = [k for k in ("stopping", "checkpoint_every", "derived") if k not in run]
+    if missing:
+        raise ValueError(f"{out / 'run.json'} lacks {', '.join(missing)}: not a run's record")
     checkpoint = out / CHECKPOINT
     if not checkpoint.exists():
         raise ValueError(f"{out} holds no {CHECKPOINT}: the run saved no checkpoint")

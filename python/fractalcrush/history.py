@@ -159,7 +159,9 @@ class History:
     # -- particle-size distributions --------------------------------------------------------
     def percent_larger_by_number(self, increment: int = -1) -> tuple[np.ndarray, np.ndarray]:
         """``(d, P)``: percentage by number of particles at least as large as ``d_r``, for each
-        size order r (Figure 13(a))."""
+        size order r (Figure 13(a)). Sizes are discrete, so the paper's "larger than d" is
+        read as "at least as large as d_r": a class counts at its own size, and the curve
+        never passes through 0 % (where a log plot could not show it)."""
         c = self.counts(increment).astype(float)
         return self.sizes, 100.0 * np.cumsum(c) / c.sum()
 
@@ -219,7 +221,7 @@ class History:
         stress; sizes are relative to ``d0``. The model predicts changes only: ``e0`` is
         arbitrary (paper: 0.7)."""
         if not (math.isfinite(k) and k >= 0):
-            raise ValueError(f"K must be a finite number >= 0, got {k!r}")
+            raise ValueError(f"k (K of eq. (10)) must be a finite number >= 0, got {k!r}")
         if not math.isfinite(e0):
             raise ValueError(f"e0 must be finite, got {e0!r}")
         surface = self.splits @ (self.sizes / self.d0)

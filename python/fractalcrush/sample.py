@@ -60,6 +60,9 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
+#: Largest sample: element indices are 32-bit, and N(k) = 2(k + z) − 1 elements hold k triangles.
+MAX_TRIANGLES = 2**31 - 1
+
 #: Named settings. ``"paper-1997"`` is the paper's procedure exactly (and the defaults of
 #: `Sample`); ``"recommended"`` is what the speed/accuracy study (docs/accuracy.md) recommends
 #: for the paper's formulation: the class sampler, which has the paper's distribution at a
@@ -138,7 +141,9 @@ class Sample:
         the paper sets it to 1.
     initial_survival : float
         Survival probability of an initial triangle (``d = d0``, ``C = 3``) at the first stress:
-        ``σ_1 = σ0 (ln(1 / Ps))^(1/m)`` (paper: 0.98, so σ_1 = 0.458228 for m = 5).
+        ``σ_1 = σ0 (ln(1 / Ps))^(1/m)`` (paper: 0.98, so σ_1 = 0.458228 for m = 5). The paper
+        chose 0.98 so that one of its 50 triangles would be expected to break; for another grid
+        ``1 − 1/(2 i j)`` keeps that meaning (the default stays 0.98 for every grid).
     factor : float
         Stress ratio between increments, ``σ ← factor · σ`` (paper: 1.01), in (1, 100].
     tolerance : float
@@ -285,12 +290,12 @@ class Sample:
     def threshold(self, i: int) -> float:
         """Quenched strengths: the threshold ``x*`` of element ``i`` (the same for the life of
         the triangle; its children have their own)."""
-        return self._engine.threshold(_check_int("i", i, -(2**63)))
+        return self._engine.threshold(_check_int("i", i, -(2**63), 2**63 - 1))
 
     def critical_stress(self, i: int) -> float:
         """Quenched strengths: ``σ_c = σ0 (x* (C−2)^a / (d/d0)²)^(1/m)`` of in-sample triangle
         ``i`` at its current co-ordination (stress unit of σ0)."""
-        return self._engine.critical_stress(_check_int("i", i, -(2**63)))
+        return self._engine.critical_stress(_check_int("i", i, -(2**63), 2**63 - 1))
 
     @property
     def sampler(self) -> str:
@@ -384,11 +389,11 @@ class Sample:
 
     def elements_for(self, k: int) -> int:
         """``N(k) = 2 (k + z) − 1``: array elements needed for ``k`` triangles in the sample."""
-        return self._engine.elements_for(_check_int("k", k, 1))
+        return self._engine.elements_for(_check_int("k", k, 1, 2**32))
 
     def reserve(self, k: int) -> None:
         """Allocate the arrays for ``k`` triangles in the sample at once (``N(k)`` elements)."""
-        self._engine.reserve_for(_check_int("k", k, 1))
+        self._engine.reserve_for(_check_int("k", k, 1, 2**32))
 
     def leaves(self) -> np.ndarray:
         """Indices of the in-sample triangles, in creation order (uint32, a new array)."""
@@ -408,7 +413,7 @@ class Sample:
                 "split() after compress() would put the sample out of step with its history; "
                 "split before compressing, or start a new Sample"
             )
-        children = self._engine.split(_check_int("i", i, -(2**63)))
+        children = self._engine.split(_check_int("i", i, -(2**63), 2**63 - 1))
         self._recorder = None  # an empty record: remade from the current counts when needed
         return children
 
@@ -417,7 +422,7 @@ class Sample:
         ``i``, found by the paper's search (Stages 1-3). ``coordination[i]`` is their number
         plus one if ``i`` has an edge on the base or left side of the sample (see
         `on_base_or_left`)."""
-        return self._engine.neighbours(_check_int("i", i, -(2**63)))[0]
+        return self._engine.neighbours(_check_int("i", i, -(2**63), 2**63 - 1))[0]
 
     def search_coordination(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
         """Co-ordination numbers of in-sample triangles `indices`, recomputed by the paper's
@@ -429,23 +434,23 @@ class Sample:
     def on_base_or_left(self, i: int) -> bool:
         """Whether in-sample triangle ``i`` has an edge on the base or left side (condition
         (14)); that side counts as one neighbour."""
-        return self._engine.neighbours(_check_int("i", i, -(2**63)))[1]
+        return self._engine.neighbours(_check_int("i", i, -(2**63), 2**63 - 1))[1]
 
     def binary_string(self, i: int) -> str:
         """Binary string of element ``i``, the master's "0" first."""
-        return self._engine.binary_string(_check_int("i", i, -(2**63)))
+        return self._engine.binary_string(_check_int("i", i, -(2**63), 2**63 - 1))
 
     def depth(self, i: int) -> int:
         """Number of digits of element ``i``'s string (the master has 1)."""
-        return self._engine.depth(_check_int("i", i, -(2**63)))
+        return self._engine.depth(_check_int("i", i, -(2**63), 2**63 - 1))
 
     def size_order(self, i: int) -> int:
         """Size order ``r`` of element ``i``: splits since the initial grid."""
-        return self._engine.size_order(_check_int("i", i, -(2**63)))
+        return self._engine.size_order(_check_int("i", i, -(2**63), 2**63 - 1))
 
     def size(self, i: int) -> float:
         """Equal side ``d = d0 · 2^(−r/2)`` of element ``i`` (length unit: unit grid area)."""
-        return self._engine.size(_check_int("i", i, -(2**63)))
+        return self._engine.size(_check_int("i", i, -(2**63), 2**63 - 1))
 
     def vertices(self, indices: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
         """Vertices, shape ``(k, 3, 2)``: the right angle, then the 45° vertex clockwise from
@@ -487,16 +492,32 @@ class Sample:
     def initial_stress(self) -> float:
         """First stress of a compression: an initial triangle (``d = d0``, ``C = 3``) survives
         it with probability `initial_survival`: ``σ0 (ln(1/Ps))^(1/m)``."""
-        return self._engine.initial_stress(self._stepping.initial_survival)
+        try:
+            return self._engine.initial_stress(self._stepping.initial_survival)
+        except ValueError:
+            raise ValueError(
+                "the first stress σ0 (ln(1/initial_survival))^(1/m) is outside [1e-300, 1e300] "
+                f"for m={self.m!r}, sigma0={self.sigma0!r}, "
+                f"initial_survival={self.initial_survival!r}: raise m, or move sigma0 or "
+                "initial_survival"
+            ) from None
 
     def fracture_pass(self, stress: float, max_triangles: int = 2**31 - 1) -> PassResult:
         """One pass at `stress` outside the stress stepping (not recorded in the history):
         every triangle fractures with probability ``1 − Ps`` of eq. (1), the selected ones
         splitting at the end of the pass. If they would bring the sample above
         `max_triangles`, nothing splits and ``capped`` is true."""
+        if self._recorder is not None and self._recorder.n_increments:
+            raise RuntimeError(
+                "fracture_pass() after compress() would put the sample out of step with its "
+                "history; use it before compressing, or start a new Sample"
+            )
+        if self.strength != "paper":
+            raise ValueError("fracture_pass needs strength='paper' (a trial with Ps of eq. (1))")
         stress = _check_real("stress", stress, 1e-300, 1e300)
         max_triangles = _check_int("max_triangles", max_triangles, 1, 2**32 - 1)
         cand, splits, fractured, capped = self._engine.one_pass(stress, max_triangles)
+        self._recorder = None
         return PassResult(cand, np.asarray(splits, dtype=np.int64), fractured, capped)
 
     def counts_by_order(self) -> np.ndarray:
@@ -592,16 +613,17 @@ class Sample:
         if until_triangles is None and until_stress is None and increments is None:
             raise ValueError("compress needs until_triangles, until_stress or increments")
         if until_triangles is not None:
-            until_triangles = _check_int("until_triangles", until_triangles, 1, 2**32)
+            until_triangles = _check_int("until_triangles", until_triangles, 1, MAX_TRIANGLES)
         if until_stress is not None:
             until_stress = _check_real("until_stress", until_stress, 1e-300, 1e300)
         if increments is not None:
             increments = _check_int("increments", increments, 0)
         if max_triangles is None:
-            max_triangles = (
-                max(2 * until_triangles, 10**6) if until_triangles is not None else 10**7
+            max_triangles = min(
+                max(2 * until_triangles, 10**6) if until_triangles is not None else 10**7,
+                MAX_TRIANGLES,
             )
-        max_triangles = _check_int("max_triangles", max_triangles, 1, 2**31 - 1)
+        max_triangles = _check_int("max_triangles", max_triangles, 1, MAX_TRIANGLES)
         rec = self._get_recorder()
         st = self._stepping
         if until_triangles is not None and until_triangles > self.n_in_sample:
@@ -841,7 +863,7 @@ class Sample:
         i, j = self.grid
         rec = self._recorder
         state = (
-            f", {rec.n_increments} increments to stress {rec.stress_of(rec.n_increments - 1):.4g}"
+            f", {rec.n_increments} increments to stress {rec.stress[-1]:.4g}"
             if rec is not None and rec.n_increments
             else ""
         )
