@@ -53,7 +53,7 @@ fn passes(c: &mut Criterion) {
                     || {
                         let t = tree.clone();
                         let s = match name {
-                            "paper" => Sampler::Paper,
+                            "paper" => Sampler::Paper(Default::default()),
                             _ => Sampler::Classes(ClassBuckets::new(&t)),
                         };
                         (t, s, ChaCha8Rng::seed_from_u64(1))

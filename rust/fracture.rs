@@ -155,6 +155,30 @@ impl<'w> ClassTable<'w> {
     }
 }
 
+/// The in-sample triangles in index order, kept between passes so that a pass visits the
+/// triangles only, not every element (half of which are split). A pass's children come after
+/// every older element, so dropping the split triangles and appending the new elements keeps
+/// the order. Rebuilt from the tree if the tree was split by other means.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LeafList {
+    list: Vec<u32>,
+    synced: (usize, u64),
+}
+
+impl LeafList {
+    fn sync(&mut self, tree: &Tree) {
+        if self.synced != (tree.len(), tree.n_in_sample()) {
+            self.list = tree.leaves();
+            self.synced = (tree.len(), tree.n_in_sample());
+        }
+    }
+
+    /// Bytes held (capacity).
+    pub fn heap_bytes(&self) -> usize {
+        self.list.capacity() * 4
+    }
+}
+
 /// What one pass did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PassOutcome {
@@ -176,21 +200,20 @@ pub struct PassOutcome {
 /// `max_triangles`, nothing is split and `capped` is set.
 pub fn paper_pass(
     tree: &mut Tree,
+    leaves: &mut LeafList,
     rng: &mut ChaCha8Rng,
     weibull: &Weibull,
     sigma: f64,
     max_triangles: u64,
 ) -> Result<PassOutcome> {
+    leaves.sync(tree);
     let mut table = ClassTable::new(tree, weibull, sigma);
     let mut selected = Vec::new();
     let mut outcome = PassOutcome {
         candidates: tree.n_in_sample(),
         ..PassOutcome::default()
     };
-    for t in 0..tree.len() as u32 {
-        if tree.flag(t) != IN_SAMPLE {
-            continue;
-        }
+    for &t in &leaves.list {
         let q = table.get(tree.size_order(t), tree.coordination_of(t));
         // Selected if u > Ps, written as v < 1 − Ps with v = 1 − u, so that it is exact for
         // fracture probabilities below 2^−53 (see `uniform_fine`).
@@ -203,11 +226,17 @@ pub fn paper_pass(
         return Ok(outcome);
     }
     outcome.splits = vec![0; tree.max_size_order().max(0) as usize + 1];
+    let first_new = tree.len() as u32;
     for &t in &selected {
         outcome.splits[tree.size_order(t) as usize] += 1;
         tree.split(t)?;
     }
     outcome.fractured = selected.len() as u64;
+    if !selected.is_empty() {
+        leaves.list.retain(|&t| tree.flag(t) == IN_SAMPLE);
+        leaves.list.extend(first_new..tree.len() as u32);
+    }
+    leaves.synced = (tree.len(), tree.n_in_sample());
     Ok(outcome)
 }
 
@@ -216,7 +245,7 @@ pub fn paper_pass(
 #[derive(Debug, Clone, PartialEq)]
 pub enum Sampler {
     /// One uniform draw per in-sample triangle per pass, in index order (the paper).
-    Paper,
+    Paper(LeafList),
     /// One binomial draw per (size order, co-ordination) class per pass (see
     /// [`crate::classes`]).
     Classes(ClassBuckets),
@@ -225,7 +254,7 @@ pub enum Sampler {
 impl Sampler {
     pub fn name(&self) -> &'static str {
         match self {
-            Sampler::Paper => "paper",
+            Sampler::Paper(_) => "paper",
             Sampler::Classes(_) => "classes",
         }
     }
@@ -240,7 +269,7 @@ impl Sampler {
         max_triangles: u64,
     ) -> Result<PassOutcome> {
         match self {
-            Sampler::Paper => paper_pass(tree, rng, weibull, sigma, max_triangles),
+            Sampler::Paper(leaves) => paper_pass(tree, leaves, rng, weibull, sigma, max_triangles),
             Sampler::Classes(b) => classes_pass(tree, b, rng, weibull, sigma, max_triangles),
         }
     }

@@ -447,14 +447,16 @@ impl Engine {
         max_triangles: u64,
     ) -> PyResult<(u64, Bound<'py, PyArray1<u64>>, u64, bool)> {
         fracture::check_stress("stress", sigma).map_err(to_py)?;
-        let out = fracture::paper_pass(
-            &mut self.tree,
-            &mut self.rng,
-            &self.weibull,
-            sigma,
-            max_triangles,
-        )
-        .map_err(to_py)?;
+        let out = self
+            .sampler
+            .pass(
+                &mut self.tree,
+                &mut self.rng,
+                &self.weibull,
+                sigma,
+                max_triangles,
+            )
+            .map_err(to_py)?;
         Ok((
             out.candidates,
             out.splits.into_pyarray(py),
@@ -484,7 +486,7 @@ impl Engine {
     #[allow(clippy::type_complexity)]
     fn sampler_state(&self) -> Option<Vec<(u32, u32, u64, Vec<u32>)>> {
         match &self.sampler {
-            Sampler::Paper => None,
+            Sampler::Paper(_) => None,
             Sampler::Classes(b) => Some(b.export()),
         }
     }
@@ -494,7 +496,7 @@ impl Engine {
     #[allow(clippy::type_complexity)]
     fn set_sampler_state(&mut self, lists: Option<Vec<(u32, u32, u64, Vec<u32>)>>) -> PyResult<()> {
         self.sampler = match lists {
-            None => Sampler::Paper,
+            None => Sampler::Paper(Default::default()),
             Some(lists) => Sampler::Classes(
                 ClassBuckets::import(&self.tree, lists)
                     .ok_or_else(|| PyValueError::new_err("class lists do not match the sample"))?,
@@ -562,7 +564,7 @@ impl Engine {
             tree,
             weibull,
             rng: generator,
-            sampler: Sampler::Paper,
+            sampler: Sampler::Paper(Default::default()),
             quenched: None,
             continuous: false,
         })
@@ -597,7 +599,7 @@ type IncrementTuple<'py> = (u32, Bound<'py, PyArray1<u64>>, u64, bool, bool);
 
 fn make_sampler(name: &str, tree: &Tree) -> PyResult<Sampler> {
     match name {
-        "paper" => Ok(Sampler::Paper),
+        "paper" => Ok(Sampler::Paper(Default::default())),
         "classes" => Ok(Sampler::Classes(ClassBuckets::new(tree))),
         other => Err(PyValueError::new_err(format!(
             "sampler must be 'paper' or 'classes', got {other:?}"
