@@ -9,6 +9,7 @@ use std::collections::{BTreeSet, HashMap};
 use _core::geometry;
 use _core::tree::{Tree, BOUNDARY, IN_SAMPLE, SPLIT};
 use proptest::prelude::*;
+use proptest::test_runner::{RngAlgorithm, TestRng, TestRunner};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -299,16 +300,26 @@ fn splitting_a_non_leaf_is_an_error() {
     assert!(t.split(boundary).is_err());
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 1500, failure_persistence: None, ..ProptestConfig::default() })]
-    #[test]
-    fn random_splits_agree_with_geometry(
-        g in 0..GRIDS.len(), seed in any::<u64>(), splits in 0usize..120, chain in 0.0f64..1.0
-    ) {
-        let grid = GRIDS[g];
-        let every = if grid.0 * grid.1 > 50 { 40 } else { 1 };
-        run_case(grid, seed, splits, chain, every);
-    }
+/// 1,500 random cases, drawn from proptest's deterministic generator so that a failure in CI
+/// replays anywhere (the seed of each case is printed with it).
+#[test]
+fn random_splits_agree_with_geometry() {
+    let config = ProptestConfig {
+        cases: 1500,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    };
+    let mut runner =
+        TestRunner::new_with_rng(config, TestRng::deterministic_rng(RngAlgorithm::ChaCha));
+    let cases = (0..GRIDS.len(), any::<u64>(), 0usize..120, 0.0f64..1.0);
+    runner
+        .run(&cases, |(g, seed, splits, chain)| {
+            let grid = GRIDS[g];
+            let every = if grid.0 * grid.1 > 50 { 40 } else { 1 };
+            run_case(grid, seed, splits, chain, every);
+            Ok(())
+        })
+        .unwrap();
 }
 
 #[test]

@@ -168,7 +168,12 @@ def test_initial_grids_against_geometry(grid):
     check_geometry(Sample(grid=grid))
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,  # the same cases on every run, so a CI failure replays
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(
     grid=st.sampled_from([(1, 1), (5, 5), (6, 10), (7, 3), (2, 3)]),
     choices=st.lists(st.floats(0, 1, exclude_max=True), min_size=0, max_size=60),
