@@ -61,6 +61,13 @@ impl ClassBuckets {
         self.synced = (tree.len(), tree.n_in_sample());
     }
 
+    /// Rebuild from `tree` if it was split by other means since the lists were last used.
+    pub fn sync(&mut self, tree: &Tree) {
+        if self.synced != (tree.len(), tree.n_in_sample()) {
+            self.rebuild(tree);
+        }
+    }
+
     fn key(tree: &Tree, t: u32) -> (u32, u32) {
         (tree.size_order(t) as u32, tree.coordination_of(t))
     }
@@ -165,9 +172,7 @@ pub fn classes_pass(
     sigma: f64,
     max_triangles: u64,
 ) -> Result<PassOutcome> {
-    if buckets.synced != (tree.len(), tree.n_in_sample()) {
-        buckets.rebuild(tree);
-    }
+    buckets.sync(tree);
     let mut outcome = PassOutcome {
         candidates: tree.n_in_sample(),
         ..PassOutcome::default()

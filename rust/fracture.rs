@@ -259,6 +259,14 @@ impl Sampler {
         }
     }
 
+    /// Bring the sampler's lists up to date with `tree` now rather than at the next pass.
+    pub fn prepare(&mut self, tree: &Tree) {
+        match self {
+            Sampler::Paper(leaves) => leaves.sync(tree),
+            Sampler::Classes(b) => b.sync(tree),
+        }
+    }
+
     /// One pass at stress `sigma`.
     pub fn pass(
         &mut self,
