@@ -258,25 +258,37 @@ def figure12(sample: Sample, fig: Figure | None = None, **kw: Any) -> Figure:
 
 
 # -- Figure 13 ------------------------------------------------------------------------------
+def _percentage_panel(history, ax, curve, ylabel, legend_at, relative):
+    """Panels (a) and (d): a percentage against d (log scale), one curve per snapshot, only
+    populated size classes drawn."""
+    for inc, color, label, populated in _snapshots(history):
+        d, p = curve(inc)
+        x = _size_axis(history, d, relative)
+        ax.plot(x[populated], p[populated], "o-", color=color, ms=3, lw=1.3, label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel(_size_label(relative))
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(-3.0, 103.0)
+    ax.set_yticks(np.arange(0, 101, 20))
+    if legend_at is not None:
+        _legend(ax, legend_at, title="snapshot")
+    return ax
+
+
 def percent_larger_by_number(
     history: History, ax: Axes | None = None, *, relative: bool = True, legend: bool = True
 ) -> Axes:
     """Figure 13(a): percentage by number of particles at least as large as ``d`` against
     ``d`` (log scale), one curve per snapshot (`History.snapshot_increments`), labelled with
     its stress. Only populated size classes are drawn."""
-    ax = _new_axes(ax)
-    for inc, color, label, populated in _snapshots(history):
-        d, p = history.percent_larger_by_number(inc)
-        x = _size_axis(history, d, relative)
-        ax.plot(x[populated], p[populated], "o-", color=color, ms=3, lw=1.3, label=label)
-    ax.set_xscale("log")
-    ax.set_xlabel(_size_label(relative))
-    ax.set_ylabel("percentage by number larger than $d$ (%)")
-    ax.set_ylim(-3.0, 103.0)
-    ax.set_yticks(np.arange(0, 101, 20))
-    if legend:
-        _legend(ax, "lower left", title="snapshot")
-    return ax
+    return _percentage_panel(
+        history,
+        _new_axes(ax),
+        history.percent_larger_by_number,
+        "percentage by number larger than $d$ (%)",
+        "lower left" if legend else None,
+        relative,
+    )
 
 
 def log_percent_larger(
@@ -352,19 +364,14 @@ def percent_smaller_by_mass(
 ) -> Axes:
     """Figure 13(d): percentage by mass (area, ∝ d²) of particles no larger than ``d``, the
     grading curve of a sieve analysis, against ``d`` (log scale), one curve per snapshot."""
-    ax = _new_axes(ax)
-    for inc, color, label, populated in _snapshots(history):
-        d, p = history.percent_smaller_by_mass(inc)
-        x = _size_axis(history, d, relative)
-        ax.plot(x[populated], p[populated], "o-", color=color, ms=3, lw=1.3, label=label)
-    ax.set_xscale("log")
-    ax.set_xlabel(_size_label(relative))
-    ax.set_ylabel("percentage by mass smaller than $d$ (%)")
-    ax.set_ylim(-3.0, 103.0)
-    ax.set_yticks(np.arange(0, 101, 20))
-    if legend:
-        _legend(ax, "upper left", title="snapshot")
-    return ax
+    return _percentage_panel(
+        history,
+        _new_axes(ax),
+        history.percent_smaller_by_mass,
+        "percentage by mass smaller than $d$ (%)",
+        "upper left" if legend else None,
+        relative,
+    )
 
 
 def void_ratio(
