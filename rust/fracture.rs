@@ -213,7 +213,12 @@ pub fn paper_pass(
         candidates: tree.n_in_sample(),
         ..PassOutcome::default()
     };
-    for &t in &leaves.list {
+    for (x, &t) in leaves.list.iter().enumerate() {
+        // The records of successive triangles are close but not adjacent (split elements lie
+        // between them): ask for them a little ahead.
+        if let Some(&ahead) = leaves.list.get(x + 32) {
+            tree.prefetch(ahead);
+        }
         let q = table.get(tree.size_order(t), tree.coordination_of(t));
         // Selected if u > Ps, written as v < 1 − Ps with v = 1 − u, so that it is exact for
         // fracture probabilities below 2^−53 (see `uniform_fine`).
@@ -227,13 +232,27 @@ pub fn paper_pass(
     }
     outcome.splits = vec![0; tree.max_size_order().max(0) as usize + 1];
     let first_new = tree.len() as u32;
-    for &t in &selected {
+    for (x, &t) in selected.iter().enumerate() {
+        // As in the class pass: request the records of splits to come (see `classes_pass`).
+        if let Some(&ahead) = selected.get(x + 16) {
+            tree.prefetch(ahead);
+        }
+        if let Some(&ahead) = selected.get(x + 8) {
+            tree.prefetch(tree.parent(ahead));
+        }
         outcome.splits[tree.size_order(t) as usize] += 1;
         tree.split(t)?;
     }
     outcome.fractured = selected.len() as u64;
     if !selected.is_empty() {
-        leaves.list.retain(|&t| tree.flag(t) == IN_SAMPLE);
+        // `selected` is a subsequence of the list (same order): drop it without touching the
+        // records, then append the children.
+        let mut next = 0;
+        leaves.list.retain(|&t| {
+            let split = selected.get(next) == Some(&t);
+            next += usize::from(split);
+            !split
+        });
         leaves.list.extend(first_new..tree.len() as u32);
     }
     leaves.synced = (tree.len(), tree.n_in_sample());
