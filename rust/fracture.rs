@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::classes::{classes_pass, ClassBuckets};
 use crate::error::{Error, Result};
-use crate::tree::{Tree, IN_SAMPLE};
+use crate::tree::Tree;
 
 /// Parameters of eq. (1): `Ps = exp(−(d/d0)² (σ/σ0)^m / (C−2)^a)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
