@@ -1,7 +1,20 @@
 """Type stubs of the Rust engine. Users import `fractalcrush.Sample`, not this module."""
 
+from typing import final
+
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "BOUNDARY",
+    "DISCARDED",
+    "IN_SAMPLE",
+    "MAX_GRID_SIDE",
+    "SPLIT",
+    "CapacityError",
+    "Engine",
+    "NotInSampleError",
+]
 
 SPLIT: int
 IN_SAMPLE: int
@@ -12,9 +25,10 @@ MAX_GRID_SIDE: int
 class NotInSampleError(ValueError): ...
 class CapacityError(MemoryError): ...
 
+@final
 class Engine:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         i: int,
         j: int,
         m: float,
@@ -24,7 +38,7 @@ class Engine:
         sampler: str = ...,
         strength: str = ...,
         stepping: str = ...,
-    ) -> None: ...
+    ) -> Engine: ...
     @property
     def strength(self) -> str: ...
     @property
@@ -98,6 +112,16 @@ class Engine:
     def rng_state(self) -> tuple[bytes, int, int]: ...
     def get_state(self) -> tuple: ...
     @staticmethod
-    def from_state(*args: object) -> Engine: ...
+    def from_state(
+        grid: tuple[int, int],
+        weibull: tuple[float, float, float],
+        rng: tuple[bytes, int, int],
+        parents: npt.NDArray[np.uint32],
+        children0: npt.NDArray[np.uint32],
+        children1: npt.NDArray[np.uint32],
+        digits: npt.NDArray[np.uint8],
+        flags: npt.NDArray[np.uint8],
+        coordination: npt.NDArray[np.uint32],
+    ) -> Engine: ...
     def sampler_state(self) -> list[tuple[int, int, int, list[int]]] | None: ...
     def set_sampler_state(self, lists: list[tuple[int, int, int, list[int]]] | None) -> None: ...
