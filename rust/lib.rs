@@ -2,7 +2,7 @@
 //! (Robertson, Bolton & McDowell 1997, *A numerical representation of fracturing granular
 //! materials*, Int. J. Numer. Anal. Meth. Geomech. 21, 825–843).
 //!
-//! The engine is pure Rust. Python sees it through [`python`] (behind the `python` feature, which
+//! The engine is pure Rust. Python sees it through `python.rs` (behind the `python` feature, which
 //! maturin turns on), and only through that module.
 //!
 //! - [`tree`]: the chronological arrays `P`, `C0`, `C1`, `Z`, `F` (kept as one 16-byte record
