@@ -225,15 +225,7 @@ pub fn classes_pass(
     selected.sort_unstable();
     outcome.splits = vec![0; tree.max_size_order().max(0) as usize + 1];
     for (x, &t) in selected.iter().enumerate() {
-        // The walk of a split starts with the triangle and its parent, two dependent cache
-        // misses on a random element: ask for them ahead (the node 16 splits on, and the
-        // parent of the node 8 splits on, whose own node was requested 8 splits ago).
-        if let Some(&ahead) = selected.get(x + 16) {
-            tree.prefetch(ahead);
-        }
-        if let Some(&ahead) = selected.get(x + 8) {
-            tree.prefetch(tree.parent(ahead));
-        }
+        tree.prefetch_for_splits(&selected, x);
         outcome.splits[tree.size_order(t) as usize] += 1;
         let (a, b, affected) = tree.split_reporting(t)?;
         tree.nodes[t as usize].mark = 0;

@@ -233,13 +233,7 @@ pub fn paper_pass(
     outcome.splits = vec![0; tree.max_size_order().max(0) as usize + 1];
     let first_new = tree.len() as u32;
     for (x, &t) in selected.iter().enumerate() {
-        // As in the class pass: request the records of splits to come (see `classes_pass`).
-        if let Some(&ahead) = selected.get(x + 16) {
-            tree.prefetch(ahead);
-        }
-        if let Some(&ahead) = selected.get(x + 8) {
-            tree.prefetch(tree.parent(ahead));
-        }
+        tree.prefetch_for_splits(&selected, x);
         outcome.splits[tree.size_order(t) as usize] += 1;
         tree.split(t)?;
     }

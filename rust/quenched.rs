@@ -287,12 +287,7 @@ impl Quenched {
             }
             self.heap.pop();
             self.stress = self.stress.max(libm::exp(e.log_sigma));
-            let r = tree.size_order(e.t) as usize;
-            if out.splits.len() <= r {
-                out.splits.resize(r + 1, 0);
-            }
-            out.splits[r] += 1;
-            out.fractured += 1;
+            out.count(tree.size_order(e.t));
             self.split(tree, weibull, e)?;
         }
         self.synced = (tree.len(), tree.n_in_sample());
@@ -329,14 +324,9 @@ impl Quenched {
         }
         selected.sort_unstable_by_key(|e| e.t);
         for &e in &selected {
-            let r = tree.size_order(e.t) as usize;
-            if out.splits.len() <= r {
-                out.splits.resize(r + 1, 0);
-            }
-            out.splits[r] += 1;
+            out.count(tree.size_order(e.t));
             self.split(tree, weibull, e)?;
         }
-        out.fractured = selected.len() as u64;
         if out.fractured > 0 {
             self.stress = self.stress.max(sigma);
         }
@@ -395,6 +385,18 @@ pub struct EventOutcome {
     pub splits: Vec<u64>,
     pub fractured: u64,
     pub capped: bool,
+}
+
+impl EventOutcome {
+    /// One more split, of a triangle of size order `r`.
+    fn count(&mut self, r: i64) {
+        let r = r as usize;
+        if self.splits.len() <= r {
+            self.splits.resize(r + 1, 0);
+        }
+        self.splits[r] += 1;
+        self.fractured += 1;
+    }
 }
 
 /// One stress increment with quenched thresholds in the paper's manner: batch passes at

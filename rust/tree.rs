@@ -570,6 +570,20 @@ impl Tree {
         let _ = t;
     }
 
+    /// Before the `x`-th of a batch of splits: the walk of a split starts with the triangle and
+    /// its parent, two dependent cache misses on a random element, so ask for them ahead (the
+    /// record of the split 16 on, and the parent of the split 8 on, whose own record was
+    /// requested 8 splits ago).
+    #[inline]
+    pub fn prefetch_for_splits(&self, batch: &[u32], x: usize) {
+        if let Some(&ahead) = batch.get(x + 16) {
+            self.prefetch(ahead);
+        }
+        if let Some(&ahead) = batch.get(x + 8) {
+            self.prefetch(self.parent(ahead));
+        }
+    }
+
     /// `P[t]`.
     #[inline]
     pub fn parent(&self, t: u32) -> u32 {

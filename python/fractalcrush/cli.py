@@ -257,13 +257,13 @@ def _drive(sample, run: dict, out: Path, *, quiet: bool, figures: bool) -> int:
     """Compress to the run's stopping rule, checkpointing as asked; write every output."""
     stop = run["stopping"]
     every = int(run["checkpoint_every"])
-    done_before = len(sample.history)
+    done_before = sample.n_increments
     remaining = None if stop["increments"] is None else max(stop["increments"] - done_before, 0)
     show = not quiet and sys.stderr.isatty()
     bar = _bar(show, sample, stop)
 
     def after_increment(s) -> None:
-        n = len(s.history) if every else 0
+        n = s.n_increments
         if every and n % every == 0:
             s.save(out / CHECKPOINT)
         if bar is not None:
@@ -271,7 +271,7 @@ def _drive(sample, run: dict, out: Path, *, quiet: bool, figures: bool) -> int:
                 bar.update(min(s.n_in_sample, bar.total) - bar.n)
             else:
                 bar.update(1)
-            bar.set_postfix(stress=f"{s.history.stress[-1]:.4g}", triangles=s.n_in_sample)
+            bar.set_postfix(stress=f"{s.stress:.4g}", triangles=s.n_in_sample)
 
     start = time.perf_counter()
     interrupted = False
@@ -331,7 +331,7 @@ def _bar(show: bool, sample, stop: dict):
             unit_scale=True,
             desc="compressing",
         )
-    return tqdm(total=stop["increments"], initial=len(sample.history), unit="incr")
+    return tqdm(total=stop["increments"], initial=sample.n_increments, unit="incr")
 
 
 def _check_derived(d: dict) -> None:

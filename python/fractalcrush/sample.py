@@ -566,6 +566,17 @@ class Sample:
         }
 
     @property
+    def n_increments(self) -> int:
+        """Increments applied so far (``len(self.history)``, without building the history)."""
+        return 0 if self._recorder is None else self._recorder.n_increments
+
+    @property
+    def stress(self) -> float | None:
+        """Stress of the last increment applied (stress unit), None before any."""
+        rec = self._recorder
+        return rec.stress[-1] if rec is not None and rec.n_increments else None
+
+    @property
     def next_stress(self) -> float:
         """The stress of the next increment: ``σ_1 · factor^k`` after ``k`` increments."""
         rec = self._recorder or self._new_recorder()
