@@ -1,42 +1,35 @@
-//! Criterion benches of the fracture pass: the paper's sampler (one draw per triangle) against
-//! the class sampler (one binomial draw per class), on samples of 10^5 and 10^6 triangles grown
-//! by the paper's compression, at the stress the compression had reached.
+//! Criterion benches of the engine's own verbs: one pass (`Engine::pass`) with the paper's
+//! sampler (one draw per triangle) against the class sampler (one binomial draw per class), on
+//! samples of 10^5 and 10^6 triangles grown by the paper's increments (`Engine::increment`), at
+//! the stress the growth had reached; and a whole recorded compression of the paper's scene
+//! (`Engine::compress_until`) in each formulation.
 //!
 //!     cargo bench --bench fracture
 
 use std::time::Duration;
 
-use _core::classes::ClassBuckets;
-use _core::fracture::{increment, Sampler, Weibull};
-use _core::tree::Tree;
+use _core::engine::{Config, Engine, Stop};
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
-/// The paper's scene compressed (class sampler, seed 0) until it holds `k` triangles; returns
-/// the tree and the stress of the last increment.
-fn grown(k: u64) -> (Tree, f64, Weibull) {
-    let weibull = Weibull::new(5.0, 4.0, 1.0).unwrap();
-    let mut tree = Tree::new(5, 5).unwrap();
-    tree.reserve_for(k + k / 8).unwrap();
-    let mut sampler = Sampler::Classes(ClassBuckets::new(&tree));
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut sigma = weibull.initial_stress(0.98).unwrap();
-    while tree.n_in_sample() < k {
-        increment(
-            &mut tree,
-            &mut sampler,
-            &mut rng,
-            &weibull,
-            sigma,
-            0.02,
-            10_000,
-            u64::MAX,
-        )
-        .unwrap();
+fn config(sampler: &str, strength: &str) -> Config {
+    Config {
+        sampler: sampler.into(),
+        strength: strength.into(),
+        ..Config::default()
+    }
+}
+
+/// The paper's scene grown by unrecorded increments until it holds `k` triangles; returns the
+/// engine and the stress of the last increment.
+fn grown(sampler: &str, k: u64) -> (Engine, f64) {
+    let mut engine = Engine::new(&config(sampler, "paper")).unwrap();
+    engine.reserve_for(k + k / 8).unwrap();
+    let mut sigma = engine.initial_stress().unwrap();
+    while engine.tree().n_in_sample() < k {
+        engine.increment(sigma, u64::MAX).unwrap();
         sigma *= 1.01;
     }
-    (tree, sigma, weibull)
+    (engine, sigma)
 }
 
 fn passes(c: &mut Criterion) {
@@ -45,24 +38,13 @@ fn passes(c: &mut Criterion) {
         .sample_size(10)
         .measurement_time(Duration::from_secs(5));
     for k in [100_000u64, 1_000_000] {
-        let (tree, sigma, weibull) = grown(k);
-        group.throughput(Throughput::Elements(tree.n_in_sample()));
         for name in ["paper", "classes"] {
+            let (engine, sigma) = grown(name, k);
+            group.throughput(Throughput::Elements(engine.tree().n_in_sample()));
             group.bench_with_input(BenchmarkId::new(name, k), &k, |b, _| {
                 b.iter_batched(
-                    || {
-                        let t = tree.clone();
-                        let mut s = match name {
-                            "paper" => Sampler::Paper(Default::default()),
-                            _ => Sampler::Classes(ClassBuckets::new(&t)),
-                        };
-                        s.prepare(&t); // lists built outside the timing, as in a run
-
-                        (t, s, ChaCha8Rng::seed_from_u64(1))
-                    },
-                    |(mut t, mut s, mut rng)| {
-                        s.pass(&mut t, &mut rng, &weibull, sigma, u64::MAX).unwrap()
-                    },
+                    || engine.clone(), // lists built outside the timing, as in a run
+                    |mut e| e.pass(sigma, u64::MAX).unwrap(),
                     BatchSize::LargeInput,
                 )
             });
@@ -71,5 +53,28 @@ fn passes(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, passes);
+fn compressions(c: &mut Criterion) {
+    let mut group = c.benchmark_group("compress_paper_scene");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(5));
+    let stop = Stop::new(Some(130_000), None, None, None).unwrap();
+    for (sampler, strength) in [
+        ("paper", "paper"),
+        ("classes", "paper"),
+        ("paper", "quenched"),
+    ] {
+        let fresh = Engine::new(&config(sampler, strength)).unwrap();
+        group.bench_function(format!("{sampler}/{strength}"), |b| {
+            b.iter_batched(
+                || fresh.clone(),
+                |mut e| e.compress_until(&stop, u64::MAX).unwrap(),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, passes, compressions);
 criterion_main!(benches);

@@ -1,5 +1,5 @@
 //! Cost of the paper's co-ordination search against the brute-force string test, and of
-//! `Tree::split`, on graded samples of 10^3 to 10^6 in-sample triangles.
+//! `Sample::split`, on graded samples of 10^3 to 10^6 in-sample triangles.
 //!
 //! The samples are grown once, outside every timed closure, from a 5 × 5 grid by splitting
 //! random in-sample leaves with a fixed-seed RNG. The choice is graded, as the physics is
@@ -17,6 +17,7 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use _core::search;
+use _core::split::Sample as Grains;
 use _core::tree::{Tree, BOUNDARY, IN_SAMPLE};
 use criterion::{
     criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, SamplingMode, Throughput,
@@ -53,15 +54,15 @@ const SPLIT_SEED: u64 = 0x7370_6c69_7421;
 /// A growing sample and its in-sample leaves (in no particular order; `swap_remove` keeps the
 /// most recent ones near the end).
 struct Grower {
-    tree: Tree,
+    tree: Grains,
     leaves: Vec<u32>,
     rng: ChaCha8Rng,
 }
 
 impl Grower {
     fn new() -> Grower {
-        let tree = Tree::new(5, 5).expect("5 x 5 grid");
-        let leaves = tree.leaves();
+        let tree = Grains::new(5, 5).expect("5 x 5 grid");
+        let leaves = tree.tree().leaves().expect("leaves");
         Grower {
             tree,
             leaves,
@@ -71,7 +72,7 @@ impl Grower {
 
     fn grow_to(&mut self, n_in_sample: u64) {
         self.tree.reserve_for(n_in_sample).expect("capacity");
-        while self.tree.n_in_sample() < n_in_sample {
+        while self.tree.tree().n_in_sample() < n_in_sample {
             self.step();
         }
     }
@@ -83,7 +84,7 @@ impl Grower {
         } else {
             loop {
                 let k = self.rng.random_range(0..len);
-                let r = self.tree.size_order(self.leaves[k]);
+                let r = self.tree.tree().size_order(self.leaves[k]);
                 let accept = ((r + 1) as f64 / ACCEPT_SCALE).clamp(1.0 / ACCEPT_SCALE, 1.0);
                 if self.rng.random_bool(accept) {
                     break k;
@@ -91,7 +92,11 @@ impl Grower {
             }
         };
         let t = self.leaves.swap_remove(k);
-        let (a, b) = self.tree.split(t).expect("split of an in-sample leaf");
+        let (a, b) = self
+            .tree
+            .split(t)
+            .expect("split of an in-sample leaf")
+            .children;
         self.leaves.push(a);
         self.leaves.push(b);
     }
@@ -100,7 +105,7 @@ impl Grower {
 /// A prepared sample: the tree, its leaves and the fixed query list.
 struct Sample {
     n: u64,
-    tree: Tree,
+    tree: Grains,
     leaves: Vec<u32>,
     queries: Vec<u32>,
 }
@@ -136,12 +141,17 @@ fn report(sample: &mut Sample, grow_time: Duration) {
     let tree = &mut sample.tree;
     let (mut depth_sum, mut coord_sum) = (0u64, 0u64);
     for &t in &sample.queries {
-        let c = tree.search_coordination(t);
-        assert_eq!(c, tree.coordination_of(t), "search vs stored, leaf {t}");
-        depth_sum += u64::from(tree.depth(t));
+        let c = tree.search_coordination(t).expect("in-sample");
+        assert_eq!(
+            c,
+            tree.tree().coordination_of(t),
+            "search vs stored, leaf {t}"
+        );
+        depth_sum += u64::from(tree.tree().depth(t));
         coord_sum += u64::from(c);
     }
     let q = sample.queries.len() as f64;
+    let tree = tree.tree();
     let depths = sample.leaves.iter().map(|&t| tree.depth(t));
     let (min_d, max_d) = (depths.clone().min().unwrap(), depths.max().unwrap());
     eprintln!(
@@ -159,7 +169,7 @@ fn report(sample: &mut Sample, grow_time: Duration) {
 
 /// `strings[e]`: binary string of IN_SAMPLE/BOUNDARY leaf `e`, empty for every other element.
 fn leaf_strings(tree: &Tree) -> Vec<Vec<u8>> {
-    let f = tree.flags();
+    let f = tree.flags().expect("flags");
     (0..tree.len() as u32)
         .map(|e| match f[e as usize] {
             IN_SAMPLE | BOUNDARY => tree.binary_string(e),
@@ -181,7 +191,7 @@ fn bench_search(c: &mut Criterion, samples: &mut [Sample]) {
             b.iter(|| {
                 let mut sum = 0u32;
                 for &t in queries.iter() {
-                    sum += tree.search_coordination(black_box(t));
+                    sum += tree.search_coordination(black_box(t)).expect("in-sample");
                 }
                 sum
             })
@@ -198,7 +208,7 @@ fn bench_brute_force(c: &mut Criterion, samples: &[Sample]) {
         .warm_up_time(Duration::from_millis(500))
         .throughput(Throughput::Elements(BRUTE_QUERIES as u64));
     for sample in samples {
-        let tree = &sample.tree;
+        let tree = sample.tree.tree();
         let queries = &sample.queries[..BRUTE_QUERIES];
         let strings = leaf_strings(tree);
         // One untimed batch: checks the brute force against the stored co-ordination numbers

@@ -12,6 +12,8 @@
 //! leaves a stale entry behind, recognised by the triangle's current `C` and discarded when a
 //! pick lands on it (picks are uniform over the entries, so rejecting stale ones leaves them
 //! uniform over the live members). Lists are compacted when stale entries pile up.
+//!
+//! The sampler keeps all of its bookkeeping itself and writes nothing into the tree.
 
 use std::collections::BTreeMap;
 
@@ -19,9 +21,11 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Binomial, Distribution};
 
-use crate::error::Result;
-use crate::fracture::{PassOutcome, Weibull};
+use crate::error::{push_grow, try_grow, Error, Result};
+use crate::outcome::PassOutcome;
+use crate::split::Sample;
 use crate::tree::{Tree, IN_SAMPLE};
+use crate::weibull::Weibull;
 
 #[derive(Debug, Clone, Default, PartialEq)]
 struct Class {
@@ -43,58 +47,57 @@ pub struct ClassBuckets {
 
 impl ClassBuckets {
     /// Buckets of every in-sample triangle of `tree`, in index order.
-    pub fn new(tree: &Tree) -> ClassBuckets {
+    pub fn new(tree: &Tree) -> Result<ClassBuckets> {
         let mut b = ClassBuckets::default();
-        b.rebuild(tree);
-        b
+        b.rebuild(tree)?;
+        Ok(b)
     }
 
-    fn rebuild(&mut self, tree: &Tree) {
+    fn rebuild(&mut self, tree: &Tree) -> Result<()> {
         self.classes.clear();
         self.entries = 0;
         self.live = 0;
         for t in 0..tree.len() as u32 {
             if tree.flag(t) == IN_SAMPLE {
-                self.insert(tree, t);
+                self.insert(tree, t)?;
             }
         }
         self.synced = (tree.len(), tree.n_in_sample());
+        Ok(())
     }
 
     /// Rebuild from `tree` if it was split by other means since the lists were last used.
-    pub fn sync(&mut self, tree: &Tree) {
+    pub fn sync(&mut self, tree: &Tree) -> Result<()> {
         if self.synced != (tree.len(), tree.n_in_sample()) {
-            self.rebuild(tree);
+            self.rebuild(tree)?;
         }
+        Ok(())
     }
 
     fn key(tree: &Tree, t: u32) -> (u32, u32) {
         (tree.size_order(t) as u32, tree.coordination_of(t))
     }
 
-    fn insert(&mut self, tree: &Tree, t: u32) {
+    fn insert(&mut self, tree: &Tree, t: u32) -> Result<()> {
         let class = self.classes.entry(Self::key(tree, t)).or_default();
-        if class.entries.len() == class.entries.capacity() {
-            // Grow by an eighth, not by doubling: these lists hold one entry per triangle and
-            // count against the memory budget.
-            let extra = (class.entries.len() / 8).max(16);
-            class.entries.reserve_exact(extra);
-        }
-        class.entries.push(t);
+        // Grown by an eighth, not by doubling: these lists hold one entry per triangle and
+        // count against the memory budget.
+        push_grow(&mut class.entries, t, 16)?;
         class.live += 1;
         self.entries += 1;
         self.live += 1;
+        Ok(())
     }
 
     /// `t`'s co-ordination just rose by one: it leaves class (r, C − 1) (its entry there
     /// goes stale) and joins (r, C).
-    fn moved_up(&mut self, tree: &Tree, t: u32) {
+    fn moved_up(&mut self, tree: &Tree, t: u32) -> Result<()> {
         let (r, c) = Self::key(tree, t);
         if let Some(old) = self.classes.get_mut(&(r, c - 1)) {
             old.live -= 1;
         }
         self.live -= 1;
-        self.insert(tree, t);
+        self.insert(tree, t)
     }
 
     fn compact(&mut self, tree: &Tree) {
@@ -124,55 +127,142 @@ impl ClassBuckets {
             .sum()
     }
 
-    /// The lists, flattened in class order, for saving: (r, C, live, entries).
-    pub fn export(&self) -> Vec<(u32, u32, u64, Vec<u32>)> {
+    /// Number of classes kept (with or without live members): the length of the saved
+    /// per-class arrays.
+    pub fn n_lists(&self) -> usize {
+        self.classes.len()
+    }
+
+    /// Entries kept in all lists, live and stale: the length of the saved entry array.
+    pub fn n_entries(&self) -> u64 {
+        self.entries
+    }
+
+    /// The per-class part of the saved state, in class order: (r, C, live, entries kept).
+    pub fn export_classes(&self) -> Vec<[u64; 4]> {
         self.classes
             .iter()
-            .map(|(&(r, c), class)| (r, c, class.live, class.entries.clone()))
+            .map(|(&(r, c), class)| {
+                [
+                    u64::from(r),
+                    u64::from(c),
+                    class.live,
+                    class.entries.len() as u64,
+                ]
+            })
             .collect()
     }
 
-    /// Rebuild from [`ClassBuckets::export`]: checked against the tree, and rebuilt from it in
-    /// canonical order if they do not match (which only changes the random choices made).
-    pub fn import(tree: &Tree, lists: Vec<(u32, u32, u64, Vec<u32>)>) -> Option<ClassBuckets> {
+    /// Entries `start..start + out.len()` of the lists concatenated in class order.
+    pub fn export_entries(&self, start: u64, out: &mut [u32]) {
+        let (mut skip, mut filled) = (start as usize, 0);
+        for class in self.classes.values() {
+            if filled == out.len() {
+                break;
+            }
+            if skip >= class.entries.len() {
+                skip -= class.entries.len();
+                continue;
+            }
+            let take = (class.entries.len() - skip).min(out.len() - filled);
+            out[filled..filled + take].copy_from_slice(&class.entries[skip..skip + take]);
+            (skip, filled) = (0, filled + take);
+        }
+    }
+
+    /// Rebuild from saved lists: `classes` as [`ClassBuckets::export_classes`] gives them
+    /// (r, C, live, number of entries), `entries` concatenated. Checked in full against the
+    /// tree: classes in strictly increasing order, every entry an element of the tree, each
+    /// class's live count equal to its entries that are in-sample triangles of that class, no
+    /// triangle live twice, and every in-sample triangle live once. Stale entries (triangles
+    /// that split or moved class since) are kept: the order of the lists decides the random
+    /// choices, and a resumed run must make the same ones.
+    pub fn import(tree: &Tree, classes: &[[u64; 4]], entries: &[u32]) -> Result<ClassBuckets> {
+        let bad = |why: String| Error::state("class sampler lists", why);
+        let total = classes
+            .iter()
+            .try_fold(0u64, |acc, c| acc.checked_add(c[3]))
+            .ok_or_else(|| bad("entry counts overflow".into()))?;
+        if total != entries.len() as u64 {
+            return Err(bad(format!(
+                "the classes hold {total} entries, the entry array {}",
+                entries.len()
+            )));
+        }
+        let mut seen: Vec<u64> = Vec::new();
+        try_grow(&mut seen, tree.len().div_ceil(64))?;
+        seen.resize(tree.len().div_ceil(64), 0);
         let mut b = ClassBuckets::default();
-        for (r, c, live, entries) in lists {
-            let mut count = 0;
-            for &t in &entries {
+        let mut previous: Option<(u32, u32)> = None;
+        let mut offset = 0usize;
+        for &[r, c, live, size] in classes {
+            let key = match (u32::try_from(r), u32::try_from(c)) {
+                (Ok(r), Ok(c)) => (r, c),
+                _ => return Err(bad(format!("class ({r}, {c}) out of range"))),
+            };
+            if previous.is_some_and(|p| p >= key) {
+                return Err(bad(format!("class {key:?} out of order or repeated")));
+            }
+            previous = Some(key);
+            let list = &entries[offset..offset + size as usize];
+            offset += size as usize;
+            let mut count = 0u64;
+            for &t in list {
                 if (t as usize) >= tree.len() {
-                    return None;
+                    return Err(bad(format!("entry {t} is not an element of the sample")));
                 }
-                if tree.flag(t) == IN_SAMPLE && Self::key(tree, t) == (r, c) {
+                if tree.flag(t) == IN_SAMPLE && Self::key(tree, t) == key {
+                    let (word, bit) = (t as usize / 64, 1u64 << (t % 64));
+                    if seen[word] & bit != 0 {
+                        return Err(bad(format!("triangle {t} is live twice")));
+                    }
+                    seen[word] |= bit;
                     count += 1;
                 }
             }
             if count != live {
-                return None;
+                return Err(bad(format!(
+                    "class {key:?} says {live} live members, its list holds {count}"
+                )));
             }
-            b.entries += entries.len() as u64;
+            let mut kept = Vec::new();
+            try_grow(&mut kept, list.len())?;
+            kept.extend_from_slice(list);
+            b.entries += size;
             b.live += live;
-            b.classes.insert((r, c), Class { live, entries });
+            b.classes.insert(
+                key,
+                Class {
+                    live,
+                    entries: kept,
+                },
+            );
         }
         if b.live != tree.n_in_sample() {
-            return None;
+            return Err(bad(format!(
+                "{} live members for {} triangles in the sample",
+                b.live,
+                tree.n_in_sample()
+            )));
         }
         b.synced = (tree.len(), tree.n_in_sample());
-        Some(b)
+        Ok(b)
     }
 }
 
 /// One pass with the class sampler: a Binomial(n, q) count per class, then that many members
 /// chosen uniformly; the chosen triangles split at the end of the pass, in index order, as in
-/// the paper's pass. Same distribution of outcomes as [`crate::fracture::paper_pass`].
+/// the paper's pass. Same distribution of outcomes as [`crate::paper::paper_pass`].
 pub fn classes_pass(
-    tree: &mut Tree,
+    sample: &mut Sample,
     buckets: &mut ClassBuckets,
     rng: &mut ChaCha8Rng,
     weibull: &Weibull,
     sigma: f64,
     max_triangles: u64,
 ) -> Result<PassOutcome> {
-    buckets.sync(tree);
+    let tree = sample.tree();
+    buckets.sync(tree)?;
     let mut outcome = PassOutcome {
         candidates: tree.n_in_sample(),
         ..PassOutcome::default()
@@ -202,7 +292,8 @@ pub fn classes_pass(
         outcome.capped = true;
         return Ok(outcome);
     }
-    let mut selected = Vec::with_capacity(total as usize);
+    let mut selected = Vec::new();
+    try_grow(&mut selected, total as usize)?;
     let mut stale = 0u64;
     for ((&(_, c), class), &k) in buckets.classes.iter_mut().zip(&counts) {
         let mut chosen = 0;
@@ -214,7 +305,6 @@ pub fn classes_pass(
                 stale += 1; // left behind when t's co-ordination rose
                 continue;
             }
-            tree.nodes[t as usize].mark = 1;
             selected.push(t);
             class.live -= 1;
             chosen += 1;
@@ -225,19 +315,22 @@ pub fn classes_pass(
     selected.sort_unstable();
     outcome.splits = vec![0; tree.max_size_order().max(0) as usize + 1];
     for (x, &t) in selected.iter().enumerate() {
-        tree.prefetch_for_splits(&selected, x);
-        outcome.splits[tree.size_order(t) as usize] += 1;
-        let (a, b, affected) = tree.split_reporting(t)?;
-        tree.nodes[t as usize].mark = 0;
-        buckets.insert(tree, a);
-        buckets.insert(tree, b);
-        if let Some(x) = affected {
-            // A triangle selected in this pass has left its list already and splits later.
-            if tree.nodes[x as usize].mark == 0 {
-                buckets.moved_up(tree, x);
+        sample.tree().prefetch_for_splits(&selected, x);
+        outcome.splits[sample.tree().size_order(t) as usize] += 1;
+        let split = sample.split(t)?;
+        let tree = sample.tree();
+        buckets.insert(tree, split.children.0)?;
+        buckets.insert(tree, split.children.1)?;
+        if let Some(x) = split.affected {
+            // A triangle selected in this pass has left its list already and splits later
+            // (an affected triangle is in the sample, so one found in `selected` is still to
+            // come, never one already split).
+            if selected.binary_search(&x).is_err() {
+                buckets.moved_up(tree, x)?;
             }
         }
     }
+    let tree = sample.tree();
     outcome.fractured = total;
     buckets.synced = (tree.len(), tree.n_in_sample());
     // Compact once stale entries reach a quarter of the live ones: each split leaves at most

@@ -3,28 +3,45 @@
 //! materials*, Int. J. Numer. Anal. Meth. Geomech. 21, 825–843).
 //!
 //! The engine is pure Rust. Python sees it through `python.rs` (behind the `python` feature, which
-//! maturin turns on), and only through that module.
+//! maturin turns on), and only through that module, which converts types and errors.
 //!
-//! - [`tree`]: the chronological arrays `P`, `C0`, `C1`, `Z`, `F` (kept as one 16-byte record
-//!   per element), the derivation of the initial grid and `split`.
-//! - [`search`]: the paper's neighbour search (Stages 1–3) and affected-triangle routine, with the
-//!   corrections that make them agree with geometry, plus a brute-force reference.
-//! - [`geometry`]: vertex positions from `P` and `Z` by the paper's recursion, in exact integer
-//!   arithmetic.
-//! - [`fracture`]: eq. (1) in log space, the paper's passes and increments.
-//! - [`classes`]: the class sampler (a binomial draw per size/co-ordination class).
+//! Each module uses only those listed above it (no circles):
+//!
+//! - [`error`]: the one error type.
+//! - [`weibull`]: eq. (1), `Ps = exp(−(d/d0)² (σ/σ0)^m / (C−2)^a)`, in log space.
+//! - [`tree`]: the chronological arrays `P`, `C0`, `C1`, `Z`, `F` of "Representation of
+//!   triangles" (one 16-byte record per element) and the "Derivation of the initial grid".
+//! - [`search`]: "Searching for adjacent triangles" (Stages 1–3) and the affected-triangle
+//!   routine of "Calculating the probabilities", with the corrections that make them agree with
+//!   geometry, plus a brute-force reference: queries that change nothing.
+//! - [`geometry`]: "Orientation and position": vertices from `P` and `Z` in exact integers.
+//! - [`split`]: the fracture of one triangle, which keeps the stored co-ordination numbers
+//!   current by the search.
+//! - [`outcome`]: what a pass or an increment did (`B_r` of eq. (9)).
+//! - [`paper`]: the paper's pass (one uniform draw per triangle).
+//! - [`classes`]: the class sampler (one binomial draw per size/co-ordination class).
 //! - [`quenched`]: strengths drawn once, and the exact event-driven compression.
+//! - [`record`]: the per-increment record of a compression.
+//! - [`engine`]: the run: parameters, formulation, stress stepping and stopping rules.
+//! - [`state`]: the saved state (one schema of plain arrays), and its validation on restore.
 
 pub mod classes;
+pub mod engine;
 pub mod error;
-pub mod fracture;
 pub mod geometry;
+pub mod outcome;
+pub mod paper;
 pub mod quenched;
+pub mod record;
 pub mod search;
+pub mod split;
+pub mod state;
 pub mod tree;
+pub mod weibull;
 
 #[cfg(feature = "python")]
 mod python;
 
+pub use engine::{Config, Engine, Stop};
 pub use error::Error;
 pub use tree::{Flag, Tree};

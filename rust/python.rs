@@ -1,357 +1,345 @@
 //! The Python binding: converts types and errors, nothing else. Users import
-//! `fractalcrush.Sample`, which wraps the `Engine` class defined here.
+//! `fractalcrush.Sample`, which wraps the `Engine` class defined here around
+//! [`crate::engine::Engine`]. The engine sits behind a mutex, so a second thread that uses a
+//! sample while a compression runs (without the GIL) gets `SampleBusyError`, never a crash.
+
+use std::collections::BTreeMap;
+use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use numpy::ndarray::Array3;
 use numpy::{IntoPyArray, PyArray1, PyArray3, PyReadonlyArray1};
 use pyo3::create_exception;
-use pyo3::exceptions::{PyIndexError, PyMemoryError, PyValueError};
+use pyo3::exceptions::{
+    PyIndexError, PyMemoryError, PyOverflowError, PyRuntimeError, PyValueError,
+};
 use pyo3::prelude::*;
-use pyo3::types::PyBytes;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
-use crate::classes::ClassBuckets;
+use crate::engine::{Engine as Core, Stop};
 use crate::error::Error;
-use crate::fracture::{self, Sampler, Weibull};
 use crate::geometry;
-use crate::quenched::{self, Quenched};
-use crate::tree::{Tree, BOUNDARY, DISCARDED, IN_SAMPLE, SPLIT};
+use crate::record::StopReason;
+use crate::state::{config_from, ArrayBuf, ArrayIn, Dtype, Scalar, ARRAYS, STATE_VERSION};
+use crate::tree::{BOUNDARY, DISCARDED, IN_SAMPLE, MAX_GRID_SIDE, SPLIT};
 
 create_exception!(
     _core,
     NotInSampleError,
     PyValueError,
-    "An operation that needs an in-sample triangle (a leaf with flag IN_SAMPLE) was given \
-     another element."
+    "Needs an in-sample triangle."
 );
 create_exception!(
     _core,
     CapacityError,
     PyMemoryError,
-    "The arrays would exceed what 32-bit element indices can address."
+    "The sample exceeds the memory."
+);
+create_exception!(
+    _core,
+    SampleFileError,
+    PyValueError,
+    "A damaged or inconsistent state."
+);
+create_exception!(
+    _core,
+    SampleBusyError,
+    PyRuntimeError,
+    "Another thread uses the sample."
 );
 
 /// The one place where engine errors become Python exceptions.
 fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
     match e {
-        Error::InvalidParameter { .. } => PyValueError::new_err(msg),
+        Error::InvalidParameter { .. } | Error::NoProgress { .. } => PyValueError::new_err(msg),
         Error::IndexOutOfRange { .. } => PyIndexError::new_err(msg),
         Error::NotInSample { .. } => NotInSampleError::new_err(msg),
         Error::CapacityExceeded { .. } | Error::OutOfMemory { .. } => CapacityError::new_err(msg),
+        Error::StressOverflow { .. } => PyOverflowError::new_err(msg),
+        Error::InvalidState { .. } => SampleFileError::new_err(msg),
+        Error::WrongState { .. } | Error::Damaged => PyRuntimeError::new_err(msg),
     }
 }
 
-/// The engine behind `fractalcrush.Sample`: the tree, the Weibull parameters and the seeded
-/// random number generator (ChaCha8, seeded by `seed_from_u64`).
-#[pyclass(module = "fractalcrush._core")]
+type R<T> = PyResult<T>;
+
+#[pyclass(module = "fractalcrush._core", frozen)]
 pub struct Engine {
-    tree: Tree,
-    weibull: Weibull,
-    rng: ChaCha8Rng,
-    sampler: Sampler,
-    /// Thresholds and event queue when grain strengths are drawn once.
-    quenched: Option<Quenched>,
-    /// With quenched strengths: events in continuous stress (true) or batch passes (false).
-    continuous: bool,
+    core: Mutex<Core>,
 }
 
 impl Engine {
-    fn quenched_ref(&self) -> PyResult<&Quenched> {
-        self.quenched.as_ref().ok_or_else(|| {
-            PyValueError::new_err(
-                "this sample has the paper's strengths (strength='paper'): no thresholds",
-            )
+    fn lock(&self) -> R<MutexGuard<'_, Core>> {
+        self.core.try_lock().map_err(|e| match e {
+            TryLockError::WouldBlock => SampleBusyError::new_err(
+                "sample is busy: another thread is using it (a compression is running); wait \
+                 for it, or give each thread its own Sample",
+            ),
+            TryLockError::Poisoned(_) => PyRuntimeError::new_err("the sample failed part-way"),
         })
     }
+}
 
-    fn index(&self, t: i64) -> PyResult<u32> {
-        if t < 0 {
-            return Err(PyIndexError::new_err(format!(
-                "element {t} does not exist (indices start at 0)"
+/// An element index from Python (negative ones do not exist).
+fn idx(core: &Core, t: i64) -> R<u32> {
+    let len = core.tree().len() as u64;
+    let out = Error::IndexOutOfRange {
+        index: t.max(0) as u64,
+        len,
+    };
+    u64::try_from(t)
+        .ok()
+        .filter(|&u| u < len)
+        .map(|u| u as u32)
+        .ok_or_else(|| to_py(out))
+}
+
+fn array(py: Python<'_>, b: ArrayBuf) -> PyObject {
+    match b {
+        ArrayBuf::U8(v) => v.into_pyarray(py).into_any().unbind(),
+        ArrayBuf::U32(v) => v.into_pyarray(py).into_any().unbind(),
+        ArrayBuf::U64(v) => v.into_pyarray(py).into_any().unbind(),
+        ArrayBuf::F64(v) => v.into_pyarray(py).into_any().unbind(),
+    }
+}
+
+fn scalars_from(d: &Bound<'_, PyDict>) -> R<BTreeMap<String, Scalar>> {
+    let mut out = BTreeMap::new();
+    for (k, v) in d.iter() {
+        let k: String = k.extract()?;
+        let s = if v.is_none() {
+            Scalar::Null
+        } else if v.is_instance_of::<PyBool>() {
+            Scalar::Bool(v.extract()?)
+        } else if v.is_instance_of::<PyInt>() {
+            let big = |_| PyValueError::new_err(format!("{k}: integer beyond 128 bits"));
+            Scalar::Int(v.extract().map_err(big)?)
+        } else if v.is_instance_of::<PyFloat>() {
+            Scalar::Float(v.extract()?)
+        } else if v.is_instance_of::<PyString>() {
+            Scalar::Str(v.extract()?)
+        } else {
+            return Err(PyValueError::new_err(format!(
+                "{k}: not a number, string, bool or None"
             )));
-        }
-        self.tree.check_index(t as u64).map_err(to_py)
+        };
+        out.insert(k, s);
     }
-    fn leaf(&self, t: i64) -> PyResult<u32> {
-        let t = self.index(t)?;
-        self.tree.check_in_sample(t).map_err(to_py)?;
-        Ok(t)
-    }
+    Ok(out)
+}
+
+/// Read-only views of the arrays handed to `from_state`, held while the engine reads them.
+enum Held<'py> {
+    U8(PyReadonlyArray1<'py, u8>),
+    U32(PyReadonlyArray1<'py, u32>),
+    U64(PyReadonlyArray1<'py, u64>),
+    F64(PyReadonlyArray1<'py, f64>),
 }
 
 #[pymethods]
 impl Engine {
+    /// A new sample from its parameters, by the names of `state_scalars` (grid_i, grid_j, m,
+    /// a, sigma0, seed, initial_survival, factor, tolerance, max_passes, snapshot_every,
+    /// sampler, strength, stepping).
     #[new]
-    #[pyo3(signature = (i, j, m, a, sigma0, seed, sampler = "paper", strength = "paper", stepping = "increments"))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        i: i64,
-        j: i64,
-        m: f64,
-        a: f64,
-        sigma0: f64,
-        seed: u64,
-        sampler: &str,
-        strength: &str,
-        stepping: &str,
-    ) -> PyResult<Self> {
-        let side = |name: &'static str, v: i64| {
-            u32::try_from(v).map_err(|_| {
-                to_py(Error::InvalidParameter {
-                    name,
-                    allowed: format!("an integer in [1, {}]", crate::tree::MAX_GRID_SIDE),
-                    got: v.to_string(),
-                })
-            })
-        };
-        let tree = Tree::new(side("grid columns i", i)?, side("grid rows j", j)?).map_err(to_py)?;
-        let weibull = Weibull::new(m, a, sigma0).map_err(to_py)?;
-        let sampler = make_sampler(sampler, &tree)?;
-        let quenched = match strength {
-            "paper" => None,
-            "quenched" => Some(Quenched::new(&tree, &weibull, seed)),
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "strength must be 'paper' or 'quenched', got {other:?}"
-                )))
-            }
-        };
-        let continuous =
-            match stepping {
-                "increments" => false,
-                "continuous" if quenched.is_some() => true,
-                "continuous" => return Err(PyValueError::new_err(
-                    "stepping='continuous' needs strength='quenched': with the paper's strengths \
-                     every pass is a fresh trial and there is no event to step to",
-                )),
-                other => {
-                    return Err(PyValueError::new_err(format!(
-                        "stepping must be 'increments' or 'continuous', got {other:?}"
-                    )))
-                }
-            };
+    fn new(py: Python<'_>, params: &Bound<'_, PyDict>) -> R<Self> {
+        let config = config_from(&scalars_from(params)?).map_err(to_py)?;
+        let core = py.allow_threads(|| Core::new(&config)).map_err(to_py)?;
         Ok(Engine {
-            tree,
-            weibull,
-            rng: ChaCha8Rng::seed_from_u64(seed),
-            sampler,
-            quenched,
-            continuous,
+            core: Mutex::new(core),
         })
     }
 
-    #[getter]
-    fn strength(&self) -> &'static str {
-        if self.quenched.is_some() {
-            "quenched"
-        } else {
-            "paper"
+    /// Scalars of the state (parameters, generator, record), as a dict.
+    fn state_scalars<'py>(&self, py: Python<'py>) -> R<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, v) in self.lock()?.state_scalars() {
+            match v {
+                Scalar::Int(v) => d.set_item(k, v)?,
+                Scalar::Float(v) => d.set_item(k, v)?,
+                Scalar::Str(v) => d.set_item(k, v)?,
+                Scalar::Bool(v) => d.set_item(k, v)?,
+                Scalar::Null => d.set_item(k, py.None())?,
+            }
         }
+        Ok(d)
     }
-
-    #[getter]
-    fn stepping(&self) -> &'static str {
-        if self.continuous {
-            "continuous"
-        } else {
-            "increments"
+    fn state_len(&self, name: &str) -> R<usize> {
+        self.lock()?.state_len(name).map_err(to_py)
+    }
+    fn state_chunk(&self, py: Python<'_>, name: &str, start: usize, stop: usize) -> R<PyObject> {
+        Ok(array(
+            py,
+            self.lock()?.state_chunk(name, start, stop).map_err(to_py)?,
+        ))
+    }
+    #[staticmethod]
+    fn from_state(
+        py: Python<'_>,
+        scalars: &Bound<'_, PyDict>,
+        arrays: &Bound<'_, PyDict>,
+    ) -> R<Engine> {
+        let file_error = |e: PyErr| SampleFileError::new_err(e.to_string());
+        let scalars = scalars_from(scalars).map_err(file_error)?;
+        let mut held = Vec::new();
+        for &(name, dtype) in ARRAYS {
+            let Some(a) = arrays.get_item(name)? else {
+                continue;
+            };
+            let wrong =
+                |_| SampleFileError::new_err(format!("{name}: not a 1-d {} array", dtype.numpy()));
+            held.push((
+                name,
+                match dtype {
+                    Dtype::U8 => Held::U8(a.extract().map_err(wrong)?),
+                    Dtype::U32 => Held::U32(a.extract().map_err(wrong)?),
+                    Dtype::U64 => Held::U64(a.extract().map_err(wrong)?),
+                    Dtype::F64 => Held::F64(a.extract().map_err(wrong)?),
+                },
+            ));
         }
+        let mut views = BTreeMap::new();
+        for (name, h) in &held {
+            let view = match h {
+                Held::U8(a) => a.as_slice().map(ArrayIn::U8),
+                Held::U32(a) => a.as_slice().map(ArrayIn::U32),
+                Held::U64(a) => a.as_slice().map(ArrayIn::U64),
+                Held::F64(a) => a.as_slice().map(ArrayIn::F64),
+            };
+            views.insert(
+                *name,
+                view.map_err(|_| SampleFileError::new_err(format!("{name}: not contiguous")))?,
+            );
+        }
+        // Restoring recomputes every co-ordination number (a search per leaf): without the GIL.
+        let core = py
+            .allow_threads(|| Core::from_state(&scalars, &views))
+            .map_err(to_py)?;
+        Ok(Engine {
+            core: Mutex::new(core),
+        })
     }
 
-    /// With quenched strengths: the stress reached so far (largest σ_c split), 0 before any.
-    #[getter]
-    fn event_stress(&self) -> Option<f64> {
-        self.quenched.as_ref().map(|q| q.stress)
+    /// (n, z, master height h, d0) of the grid.
+    fn grid_geometry(&self) -> R<(u32, u32, f64, f64)> {
+        let c = self.lock()?;
+        Ok((
+            c.tree().n(),
+            c.tree().outside(),
+            c.tree().master_height(),
+            c.tree().d0(),
+        ))
+    }
+    /// (triangles in the sample, elements, bytes held by arrays and sampler, by the sampler).
+    fn sizes(&self) -> R<(u64, usize, usize, usize)> {
+        let c = self.lock()?;
+        Ok((
+            c.tree().n_in_sample(),
+            c.tree().len(),
+            c.heap_bytes(),
+            c.sampler_bytes(),
+        ))
+    }
+    /// (stress of the next increment, the events' stress or None, increments recorded).
+    fn progress(&self) -> R<(f64, Option<f64>, usize)> {
+        let c = self.lock()?;
+        Ok((
+            c.next_stress().map_err(to_py)?,
+            c.event_stress(),
+            c.record().map_or(0, |r| r.len()),
+        ))
+    }
+    /// A per-element array (parents, children0, children1, digits, flags, coordination,
+    /// size_orders), or leaves, or counts_by_order.
+    fn array(&self, py: Python<'_>, name: &str) -> R<PyObject> {
+        let c = self.lock()?;
+        let t = c.tree();
+        let b = match name {
+            "parents" => t.parents().map(ArrayBuf::U32),
+            "children0" => t.children0().map(ArrayBuf::U32),
+            "children1" => t.children1().map(ArrayBuf::U32),
+            "digits" => t.last_digits().map(ArrayBuf::U8),
+            "flags" => t.flags().map(ArrayBuf::U8),
+            "coordination" => t.coordination().map(ArrayBuf::U32),
+            "leaves" => t.leaves().map(ArrayBuf::U32),
+            "counts_by_order" => Ok(ArrayBuf::U64(t.counts_by_order())),
+            "size_orders" => {
+                return Ok(t
+                    .size_orders()
+                    .map_err(to_py)?
+                    .into_pyarray(py)
+                    .into_any()
+                    .unbind())
+            }
+            other => return Err(PyValueError::new_err(format!("no array {other:?}"))),
+        };
+        Ok(array(py, b.map_err(to_py)?))
     }
 
-    /// Threshold x* of element t (quenched strengths only).
-    fn threshold(&self, t: i64) -> PyResult<f64> {
-        let t = self.index(t)?;
-        let q = self.quenched_ref()?;
-        Ok(q.threshold_of(&self.tree, t))
+    fn split(&self, t: i64) -> R<(u32, u32)> {
+        let mut c = self.lock()?;
+        let t = idx(&c, t)?;
+        c.split(t).map(|s| s.children).map_err(to_py)
     }
-
-    /// Critical stress σ_c of in-sample triangle t at its current co-ordination (quenched).
-    fn critical_stress(&self, t: i64) -> PyResult<f64> {
-        let t = self.leaf(t)?;
-        let q = self.quenched_ref()?;
-        Ok(q.critical_stress(&self.tree, &self.weibull, t))
+    fn neighbours(&self, t: i64) -> R<(Vec<u32>, bool)> {
+        let mut c = self.lock()?;
+        let t = idx(&c, t)?;
+        c.neighbours(t).map_err(to_py)
     }
-
-    /// Quenched strengths: σ_c of the weakest in-sample triangle (the next event).
-    fn next_critical_stress(&mut self) -> PyResult<f64> {
-        let (tree, weibull) = (&self.tree, &self.weibull);
-        let q = self
-            .quenched
-            .as_mut()
-            .ok_or_else(|| PyValueError::new_err("this sample has the paper's strengths"))?;
-        Ok(q.next_critical_stress(tree, weibull))
+    fn affected_triangle(&self, t: i64) -> R<Option<u32>> {
+        let mut c = self.lock()?;
+        let t = idx(&c, t)?;
+        c.affected_triangle(t).map_err(to_py)
     }
-
-    #[getter]
-    fn queue_bytes(&self) -> usize {
-        self.quenched.as_ref().map_or(0, Quenched::heap_bytes)
-    }
-
-    #[getter]
-    fn sampler(&self) -> &'static str {
-        self.sampler.name()
-    }
-
-    #[getter]
-    fn grid(&self) -> (u32, u32) {
-        self.tree.grid()
-    }
-    #[getter]
-    fn n(&self) -> u32 {
-        self.tree.n()
-    }
-    #[getter]
-    fn z(&self) -> u32 {
-        self.tree.outside()
-    }
-    #[getter]
-    fn n_in_sample(&self) -> u64 {
-        self.tree.n_in_sample()
-    }
-    #[getter]
-    fn n_elements(&self) -> usize {
-        self.tree.len()
-    }
-    #[getter]
-    fn master_height(&self) -> f64 {
-        self.tree.master_height()
-    }
-    #[getter]
-    fn d0(&self) -> f64 {
-        self.tree.d0()
-    }
-    #[getter]
-    fn m(&self) -> f64 {
-        self.weibull.m
-    }
-    #[getter]
-    fn a(&self) -> f64 {
-        self.weibull.a
-    }
-    #[getter]
-    fn sigma0(&self) -> f64 {
-        self.weibull.sigma0
-    }
-    #[getter]
-    fn heap_bytes(&self) -> usize {
-        self.tree.heap_bytes()
-    }
-
-    fn elements_for(&self, k: u64) -> PyResult<u64> {
-        self.tree.elements_for(k).map_err(to_py)
-    }
-    fn reserve_for(&mut self, k: u64) -> PyResult<()> {
-        self.tree.reserve_for(k).map_err(to_py)
-    }
-
-    fn parents<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        self.tree.parents().into_pyarray(py)
-    }
-    fn children0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        self.tree.children0().into_pyarray(py)
-    }
-    fn children1<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        self.tree.children1().into_pyarray(py)
-    }
-    fn digits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
-        self.tree.last_digits().into_pyarray(py)
-    }
-    fn flags<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
-        self.tree.flags().into_pyarray(py)
-    }
-    fn coordination<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        self.tree.coordination().into_pyarray(py)
-    }
-    /// Size order r of every element (negative above the initial grid).
-    fn size_orders<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i32>> {
-        let base = (2 * self.tree.n() + 1) as i32;
-        let v: Vec<i32> = self
-            .tree
-            .digit_counts()
-            .iter()
-            .map(|&d| i32::from(d) - base)
-            .collect();
-        v.into_pyarray(py)
-    }
-    fn leaves<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        self.tree.leaves().into_pyarray(py)
-    }
-
-    fn split(&mut self, t: i64) -> PyResult<(u32, u32)> {
-        let t = self.leaf(t)?;
-        self.tree.split(t).map_err(to_py)
-    }
-    fn neighbours(&mut self, t: i64) -> PyResult<(Vec<u32>, bool)> {
-        let t = self.leaf(t)?;
-        self.tree.neighbours(t).map_err(to_py)
-    }
-    fn search_coordination(&mut self, t: i64) -> PyResult<u32> {
-        let t = self.leaf(t)?;
-        Ok(self.tree.search_coordination(t))
-    }
-    /// Co-ordination numbers of the given in-sample triangles by the paper's search, computed
-    /// afresh (not the stored values), without the GIL.
-    fn search_coordination_many<'py>(
-        &mut self,
+    /// Co-ordination numbers of in-sample triangles by the search (not the stored values).
+    fn search_coordination<'py>(
+        &self,
         py: Python<'py>,
         indices: PyReadonlyArray1<'py, i64>,
-    ) -> PyResult<Bound<'py, PyArray1<u32>>> {
+    ) -> R<Bound<'py, PyArray1<u32>>> {
+        let mut c = self.lock()?;
         let idx: Vec<u32> = indices
             .as_slice()?
             .iter()
-            .map(|&t| self.leaf(t))
-            .collect::<PyResult<_>>()?;
-        let tree = &mut self.tree;
-        let out: Vec<u32> =
-            py.allow_threads(|| idx.iter().map(|&t| tree.search_coordination(t)).collect());
-        Ok(out.into_pyarray(py))
+            .map(|&t| idx(&c, t))
+            .collect::<R<_>>()?;
+        let core = &mut *c;
+        let out = py.allow_threads(|| {
+            idx.iter()
+                .map(|&t| core.search_coordination(t))
+                .collect::<Result<Vec<u32>, _>>()
+        });
+        Ok(out.map_err(to_py)?.into_pyarray(py))
     }
-
-    fn affected_triangle(&mut self, t: i64) -> PyResult<Option<u32>> {
-        let t = self.leaf(t)?;
-        Ok(self.tree.affected_triangle(t))
-    }
-    fn binary_string(&self, t: i64) -> PyResult<String> {
-        let t = self.index(t)?;
-        Ok(self
-            .tree
+    /// (binary string, size order r, size d, orientation) of element t.
+    fn element(&self, t: i64) -> R<(String, i64, f64, u8)> {
+        let c = self.lock()?;
+        let (t, tree) = (idx(&c, t)?, c.tree());
+        let s = tree
             .binary_string(t)
             .iter()
             .map(|&d| char::from(b'0' + d))
-            .collect())
+            .collect();
+        Ok((
+            s,
+            tree.size_order(t),
+            tree.size(t),
+            geometry::orientation(tree, t),
+        ))
     }
-    fn depth(&self, t: i64) -> PyResult<u32> {
-        Ok(self.tree.depth(self.index(t)?))
-    }
-    fn size_order(&self, t: i64) -> PyResult<i64> {
-        Ok(self.tree.size_order(self.index(t)?))
-    }
-    fn size(&self, t: i64) -> PyResult<f64> {
-        Ok(self.tree.size(self.index(t)?))
-    }
-    fn orientation(&self, t: i64) -> PyResult<u8> {
-        Ok(geometry::orientation(&self.tree, self.index(t)?))
-    }
-    /// Vertices of the given elements, shape (k, 3, 2): right angle, clockwise 45° vertex,
-    /// anticlockwise 45° vertex.
+    /// Vertices of elements, shape (k, 3, 2): right angle, clockwise and anticlockwise 45°.
     fn vertices<'py>(
         &self,
         py: Python<'py>,
         indices: PyReadonlyArray1<'py, i64>,
-    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let idx = indices.as_slice()?;
-        let checked: Vec<u32> = idx
+    ) -> R<Bound<'py, PyArray3<f64>>> {
+        let c = self.lock()?;
+        let checked: Vec<u32> = indices
+            .as_slice()?
             .iter()
-            .map(|&t| self.index(t))
-            .collect::<PyResult<_>>()?;
-        let tree = &self.tree;
+            .map(|&t| idx(&c, t))
+            .collect::<R<_>>()?;
+        let tree = c.tree();
         let flat: Vec<f64> = py.allow_threads(|| {
             checked
                 .iter()
@@ -363,99 +351,51 @@ impl Engine {
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(arr.into_pyarray(py))
     }
-
-    /// Counts of in-sample triangles per size order r (index r).
-    fn counts_by_order<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
-        self.tree.counts_by_order().into_pyarray(py)
+    /// (threshold x*, critical stress σ_c or None for a triangle not in the sample): quenched.
+    fn strength_of(&self, t: i64) -> R<(f64, Option<f64>)> {
+        let c = self.lock()?;
+        let t = idx(&c, t)?;
+        let sigma = (c.tree().flag(t) == IN_SAMPLE)
+            .then(|| c.critical_stress(t))
+            .transpose();
+        Ok((c.threshold(t).map_err(to_py)?, sigma.map_err(to_py)?))
     }
-
-    fn log_survival(&self, r: i64, c: u32, sigma: f64) -> PyResult<f64> {
-        fracture::check_stress("stress", sigma).map_err(to_py)?;
-        check_c(c)?;
-        Ok(self.weibull.log_survival(r, c, sigma))
+    fn next_critical_stress(&self) -> R<f64> {
+        self.lock()?.next_critical_stress().map_err(to_py)
     }
-    fn fracture_probability(&self, r: i64, c: u32, sigma: f64) -> PyResult<f64> {
-        fracture::check_stress("stress", sigma).map_err(to_py)?;
-        check_c(c)?;
-        Ok(self.weibull.fracture_probability(r, c, sigma))
-    }
-    fn initial_stress(&self, survival: f64) -> PyResult<f64> {
-        self.weibull.initial_stress(survival).map_err(to_py)
-    }
-
-    /// One stress increment: the paper's passes, or with quenched strengths the events up to
-    /// `sigma` (continuous) or batch passes at `sigma`. Returns (passes, splits per size
-    /// order, fractured, hit_max_passes, capped).
-    fn increment<'py>(
-        &mut self,
-        py: Python<'py>,
-        sigma: f64,
-        tolerance: f64,
-        max_passes: u32,
-        max_triangles: u64,
-    ) -> PyResult<IncrementTuple<'py>> {
-        let (tree, sampler, rng, weibull) = (
-            &mut self.tree,
-            &mut self.sampler,
-            &mut self.rng,
-            &self.weibull,
-        );
-        let (quenched, continuous) = (&mut self.quenched, self.continuous);
-        let out = py
-            .allow_threads(|| match quenched {
-                Some(q) if continuous => {
-                    fracture::check_stress("stress", sigma)?;
-                    let ev = q.advance(tree, weibull, sigma, max_triangles)?;
-                    Ok(fracture::IncrementOutcome {
-                        passes: 0,
-                        splits: ev.splits,
-                        fractured: ev.fractured,
-                        hit_max_passes: false,
-                        capped: ev.capped,
-                    })
-                }
-                Some(q) => {
-                    fracture::check_stress("stress", sigma)?;
-                    quenched::batch_increment(q, tree, weibull, sigma, max_passes, max_triangles)
-                }
-                None => fracture::increment(
-                    tree,
-                    sampler,
-                    rng,
-                    weibull,
-                    sigma,
-                    tolerance,
-                    max_passes,
-                    max_triangles,
-                ),
-            })
-            .map_err(to_py)?;
+    /// (ln Ps, 1 − Ps) of eq. (1) for size order r, co-ordination c and stress σ.
+    fn survival(&self, r: i64, c: i64, sigma: f64) -> R<(f64, f64)> {
+        crate::weibull::check_stress("stress", sigma).map_err(to_py)?;
+        let bad = || to_py(Error::parameter("c", "an integer in [3, 2^32 - 1]", c));
+        let c = u32::try_from(c).ok().filter(|&c| c >= 3).ok_or_else(bad)?;
+        let w = *self.lock()?.weibull();
         Ok((
-            out.passes,
-            out.splits.into_pyarray(py),
-            out.fractured,
-            out.hit_max_passes,
-            out.capped,
+            w.log_survival(r, c, sigma),
+            w.fracture_probability(r, c, sigma),
         ))
     }
-
-    /// One pass at stress sigma; returns (candidates, splits per size order, fractured, capped).
-    fn one_pass<'py>(
-        &mut self,
+    fn initial_stress(&self) -> R<f64> {
+        self.lock()?.initial_stress().map_err(to_py)
+    }
+    fn elements_for(&self, k: u64) -> R<u64> {
+        self.lock()?.tree().elements_for(k).map_err(to_py)
+    }
+    fn reserve_for(&self, py: Python<'_>, k: u64) -> R<()> {
+        let mut c = self.lock()?;
+        let core = &mut *c;
+        py.allow_threads(|| core.reserve_for(k)).map_err(to_py)
+    }
+    /// One pass at stress sigma: (candidates, splits per size order, fractured, capped).
+    fn fracture_pass<'py>(
+        &self,
         py: Python<'py>,
         sigma: f64,
         max_triangles: u64,
-    ) -> PyResult<(u64, Bound<'py, PyArray1<u64>>, u64, bool)> {
-        fracture::check_stress("stress", sigma).map_err(to_py)?;
-        let out = self
-            .sampler
-            .pass(
-                &mut self.tree,
-                &mut self.rng,
-                &self.weibull,
-                sigma,
-                max_triangles,
-            )
+    ) -> R<(u64, Bound<'py, PyArray1<u64>>, u64, bool)> {
+        let mut c = self.lock()?;
+        let core = &mut *c;
+        let out = py
+            .allow_threads(|| core.pass(sigma, max_triangles))
             .map_err(to_py)?;
         Ok((
             out.candidates,
@@ -464,167 +404,59 @@ impl Engine {
             out.capped,
         ))
     }
-
-    /// Everything needed to rebuild this engine: (grid, (m, a, sigma0), (seed bytes, stream,
-    /// word position), parents, children0, children1, digits, flags, coordination).
-    fn get_state<'py>(&self, py: Python<'py>) -> EngineState<'py> {
-        (
-            self.tree.grid(),
-            (self.weibull.m, self.weibull.a, self.weibull.sigma0),
-            self.rng_state(py),
-            self.tree.parents().into_pyarray(py),
-            self.tree.children0().into_pyarray(py),
-            self.tree.children1().into_pyarray(py),
-            self.tree.last_digits().into_pyarray(py),
-            self.tree.flags().into_pyarray(py),
-            self.tree.coordination().into_pyarray(py),
-        )
+    /// Up to `budget` recorded increments under the stopping rules, without the GIL: (the
+    /// increments made, the name of the rule that stopped the call or None).
+    fn compress(
+        &self,
+        py: Python<'_>,
+        until_triangles: Option<i64>,
+        until_stress: Option<f64>,
+        increments: Option<i64>,
+        max_triangles: Option<i64>,
+        budget: u64,
+    ) -> R<(u64, Option<&'static str>)> {
+        let stop =
+            Stop::new(until_triangles, until_stress, increments, max_triangles).map_err(to_py)?;
+        let mut c = self.lock()?;
+        let core = &mut *c;
+        let out = py
+            .allow_threads(|| core.compress_until(&stop, budget))
+            .map_err(to_py)?;
+        Ok((out.increments, out.stopped_by.map(StopReason::name)))
     }
-
-    /// The class sampler's member lists, flattened for saving: (r, C, live, entries) per
-    /// class, or None for the paper's sampler.
-    #[allow(clippy::type_complexity)]
-    fn sampler_state(&self) -> Option<Vec<(u32, u32, u64, Vec<u32>)>> {
-        match &self.sampler {
-            Sampler::Paper(_) => None,
-            Sampler::Classes(b) => Some(b.export()),
-        }
-    }
-
-    /// Restore the class sampler's lists saved by `sampler_state` (a mismatch with the tree
-    /// raises ValueError).
-    #[allow(clippy::type_complexity)]
-    fn set_sampler_state(&mut self, lists: Option<Vec<(u32, u32, u64, Vec<u32>)>>) -> PyResult<()> {
-        self.sampler = match lists {
-            None => Sampler::Paper(Default::default()),
-            Some(lists) => Sampler::Classes(
-                ClassBuckets::import(&self.tree, lists)
-                    .ok_or_else(|| PyValueError::new_err("class lists do not match the sample"))?,
-            ),
-        };
+    fn set_stopped_by(&self, name: &str) -> R<()> {
+        let reason = StopReason::parse(name).map_err(to_py)?;
+        self.lock()?.set_stopped_by(reason);
         Ok(())
     }
-
-    /// Quenched state for saving: (seed key, stress reached, continuous), or None.
-    fn quenched_state(&self) -> Option<(u64, f64, bool)> {
-        self.quenched
-            .as_ref()
-            .map(|q| (q.seed_key(), q.stress, self.continuous))
-    }
-
-    /// Restore quenched strengths saved by `quenched_state` (the queue is rebuilt).
-    fn set_quenched_state(&mut self, state: Option<(u64, f64, bool)>) {
-        match state {
-            None => {
-                self.quenched = None;
-                self.continuous = false;
-            }
-            Some((key, stress, continuous)) => {
-                self.quenched = Some(Quenched::restore(&self.tree, &self.weibull, key, stress));
-                self.continuous = continuous;
-            }
-        }
-    }
-
-    /// Rebuild an engine from `get_state`'s pieces; the arrays are checked (see
-    /// `Tree::from_parts`) and a bad state raises ValueError.
-    #[staticmethod]
-    #[allow(clippy::too_many_arguments)]
-    fn from_state(
-        grid: (u32, u32),
-        weibull: (f64, f64, f64),
-        rng: (Vec<u8>, u64, u128),
-        parents: PyReadonlyArray1<'_, u32>,
-        children0: PyReadonlyArray1<'_, u32>,
-        children1: PyReadonlyArray1<'_, u32>,
-        digits: PyReadonlyArray1<'_, u8>,
-        flags: PyReadonlyArray1<'_, u8>,
-        coordination: PyReadonlyArray1<'_, u32>,
-    ) -> PyResult<Engine> {
-        let tree = Tree::from_parts(
-            grid,
-            parents.as_slice()?.to_vec(),
-            children0.as_slice()?.to_vec(),
-            children1.as_slice()?.to_vec(),
-            digits.as_slice()?.to_vec(),
-            flags.as_slice()?.to_vec(),
-            coordination.as_slice()?.to_vec(),
-        )
-        .map_err(to_py)?;
-        let weibull = Weibull::new(weibull.0, weibull.1, weibull.2).map_err(to_py)?;
-        let seed: [u8; 32] = rng
-            .0
-            .as_slice()
-            .try_into()
-            .map_err(|_| PyValueError::new_err("the generator seed must be 32 bytes"))?;
-        let mut generator = ChaCha8Rng::from_seed(seed);
-        generator.set_stream(rng.1);
-        generator.set_word_pos(rng.2);
-        Ok(Engine {
-            tree,
-            weibull,
-            rng: generator,
-            sampler: Sampler::Paper(Default::default()),
-            quenched: None,
-            continuous: false,
-        })
-    }
-
-    /// The generator's position, for checks that a run is resumable: (seed bytes, stream,
-    /// word position).
-    fn rng_state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyBytes>, u64, u128) {
-        (
-            PyBytes::new(py, &self.rng.get_seed()),
-            self.rng.get_stream(),
-            self.rng.get_word_pos(),
-        )
-    }
-}
-
-/// (grid, weibull, rng, P, C0, C1, Z, F, coordination)
-type EngineState<'py> = (
-    (u32, u32),
-    (f64, f64, f64),
-    (Bound<'py, PyBytes>, u64, u128),
-    Bound<'py, PyArray1<u32>>,
-    Bound<'py, PyArray1<u32>>,
-    Bound<'py, PyArray1<u32>>,
-    Bound<'py, PyArray1<u8>>,
-    Bound<'py, PyArray1<u8>>,
-    Bound<'py, PyArray1<u32>>,
-);
-
-/// (passes, splits per size order, fractured, hit_max_passes, capped)
-type IncrementTuple<'py> = (u32, Bound<'py, PyArray1<u64>>, u64, bool, bool);
-
-fn make_sampler(name: &str, tree: &Tree) -> PyResult<Sampler> {
-    match name {
-        "paper" => Ok(Sampler::Paper(Default::default())),
-        "classes" => Ok(Sampler::Classes(ClassBuckets::new(tree))),
-        other => Err(PyValueError::new_err(format!(
-            "sampler must be 'paper' or 'classes', got {other:?}"
-        ))),
-    }
-}
-
-fn check_c(c: u32) -> PyResult<()> {
-    if c < 3 {
-        return Err(PyValueError::new_err(format!(
-            "co-ordination must be an integer >= 3, got {c}"
-        )));
-    }
-    Ok(())
 }
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
     m.add_class::<Engine>()?;
-    m.add("SPLIT", SPLIT)?;
-    m.add("IN_SAMPLE", IN_SAMPLE)?;
-    m.add("BOUNDARY", BOUNDARY)?;
-    m.add("DISCARDED", DISCARDED)?;
-    m.add("MAX_GRID_SIDE", crate::tree::MAX_GRID_SIDE)?;
-    m.add("NotInSampleError", m.py().get_type::<NotInSampleError>())?;
-    m.add("CapacityError", m.py().get_type::<CapacityError>())?;
+    for (name, flag) in [
+        ("SPLIT", SPLIT),
+        ("IN_SAMPLE", IN_SAMPLE),
+        ("BOUNDARY", BOUNDARY),
+        ("DISCARDED", DISCARDED),
+    ] {
+        m.add(name, flag)?;
+    }
+    m.add("MAX_GRID_SIDE", MAX_GRID_SIDE)?;
+    m.add("MAX_TRIANGLES", crate::engine::MAX_TRIANGLES)?;
+    m.add("STATE_VERSION", STATE_VERSION)?;
+    m.add(
+        "STATE_ARRAYS",
+        ARRAYS
+            .iter()
+            .map(|&(n, d)| (n, d.numpy()))
+            .collect::<Vec<_>>(),
+    )?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("NotInSampleError", py.get_type::<NotInSampleError>())?;
+    m.add("CapacityError", py.get_type::<CapacityError>())?;
+    m.add("SampleFileError", py.get_type::<SampleFileError>())?;
+    m.add("SampleBusyError", py.get_type::<SampleBusyError>())?;
     Ok(())
 }

@@ -32,9 +32,11 @@ use rand::RngCore;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::error::Result;
-use crate::fracture::Weibull;
+use crate::error::{push_grow, Result};
+use crate::outcome::{IncrementOutcome, PassOutcome};
+use crate::split::Sample;
 use crate::tree::{Tree, IN_SAMPLE};
+use crate::weibull::Weibull;
 
 /// Width of a bucket in `ln σ_c` (about ln 1.01).
 pub const BUCKET_WIDTH: f64 = 0.01;
@@ -133,22 +135,11 @@ fn bucket_of(log_sigma: f64) -> i64 {
 
 impl Quenched {
     /// Thresholds for `tree`'s triangles from `seed`, and a queue holding them all.
-    pub fn new(tree: &Tree, weibull: &Weibull, seed: u64) -> Quenched {
+    pub fn new(tree: &Tree, weibull: &Weibull, seed: u64) -> Result<Quenched> {
         // The strengths have a generator stream of their own (stream 1; passes use stream 0).
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(1);
-        let mut q = Quenched {
-            seed_key: rng.next_u64(),
-            initial: 0,
-            heap: BinaryHeap::new(),
-            buckets: BTreeMap::new(),
-            loaded: i64::MIN,
-            stress: 0.0,
-            synced: (0, 0),
-        };
-        q.initial = initial_elements(tree);
-        q.rebuild(tree, weibull);
-        q
+        Quenched::restore(tree, weibull, rng.next_u64(), 0.0)
     }
 
     /// Key of any element: drawn for the initial grid's elements, derived below them.
@@ -159,7 +150,7 @@ impl Quenched {
             digits.push(tree.digit(i));
             i = tree.parent(i);
         }
-        let mut key = mix(self.seed_key ^ mix(u64::from(i) + 1));
+        let mut key = self.root_key(i);
         for &d in digits.iter().rev() {
             key = child_key(key, d);
         }
@@ -186,38 +177,64 @@ impl Quenched {
         )
     }
 
-    fn rebuild(&mut self, tree: &Tree, weibull: &Weibull) {
+    /// Queue every in-sample triangle afresh. Keys are derived down the tree from each
+    /// initial triangle (a depth-first walk carrying the key), so the cost is one step per
+    /// element rather than a walk to the root per triangle. The order of insertion does not
+    /// matter: the heap orders by (σ_c, index), a total order.
+    fn rebuild(&mut self, tree: &Tree, weibull: &Weibull) -> Result<()> {
         self.heap.clear();
         self.buckets.clear();
         self.loaded = i64::MIN;
-        for t in 0..tree.len() as u32 {
-            if tree.flag(t) == IN_SAMPLE {
-                let key = self.key_of(tree, t);
-                self.insert(tree, weibull, t, key);
+        let mut stack: Vec<(u32, u64)> = Vec::new();
+        for root in 0..self.initial.min(tree.len() as u32) {
+            let c0 = tree.child0(root);
+            let grid_leaf = c0 == 0 || c0 >= self.initial;
+            if !grid_leaf || !(tree.flag(root) == IN_SAMPLE || c0 != 0) {
+                continue;
+            }
+            stack.push((root, self.root_key(root)));
+            while let Some((t, key)) = stack.pop() {
+                if tree.flag(t) == IN_SAMPLE {
+                    self.insert(tree, weibull, t, key)?;
+                } else {
+                    let c0 = tree.child0(t);
+                    push_grow(&mut stack, (c0 + 1, child_key(key, 1)), 64)?;
+                    push_grow(&mut stack, (c0, child_key(key, 0)), 64)?;
+                }
             }
         }
         self.synced = (tree.len(), tree.n_in_sample());
+        Ok(())
     }
 
-    fn insert(&mut self, tree: &Tree, weibull: &Weibull, t: u32, key: u64) {
+    /// Key of initial triangle `i` (an element of the initial grid).
+    fn root_key(&self, i: u32) -> u64 {
+        mix(self.seed_key ^ mix(u64::from(i) + 1))
+    }
+
+    fn insert(&mut self, tree: &Tree, weibull: &Weibull, t: u32, key: u64) -> Result<()> {
         let log_sigma = self.log_sigma(tree, weibull, t, key);
         let b = bucket_of(log_sigma);
         if b <= self.loaded {
+            if self.heap.len() == self.heap.capacity() {
+                let extra = (self.heap.len() / 8).max(64);
+                self.heap.try_reserve_exact(extra).map_err(|_| {
+                    crate::error::Error::OutOfMemory {
+                        bytes: (extra * std::mem::size_of::<Entry>()) as u64,
+                    }
+                })?;
+            }
             self.heap.push(Entry { log_sigma, t, key });
         } else {
             let bucket = self.buckets.entry(b).or_default();
-            if bucket.t.len() == bucket.t.capacity() {
-                let extra = (bucket.t.len() / 8).max(16);
-                bucket.t.reserve_exact(extra);
-                bucket.key.reserve_exact(extra);
-            }
-            bucket.t.push(t);
-            bucket.key.push(key);
+            push_grow(&mut bucket.t, t, 16)?;
+            push_grow(&mut bucket.key, key, 16)?;
         }
+        Ok(())
     }
 
     /// The weakest triangle, verified against its current co-ordination, left in the heap.
-    fn peek(&mut self, tree: &Tree, weibull: &Weibull) -> Option<Entry> {
+    fn peek(&mut self, tree: &Tree, weibull: &Weibull) -> Result<Option<Entry>> {
         loop {
             // Bring in every bucket that could hold something below the heap's minimum.
             while let Some((&b, _)) = self.buckets.first_key_value() {
@@ -231,37 +248,35 @@ impl Quenched {
                 let bucket = self.buckets.remove(&b).unwrap_or_default();
                 self.loaded = self.loaded.max(b);
                 for (&t, &key) in bucket.t.iter().zip(&bucket.key) {
-                    let log_sigma = self.log_sigma(tree, weibull, t, key);
-                    if bucket_of(log_sigma) <= self.loaded {
-                        self.heap.push(Entry { log_sigma, t, key });
-                    } else {
-                        self.insert(tree, weibull, t, key); // its C rose: it moves up
-                    }
+                    // Below the loaded level it goes to the heap; if its C rose it moves up.
+                    self.insert(tree, weibull, t, key)?;
                 }
             }
-            let top = *self.heap.peek()?;
+            let Some(&top) = self.heap.peek() else {
+                return Ok(None);
+            };
             let now = self.log_sigma(tree, weibull, top.t, top.key);
             if now == top.log_sigma {
-                return Some(top);
+                return Ok(Some(top));
             }
             // Its co-ordination rose since it was queued: re-queue at its true place.
             self.heap.pop();
-            self.insert(tree, weibull, top.t, top.key);
+            self.insert(tree, weibull, top.t, top.key)?;
         }
     }
 
-    fn sync(&mut self, tree: &Tree, weibull: &Weibull) {
+    fn sync(&mut self, tree: &Tree, weibull: &Weibull) -> Result<()> {
         if self.synced != (tree.len(), tree.n_in_sample()) {
-            self.rebuild(tree, weibull);
+            self.rebuild(tree, weibull)?;
         }
+        Ok(())
     }
 
-    fn split(&mut self, tree: &mut Tree, weibull: &Weibull, e: Entry) -> Result<()> {
-        let (a, b, _affected) = tree.split_reporting(e.t)?;
+    fn split(&mut self, sample: &mut Sample, weibull: &Weibull, e: Entry) -> Result<()> {
+        let (a, b) = sample.split(e.t)?.children;
         // The affected triangle's σ_c rose; its entry is corrected when met (see the module).
-        self.insert(tree, weibull, a, child_key(e.key, 0));
-        self.insert(tree, weibull, b, child_key(e.key, 1));
-        Ok(())
+        self.insert(sample.tree(), weibull, a, child_key(e.key, 0))?;
+        self.insert(sample.tree(), weibull, b, child_key(e.key, 1))
     }
 
     /// Split, in increasing `σ_c`, every triangle whose `σ_c` is at most `sigma` (children
@@ -269,28 +284,31 @@ impl Quenched {
     /// early, with `capped`, before a split that would bring the sample above `max_triangles`.
     pub fn advance(
         &mut self,
-        tree: &mut Tree,
+        sample: &mut Sample,
         weibull: &Weibull,
         sigma: f64,
         max_triangles: u64,
-    ) -> Result<EventOutcome> {
-        self.sync(tree, weibull);
+    ) -> Result<PassOutcome> {
+        self.sync(sample.tree(), weibull)?;
         let limit = libm::log(sigma);
-        let mut out = EventOutcome::default();
-        while let Some(e) = self.peek(tree, weibull) {
+        let mut out = PassOutcome {
+            candidates: sample.tree().n_in_sample(),
+            ..PassOutcome::default()
+        };
+        while let Some(e) = self.peek(sample.tree(), weibull)? {
             if e.log_sigma > limit {
                 break;
             }
-            if tree.n_in_sample() + 1 > max_triangles {
+            if sample.tree().n_in_sample() + 1 > max_triangles {
                 out.capped = true;
                 break;
             }
             self.heap.pop();
             self.stress = self.stress.max(libm::exp(e.log_sigma));
-            out.count(tree.size_order(e.t));
-            self.split(tree, weibull, e)?;
+            out.count(sample.tree().size_order(e.t));
+            self.split(sample, weibull, e)?;
         }
-        self.synced = (tree.len(), tree.n_in_sample());
+        self.synced = (sample.tree().len(), sample.tree().n_in_sample());
         Ok(out)
     }
 
@@ -299,23 +317,27 @@ impl Quenched {
     /// index order, whatever the splits do to their co-ordination meanwhile.
     pub fn batch_pass(
         &mut self,
-        tree: &mut Tree,
+        sample: &mut Sample,
         weibull: &Weibull,
         sigma: f64,
         max_triangles: u64,
-    ) -> Result<EventOutcome> {
-        self.sync(tree, weibull);
+    ) -> Result<PassOutcome> {
+        self.sync(sample.tree(), weibull)?;
         let limit = libm::log(sigma);
         let mut selected = Vec::new();
-        while let Some(e) = self.peek(tree, weibull) {
+        while let Some(e) = self.peek(sample.tree(), weibull)? {
             if e.log_sigma > limit {
                 break;
             }
             self.heap.pop();
-            selected.push(e);
+            push_grow(&mut selected, e, 1024)?;
         }
-        let mut out = EventOutcome::default();
-        if tree.n_in_sample() + selected.len() as u64 > max_triangles {
+        let mut out = PassOutcome {
+            candidates: sample.tree().n_in_sample(),
+            ..PassOutcome::default()
+        };
+        if sample.tree().n_in_sample() + selected.len() as u64 > max_triangles {
+            // Back where they were: the heap had room for them a moment ago.
             for e in selected {
                 self.heap.push(e);
             }
@@ -324,21 +346,22 @@ impl Quenched {
         }
         selected.sort_unstable_by_key(|e| e.t);
         for &e in &selected {
-            out.count(tree.size_order(e.t));
-            self.split(tree, weibull, e)?;
+            out.count(sample.tree().size_order(e.t));
+            self.split(sample, weibull, e)?;
         }
         if out.fractured > 0 {
             self.stress = self.stress.max(sigma);
         }
-        self.synced = (tree.len(), tree.n_in_sample());
+        self.synced = (sample.tree().len(), sample.tree().n_in_sample());
         Ok(out)
     }
 
     /// `σ_c` of the weakest triangle (infinite for an empty sample).
-    pub fn next_critical_stress(&mut self, tree: &Tree, weibull: &Weibull) -> f64 {
-        self.sync(tree, weibull);
-        self.peek(tree, weibull)
-            .map_or(f64::INFINITY, |e| libm::exp(e.log_sigma))
+    pub fn next_critical_stress(&mut self, tree: &Tree, weibull: &Weibull) -> Result<f64> {
+        self.sync(tree, weibull)?;
+        Ok(self
+            .peek(tree, weibull)?
+            .map_or(f64::INFINITY, |e| libm::exp(e.log_sigma)))
     }
 
     /// Bytes held by the queue (capacity).
@@ -357,45 +380,18 @@ impl Quenched {
     }
 
     /// Restore from a saved seed key and running stress: the queue is rebuilt from the tree.
-    pub fn restore(tree: &Tree, weibull: &Weibull, seed_key: u64, stress: f64) -> Quenched {
+    pub fn restore(tree: &Tree, weibull: &Weibull, seed_key: u64, stress: f64) -> Result<Quenched> {
         let mut q = Quenched {
             seed_key,
-            initial: initial_elements(tree),
+            initial: tree.initial_elements(),
             heap: BinaryHeap::new(),
             buckets: BTreeMap::new(),
             loaded: i64::MIN,
             stress,
             synced: (0, 0),
         };
-        q.rebuild(tree, weibull);
-        q
-    }
-}
-
-/// Number of elements the initial grid of `tree` has.
-fn initial_elements(tree: &Tree) -> u32 {
-    let (i, j) = tree.grid();
-    // N(k) with k = 2ij: the grid's own elements come first in the arrays.
-    (2 * (2 * u64::from(i) * u64::from(j) + u64::from(tree.outside())) - 1) as u32
-}
-
-/// What [`Quenched::advance`] or [`Quenched::batch_pass`] did.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct EventOutcome {
-    pub splits: Vec<u64>,
-    pub fractured: u64,
-    pub capped: bool,
-}
-
-impl EventOutcome {
-    /// One more split, of a triangle of size order `r`.
-    fn count(&mut self, r: i64) {
-        let r = r as usize;
-        if self.splits.len() <= r {
-            self.splits.resize(r + 1, 0);
-        }
-        self.splits[r] += 1;
-        self.fractured += 1;
+        q.rebuild(tree, weibull)?;
+        Ok(q)
     }
 }
 
@@ -403,15 +399,15 @@ impl EventOutcome {
 /// `sigma` until a pass finds no triangle past its threshold, at most `max_passes`.
 pub fn batch_increment(
     q: &mut Quenched,
-    tree: &mut Tree,
+    sample: &mut Sample,
     weibull: &Weibull,
     sigma: f64,
     max_passes: u32,
     max_triangles: u64,
-) -> Result<crate::fracture::IncrementOutcome> {
-    let mut out = crate::fracture::IncrementOutcome::default();
+) -> Result<IncrementOutcome> {
+    let mut out = IncrementOutcome::default();
     loop {
-        let pass = q.batch_pass(tree, weibull, sigma, max_triangles)?;
+        let pass = q.batch_pass(sample, weibull, sigma, max_triangles)?;
         if pass.capped {
             out.capped = true;
             return Ok(out);

@@ -7,10 +7,21 @@
 //! (a triangle sharing a piece of edge of positive length), which the tests check
 //! independently.
 //!
+//! Every function here is a query: it reads the tree and changes nothing in it (the buffers it
+//! is handed are its own scratch space). [`crate::split`] uses these answers to keep the
+//! stored co-ordination numbers current.
+//!
 //! Notation: the string of a triangle is `a_1 a_2 … a_n` with `a_1 = 0` the master's digit.
 //! `digit_buffer` holds the digits read so far, last digit first.
 
 use crate::tree::{Tree, BOUNDARY, DISCARDED, IN_SAMPLE, MASTER, SPLIT};
+
+/// Reusable buffers of the search, so that a query allocates nothing once warm.
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    pub digits: Vec<u8>,
+    pub chain: Ancestors,
+}
 
 /// Co-ordination number of in-sample leaf `t` by the search: neighbours (IN_SAMPLE or BOUNDARY
 /// leaves sharing an edge), plus one for an edge on the base or left side of the sample.

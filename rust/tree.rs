@@ -4,9 +4,12 @@
 //! Element 0 is the master triangle, string "0". Splitting element `t` appends its two children,
 //! digit 0 (the +135° rotation) then digit 1 (−135°), so every child has a higher index than its
 //! parent and `C1[t] = C0[t] + 1`. The search routines rely on the first property.
+//!
+//! The tree stores the co-ordination number of every in-sample leaf but does not compute it:
+//! the search ([`crate::search`]) is a query over the tree, and [`crate::split`], above both,
+//! keeps the stored numbers current. The tree knows nothing of stress.
 
-use crate::error::{Error, Result};
-use crate::search;
+use crate::error::{push_grow, try_grow, Error, Result};
 
 /// `F[]` values (paper: SPLIT, IN_SAMPLE, BOUNDARY, DISCARDED).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,15 +64,13 @@ pub(crate) struct Node {
     pub(crate) p: u32,
     /// `C0[]`: the child with last digit 0; 0 for a leaf.
     pub(crate) c0: u32,
-    /// Co-ordination number of an in-sample leaf, kept current by [`Tree::split`]; 0 elsewhere.
+    /// Co-ordination number of an in-sample leaf, kept current by [`crate::split::Sample::split`]; 0 elsewhere.
     pub(crate) coordination: u32,
     /// Number of digits of the element's string (master = 1). Stored because the fracture
     /// probability needs the size of every triangle in every pass.
     pub(crate) digits: u16,
-    /// `Z[]` in bit 0 and `F[]` in bits 1–2.
+    /// `Z[]` in bit 0 and `F[]` in bits 1–2 (the record's last byte is padding).
     pub(crate) zf: u8,
-    /// Free for the samplers' bookkeeping (a triangle selected in the current pass).
-    pub(crate) mark: u8,
 }
 
 impl Node {
@@ -98,65 +99,68 @@ impl Node {
 /// A sample: the paper's arrays plus the stored co-ordination number of every in-sample leaf.
 #[derive(Debug, Clone)]
 pub struct Tree {
-    pub(crate) nodes: Vec<Node>,
+    nodes: Vec<Node>,
     grid: (u32, u32),
     /// Smallest `n` with `i + j <= 2^n`; the grid takes `2n` passes.
     n: u32,
     /// Un-split elements outside the sample after the initial grid (BOUNDARY + DISCARDED).
     outside: u32,
+    /// Elements of the initial grid: every later element was appended by a split.
+    initial: u32,
     n_in_sample: u64,
     /// Upper bounds on the co-ordination and string length of any in-sample leaf (running
     /// maxima: they never decrease), so a pass can size its table of probabilities.
     max_coordination: u32,
     max_digits: u16,
-    /// Reused buffers of the search, so a query allocates nothing.
-    scratch: Vec<u8>,
-    chain: search::Ancestors,
 }
 
 impl Tree {
-    /// Derive the initial `i × j` grid (paper, "Derivation of the initial grid").
+    /// Derive the initial `i × j` grid (paper, "Derivation of the initial grid"), with every
+    /// co-ordination number still 0 ([`crate::split::Sample::new`] fills them in).
     ///
     /// The master triangle has its right angle at the origin and its equal sides, of length `h`,
     /// along the axes; the sample is the rectangle `[0, h i / 2^n] × [0, h j / 2^n]` in its
     /// corner. `2n` passes split every leaf whose interior overlaps the rectangle's. The flags are
     /// decided with exact integer coordinates in units of `h / 2^n`, in which the rectangle is
-    /// `[0, i] × [0, j]` and every vertex created by the `2n` passes is a lattice point.
+    /// `[0, i] × [0, j]` and every vertex created by the `2n` passes is a lattice point. Every
+    /// allocation is fallible: a grid too large for the memory is an error, not an abort.
     pub fn new(i: u32, j: u32) -> Result<Tree> {
         for (name, v) in [("grid columns i", i), ("grid rows j", j)] {
             if !(1..=MAX_GRID_SIDE).contains(&v) {
-                return Err(Error::InvalidParameter {
+                return Err(Error::parameter(
                     name,
-                    allowed: format!("an integer in [1, {MAX_GRID_SIDE}]"),
-                    got: v.to_string(),
-                });
+                    format!("an integer in [1, {MAX_GRID_SIDE}]"),
+                    v,
+                ));
             }
         }
         let mut n = 0u32;
         while (1u64 << n) < u64::from(i + j) {
             n += 1;
         }
-        let side = 1i64 << n;
+        let side = 1i32 << n;
         let mut master = Node {
             digits: 1,
             ..Node::default()
         };
         master.set_f(IN_SAMPLE);
         let mut tree = Tree {
-            nodes: vec![master],
+            nodes: Vec::new(),
             grid: (i, j),
             n,
             outside: 0,
+            initial: 0,
             n_in_sample: 0,
             max_coordination: 3,
             max_digits: 1,
-            scratch: Vec::new(),
-            chain: search::Ancestors::default(),
         };
-        // Vertices (right angle R, then A, B counter-clockwise) of each element, used only here.
-        let mut vertices: Vec<[(i64, i64); 3]> = vec![[(0, 0), (side, 0), (0, side)]];
-        let (w, hgt) = (i64::from(i), i64::from(j));
-        let overlaps = |v: &[(i64, i64); 3]| triangle_overlaps_rectangle(v, w, hgt);
+        push_grow(&mut tree.nodes, master, 1024)?;
+        // Vertices (right angle R, then A, B counter-clockwise) of each element, used only
+        // here; sides are at most 2^13, so 32-bit coordinates are exact.
+        let mut vertices: Vec<[(i32, i32); 3]> = Vec::new();
+        push_grow(&mut vertices, [(0, 0), (side, 0), (0, side)], 1024)?;
+        let (w, hgt) = (i as i32, j as i32);
+        let overlaps = |v: &[(i32, i32); 3]| triangle_overlaps_rectangle(v, w, hgt);
         for _pass in 0..2 * n {
             let end = tree.nodes.len();
             for t in 0..end {
@@ -167,9 +171,9 @@ impl Tree {
                 let m = ((a.0 + b.0) / 2, (a.1 + b.1) / 2);
                 debug_assert!((a.0 + b.0) % 2 == 0 && (a.1 + b.1) % 2 == 0);
                 // Digit 0 is the +135° child (M; B, R), digit 1 the −135° child (M; R, A).
-                vertices.push([m, b, r]);
-                vertices.push([m, r, a]);
-                tree.append_children(t as u32);
+                push_grow(&mut vertices, [m, b, r], 1024)?;
+                push_grow(&mut vertices, [m, r, a], 1024)?;
+                tree.append_children(t as u32)?;
                 tree.nodes[t].set_f(SPLIT);
             }
         }
@@ -189,181 +193,72 @@ impl Tree {
             };
             tree.nodes[t].set_f(flag);
         }
-        for t in 0..tree.nodes.len() as u32 {
-            if tree.flag(t) == IN_SAMPLE {
-                tree.nodes[t as usize].coordination = tree.search_coordination(t);
-                tree.max_digits = tree.max_digits.max(tree.nodes[t as usize].digits);
+        tree.initial = tree.nodes.len() as u32;
+        tree.max_digits = tree.nodes.last().map_or(1, |n| n.digits);
+        Ok(tree)
+    }
+
+    /// The fewest elements an initial grid of `i × j` can have, `N(2ij) ≥ 4ij − 1` (z ≥ 0):
+    /// known without deriving the grid, so a saved state can be checked against its file's
+    /// size before the grid is built.
+    pub fn min_initial_elements(i: u32, j: u32) -> u64 {
+        4 * u64::from(i) * u64::from(j) - 1
+    }
+
+    /// Rebuild a tree from the initial grid of `i × j` and its split sequence (`splits[k]` is
+    /// the element whose split appended elements `initial + 2k` and `initial + 2k + 1`),
+    /// with co-ordination numbers still 0. Each entry must name an in-sample leaf that exists
+    /// when it is replayed, so no sequence can make a cycle, a duplicate or a child outside
+    /// the sample; anything else is an [`Error::InvalidState`] naming the split.
+    pub fn from_split_sequence(i: u32, j: u32, splits: &[u32]) -> Result<Tree> {
+        let mut tree = Tree::new(i, j)?;
+        let total = u64::from(tree.initial) + 2 * splits.len() as u64;
+        if total > u64::from(u32::MAX) {
+            return Err(Error::state(
+                "split_sequence",
+                format!("{} splits exceed 32-bit element indices", splits.len()),
+            ));
+        }
+        try_grow(&mut tree.nodes, 2 * splits.len())?;
+        for (k, &t) in splits.iter().enumerate() {
+            if (t as usize) >= tree.nodes.len() || tree.flag(t) != IN_SAMPLE {
+                return Err(Error::state(
+                    "split_sequence",
+                    format!("split {k} names element {t}, which is not an in-sample leaf then"),
+                ));
             }
+            if u32::from(tree.nodes[t as usize].digits) >= MAX_DIGITS {
+                return Err(Error::state(
+                    "split_sequence",
+                    format!("split {k} would make a string longer than {MAX_DIGITS} digits"),
+                ));
+            }
+            tree.append_children(t)?;
+            tree.mark_split(t);
         }
         Ok(tree)
     }
 
-    /// Rebuild a tree from saved arrays, checking that they describe a sample this engine
-    /// could have made: the initial grid of `i × j` as [`Tree::new`] derives it, then splits of
-    /// in-sample leaves only, each appending its two children. Anything else is an error, never
-    /// a panic, so a damaged file cannot produce a tree that breaks the search.
-    #[allow(clippy::too_many_arguments)]
-    pub fn from_parts(
-        grid: (u32, u32),
-        p: Vec<u32>,
-        c0: Vec<u32>,
-        c1: Vec<u32>,
-        z: Vec<u8>,
-        f: Vec<u8>,
-        coordination: Vec<u32>,
-    ) -> Result<Tree> {
-        let bad = |why: String| Error::InvalidParameter {
-            name: "saved sample",
-            allowed: "arrays of a sample made by this engine".into(),
-            got: why,
-        };
-        let tree = Tree::new(grid.0, grid.1)?;
-        let n = p.len();
-        if [c0.len(), c1.len(), z.len(), f.len(), coordination.len()] != [n; 5] {
-            return Err(bad("arrays of different lengths".into()));
+    /// `splits[k]` of [`Tree::from_split_sequence`] for `k` in `start..start + out.len()`.
+    pub fn split_sequence_into(&self, start: usize, out: &mut [u32]) {
+        let first = self.initial as usize + 2 * start;
+        for (k, slot) in out.iter_mut().enumerate() {
+            *slot = self.nodes[first + 2 * k].p;
         }
-        let initial = tree.nodes.len();
-        if n < initial || n > u32::MAX as usize || (n - initial) % 2 != 0 {
-            return Err(bad(format!("{n} elements")));
-        }
-        for e in 0..initial {
-            let node = &tree.nodes[e];
-            if p[e] != node.p || z[e] != node.z() {
-                return Err(bad("the initial grid differs from this grid's".into()));
-            }
-        }
-        let mut nodes = Vec::with_capacity(n);
-        let (mut in_sample, mut outside) = (0u64, 0u32);
-        for e in 0..n {
-            let leaf = c0[e] == 0;
-            let children_ok = leaf
-                || ((c0[e] as usize) > e
-                    && (c0[e] as usize) + 1 < n
-                    && c1[e] == c0[e] + 1
-                    && p[c0[e] as usize] as usize == e
-                    && p[c0[e] as usize + 1] as usize == e);
-            if f[e] > DISCARDED || leaf != (f[e] != SPLIT) || !children_ok {
-                return Err(bad(format!("flag or children of element {e}")));
-            }
-            if coordination[e] as usize > n {
-                return Err(bad(format!("co-ordination of element {e}")));
-            }
-            if leaf && c1[e] != 0 {
-                return Err(bad(format!("children of leaf {e}")));
-            }
-            let digits = if e < initial {
-                let f0 = tree.nodes[e].f();
-                if f[e] != f0 && !(f0 == IN_SAMPLE && f[e] == SPLIT) {
-                    return Err(bad(format!("flag of initial element {e} changed")));
-                }
-                tree.nodes[e].digits
-            } else {
-                let (parent, first) = (p[e] as usize, e - (e - initial) % 2);
-                let ok = parent < first
-                    && c0[parent] as usize == first
-                    && z[e] as usize == e - first
-                    && p[first] == p[first + 1];
-                if !ok {
-                    return Err(bad(format!(
-                        "element {e} is not a child appended by a split"
-                    )));
-                }
-                if f[e] != SPLIT && f[e] != IN_SAMPLE {
-                    return Err(bad(format!("element {e} outside the sample")));
-                }
-                let d: &Node = &nodes[parent];
-                if u32::from(d.digits) >= MAX_DIGITS {
-                    return Err(bad(format!(
-                        "element {e} is deeper than {MAX_DIGITS} digits"
-                    )));
-                }
-                d.digits + 1
-            };
-            match f[e] {
-                IN_SAMPLE => in_sample += 1,
-                BOUNDARY | DISCARDED => outside += 1,
-                _ => {}
-            }
-            if (f[e] == IN_SAMPLE) != (coordination[e] != 0) {
-                return Err(bad(format!("co-ordination of element {e}")));
-            }
-            let mut node = Node {
-                p: p[e],
-                c0: c0[e],
-                coordination: coordination[e],
-                digits,
-                zf: z[e] & 1,
-                mark: 0,
-            };
-            node.set_f(f[e]);
-            nodes.push(node);
-        }
-        if outside != tree.outside {
-            return Err(bad(format!("{outside} triangles outside the sample")));
-        }
-        let mut rebuilt = Tree {
-            nodes,
-            grid,
-            n: tree.n,
-            outside,
-            n_in_sample: in_sample,
-            max_coordination: 3,
-            max_digits: 1,
-            scratch: Vec::new(),
-            chain: search::Ancestors::default(),
-        };
-        for node in &rebuilt.nodes {
-            if node.f() == IN_SAMPLE {
-                rebuilt.max_coordination = rebuilt.max_coordination.max(node.coordination);
-                rebuilt.max_digits = rebuilt.max_digits.max(node.digits);
-            }
-        }
-        // The stored co-ordination must be the search's: checking every leaf would cost a
-        // whole search pass, so check a spread of them.
-        let leaves = rebuilt.leaves();
-        let step = (leaves.len() / 1024).max(1);
-        for &t in leaves.iter().step_by(step) {
-            if rebuilt.search_coordination(t) != rebuilt.coordination_of(t) {
-                return Err(bad(format!("stored co-ordination of element {t}")));
-            }
-        }
-        Ok(rebuilt)
     }
 
-    fn append_children(&mut self, t: u32) -> (u32, u32) {
-        if self.nodes.capacity() - self.nodes.len() < 2 {
-            // Grow by an eighth rather than doubling: past a reservation for N(k) the sample
-            // usually needs only a few per cent more, and doubling would waste up to half.
-            let extra = (self.nodes.len() / 8).max(1024);
-            self.nodes.reserve_exact(extra);
-        }
-        let first = self.nodes.len() as u32;
-        let digits = self.nodes[t as usize].digits + 1;
-        for digit in 0..2u8 {
-            self.nodes.push(Node {
-                p: t,
-                c0: 0,
-                coordination: 0,
-                digits,
-                zf: digit | (IN_SAMPLE << 1),
-                mark: 0,
-            });
-        }
-        self.nodes[t as usize].c0 = first;
-        (first, first + 1)
+    /// Number of splits since the initial grid.
+    pub fn n_splits(&self) -> usize {
+        (self.nodes.len() - self.initial as usize) / 2
     }
 
-    /// Fracture in-sample leaf `t`: append its two children (digit 0, then 1), give them their
-    /// co-ordination numbers by the search, and add one to the co-ordination of the triangle on
-    /// `t`'s hypotenuse that is at least as large, if it is in the sample (paper, "Calculating the
-    /// probabilities"). Returns the children's indices.
-    pub fn split(&mut self, t: u32) -> Result<(u32, u32)> {
-        self.split_reporting(t).map(|(a, b, _)| (a, b))
+    /// Elements of the initial grid.
+    pub fn initial_elements(&self) -> u32 {
+        self.initial
     }
 
-    /// [`Tree::split`], also returning the triangle whose co-ordination rose by one.
-    pub fn split_reporting(&mut self, t: u32) -> Result<(u32, u32, Option<u32>)> {
-        self.check_in_sample(t)?;
+    /// Append the two children of `t` (digit 0, then 1), in the sample, co-ordination 0.
+    pub(crate) fn append_children(&mut self, t: u32) -> Result<(u32, u32)> {
         let len = self.nodes.len() as u64;
         if len + 2 > u64::from(u32::MAX) {
             return Err(Error::CapacityExceeded {
@@ -371,34 +266,36 @@ impl Tree {
                 limit: u64::from(u32::MAX),
             });
         }
-        if u32::from(self.nodes[t as usize].digits) >= MAX_DIGITS {
-            return Err(Error::InvalidParameter {
-                name: "string length",
-                allowed: format!("at most {MAX_DIGITS} digits"),
-                got: format!("a split of element {t}, which already has {MAX_DIGITS}"),
-            });
+        let first = self.nodes.len() as u32;
+        let digits = self.nodes[t as usize].digits + 1;
+        for digit in 0..2u8 {
+            let child = Node {
+                p: t,
+                c0: 0,
+                coordination: 0,
+                digits,
+                zf: digit | (IN_SAMPLE << 1),
+            };
+            push_grow(&mut self.nodes, child, 1024)?;
         }
-        let (mut buf, mut chain) = (
-            std::mem::take(&mut self.scratch),
-            std::mem::take(&mut self.chain),
-        );
-        chain.start(self, t);
-        let affected = search::affected_from(self, &mut chain, &mut buf);
-        let (a, b) = self.append_children(t);
-        self.nodes[t as usize].set_f(SPLIT);
-        self.nodes[t as usize].coordination = 0;
-        for (child, digit) in [(a, 0u8), (b, 1u8)] {
-            self.nodes[child as usize].coordination =
-                search::coordination_of_child(self, (child, digit), &mut chain, &mut buf);
-        }
-        (self.scratch, self.chain) = (buf, chain);
-        if let Some(x) = affected {
-            self.nodes[x as usize].coordination += 1;
-            self.max_coordination = self.max_coordination.max(self.coordination_of(x));
-        }
-        self.max_digits = self.max_digits.max(self.nodes[a as usize].digits);
-        self.n_in_sample += 1;
-        Ok((a, b, affected))
+        self.nodes[t as usize].c0 = first;
+        self.max_digits = self.max_digits.max(digits);
+        Ok((first, first + 1))
+    }
+
+    /// `t`, whose children were just appended, is no longer in the sample.
+    pub(crate) fn mark_split(&mut self, t: u32) {
+        let node = &mut self.nodes[t as usize];
+        node.set_f(SPLIT);
+        node.coordination = 0;
+        self.n_in_sample += 1; // one triangle out, two in
+    }
+
+    /// Store the co-ordination number of in-sample leaf `t`.
+    #[inline]
+    pub(crate) fn set_coordination(&mut self, t: u32, c: u32) {
+        self.nodes[t as usize].coordination = c;
+        self.max_coordination = self.max_coordination.max(c);
     }
 
     /// Reserve room for the arrays to hold a sample of `k` in-sample triangles without
@@ -407,11 +304,7 @@ impl Tree {
         let need = self.elements_for(k)?;
         let extra = (need as usize).saturating_sub(self.nodes.len());
         // A failed allocation is an error, not an abort of the interpreter.
-        self.nodes
-            .try_reserve_exact(extra)
-            .map_err(|_| Error::OutOfMemory {
-                bytes: extra as u64 * std::mem::size_of::<Node>() as u64,
-            })
+        try_grow(&mut self.nodes, extra)
     }
 
     /// `N(k) = 2(k + z) − 1`: elements needed for `k` in-sample triangles.
@@ -445,37 +338,10 @@ impl Tree {
         if self.flag(t) != IN_SAMPLE {
             return Err(Error::NotInSample {
                 index: t,
-                flag: self.flag(t),
+                flag: Flag::name_of(self.flag(t)),
             });
         }
         Ok(())
-    }
-
-    /// Co-ordination number by the paper's search (Stages 1–3), not the stored value.
-    pub fn search_coordination(&mut self, t: u32) -> u32 {
-        let mut buf = std::mem::take(&mut self.scratch);
-        let c = search::coordination(self, t, &mut buf);
-        self.scratch = buf;
-        c
-    }
-
-    /// Neighbours of in-sample leaf `t` by the paper's search, in the order the search meets
-    /// them, and whether `t` has an edge on the base or left side of the sample.
-    pub fn neighbours(&mut self, t: u32) -> Result<(Vec<u32>, bool)> {
-        self.check_in_sample(t)?;
-        let mut buf = std::mem::take(&mut self.scratch);
-        let mut found = Vec::new();
-        let base_or_left = search::search(self, t, &mut buf, &mut |j| found.push(j));
-        self.scratch = buf;
-        Ok((found, base_or_left))
-    }
-
-    /// The in-sample triangle whose co-ordination rises when `t` splits, if any.
-    pub fn affected_triangle(&mut self, t: u32) -> Option<u32> {
-        let mut buf = std::mem::take(&mut self.scratch);
-        let a = search::affected_triangle(self, t, &mut buf);
-        self.scratch = buf;
-        a
     }
 
     /// Binary string of element `t`, first digit (the master's "0") first.
@@ -615,51 +481,60 @@ impl Tree {
         self.nodes[t as usize].coordination
     }
 
+    /// One value per element, in a new vector allocated fallibly.
+    fn per_element<T>(&self, f: impl Fn(&Node) -> T) -> Result<Vec<T>> {
+        let mut out = Vec::new();
+        try_grow(&mut out, self.nodes.len())?;
+        out.extend(self.nodes.iter().map(f));
+        Ok(out)
+    }
+
     /// `P[]` of every element (a new vector).
-    pub fn parents(&self) -> Vec<u32> {
-        self.nodes.iter().map(|n| n.p).collect()
+    pub fn parents(&self) -> Result<Vec<u32>> {
+        self.per_element(|n| n.p)
     }
     /// `C0[]` of every element.
-    pub fn children0(&self) -> Vec<u32> {
-        self.nodes.iter().map(|n| n.c0).collect()
+    pub fn children0(&self) -> Result<Vec<u32>> {
+        self.per_element(|n| n.c0)
     }
     /// `C1[]` of every element.
-    pub fn children1(&self) -> Vec<u32> {
-        self.nodes.iter().map(Node::c1).collect()
+    pub fn children1(&self) -> Result<Vec<u32>> {
+        self.per_element(Node::c1)
     }
     /// `Z[]` of every element.
-    pub fn last_digits(&self) -> Vec<u8> {
-        self.nodes.iter().map(Node::z).collect()
+    pub fn last_digits(&self) -> Result<Vec<u8>> {
+        self.per_element(Node::z)
     }
     /// `F[]` of every element.
-    pub fn flags(&self) -> Vec<u8> {
-        self.nodes.iter().map(Node::f).collect()
+    pub fn flags(&self) -> Result<Vec<u8>> {
+        self.per_element(Node::f)
     }
     /// Co-ordination of every element (0 for those not in the sample).
-    pub fn coordination(&self) -> Vec<u32> {
-        self.nodes.iter().map(|n| n.coordination).collect()
+    pub fn coordination(&self) -> Result<Vec<u32>> {
+        self.per_element(|n| n.coordination)
     }
-    /// String length of every element.
-    pub fn digit_counts(&self) -> Vec<u16> {
-        self.nodes.iter().map(|n| n.digits).collect()
+    /// Size order r of every element (negative above the initial grid).
+    pub fn size_orders(&self) -> Result<Vec<i32>> {
+        let base = (2 * self.n + 1) as i32;
+        self.per_element(|n| i32::from(n.digits) - base)
     }
     /// Indices of the in-sample leaves, in creation order.
-    pub fn leaves(&self) -> Vec<u32> {
-        (0..self.nodes.len() as u32)
-            .filter(|&t| self.flag(t) == IN_SAMPLE)
-            .collect()
+    pub fn leaves(&self) -> Result<Vec<u32>> {
+        let mut out = Vec::new();
+        try_grow(&mut out, self.n_in_sample as usize)?;
+        out.extend((0..self.nodes.len() as u32).filter(|&t| self.flag(t) == IN_SAMPLE));
+        Ok(out)
     }
     /// Triangles in the sample per size order r (index r).
     pub fn counts_by_order(&self) -> Vec<u64> {
-        let mut counts: Vec<u64> = Vec::new();
-        for t in 0..self.nodes.len() as u32 {
-            if self.flag(t) == IN_SAMPLE {
-                let r = self.size_order(t) as usize;
-                if counts.len() <= r {
-                    counts.resize(r + 1, 0);
-                }
-                counts[r] += 1;
+        let mut counts = vec![0u64; self.max_size_order().max(0) as usize + 1];
+        for node in &self.nodes {
+            if node.f() == IN_SAMPLE {
+                counts[(i64::from(node.digits) - i64::from(2 * self.n + 1)) as usize] += 1;
             }
+        }
+        while counts.len() > 1 && counts.last() == Some(&0) {
+            counts.pop();
         }
         counts
     }
@@ -673,8 +548,8 @@ impl Tree {
 /// Interiors of a triangle and of the rectangle `[0, w] × [0, h]` intersect. Both are convex and
 /// every edge of either lies along x, y, x + y or x − y, so they are separated iff their
 /// projections on one of those four axes are (touching counts as separated: no common interior).
-fn triangle_overlaps_rectangle(v: &[(i64, i64); 3], w: i64, h: i64) -> bool {
-    let axes: [fn((i64, i64)) -> i64; 4] = [|p| p.0, |p| p.1, |p| p.0 + p.1, |p| p.0 - p.1];
+fn triangle_overlaps_rectangle(v: &[(i32, i32); 3], w: i32, h: i32) -> bool {
+    let axes: [fn((i32, i32)) -> i32; 4] = [|p| p.0, |p| p.1, |p| p.0 + p.1, |p| p.0 - p.1];
     let rect = [(0, w), (0, h), (0, w + h), (-h, w)];
     axes.iter().zip(rect).all(|(proj, (lo, hi))| {
         let vals = v.map(proj);
@@ -685,7 +560,7 @@ fn triangle_overlaps_rectangle(v: &[(i64, i64); 3], w: i64, h: i64) -> bool {
 
 /// A triangle outside the rectangle has an edge sharing a positive length with its top side
 /// (y = h, 0 ≤ x ≤ w) or right side (x = w, 0 ≤ y ≤ h).
-fn touches_top_or_right(v: &[(i64, i64); 3], w: i64, h: i64) -> bool {
+fn touches_top_or_right(v: &[(i32, i32); 3], w: i32, h: i32) -> bool {
     (0..3).any(|e| {
         let (p, q) = (v[e], v[(e + 1) % 3]);
         let top = p.1 == h && q.1 == h && p.0.max(q.0).min(w) > p.0.min(q.0).max(0);

@@ -7,6 +7,7 @@
 use std::collections::{BTreeSet, HashMap};
 
 use _core::geometry;
+use _core::split::Sample;
 use _core::tree::{Tree, BOUNDARY, IN_SAMPLE, SPLIT};
 use proptest::prelude::*;
 use proptest::test_runner::{RngAlgorithm, TestRng, TestRunner};
@@ -62,7 +63,7 @@ struct Geometry {
 }
 
 fn geometry_of(tree: &Tree) -> Geometry {
-    let f = tree.flags();
+    let f = tree.flags().unwrap();
     let mut vertices = HashMap::new();
     let mut lines: HashMap<Line, Vec<EdgeSpan>> = HashMap::new();
     for e in 0..tree.len() as u32 {
@@ -108,13 +109,15 @@ fn geometry_of(tree: &Tree) -> Geometry {
 }
 
 /// Everything the geometric definition fixes, checked on every in-sample leaf.
-fn check_against_geometry(tree: &mut Tree) {
-    let g = geometry_of(tree);
+fn check_against_geometry(sample: &mut Sample) {
+    let g = geometry_of(sample.tree());
     let h: i128 = 1 << UNIT_BITS;
     // Twice the in-sample area, in units², as counts of powers of two: leg² is 2^e exactly
     // (legs are h · 2^(-q/2)) and too large for i128, so the sum is kept in binary.
     let mut area2: std::collections::BTreeMap<u32, u64> = Default::default();
-    for t in tree.leaves() {
+    for t in sample.tree().leaves().unwrap() {
+        let (found, base_or_left) = sample.neighbours(t).unwrap();
+        let tree = sample.tree();
         let geo = g.neighbours.get(&t).cloned().unwrap_or_default();
         let expected = geo.len() as u32 + u32::from(g.base_or_left.contains(&t));
         assert_eq!(
@@ -123,7 +126,6 @@ fn check_against_geometry(tree: &mut Tree) {
             "stored co-ordination of {t} (string {:?})",
             tree.binary_string(t)
         );
-        let (found, base_or_left) = tree.neighbours(t).unwrap();
         let found_set: BTreeSet<u32> = found.iter().copied().collect();
         assert_eq!(found.len(), found_set.len(), "search met a neighbour twice");
         assert_eq!(found_set, geo, "neighbours of {t}");
@@ -151,6 +153,7 @@ fn check_against_geometry(tree: &mut Tree) {
         );
     }
     // In-sample area is exactly i·j grid squares of side h / 2^n.
+    let tree = sample.tree();
     let (i, j) = tree.grid();
     let mut e = 0;
     while e <= *area2.keys().last().unwrap() + 64 {
@@ -210,10 +213,10 @@ const GRIDS: [(u32, u32); 6] = [(1, 1), (5, 5), (6, 10), (7, 3), (16, 16), (2, 9
 /// Random splits: with probability `chain` the newest leaf (driving the tree deep), otherwise a
 /// uniformly chosen one. Checks the whole sample every `every` splits and at the end.
 fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize) -> u32 {
-    let mut tree = Tree::new(grid.0, grid.1).unwrap();
-    check_against_geometry(&mut tree);
+    let mut sample = Sample::new(grid.0, grid.1).unwrap();
+    check_against_geometry(&mut sample);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut leaves = tree.leaves();
+    let mut leaves = sample.tree().leaves().unwrap();
     for s in 0..splits {
         let pos = if rng.random::<f64>() < chain {
             leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
@@ -221,12 +224,14 @@ fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize
             rng.random_range(0..leaves.len())
         };
         let t = leaves.swap_remove(pos);
-        let parent_c = tree.coordination_of(t);
+        let parent_c = sample.tree().coordination_of(t);
         // The paper's affected-triangle routine (its own ancestor walk) and the one the split
         // runs (the shared ancestor chain) agree; geometry checks the result below.
-        let paper_affected = tree.affected_triangle(t);
-        let (a, b, affected) = tree.split_reporting(t).unwrap();
+        let paper_affected = sample.affected_triangle(t).unwrap();
+        let split = sample.split(t).unwrap();
+        let ((a, b), affected) = (split.children, split.affected);
         assert_eq!(affected, paper_affected);
+        let tree = sample.tree();
         assert_eq!(tree.flag(t), SPLIT);
         // Children never exceed the parent's co-ordination, and both equal it only at 3
         // (paper, "Adjacency and co-ordination number").
@@ -242,38 +247,53 @@ fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize
         leaves.push(a);
         leaves.push(b);
         if (s + 1) % every == 0 {
-            check_against_geometry(&mut tree);
+            check_against_geometry(&mut sample);
         }
     }
-    check_against_geometry(&mut tree);
-    leaves.iter().map(|&t| tree.depth(t)).max().unwrap()
+    check_against_geometry(&mut sample);
+    leaves
+        .iter()
+        .map(|&t| sample.tree().depth(t))
+        .max()
+        .unwrap()
 }
 
 #[test]
 fn initial_grids_have_coordination_three_and_the_papers_z() {
     let t = Tree::new(5, 5).unwrap();
+    assert!(t
+        .leaves()
+        .unwrap()
+        .iter()
+        .all(|&l| t.coordination_of(l) == 0)); // not the tree's job
     assert_eq!(
         (t.n_in_sample(), t.outside(), t.len()),
         (50, 28, 2 * (50 + 28) - 1)
     );
     assert!((t.master_height() - 3.2).abs() < 1e-15);
     for (i, j) in GRIDS.iter().copied().chain([(1, 4096), (4096, 3), (13, 1)]) {
-        let mut t = Tree::new(i, j).unwrap();
+        let mut s = Sample::new(i, j).unwrap();
+        let t = s.tree();
         assert_eq!(t.n_in_sample(), 2 * u64::from(i) * u64::from(j));
         assert_eq!(t.len() as u64, t.elements_for(t.n_in_sample()).unwrap());
-        assert!(t.leaves().iter().all(|&l| t.coordination_of(l) == 3));
+        assert!(t
+            .leaves()
+            .unwrap()
+            .iter()
+            .all(|&l| t.coordination_of(l) == 3));
         if i * j <= 256 {
-            check_against_geometry(&mut t);
+            check_against_geometry(&mut s);
         }
     }
 }
 
 #[test]
 fn elements_follow_n_of_k_after_splits() {
-    let mut t = Tree::new(6, 10).unwrap();
+    let mut s = Sample::new(6, 10).unwrap();
     for _ in 0..500 {
-        let l = *t.leaves().last().unwrap();
-        t.split(l).unwrap();
+        let l = *s.tree().leaves().unwrap().last().unwrap();
+        s.split(l).unwrap();
+        let t = s.tree();
         assert_eq!(t.len() as u64, t.elements_for(t.n_in_sample()).unwrap());
     }
 }
@@ -288,16 +308,16 @@ fn deep_chains_beyond_64_digits() {
 
 #[test]
 fn splitting_a_non_leaf_is_an_error() {
-    let mut t = Tree::new(5, 5).unwrap();
-    assert!(t.split(0).is_err());
-    assert!(t.split(10_000).is_err());
-    let l = t.leaves()[0];
-    t.split(l).unwrap();
-    assert!(t.split(l).is_err());
-    let boundary = (0..t.len() as u32)
-        .find(|&e| t.flag(e) == BOUNDARY)
+    let mut s = Sample::new(5, 5).unwrap();
+    assert!(s.split(0).is_err());
+    assert!(s.split(10_000).is_err());
+    let l = s.tree().leaves().unwrap()[0];
+    s.split(l).unwrap();
+    assert!(s.split(l).is_err());
+    let boundary = (0..s.tree().len() as u32)
+        .find(|&e| s.tree().flag(e) == BOUNDARY)
         .unwrap();
-    assert!(t.split(boundary).is_err());
+    assert!(s.split(boundary).is_err());
 }
 
 /// 1,500 random cases, drawn from proptest's deterministic generator so that a failure in CI

@@ -58,8 +58,8 @@ def test_events_follow_critical_stress_order():
     assert h.stopped_by == "until_triangles" and fast.n_in_sample == 50 + n
     strings = sorted(brute.binary_string(int(t)) for t in brute.leaves())
     assert strings == sorted(fast.binary_string(int(t)) for t in fast.leaves())
-    assert fast._engine.event_stress == pytest.approx(last, rel=1e-14)
-    assert h.stress[-1] == fast._engine.event_stress  # the partial last row
+    assert fast.event_stress == pytest.approx(last, rel=1e-14)
+    assert h.stress[-1] == fast.event_stress  # the partial last row
 
 
 def test_geometry_after_an_event_driven_run():

@@ -18,12 +18,12 @@ from ._core import (
     SPLIT,
     CapacityError,
     NotInSampleError,
+    SampleBusyError,
+    SampleFileError,
+    __version__,
 )
-from ._store import SampleFileError
 from .history import FractalFit, History
 from .sample import PRESETS, CapacityWarning, Sample
-
-__version__ = "0.1.0"
 
 __all__ = [
     "PRESETS",
@@ -37,6 +37,7 @@ __all__ = [
     "History",
     "NotInSampleError",
     "Sample",
+    "SampleBusyError",
     "SampleFileError",
     "__version__",
 ]

@@ -1,9 +1,16 @@
-"""The sample file: a versioned container with a SHA-256 checksum, written atomically.
+"""The sample file, and every other way a sample's state leaves or enters the engine.
 
-Layout: ``MAGIC``, format version (uint32 LE), header length (uint64 LE), a JSON header, the
-arrays' raw little-endian bytes, and the SHA-256 of everything before it. A file is read whole
-and verified before anything is built from it, so a truncated, corrupted or foreign file raises
-`SampleFileError` and loads nothing.
+Layout: ``MAGIC``, the state version (uint32 LE), the header length (uint64 LE), a JSON header
+(the engine's scalars and the place of each array), the arrays' little-endian bytes, each at
+an offset that is a multiple of 64, and the SHA-256 of everything before it. The schema of the
+arrays is the engine's (``_core.STATE_ARRAYS``), written once in Rust.
+
+Saving streams: each array is asked of the engine in chunks and written as it comes, so a save
+holds no second copy of the sample. Loading maps the file: the checksum is computed over the
+mapping, every array's place and length is checked against the file's size, and the engine
+reads the arrays in place, rebuilding and checking everything derived from them (see the Rust
+module ``state``). A file that fails any check raises `SampleFileError` naming what is wrong,
+and nothing is built.
 """
 
 from __future__ import annotations
@@ -11,50 +18,74 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import mmap
 import os
+import stat
 import struct
 import tempfile
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
+from . import _core
+from ._core import SampleFileError
+
+__all__ = ["SampleFileError", "engine_from", "load", "save", "state_of", "write_state"]
+
 MAGIC = b"FRACTALCRUSH SAMPLE\n"
-VERSION = 1
+VERSION = _core.STATE_VERSION
+FORMAT = "fractalcrush.sample"
+_FIXED = len(MAGIC) + 12
 _DIGEST = 32
+_ALIGN = 64
+#: Elements per chunk handed out by the engine while saving (4-8 MB).
+_CHUNK = 1 << 20
+#: A header is a few kilobytes; a larger one is not a header this package wrote.
+_MAX_HEADER = 1 << 20
+_SCHEMA = dict(_core.STATE_ARRAYS)
 
 
-class SampleFileError(ValueError):
-    """A sample file that is truncated, corrupted, of another format or of another version."""
+def _chunks(engine: _core.Engine, name: str, length: int) -> Iterator[np.ndarray]:
+    for start in range(0, length, _CHUNK):
+        yield engine.state_chunk(name, start, min(start + _CHUNK, length))
 
 
-def write(path: str | os.PathLike, header: dict, arrays: dict[str, np.ndarray]) -> None:
+def _header(scalars: dict, lengths: list[tuple[str, int]]) -> bytes:
+    from . import __version__
+
+    specs, offset = [], 0
+    for name, n in lengths:
+        dtype = _SCHEMA[name]
+        specs.append({"name": name, "dtype": dtype, "length": n, "offset": offset})
+        offset += -(-(n * np.dtype(dtype).itemsize) // _ALIGN) * _ALIGN
+    head = {"format": FORMAT, "package_version": __version__, "scalars": scalars, "arrays": specs}
+    text = json.dumps(head, sort_keys=True).encode()
+    # Pad so that the arrays start at a multiple of 64 bytes from the start of the file.
+    return text + b" " * (-(_FIXED + len(text)) % _ALIGN)
+
+
+def _write(path: str | os.PathLike, scalars: dict, arrays: list[tuple[str, int, Iterable]]) -> None:
     """Write atomically: a temporary file in the same folder, flushed to disk, then renamed over
-    `path`, so a crash during a save never destroys the previous file."""
+    `path`, so a crash during a save never destroys the previous file. `arrays` holds (name,
+    length, chunks) with the chunks produced as they are written."""
     path = Path(path)
-    specs, blobs, offset = [], [], 0
-    for name, a in arrays.items():
-        a = np.ascontiguousarray(a)
-        le = a.astype(a.dtype.newbyteorder("<"), copy=False)
-        raw = le.tobytes()
-        specs.append(
-            {
-                "name": name,
-                "dtype": le.dtype.str,
-                "shape": list(a.shape),
-                "offset": offset,
-                "nbytes": len(raw),
-            }
-        )
-        blobs.append(raw)
-        offset += len(raw)
-    head = json.dumps({**header, "arrays": specs}, sort_keys=True).encode()
+    head = _header(scalars, [(name, n) for name, n, _ in arrays])
     digest = hashlib.sha256()
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     try:
         with os.fdopen(fd, "wb") as fh:
-            for chunk in (MAGIC, struct.pack("<IQ", VERSION, len(head)), head, *blobs):
-                fh.write(chunk)
-                digest.update(chunk)
+
+            def put(data) -> None:
+                fh.write(data)
+                digest.update(data)
+
+            put(MAGIC + struct.pack("<IQ", VERSION, len(head)) + head)
+            for name, n, chunks in arrays:
+                dtype = np.dtype(_SCHEMA[name])
+                for chunk in chunks:
+                    put(memoryview(np.ascontiguousarray(chunk, dtype=dtype)).cast("B"))
+                put(b"\0" * (-(n * dtype.itemsize) % _ALIGN))
             fh.write(digest.digest())
             fh.flush()
             os.fsync(fh.fileno())
@@ -65,31 +96,113 @@ def write(path: str | os.PathLike, header: dict, arrays: dict[str, np.ndarray]) 
         raise
 
 
-def read(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
-    data = Path(path).read_bytes()
-    where = f"{os.fspath(path)!r}"
-    if not data.startswith(MAGIC):
+def save(path: str | os.PathLike, engine: _core.Engine) -> None:
+    """Write `engine`'s state to `path` atomically, the arrays streamed from the engine in
+    chunks (no second copy of the sample)."""
+    arrays = []
+    for name, _ in _core.STATE_ARRAYS:
+        n = engine.state_len(name)
+        arrays.append((name, n, _chunks(engine, name, n)))
+    _write(path, engine.state_scalars(), arrays)
+
+
+def write_state(path: str | os.PathLike, state: dict) -> None:
+    """Write a state dict (`state_of`'s form) to `path` as `save` would, whatever it holds:
+    for tools and tests that make files by hand."""
+    arrays = [(name, len(a), [a]) for name, a in state["arrays"].items()]
+    _write(path, state["scalars"], arrays)
+
+
+def load(path: str | os.PathLike) -> _core.Engine:
+    """Read a file written by `save` and rebuild its engine (see the module doc)."""
+    where = repr(os.fspath(path))
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        # /dev/zero would be read for ever, a FIFO would block: only regular files hold samples.
+        raise SampleFileError(f"{where} is not a regular file")
+    if st.st_size < _FIXED + _DIGEST:
+        raise SampleFileError(f"{where} is not a fractalcrush sample file ({st.st_size} bytes)")
+    with open(path, "rb") as fh:
+        mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        arrays: dict = {}
+        try:
+            scalars, arrays = _parse(mm, where)
+            return _core.Engine.from_state(scalars, arrays)
+        finally:
+            arrays.clear()  # the engine copied what it keeps: release the views
+            with contextlib.suppress(BufferError):
+                # (views still held by a traceback: the mapping closes when they go)
+                mm.close()
+
+
+def _parse(data: mmap.mmap, where: str) -> tuple[dict, dict[str, np.ndarray]]:
+    if data[: len(MAGIC)] != MAGIC:
         raise SampleFileError(f"{where} is not a fractalcrush sample file")
-    fixed = len(MAGIC) + 12
-    if len(data) < fixed + _DIGEST:
-        raise SampleFileError(f"{where} is truncated ({len(data)} bytes)")
-    version, head_len = struct.unpack("<IQ", data[len(MAGIC) : fixed])
+    version, head_len = struct.unpack("<IQ", data[len(MAGIC) : _FIXED])
     if version != VERSION:
         raise SampleFileError(
             f"{where} has format version {version}; this fractalcrush reads version {VERSION}"
         )
-    body, digest = data[:-_DIGEST], data[-_DIGEST:]
-    if hashlib.sha256(body).digest() != digest:
+    size = len(data)
+    body_end = size - _DIGEST
+    if head_len > min(_MAX_HEADER, body_end - _FIXED):
+        raise SampleFileError(f"{where}: header length {head_len} does not fit the file")
+    digest = hashlib.sha256()
+    for start in range(0, body_end, 1 << 24):
+        digest.update(data[start : min(start + (1 << 24), body_end)])
+    if digest.digest() != data[body_end:]:
         raise SampleFileError(f"{where} is corrupted or truncated (checksum mismatch)")
     try:
-        header = json.loads(body[fixed : fixed + head_len])
-        start = fixed + head_len
-        arrays = {}
-        for spec in header.pop("arrays"):
-            lo = start + spec["offset"]
-            buf = body[lo : lo + spec["nbytes"]]
-            a = np.frombuffer(buf, dtype=np.dtype(spec["dtype"])).reshape(spec["shape"])
-            arrays[spec["name"]] = a.astype(a.dtype.newbyteorder("="))
-    except (ValueError, KeyError, TypeError) as e:
-        raise SampleFileError(f"{where} has a malformed header: {e}") from None
-    return header, arrays
+        header = json.loads(data[_FIXED : _FIXED + head_len])
+    except (ValueError, RecursionError) as e:
+        raise SampleFileError(f"{where}: header: {e}") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise SampleFileError(f"{where} is not a fractalcrush sample")
+    scalars, specs = header.get("scalars"), header.get("arrays")
+    if not isinstance(scalars, dict) or not isinstance(specs, list):
+        raise SampleFileError(f"{where}: header: scalars or arrays missing")
+    start = _FIXED + head_len
+    arrays: dict[str, np.ndarray] = {}
+    for spec in specs:
+        name = spec.get("name") if isinstance(spec, dict) else None
+        if name not in _SCHEMA or name in arrays:
+            raise SampleFileError(f"{where}: array {name!r} is unknown or repeated")
+        dtype, n, offset = spec.get("dtype"), spec.get("length"), spec.get("offset")
+        if dtype != _SCHEMA[name]:
+            raise SampleFileError(f"{where}: {name}: element type {dtype!r}, not {_SCHEMA[name]}")
+        item = np.dtype(dtype).itemsize
+        ok = (
+            all(type(v) is int for v in (n, offset))
+            and n >= 0
+            and offset >= 0
+            and (start + offset) % item == 0
+            and start + offset + n * item <= body_end
+        )
+        if not ok:
+            raise SampleFileError(
+                f"{where}: {name}: {n!r} elements at offset {offset!r} do not fit the file"
+            )
+        view = np.frombuffer(data, dtype=np.dtype(dtype), count=n, offset=start + offset)
+        arrays[name] = view.astype(view.dtype.newbyteorder("="), copy=False)
+    return scalars, arrays
+
+
+def state_of(engine: _core.Engine) -> dict:
+    """The whole state as a dict of plain values and numpy arrays (for pickling)."""
+    arrays = {
+        name: np.concatenate([np.zeros(0, dtype), *_chunks(engine, name, engine.state_len(name))])
+        for name, dtype in _core.STATE_ARRAYS
+    }
+    return {"version": VERSION, "scalars": engine.state_scalars(), "arrays": arrays}
+
+
+def engine_from(state: dict) -> _core.Engine:
+    """Rebuild an engine from `state_of`'s dict, with the checks of `load`."""
+    if not isinstance(state, dict) or state.get("version") != VERSION:
+        raise SampleFileError(f"a pickled sample of another state version; this reads {VERSION}")
+    arrays = {
+        name: np.ascontiguousarray(a, dtype=np.dtype(_SCHEMA[name]).newbyteorder("="))
+        for name, a in state.get("arrays", {}).items()
+        if name in _SCHEMA
+    }
+    return _core.Engine.from_state(state.get("scalars", {}), arrays)

@@ -1,58 +1,83 @@
 """The `Sample` object: the paper's arrays (owned by the Rust engine), stress stepping and the
-record of a compression."""
+record of a compression.
+
+Every parameter is checked once, by the engine, whose messages name the parameter and its
+range; this module checks only that each value has the right type (a real number is an int,
+a float or a numpy real, never a string or a bool)."""
 
 from __future__ import annotations
 
 import contextlib
 import math
+import numbers
 import os
 import signal
 import threading
 import warnings
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from . import _core, _store
-from .history import History, _Recorder
+from ._core import SampleBusyError
+from .history import DEFAULT_E0, DEFAULT_K, History
 
-__all__ = ["PRESETS", "CapacityWarning", "PassResult", "Sample", "StopReason"]
+__all__ = ["PRESETS", "CapacityWarning", "PassResult", "Sample", "SampleBusyError", "StopReason"]
 
 
 class CapacityWarning(UserWarning):
     """A compression stopped at its memory cap (`max_triangles`) with the sample intact."""
 
 
-def _check_real(name: str, value: object, lo: float, hi: float, *, lo_open: bool = False) -> float:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a real number, got {value!r}") from None
-    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
-    if not ok:
-        left = "(" if lo_open else "["
-        raise ValueError(f"{name} must be a finite number in {left}{lo:g}, {hi:g}], got {value!r}")
-    return v
+def _real(name: str, value: object) -> float:
+    """`value` as a float if it is a real number (int, float, numpy real), not a bool."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    return float(value)
 
 
-def _check_int(name: str, value: object, lo: int, hi: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an integer, got {value!r}")
+def _integer(name: str, value: object, bits: int = 63) -> int:
+    """`value` as an int if it is an integer (int, numpy integer) of at most `bits` bits and a
+    sign, not a bool."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
     v = int(value)
-    if v < lo or (hi is not None and v > hi):
-        rng = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
-        raise ValueError(f"{name} must be an integer {rng}, got {v}")
+    if not -(2**bits) <= v < 2**bits:
+        raise ValueError(f"{name} must be an integer in [-2^{bits}, 2^{bits}), got {v}")
     return v
 
 
-def _check_class(r: object, c: object, stress: object) -> tuple[int, int, float]:
-    return (
-        _check_int("r", r, -(2**62), 2**62),
-        _check_int("c", c, 3, 2**32 - 1),
-        _check_real("stress", stress, 1e-300, 1e300),
-    )
+def _optional(check, name: str, value: object):
+    return None if value is None else check(name, value)
+
+
+def _index(name: str, value: object) -> int:
+    v = _integer(name, value)
+    if v < 0:
+        raise IndexError(f"element {v} does not exist (indices start at 0)")
+    return v
+
+
+def _text(name: str, value: object) -> str:
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a string, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _indices(value: object) -> np.ndarray:
+    """A one-dimensional array of integer indices (a scalar is one index)."""
+    a = np.asarray(value)
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim != 1 or not (a.size == 0 or np.issubdtype(a.dtype, np.integer)):
+        raise TypeError(
+            f"indices must be a one-dimensional sequence of integers, got an array of shape "
+            f"{a.shape} and type {a.dtype}"
+        )
+    if a.size and a.min() < 0:
+        raise IndexError(f"element {int(a.min())} does not exist (indices start at 0)")
+    return np.ascontiguousarray(a, dtype=np.int64)
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -61,7 +86,7 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 
 #: Largest sample: element indices are 32-bit, and N(k) = 2(k + z) − 1 elements hold k triangles.
-MAX_TRIANGLES = 2**31 - 1
+MAX_TRIANGLES = _core.MAX_TRIANGLES
 
 #: Named settings. ``"paper-1997"`` is the paper's procedure exactly (and the defaults of
 #: `Sample`); ``"recommended"`` is what the speed/accuracy study (docs/accuracy.md) recommends
@@ -107,15 +132,7 @@ class StopReason:
     INCREMENTS = "increments"
     MAX_TRIANGLES = "max_triangles"
     INTERRUPTED = "interrupted"
-
-
-@dataclass(frozen=True)
-class _Stepping:
-    initial_survival: float
-    factor: float
-    tolerance: float
-    max_passes: int
-    snapshot_every: int
+    UNTIL_VOID_RATIO = "until_void_ratio"
 
 
 class Sample:
@@ -204,44 +221,41 @@ class Sample:
             i, j = grid
         except (TypeError, ValueError):
             raise TypeError(f"grid must be a pair of integers (i, j), got {grid!r}") from None
-        i = _check_int("grid columns i", i, 1, _core.MAX_GRID_SIDE)
-        j = _check_int("grid rows j", j, 1, _core.MAX_GRID_SIDE)
-        m = _check_real("m", m, 0.0, 1000.0, lo_open=True)
-        a = _check_real("a", a, 0.0, 100.0)
-        sigma0 = _check_real("sigma0", sigma0, 1e-300, 1e300)
-        seed = _check_int("seed", seed, 0, 2**64 - 1)
-        self._stepping = _Stepping(
-            initial_survival=_check_real(
-                "initial_survival", initial_survival, 0.0, 1.0, lo_open=True
-            ),
-            factor=_check_real("factor", factor, 1.0, 100.0, lo_open=True),
-            tolerance=_check_real("tolerance", tolerance, 0.0, 1.0),
-            max_passes=_check_int("max_passes", max_passes, 1, 2**32 - 1),
-            snapshot_every=_check_int("snapshot_every", snapshot_every, 1),
+        engine = _core.Engine(
+            {
+                "grid_i": _integer("grid columns i", i),
+                "grid_j": _integer("grid rows j", j),
+                "m": _real("m", m),
+                "a": _real("a", a),
+                "sigma0": _real("sigma0", sigma0),
+                "seed": _integer("seed", seed, bits=64),
+                "initial_survival": _real("initial_survival", initial_survival),
+                "factor": _real("factor", factor),
+                "tolerance": _real("tolerance", tolerance),
+                "max_passes": _integer("max_passes", max_passes),
+                "snapshot_every": _integer("snapshot_every", snapshot_every),
+                "sampler": _text("sampler", sampler),
+                "strength": _text("strength", strength),
+                "stepping": _optional(_text, "stepping", stepping),
+            }
         )
-        if initial_survival >= 1.0:
-            raise ValueError(f"initial_survival must be in (0, 1), got {initial_survival!r}")
-        if sampler not in ("paper", "classes"):
-            raise ValueError(f"sampler must be 'paper' or 'classes', got {sampler!r}")
-        if strength not in ("paper", "quenched"):
-            raise ValueError(f"strength must be 'paper' or 'quenched', got {strength!r}")
-        if stepping is None:
-            stepping = "continuous" if strength == "quenched" else "increments"
-        if stepping not in ("increments", "continuous"):
-            raise ValueError(f"stepping must be 'increments' or 'continuous', got {stepping!r}")
-        if strength == "quenched" and sampler != "paper":
-            raise ValueError(
-                "sampler applies to strength='paper' only: quenched strengths need no draws "
-                "per pass"
-            )
-        if stepping == "continuous" and strength == "paper":
-            raise ValueError(
-                "stepping='continuous' needs strength='quenched': with the paper's strengths "
-                "every pass is a fresh trial and there is no event to step to"
-            )
-        self._engine = _core.Engine(i, j, m, a, sigma0, seed, sampler, strength, stepping)
-        self._seed = seed
-        self._recorder: _Recorder | None = None
+        self._attach(engine)
+
+    def _attach(self, engine: _core.Engine) -> None:
+        self._engine = engine
+        #: The parameters never change: read them once.
+        self._params = engine.state_scalars()
+        self._geometry = engine.grid_geometry()
+        #: Held by `compress` and `save` for their whole call, so that two threads cannot
+        #: interleave them; single calls are guarded by the engine's own lock.
+        self._busy = threading.RLock()
+        self._history_cache: tuple[tuple, History] | None = None
+
+    @classmethod
+    def _wrap(cls, engine: _core.Engine) -> Sample:
+        self = cls.__new__(cls)
+        self._attach(engine)
+        return self
 
     @classmethod
     def from_preset(cls, name: str, **overrides) -> Sample:
@@ -255,149 +269,177 @@ class Sample:
     @property
     def grid(self) -> tuple[int, int]:
         """``(i, j)``: squares along x and y."""
-        return self._engine.grid
+        return (self._params["grid_i"], self._params["grid_j"])
 
     @property
     def m(self) -> float:
         """Weibull modulus of eq. (1)."""
-        return self._engine.m
+        return self._params["m"]
 
     @property
     def a(self) -> float:
         """Co-ordination exponent of eq. (1)."""
-        return self._engine.a
+        return self._params["a"]
 
     @property
     def sigma0(self) -> float:
         """Tensile strength of the initial triangles (stress unit)."""
-        return self._engine.sigma0
+        return self._params["sigma0"]
 
     @property
     def seed(self) -> int:
-        return self._seed
+        return self._params["seed"]
 
     @property
     def strength(self) -> str:
         """``"paper"`` (a fresh trial every pass) or ``"quenched"`` (strengths drawn once)."""
-        return self._engine.strength
+        return self._params["strength"]
 
     @property
     def stepping(self) -> str:
         """``"increments"`` (passes at stresses σ_1 · factor^k) or ``"continuous"``
         (event-driven, quenched strengths only)."""
-        return self._engine.stepping
-
-    def threshold(self, i: int) -> float:
-        """Quenched strengths: the threshold ``x*`` of element ``i`` (the same for the life of
-        the triangle; its children have their own)."""
-        return self._engine.threshold(_check_int("i", i, -(2**63), 2**63 - 1))
-
-    def critical_stress(self, i: int) -> float:
-        """Quenched strengths: ``σ_c = σ0 (x* (C−2)^a / (d/d0)²)^(1/m)`` of in-sample triangle
-        ``i`` at its current co-ordination (stress unit of σ0)."""
-        return self._engine.critical_stress(_check_int("i", i, -(2**63), 2**63 - 1))
+        return self._params["stepping"]
 
     @property
     def sampler(self) -> str:
         """``"paper"`` or ``"classes"`` (see the class docstring)."""
-        return self._engine.sampler
+        return self._params["sampler"]
 
     @property
     def factor(self) -> float:
-        return self._stepping.factor
+        """Stress ratio between increments."""
+        return self._params["factor"]
 
     @property
     def tolerance(self) -> float:
-        return self._stepping.tolerance
+        """Fraction of the triangles below which a pass ends an increment."""
+        return self._params["tolerance"]
 
     @property
     def initial_survival(self) -> float:
-        return self._stepping.initial_survival
+        """Survival probability of an initial triangle at the first stress."""
+        return self._params["initial_survival"]
 
     @property
     def max_passes(self) -> int:
-        return self._stepping.max_passes
+        """Cap on passes per increment."""
+        return self._params["max_passes"]
 
     @property
     def snapshot_every(self) -> int:
-        return self._stepping.snapshot_every
+        """Increments between particle-size snapshots."""
+        return self._params["snapshot_every"]
+
+    def parameters(self) -> dict[str, object]:
+        """Every model and stepping parameter, as a plain dict."""
+        names = ["m", "a", "seed", "sigma0", "initial_survival", "factor", "tolerance"]
+        names += ["max_passes", "snapshot_every", "sampler", "strength", "stepping"]
+        return {"grid": list(self.grid), **{k: getattr(self, k) for k in names}}
+
+    def threshold(self, i: int) -> float:
+        """Quenched strengths: the threshold ``x*`` of element ``i`` (the same for the life of
+        the triangle; its children have their own)."""
+        return self._engine.strength_of(_index("i", i))[0]
+
+    def critical_stress(self, i: int) -> float:
+        """Quenched strengths: ``σ_c = σ0 (x* (C−2)^a / (d/d0)²)^(1/m)`` of in-sample triangle
+        ``i`` at its current co-ordination (stress unit of σ0)."""
+        sigma_c = self._engine.strength_of(_index("i", i))[1]
+        if sigma_c is None:
+            raise _core.NotInSampleError(f"element {i} is not an in-sample triangle")
+        return sigma_c
 
     # -- the arrays -------------------------------------------------------------------------
     @property
     def parents(self) -> np.ndarray:
         """``P[]``: parent of each element (uint32, creation order). A read-only copy (O(N))."""
-        return _read_only(self._engine.parents())
+        return _read_only(self._engine.array("parents"))
 
     @property
     def children0(self) -> np.ndarray:
         """``C0[]``: child with last digit 0, 0 for a leaf (uint32). A read-only copy."""
-        return _read_only(self._engine.children0())
+        return _read_only(self._engine.array("children0"))
 
     @property
     def children1(self) -> np.ndarray:
         """``C1[]``: child with last digit 1, 0 for a leaf (uint32). A read-only copy."""
-        return _read_only(self._engine.children1())
+        return _read_only(self._engine.array("children1"))
 
     @property
     def digits(self) -> np.ndarray:
         """``Z[]``: last digit of each element's binary string (uint8). A read-only copy."""
-        return _read_only(self._engine.digits())
+        return _read_only(self._engine.array("digits"))
 
     @property
     def flags(self) -> np.ndarray:
         """``F[]``: SPLIT = 0, IN_SAMPLE = 1, BOUNDARY = 2, DISCARDED = 3 (uint8). A read-only
         copy."""
-        return _read_only(self._engine.flags())
+        return _read_only(self._engine.array("flags"))
 
     @property
     def coordination(self) -> np.ndarray:
         """Co-ordination number C of each element (uint32): current for in-sample triangles,
         0 for the others. A read-only copy."""
-        return _read_only(self._engine.coordination())
+        return _read_only(self._engine.array("coordination"))
 
     @property
     def size_orders(self) -> np.ndarray:
         """Size order r of each element: splits since the initial grid (int32, negative for the
         grid's ancestors). A read-only copy."""
-        return _read_only(self._engine.size_orders())
+        return _read_only(self._engine.array("size_orders"))
 
     @property
     def n_elements(self) -> int:
         """Number of elements in the arrays, ``N(k) = 2 (k + z) − 1``."""
-        return self._engine.n_elements
+        return self._engine.sizes()[1]
 
     @property
     def n_in_sample(self) -> int:
         """``k``: triangles in the sample."""
-        return self._engine.n_in_sample
+        return self._engine.sizes()[0]
+
+    @property
+    def heap_bytes(self) -> int:
+        """Bytes held by the engine's arrays and its sampler's lists (capacity)."""
+        return self._engine.sizes()[2]
+
+    @property
+    def n(self) -> int:
+        """``n`` of the paper: the smallest with ``i + j <= 2^n``; the grid takes 2n passes."""
+        return self._geometry[0]
 
     @property
     def z(self) -> int:
         """``z`` of the paper: un-split triangles outside the sample (28 for 5 × 5)."""
-        return self._engine.z
+        return self._geometry[1]
 
     @property
     def master_height(self) -> float:
         """``h = 2^n / sqrt(i j)``: equal side of the master triangle (3.2 for 5 × 5)."""
-        return self._engine.master_height
+        return self._geometry[2]
 
     @property
     def d0(self) -> float:
         """Equal side of the initial triangles, ``1 / sqrt(i j)`` (length unit: the grid has unit
         area)."""
-        return self._engine.d0
+        return self._geometry[3]
 
     def elements_for(self, k: int) -> int:
         """``N(k) = 2 (k + z) − 1``: array elements needed for ``k`` triangles in the sample."""
-        return self._engine.elements_for(_check_int("k", k, 1, 2**32))
+        k = _integer("k", k)
+        if not 1 <= k <= 2**32:
+            raise ValueError(f"k must be an integer in [1, 2^32], got {k}")
+        return self._engine.elements_for(k)
 
     def reserve(self, k: int) -> None:
         """Allocate the arrays for ``k`` triangles in the sample at once (``N(k)`` elements)."""
-        self._engine.reserve_for(_check_int("k", k, 1, 2**32))
+        self.elements_for(k)  # checks k
+        self._engine.reserve_for(k)
 
     def leaves(self) -> np.ndarray:
         """Indices of the in-sample triangles, in creation order (uint32, a new array)."""
-        return self._engine.leaves()
+        return self._engine.array("leaves")
 
     # -- one triangle -----------------------------------------------------------------------
     def split(self, i: int) -> tuple[int, int]:
@@ -408,49 +450,46 @@ class Sample:
 
         Only before the first `compress`: the history records every split from then on, and
         a split outside the stress stepping would make it disagree with the sample."""
-        if self._recorder is not None and self._recorder.n_increments:
-            raise RuntimeError(
-                "split() after compress() would put the sample out of step with its history; "
-                "split before compressing, or start a new Sample"
-            )
-        children = self._engine.split(_check_int("i", i, -(2**63), 2**63 - 1))
-        self._recorder = None  # an empty record: remade from the current counts when needed
-        return children
+        return self._engine.split(_index("i", i))
 
     def neighbours(self, i: int) -> list[int]:
         """In-sample and BOUNDARY triangles sharing a piece of edge with in-sample triangle
         ``i``, found by the paper's search (Stages 1-3). ``coordination[i]`` is their number
         plus one if ``i`` has an edge on the base or left side of the sample (see
         `on_base_or_left`)."""
-        return self._engine.neighbours(_check_int("i", i, -(2**63), 2**63 - 1))[0]
+        return self._engine.neighbours(_index("i", i))[0]
 
     def search_coordination(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
-        """Co-ordination numbers of in-sample triangles `indices`, recomputed by the paper's
-        search (Stages 1-3) rather than read from the stored `coordination` (which the split
-        keeps current; the two always agree). uint32 array, one per index."""
-        idx = np.ascontiguousarray(np.asarray(indices).reshape(-1), dtype=np.int64)
-        return self._engine.search_coordination_many(idx)
+        """Co-ordination numbers of in-sample triangles `indices` (a one-dimensional sequence
+        of integers), recomputed by the paper's search (Stages 1-3) rather than read from the
+        stored `coordination` (which the split keeps current; the two always agree). uint32
+        array, one per index."""
+        return self._engine.search_coordination(_indices(indices))
 
     def on_base_or_left(self, i: int) -> bool:
         """Whether in-sample triangle ``i`` has an edge on the base or left side (condition
         (14)); that side counts as one neighbour."""
-        return self._engine.neighbours(_check_int("i", i, -(2**63), 2**63 - 1))[1]
+        return self._engine.neighbours(_index("i", i))[1]
 
     def binary_string(self, i: int) -> str:
         """Binary string of element ``i``, the master's "0" first."""
-        return self._engine.binary_string(_check_int("i", i, -(2**63), 2**63 - 1))
+        return self._engine.element(_index("i", i))[0]
 
     def depth(self, i: int) -> int:
         """Number of digits of element ``i``'s string (the master has 1)."""
-        return self._engine.depth(_check_int("i", i, -(2**63), 2**63 - 1))
+        return len(self.binary_string(i))
 
     def size_order(self, i: int) -> int:
         """Size order ``r`` of element ``i``: splits since the initial grid."""
-        return self._engine.size_order(_check_int("i", i, -(2**63), 2**63 - 1))
+        return self._engine.element(_index("i", i))[1]
 
     def size(self, i: int) -> float:
         """Equal side ``d = d0 · 2^(−r/2)`` of element ``i`` (length unit: unit grid area)."""
-        return self._engine.size(_check_int("i", i, -(2**63), 2**63 - 1))
+        return self._engine.element(_index("i", i))[2]
+
+    def orientation(self, i: int) -> int:
+        """Orientation of element ``i``: +135° rotations from the master, mod 8 (Figure 11)."""
+        return self._engine.element(_index("i", i))[3]
 
     def vertices(self, indices: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
         """Vertices, shape ``(k, 3, 2)``: the right angle, then the 45° vertex clockwise from
@@ -459,15 +498,10 @@ class Sample:
         in-sample triangle, in the order of `leaves`. The grid's bottom-left corner is the
         origin."""
         if indices is None:
-            idx = self._engine.leaves().astype(np.int64)
+            idx = self.leaves().astype(np.int64)
         else:
-            idx = np.asarray(indices)
-            if idx.ndim == 0:
-                idx = idx.reshape(1)
-            if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
-                raise TypeError("indices must be a 1-d sequence of integers")
-            idx = idx.astype(np.int64)
-        return self._engine.vertices(np.ascontiguousarray(idx))
+            idx = _indices(indices)
+        return self._engine.vertices(idx)
 
     # -- eq. (1) ----------------------------------------------------------------------------
     def survival_probability(self, r: int, c: int, stress: float) -> float:
@@ -477,110 +511,108 @@ class Sample:
 
     def log_survival_probability(self, r: int, c: int, stress: float) -> float:
         """``ln Ps`` of eq. (1), computed in log space (may be ``-inf`` when Ps underflows)."""
-        stress = _check_real("stress", stress, 1e-300, 1e300)
-        return self._engine.log_survival(
-            _check_int("r", r, -(2**62)), _check_int("c", c, 3, 2**32 - 1), stress
-        )
+        return self._engine.survival(_integer("r", r), _integer("c", c), _real("stress", stress))[0]
 
     def fracture_probability(self, r: int, c: int, stress: float) -> float:
         """``1 − Ps`` of eq. (1), via ``expm1``: accurate down to the smallest doubles."""
-        stress = _check_real("stress", stress, 1e-300, 1e300)
-        return self._engine.fracture_probability(
-            _check_int("r", r, -(2**62)), _check_int("c", c, 3, 2**32 - 1), stress
-        )
+        return self._engine.survival(_integer("r", r), _integer("c", c), _real("stress", stress))[1]
 
     def initial_stress(self) -> float:
         """First stress of a compression: an initial triangle (``d = d0``, ``C = 3``) survives
-        it with probability `initial_survival`: ``σ0 (ln(1/Ps))^(1/m)``."""
-        try:
-            return self._engine.initial_stress(self._stepping.initial_survival)
-        except ValueError:
-            raise ValueError(
-                "the first stress σ0 (ln(1/initial_survival))^(1/m) is outside [1e-300, 1e300] "
-                f"for m={self.m!r}, sigma0={self.sigma0!r}, "
-                f"initial_survival={self.initial_survival!r}: raise m, or move sigma0 or "
-                "initial_survival"
-            ) from None
+        it with probability `initial_survival`: ``σ0 (ln(1/Ps))^(1/m)`` (stress unit)."""
+        return self._engine.initial_stress()
 
-    def fracture_pass(self, stress: float, max_triangles: int = 2**31 - 1) -> PassResult:
+    def fracture_pass(self, stress: float, max_triangles: int = MAX_TRIANGLES) -> PassResult:
         """One pass at `stress` outside the stress stepping (not recorded in the history):
         every triangle fractures with probability ``1 − Ps`` of eq. (1), the selected ones
         splitting at the end of the pass. If they would bring the sample above
-        `max_triangles`, nothing splits and ``capped`` is true."""
-        if self._recorder is not None and self._recorder.n_increments:
-            raise RuntimeError(
-                "fracture_pass() after compress() would put the sample out of step with its "
-                "history; use it before compressing, or start a new Sample"
-            )
-        if self.strength != "paper":
-            raise ValueError("fracture_pass needs strength='paper' (a trial with Ps of eq. (1))")
-        stress = _check_real("stress", stress, 1e-300, 1e300)
-        max_triangles = _check_int("max_triangles", max_triangles, 1, 2**32 - 1)
-        cand, splits, fractured, capped = self._engine.one_pass(stress, max_triangles)
-        self._recorder = None
+        `max_triangles`, nothing splits and ``capped`` is true. Only before the first
+        `compress`, and with ``strength="paper"``."""
+        max_triangles = _integer("max_triangles", max_triangles)
+        if max_triangles < 1:
+            raise ValueError(f"max_triangles must be an integer >= 1, got {max_triangles}")
+        cand, splits, fractured, capped = self._engine.fracture_pass(
+            _real("stress", stress), max_triangles
+        )
         return PassResult(cand, np.asarray(splits, dtype=np.int64), fractured, capped)
 
     def counts_by_order(self) -> np.ndarray:
         """Triangles in the sample per size order r (index r)."""
-        return self._engine.counts_by_order()
+        return self._engine.array("counts_by_order")
 
     # -- compression ------------------------------------------------------------------------
     @property
     def history(self) -> History:
-        """The record of every increment applied so far (an empty history before any)."""
-        if self._recorder is None:
-            return self._new_recorder().history()
-        return self._recorder.history()
+        """The record of every increment applied so far (an empty history before any).
 
-    def _new_recorder(self) -> _Recorder:
-        return _Recorder(
+        Built from the engine's record when it changed, and kept: reading it again costs
+        nothing. While another thread compresses this sample, the last history built is
+        returned (consistent, possibly a few increments behind)."""
+        if not self._busy.acquire(blocking=False):
+            if self._history_cache is not None:
+                return self._history_cache[1]
+            raise SampleBusyError("sample is busy: a compression is running in another thread")
+        try:
+            return self._history()
+        finally:
+            self._busy.release()
+
+    def _history(self) -> History:
+        e = self._engine
+        sc = e.state_scalars()
+        key = (sc["record"], e.state_len("history_stress"), sc["stopped_by"], self.n_in_sample)
+        if self._history_cache is not None and self._history_cache[0] == key:
+            return self._history_cache[1]
+
+        def column(name: str) -> np.ndarray:
+            return e.state_chunk(name, 0, e.state_len(name))
+
+        n, width = key[1], sc["record_width"]
+        if sc["record"]:
+            initial = column("history_initial_counts")
+        else:
+            initial = self.counts_by_order()
+        h = History(
+            stress=column("history_stress"),
+            n_triangles=column("history_n_triangles").astype(np.int64),
+            passes=column("history_passes").astype(np.int64),
+            splits=column("history_splits").astype(np.int64).reshape(n, width if n else 0),
+            hit_max_passes=column("history_hit_max_passes").astype(bool),
+            initial_counts=initial.astype(np.int64),
             d0=self.d0,
-            initial_counts=self.counts_by_order(),
-            first_stress=self.initial_stress(),
-            factor=self.factor,
             snapshot_every=self.snapshot_every,
+            stopped_by=sc["stopped_by"],
             parameters=self.parameters(),
         )
-
-    def _get_recorder(self) -> _Recorder:
-        if self._recorder is None:
-            self._recorder = self._new_recorder()
-        return self._recorder
-
-    def parameters(self) -> dict[str, object]:
-        """Every model and stepping parameter, as a plain dict."""
-        return {
-            "grid": list(self.grid),
-            "m": self.m,
-            "a": self.a,
-            "seed": self.seed,
-            "sigma0": self.sigma0,
-            "initial_survival": self.initial_survival,
-            "factor": self.factor,
-            "tolerance": self.tolerance,
-            "max_passes": self.max_passes,
-            "snapshot_every": self.snapshot_every,
-            "sampler": self.sampler,
-            "strength": self.strength,
-            "stepping": self.stepping,
-        }
+        self._history_cache = (key, h)
+        return h
 
     @property
     def n_increments(self) -> int:
         """Increments applied so far (``len(self.history)``, without building the history)."""
-        return 0 if self._recorder is None else self._recorder.n_increments
+        return self._engine.progress()[2]
 
     @property
     def stress(self) -> float | None:
         """Stress of the last increment applied (stress unit), None before any."""
-        rec = self._recorder
-        return rec.stress[-1] if rec is not None and rec.n_increments else None
+        h = self.history
+        return float(h.stress[-1]) if len(h) else None
 
     @property
     def next_stress(self) -> float:
-        """The stress of the next increment: ``σ_1 · factor^k`` after ``k`` increments."""
-        rec = self._recorder or self._new_recorder()
-        return rec.stress_of(rec.grid_steps)
+        """The stress of the next increment: ``σ_1 · factor^k`` after ``k`` complete
+        increments (stress unit)."""
+        return self._engine.progress()[0]
+
+    @property
+    def event_stress(self) -> float | None:
+        """Quenched strengths: the stress reached by the events so far (the largest ``σ_c``
+        split; 0 before any). None for the paper's strengths."""
+        return self._engine.progress()[1]
+
+    def next_critical_stress(self) -> float:
+        """Quenched strengths: ``σ_c`` of the weakest in-sample triangle (the next event)."""
+        return self._engine.next_critical_stress()
 
     def compress(
         self,
@@ -588,6 +620,9 @@ class Sample:
         until_stress: float | None = None,
         increments: int | None = None,
         *,
+        until_void_ratio: float | None = None,
+        k: float = DEFAULT_K,
+        e0: float = DEFAULT_E0,
         max_triangles: int | None = None,
         progress: bool = False,
         callback: Callable[[Sample], object] | None = None,
@@ -604,6 +639,12 @@ class Sample:
             Stop before the first increment whose stress would exceed this (stress unit).
         increments : int, optional
             Apply this many increments (counted from this call).
+        until_void_ratio : float, optional
+            Stop after the increment at which the void ratio of eq. (10),
+            ``e = e0 − Σ (K / σ) Σ_r B_r (d_r / d0)``, falls to this value or below (with
+            `k` and `e0`; e.g. 0 to stop where the work equation leaves its range).
+        k, e0 : float
+            ``K`` (stress unit) and ``e0`` of eq. (10), for `until_void_ratio` only.
         max_triangles : int, optional
             Memory cap: a pass whose fractures would bring the sample above it is not applied;
             the sample stays intact and ``history.stopped_by == "max_triangles"``. Defaults to
@@ -620,264 +661,135 @@ class Sample:
             The whole record so far (all calls), with ``stopped_by`` saying which rule ended
             this call. A Ctrl-C ends the call after the increment in progress, with
             ``stopped_by == "interrupted"`` and the record consistent, then re-raises.
+
+        Raises
+        ------
+        ValueError
+            A stopping rule out of range, or a run that cannot progress (a `factor` so close to
+            1 that the target stress or the next event is more than 10^7 increments away).
+        OverflowError
+            The run would need a stress beyond 1e300.
+        CapacityError
+            The memory (or the 32-bit indices) cannot hold the sample.
+        SampleBusyError
+            Another thread is compressing or saving this sample.
         """
-        if until_triangles is None and until_stress is None and increments is None:
-            raise ValueError("compress needs until_triangles, until_stress or increments")
-        if until_triangles is not None:
-            until_triangles = _check_int("until_triangles", until_triangles, 1, MAX_TRIANGLES)
-        if until_stress is not None:
-            until_stress = _check_real("until_stress", until_stress, 1e-300, 1e300)
-        if increments is not None:
-            increments = _check_int("increments", increments, 0)
-        if max_triangles is None:
-            max_triangles = min(
-                max(2 * until_triangles, 10**6) if until_triangles is not None else 10**7,
-                MAX_TRIANGLES,
-            )
-        max_triangles = _check_int("max_triangles", max_triangles, 1, MAX_TRIANGLES)
-        rec = self._get_recorder()
-        st = self._stepping
-        if until_triangles is not None and until_triangles > self.n_in_sample:
-            # Allocate N(k) elements at once rather than growing (paper: the storage for k
-            # triangles is known in advance); the last increment's overshoot grows by 1/8.
-            self._engine.reserve_for(min(until_triangles, max_triangles))
-        done = 0
+        rules = (
+            _optional(_integer, "until_triangles", until_triangles),
+            _optional(_real, "until_stress", until_stress),
+            _optional(_integer, "increments", increments),
+        )
+        cap = _optional(_integer, "max_triangles", max_triangles)
+        void_rule = _optional(_real, "until_void_ratio", until_void_ratio)
+        if void_rule is not None:
+            k, e0 = _real("k", k), _real("e0", e0)
+            if not (math.isfinite(k) and k >= 0 and math.isfinite(e0)):
+                raise ValueError(f"k must be finite and >= 0 and e0 finite, got {k!r}, {e0!r}")
+        elif all(r is None for r in rules):
+            rules = (None, None, None)  # the engine names the missing rule
+        if not self._busy.acquire(blocking=False):
+            raise SampleBusyError("sample is busy: a compression is running in another thread")
+        try:
+            return self._compress(rules, cap, void_rule, k, e0, progress, callback)
+        finally:
+            self._busy.release()
+
+    def _compress(self, rules, cap, void_rule, k, e0, progress, callback) -> History:
+        engine = self._engine
+        until_triangles, until_stress, increments = rules
+        if void_rule is not None and all(r is None for r in rules):
+            # The void-ratio rule is the caller's: the engine steps without a limit of its own.
+            increments = 2**62
+        # A call with no budget checks the rules, starts the record and reserves the arrays.
+        done, stopped = engine.compress(until_triangles, until_stress, increments, cap, 0)
+        e = None
+        if void_rule is not None:
+            e = self._history().void_ratio(k=k, e0=e0)
+            e = float(e[-1]) if len(e) else e0
+            if e <= void_rule:
+                stopped = StopReason.UNTIL_VOID_RATIO
+                engine.set_stopped_by(stopped)
         bar = _progress_bar(progress, until_triangles, increments)
-        stopped_by = StopReason.INCREMENTS
         try:
             with _deferred_interrupt() as interrupted:
-                while True:
-                    if increments is not None and done >= increments:
-                        stopped_by = StopReason.INCREMENTS
-                        break
-                    if until_triangles is not None and self.n_in_sample >= until_triangles:
-                        stopped_by = StopReason.UNTIL_TRIANGLES
-                        break
-                    sigma = rec.stress_of(rec.grid_steps)
-                    if until_stress is not None and sigma > until_stress:
-                        stopped_by = StopReason.UNTIL_STRESS
-                        break
+                while stopped is None:
                     if interrupted():
-                        stopped_by = StopReason.INTERRUPTED
+                        stopped = StopReason.INTERRUPTED
+                        engine.set_stopped_by(stopped)
                         break
-                    if not math.isfinite(sigma) or sigma > 1e300:
-                        raise OverflowError(
-                            f"the next stress, {sigma:g}, is beyond 1e300: nothing fractures "
-                            "at any stress this sample can be given"
-                        )
-                    passes, splits, fractured, hit_cap, capped = self._engine.increment(
-                        sigma, st.tolerance, st.max_passes, max_triangles
-                    )
-                    if capped:
-                        reached = until_triangles is not None and (
-                            self.n_in_sample >= until_triangles
-                        )
-                        # (continuous stepping with max_triangles = until_triangles stops at
-                        # exactly that many triangles: the target, not the cap)
-                        stopped_by = (
-                            StopReason.UNTIL_TRIANGLES if reached else StopReason.MAX_TRIANGLES
-                        )
-                        rec.capped_at = None if reached else rec.n_increments
-                        if fractured:
-                            # The passes (or, stepping continuously, the events) before the
-                            # one that would exceed the cap were applied: they are recorded,
-                            # at the increment's stress (or the last event's), as an increment
-                            # that did not finish; a later call resumes it at the same stress.
-                            rec.append(
-                                self._engine.event_stress
-                                if self.stepping == "continuous"
-                                else sigma,
-                                self.n_in_sample,
-                                passes,
-                                splits,
-                                hit_cap,
-                                complete=False,
-                            )
+                    left = None if increments is None else increments - done
+                    made, stopped = engine.compress(until_triangles, until_stress, left, cap, 1)
+                    done += made
+                    if made and e is not None:
+                        e = self._void_ratio_after(e, k)
+                        if stopped is None and e <= void_rule:
+                            stopped = StopReason.UNTIL_VOID_RATIO
+                            engine.set_stopped_by(stopped)
+                    if stopped is not None:
                         break
-                    rec.append(sigma, self.n_in_sample, passes, splits, hit_cap)
-                    done += 1
-                    if fractured == 0 and self.stepping == "continuous":
-                        nxt = self._engine.next_critical_stress()
-                        if nxt > 1e300:
-                            raise OverflowError(
-                                f"the weakest triangle breaks at a stress of {nxt:g}, beyond "
-                                "1e300: no triangle of this sample ever breaks"
-                            )
                     if callback is not None:
                         callback(self)
                     if bar is not None:
-                        bar.update(self.n_in_sample - bar.n if until_triangles is not None else 1)
-                        bar.set_postfix(stress=f"{sigma:.4g}", triangles=self.n_in_sample)
+                        n = self.n_in_sample
+                        bar.update(n - bar.n if until_triangles is not None else made)
+                        bar.set_postfix(stress=f"{self.next_stress:.4g}", triangles=n)
         finally:
             if bar is not None:
                 bar.close()
-        rec.stopped_by = stopped_by
-        if stopped_by == StopReason.MAX_TRIANGLES:
+        if stopped == StopReason.MAX_TRIANGLES:
             warnings.warn(
                 CapacityWarning(
                     f"stopped at the memory cap: {self.n_in_sample} triangles, and the next "
                     f"{'event' if self.stepping == 'continuous' else 'pass'} would exceed "
-                    f"max_triangles={max_triangles}; the sample and its history are intact "
-                    "(raise max_triangles to go on)"
+                    f"max_triangles; the sample and its history are intact (raise "
+                    "max_triangles to go on)"
                 ),
-                stacklevel=2,
+                stacklevel=3,
             )
-        if stopped_by == StopReason.INTERRUPTED:
+        if stopped == StopReason.INTERRUPTED:
             raise KeyboardInterrupt
-        return rec.history()
+        return self._history()
+
+    def _void_ratio_after(self, e: float, k: float) -> float:
+        """Eq. (10) one increment on: ``e − (K / σ) Σ_r B_r (d_r / d0)`` for the last row."""
+        eng = self._engine
+        n, width = eng.state_len("history_stress"), eng.state_scalars()["record_width"]
+        row = eng.state_chunk("history_splits", (n - 1) * width, n * width)
+        sigma = float(eng.state_chunk("history_stress", n - 1, n)[0])
+        surface = float(row @ np.exp2(-np.arange(width) / 2.0))
+        return e - k * surface / sigma
 
     # -- keeping and resuming ---------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
-        """Save the whole state (arrays, parameters, generator position, history) to `path`:
-        a versioned file with a SHA-256 checksum, written to a temporary file and renamed, so a
-        crash during a save leaves any previous file intact. `Sample.load` restores it and a
+        """Save the whole state (parameters, generator position, split sequence, sampler lists,
+        history) to `path`: a versioned file with a SHA-256 checksum, streamed from the engine
+        to a temporary file and renamed, so a crash during a save leaves any previous file
+        intact and no second copy of the sample is made. `Sample.load` restores it and a
         compression continued from it is bit-identical to one never interrupted."""
-        header, arrays = self._state()
-        _store.write(path, header, arrays)
+        if not self._busy.acquire(blocking=False):
+            raise SampleBusyError("sample is busy: a compression is running in another thread")
+        try:
+            _store.save(path, self._engine)
+        finally:
+            self._busy.release()
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Sample:
-        """Load a sample written by `save`. A truncated, corrupted or foreign file raises
-        `fractalcrush.SampleFileError` (a ValueError) and nothing is built."""
-        header, arrays = _store.read(path)
-        if header.get("format") != "fractalcrush.sample":
-            raise _store.SampleFileError(f"{os.fspath(path)!r} is not a fractalcrush sample")
-        try:
-            return cls._from_state(header, arrays)
-        except (KeyError, TypeError) as e:
-            raise _store.SampleFileError(f"{os.fspath(path)!r}: missing or bad field {e}") from None
+        """Load a sample written by `save`. Loading is validation: a truncated, corrupted,
+        foreign or inconsistent file raises `fractalcrush.SampleFileError` (a ValueError)
+        naming what is wrong, and nothing is built; every derived quantity is recomputed."""
+        return cls._wrap(_store.load(path))
 
     def __getstate__(self) -> dict:
-        header, arrays = self._state()
-        return {"header": header, "arrays": arrays}
+        return _store.state_of(self._engine)
 
     def __setstate__(self, state: dict) -> None:
-        other = self._from_state(state["header"], state["arrays"])
-        self.__dict__.update(other.__dict__)
-
-    def _state(self) -> tuple[dict, dict[str, np.ndarray]]:
-        from . import __version__
-
-        grid, weibull, (seed_bytes, stream, word_pos), p, c0, c1, z, f, c = self._engine.get_state()
-        arrays = {
-            "parents": p,
-            "children0": c0,
-            "children1": c1,
-            "digits": z,
-            "flags": f,
-            "coordination": c,
-        }
-        header = {
-            "format": "fractalcrush.sample",
-            "package_version": __version__,
-            "grid": list(grid),
-            "weibull": list(weibull),
-            "rng": {"seed": bytes(seed_bytes).hex(), "stream": stream, "word_pos": word_pos},
-            "seed": self._seed,
-            "stepping": self._stepping.__dict__,
-            "recorder": None,
-        }
-        header["quenched"] = self._engine.quenched_state()
-        lists = self._engine.sampler_state()
-        if lists is not None:
-            arrays["class_keys"] = np.array([(r, c, live) for r, c, live, _ in lists], np.uint64)
-            arrays["class_sizes"] = np.array([len(e) for *_, e in lists], np.uint64)
-            arrays["class_entries"] = np.array([t for *_, e in lists for t in e], dtype=np.uint32)
-        rec = self._recorder
-        if rec is not None:
-            h = rec.history()
-            header["recorder"] = {
-                "first_stress": rec.first_stress,
-                "factor": rec.factor,
-                "snapshot_every": rec.snapshot_every,
-                "stopped_by": rec.stopped_by,
-                "capped_at": rec.capped_at,
-                "grid_steps": rec.grid_steps,
-                "d0": rec.d0,
-                "parameters": rec.parameters,
-            }
-            arrays.update(
-                {
-                    "history_stress": h.stress,
-                    "history_n_triangles": h.n_triangles,
-                    "history_passes": h.passes,
-                    "history_splits": rec.raw_splits(),
-                    "history_hit_max_passes": h.hit_max_passes,
-                    "history_initial_counts": rec.initial_counts,
-                }
-            )
-        return header, arrays
-
-    @classmethod
-    def _from_state(cls, header: dict, arrays: dict[str, np.ndarray]) -> Sample:
-        rng = header["rng"]
-        engine = _core.Engine.from_state(
-            tuple(header["grid"]),
-            tuple(header["weibull"]),
-            (bytes.fromhex(rng["seed"]), int(rng["stream"]), int(rng["word_pos"])),
-            *(
-                np.ascontiguousarray(arrays[k], dtype=dt)
-                for k, dt in [
-                    ("parents", np.uint32),
-                    ("children0", np.uint32),
-                    ("children1", np.uint32),
-                    ("digits", np.uint8),
-                    ("flags", np.uint8),
-                    ("coordination", np.uint32),
-                ]
-            ),
-        )
-        q = header.get("quenched")
-        engine.set_quenched_state(None if q is None else (int(q[0]), float(q[1]), bool(q[2])))
-        if "class_keys" in arrays:
-            keys, sizes = arrays["class_keys"], arrays["class_sizes"].astype(np.int64)
-            ends = np.cumsum(sizes)
-            entries = arrays["class_entries"]
-            lists = [
-                (int(r), int(c), int(live), entries[end - size : end].tolist())
-                for (r, c, live), size, end in zip(keys, sizes, ends)
-            ]
-            engine.set_sampler_state(lists)
-        self = cls.__new__(cls)
-        self._engine = engine
-        self._seed = int(header["seed"])
-        self._stepping = _Stepping(**header["stepping"])
-        self._recorder = None
-        meta = header["recorder"]
-        if meta is not None:
-            rec = _Recorder(
-                d0=meta["d0"],
-                initial_counts=arrays["history_initial_counts"],
-                first_stress=meta["first_stress"],
-                factor=meta["factor"],
-                snapshot_every=meta["snapshot_every"],
-                parameters=meta["parameters"],
-            )
-            n_rows = len(arrays["history_stress"])
-            for k in range(n_rows):
-                rec.append(
-                    float(arrays["history_stress"][k]),
-                    int(arrays["history_n_triangles"][k]),
-                    int(arrays["history_passes"][k]),
-                    arrays["history_splits"][k],
-                    bool(arrays["history_hit_max_passes"][k]),
-                )
-            rec.stopped_by = meta["stopped_by"]
-            rec.capped_at = meta["capped_at"]
-            rec.grid_steps = int(meta["grid_steps"])
-            if rec.history().n_triangles[-1:].tolist() not in ([], [engine.n_in_sample]):
-                raise _store.SampleFileError("the history does not end at the saved sample")
-            self._recorder = rec
-        return self
+        self._attach(_store.engine_from(state))
 
     def __repr__(self) -> str:
         i, j = self.grid
-        rec = self._recorder
-        state = (
-            f", {rec.n_increments} increments to stress {rec.stress[-1]:.4g}"
-            if rec is not None and rec.n_increments
-            else ""
-        )
+        n = self.n_increments
+        state = f", {n} increments to stress {self.stress:.4g}" if n else ""
         return (
             f"<fractalcrush.Sample {i}x{j} grid, {self.n_in_sample} triangles in the sample "
             f"({self.n_elements} elements), m={self.m:g}, a={self.a:g}, seed={self.seed}{state}>"

@@ -1,0 +1,725 @@
+//! The run: one [`Engine`] owns the sample (the paper's arrays, [`crate::split::Sample`]), the
+//! Weibull parameters of eq. (1), the seeded generator, the formulation and the record of the
+//! compression, and exposes the run's verbs: [`Engine::split`], [`Engine::pass`],
+//! [`Engine::increment`] and [`Engine::compress_until`]. Every parameter is checked here,
+//! once; the Python binding only converts types and errors.
+//!
+//! Stress stepping is the paper's (the paragraph after eq. (10)): the first stress is where an
+//! initial triangle survives with probability `initial_survival` (0.98), each increment
+//! multiplies it by `factor` (1.01), and at each stress passes repeat until fewer than
+//! `tolerance` (2 %) of the triangles fracture. With strengths drawn once ("quenched") the
+//! compression is instead a sequence of events in increasing critical stress (continuous
+//! stepping), or the paper's passes with those fixed strengths (increments).
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::classes::{classes_pass, ClassBuckets};
+use crate::error::{Error, Result};
+use crate::outcome::{IncrementOutcome, PassOutcome};
+use crate::paper::{paper_pass, LeafList};
+use crate::quenched::{batch_increment, Quenched};
+use crate::record::{Record, Row, StopReason};
+use crate::split::{Sample, Split};
+use crate::weibull::{check_stress, Weibull};
+
+/// Largest sample: element indices are 32-bit, and `N(k) = 2(k + z) − 1` elements hold `k`
+/// triangles.
+pub const MAX_TRIANGLES: u64 = (1 << 31) - 1;
+
+/// Most increments a run may need to reach its next event or its target stress: past this the
+/// stress factor is too close to 1 for the run to make progress (each increment is a row of
+/// the record).
+pub const MAX_STEPS_TO_PROGRESS: f64 = 1e7;
+
+/// The formulation and the sampler's own state.
+#[derive(Debug, Clone)]
+pub enum Mode {
+    /// The paper's strengths, one uniform draw per triangle per pass.
+    Paper(LeafList),
+    /// The paper's strengths, one binomial draw per (size order, co-ordination) class.
+    Classes(ClassBuckets),
+    /// Strengths drawn once, exact event-driven compression.
+    Events(Quenched),
+    /// Strengths drawn once, the paper's passes at each stress increment.
+    Batches(Quenched),
+}
+
+impl Mode {
+    /// `(sampler, strength, stepping)` as the Python `Sample` names them.
+    pub fn names(&self) -> (&'static str, &'static str, &'static str) {
+        match self {
+            Mode::Paper(_) => ("paper", "paper", "increments"),
+            Mode::Classes(_) => ("classes", "paper", "increments"),
+            Mode::Events(_) => ("paper", "quenched", "continuous"),
+            Mode::Batches(_) => ("paper", "quenched", "increments"),
+        }
+    }
+
+    fn quenched(&self) -> Option<&Quenched> {
+        match self {
+            Mode::Events(q) | Mode::Batches(q) => Some(q),
+            _ => None,
+        }
+    }
+}
+
+/// Everything a new engine is made from, as a user gives it (unchecked: [`Engine::new`]
+/// checks every field and names the one at fault).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    pub grid: (i64, i64),
+    pub m: f64,
+    pub a: f64,
+    pub sigma0: f64,
+    pub seed: i128,
+    pub initial_survival: f64,
+    pub factor: f64,
+    pub tolerance: f64,
+    pub max_passes: i64,
+    pub snapshot_every: i64,
+    pub sampler: String,
+    pub strength: String,
+    /// `None`: "continuous" for quenched strengths, "increments" otherwise.
+    pub stepping: Option<String>,
+}
+
+impl Default for Config {
+    /// The paper's scene and procedure.
+    fn default() -> Config {
+        Config {
+            grid: (5, 5),
+            m: 5.0,
+            a: 4.0,
+            sigma0: 1.0,
+            seed: 0,
+            initial_survival: 0.98,
+            factor: 1.01,
+            tolerance: 0.02,
+            max_passes: 10_000,
+            snapshot_every: 35,
+            sampler: "paper".into(),
+            strength: "paper".into(),
+            stepping: None,
+        }
+    }
+}
+
+/// The checked stepping parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stepping {
+    pub initial_survival: f64,
+    pub factor: f64,
+    pub tolerance: f64,
+    pub max_passes: u32,
+    /// Increments between particle-size snapshots of the history (paper: 35).
+    pub snapshot_every: u32,
+}
+
+/// The stopping rules of one call of [`Engine::compress_until`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stop {
+    /// Stop after the increment at which the sample reaches this many triangles.
+    pub until_triangles: Option<u64>,
+    /// Stop before the first increment whose stress would exceed this.
+    pub until_stress: Option<f64>,
+    /// Stop after this many increments.
+    pub increments: Option<u64>,
+    /// Memory cap: a pass (or event) that would bring the sample above it is not applied.
+    pub max_triangles: u64,
+}
+
+impl Stop {
+    /// Check the rules; `max_triangles` defaults to `max(2 · until_triangles, 10^6)`, or 10^7
+    /// without `until_triangles`.
+    pub fn new(
+        until_triangles: Option<i64>,
+        until_stress: Option<f64>,
+        increments: Option<i64>,
+        max_triangles: Option<i64>,
+    ) -> Result<Stop> {
+        if until_triangles.is_none() && until_stress.is_none() && increments.is_none() {
+            return Err(Error::parameter(
+                "a stopping rule",
+                "given: until_triangles, until_stress or increments",
+                "none",
+            ));
+        }
+        let until_triangles = until_triangles
+            .map(|k| integer("until_triangles", k, 1, MAX_TRIANGLES))
+            .transpose()?;
+        if let Some(s) = until_stress {
+            check_stress("until_stress", s)?;
+        }
+        let increments = increments
+            .map(|k| integer("increments", k, 0, i64::MAX as u64))
+            .transpose()?;
+        let max_triangles = match max_triangles {
+            Some(k) => integer("max_triangles", k, 1, MAX_TRIANGLES)?,
+            None => until_triangles
+                .map_or(10_000_000, |k| (2 * k).max(1_000_000))
+                .min(MAX_TRIANGLES),
+        };
+        Ok(Stop {
+            until_triangles,
+            until_stress,
+            increments,
+            max_triangles,
+        })
+    }
+}
+
+fn integer(name: &'static str, v: i64, lo: u64, hi: u64) -> Result<u64> {
+    match u64::try_from(v) {
+        Ok(u) if (lo..=hi).contains(&u) => Ok(u),
+        _ => Err(Error::parameter(
+            name,
+            format!("an integer in [{lo}, {hi}]"),
+            v,
+        )),
+    }
+}
+
+fn real(name: &'static str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<f64> {
+    let above = if lo_open { v > lo } else { v >= lo };
+    if v.is_finite() && above && v <= hi {
+        Ok(v)
+    } else {
+        let left = if lo_open { "(" } else { "[" };
+        Err(Error::parameter(
+            name,
+            format!("a finite number in {left}{lo}, {hi}]"),
+            v,
+        ))
+    }
+}
+
+/// What one call of [`Engine::compress_until`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Compressed {
+    /// Increments recorded by this call (a capped partial one included).
+    pub increments: u64,
+    /// The rule that ended the call, or `None` when its budget of increments ran out first.
+    pub stopped_by: Option<StopReason>,
+}
+
+/// The sample, its model and its run.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    pub(crate) sample: Sample,
+    pub(crate) weibull: Weibull,
+    pub(crate) rng: ChaCha8Rng,
+    pub(crate) mode: Mode,
+    pub(crate) stepping: Stepping,
+    pub(crate) seed: u64,
+    /// Started by the first compression; `None` before (or after a split outside it).
+    pub(crate) record: Option<Record>,
+    /// An allocation failed part-way through an increment.
+    pub(crate) damaged: bool,
+}
+
+impl Engine {
+    /// A new sample: the initial grid with its co-ordination numbers, every parameter checked.
+    pub fn new(config: &Config) -> Result<Engine> {
+        let (weibull, stepping, seed) = check_config(config)?;
+        let (i, j) = config.grid;
+        let side = |name, v: i64| integer(name, v, 1, u64::from(crate::tree::MAX_GRID_SIDE));
+        let (i, j) = (
+            side("grid columns i", i)? as u32,
+            side("grid rows j", j)? as u32,
+        );
+        let sample = Sample::new(i, j)?;
+        let mode = make_mode(config, &sample, &weibull, seed)?;
+        Ok(Engine {
+            sample,
+            weibull,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            mode,
+            stepping,
+            seed,
+            record: None,
+            damaged: false,
+        })
+    }
+
+    pub fn sample(&self) -> &Sample {
+        &self.sample
+    }
+    pub fn tree(&self) -> &crate::tree::Tree {
+        self.sample.tree()
+    }
+    pub fn weibull(&self) -> &Weibull {
+        &self.weibull
+    }
+    pub fn stepping(&self) -> &Stepping {
+        &self.stepping
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    pub fn mode(&self) -> &Mode {
+        &self.mode
+    }
+    pub fn rng(&self) -> &ChaCha8Rng {
+        &self.rng
+    }
+    /// The record, `None` before the first compression.
+    pub fn record(&self) -> Option<&Record> {
+        self.record.as_ref()
+    }
+
+    /// The first stress of a compression: an initial triangle (`d = d0`, `C = 3`) survives it
+    /// with probability `initial_survival`, `σ0 (ln(1/Ps))^(1/m)`.
+    pub fn initial_stress(&self) -> Result<f64> {
+        self.weibull.initial_stress(self.stepping.initial_survival)
+    }
+
+    /// The stress of the next increment: `σ_1 · factor^k` after `k` complete increments.
+    pub fn next_stress(&self) -> Result<f64> {
+        self.record
+            .as_ref()
+            .map_or_else(|| self.initial_stress(), |r| Ok(r.next_stress()))
+    }
+
+    /// With quenched strengths, the stress reached by the events so far (0 before any).
+    pub fn event_stress(&self) -> Option<f64> {
+        self.mode.quenched().map(|q| q.stress)
+    }
+
+    /// With quenched strengths, `σ_c` of the weakest in-sample triangle (the next event).
+    pub fn next_critical_stress(&mut self) -> Result<f64> {
+        let (tree, weibull) = (self.sample.tree(), &self.weibull);
+        match &mut self.mode {
+            Mode::Events(q) | Mode::Batches(q) => q.next_critical_stress(tree, weibull),
+            _ => Err(not_quenched()),
+        }
+    }
+
+    /// Quenched strengths: the threshold `x*` of element `t`.
+    pub fn threshold(&self, t: u32) -> Result<f64> {
+        let tree = self.sample.tree();
+        tree.check_index(u64::from(t))?;
+        let q = self.mode.quenched().ok_or_else(not_quenched)?;
+        Ok(q.threshold_of(tree, t))
+    }
+
+    /// Quenched strengths: `σ_c` of in-sample triangle `t` at its current co-ordination.
+    pub fn critical_stress(&self, t: u32) -> Result<f64> {
+        let tree = self.sample.tree();
+        tree.check_in_sample(t)?;
+        let q = self.mode.quenched().ok_or_else(not_quenched)?;
+        Ok(q.critical_stress(tree, &self.weibull, t))
+    }
+
+    /// Bytes held by the sampler's or the event queue's own lists (capacity).
+    pub fn sampler_bytes(&self) -> usize {
+        match &self.mode {
+            Mode::Paper(l) => l.heap_bytes(),
+            Mode::Classes(b) => b.heap_bytes(),
+            Mode::Events(q) | Mode::Batches(q) => q.heap_bytes(),
+        }
+    }
+
+    /// Bytes held by the arrays, the sampler and the record (capacity).
+    pub fn heap_bytes(&self) -> usize {
+        self.sample.heap_bytes() + self.sampler_bytes()
+    }
+
+    /// Neighbours of in-sample leaf `t` by the paper's search (see [`Sample::neighbours`]).
+    pub fn neighbours(&mut self, t: u32) -> Result<(Vec<u32>, bool)> {
+        self.sample.neighbours(t)
+    }
+    /// Co-ordination of in-sample leaf `t` by the search, not the stored value.
+    pub fn search_coordination(&mut self, t: u32) -> Result<u32> {
+        self.sample.search_coordination(t)
+    }
+    /// The triangle whose co-ordination rises when `t` splits, by the paper's routine.
+    pub fn affected_triangle(&mut self, t: u32) -> Result<Option<u32>> {
+        self.sample.affected_triangle(t)
+    }
+
+    /// Reserve the arrays for `k` triangles at once (`N(k)` elements).
+    pub fn reserve_for(&mut self, k: u64) -> Result<()> {
+        self.sample.reserve_for(k)
+    }
+
+    /// Changes outside the stress stepping are allowed only before the compression starts:
+    /// the record accounts for every split from then on.
+    fn outside_stepping(&mut self, verb: &str) -> Result<()> {
+        if self.record.as_ref().is_some_and(|r| !r.is_empty()) {
+            return Err(Error::WrongState {
+                why: format!(
+                    "{verb} after compress() would put the sample out of step with its \
+                     history; use it before compressing, or start a new Sample"
+                ),
+            });
+        }
+        self.record = None; // remade from the counts of the moment when the run starts
+        Ok(())
+    }
+
+    fn guard<T>(&mut self, f: impl FnOnce(&mut Engine) -> Result<T>) -> Result<T> {
+        if self.damaged {
+            return Err(Error::Damaged);
+        }
+        let out = f(self);
+        if let Err(Error::OutOfMemory { .. } | Error::CapacityExceeded { .. }) = &out {
+            // A split may have happened before the failure: only a fresh state is trusted.
+            self.damaged = true;
+        }
+        out
+    }
+
+    /// Split in-sample leaf `t` outside the stress stepping (before any compression).
+    pub fn split(&mut self, t: u32) -> Result<Split> {
+        self.sample.tree().check_in_sample(t)?;
+        self.outside_stepping("split()")?;
+        self.guard(|e| e.sample.split(t))
+    }
+
+    /// One pass of the paper's strengths at `sigma`, outside the stress stepping (before any
+    /// compression): every triangle fractures with probability `1 − Ps` of eq. (1).
+    pub fn pass(&mut self, sigma: f64, max_triangles: u64) -> Result<PassOutcome> {
+        check_stress("stress", sigma)?;
+        if self.mode.quenched().is_some() {
+            return Err(Error::parameter(
+                "strength",
+                "'paper' for a pass (a trial with Ps of eq. (1))",
+                "'quenched'",
+            ));
+        }
+        self.outside_stepping("fracture_pass()")?;
+        self.guard(|e| e.one_pass(sigma, max_triangles))
+    }
+
+    fn one_pass(&mut self, sigma: f64, max_triangles: u64) -> Result<PassOutcome> {
+        let (sample, rng, weibull) = (&mut self.sample, &mut self.rng, &self.weibull);
+        match &mut self.mode {
+            Mode::Paper(l) => paper_pass(sample, l, rng, weibull, sigma, max_triangles),
+            Mode::Classes(b) => classes_pass(sample, b, rng, weibull, sigma, max_triangles),
+            Mode::Events(_) | Mode::Batches(_) => Err(not_quenched()),
+        }
+    }
+
+    /// One stress increment at `sigma`, not recorded (so, like a split, only before the
+    /// recorded compression starts): the paper's passes until fewer than
+    /// `tolerance × (triangles)` fracture (at most `max_passes`), or with quenched strengths
+    /// the events up to `sigma` (continuous) or batch passes at `sigma`. Nothing that would
+    /// bring the sample above `max_triangles` is applied.
+    pub fn increment(&mut self, sigma: f64, max_triangles: u64) -> Result<IncrementOutcome> {
+        check_stress("stress", sigma)?;
+        self.outside_stepping("increment()")?;
+        self.guard(|e| e.increment_unchecked(sigma, max_triangles))
+    }
+
+    fn increment_unchecked(&mut self, sigma: f64, max_triangles: u64) -> Result<IncrementOutcome> {
+        let Stepping {
+            tolerance,
+            max_passes,
+            ..
+        } = self.stepping;
+        match &mut self.mode {
+            Mode::Events(q) => {
+                let ev = q.advance(&mut self.sample, &self.weibull, sigma, max_triangles)?;
+                Ok(IncrementOutcome {
+                    passes: 0,
+                    splits: ev.splits,
+                    fractured: ev.fractured,
+                    hit_max_passes: false,
+                    capped: ev.capped,
+                })
+            }
+            Mode::Batches(q) => batch_increment(
+                q,
+                &mut self.sample,
+                &self.weibull,
+                sigma,
+                max_passes,
+                max_triangles,
+            ),
+            Mode::Paper(_) | Mode::Classes(_) => {
+                let mut out = IncrementOutcome::default();
+                loop {
+                    let pass = self.one_pass(sigma, max_triangles)?;
+                    if pass.capped {
+                        out.capped = true;
+                        return Ok(out);
+                    }
+                    out.absorb(&pass.splits, pass.fractured);
+                    let done = if tolerance == 0.0 {
+                        pass.fractured == 0
+                    } else {
+                        (pass.fractured as f64) < tolerance * pass.candidates as f64
+                    };
+                    if done {
+                        return Ok(out);
+                    }
+                    if out.passes >= max_passes {
+                        out.hit_max_passes = true;
+                        return Ok(out);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Set what ended the last compression when the caller's own rule ended it (a Ctrl-C, a
+    /// void-ratio rule).
+    pub fn set_stopped_by(&mut self, reason: Option<StopReason>) {
+        if let Some(r) = self.record.as_mut() {
+            r.stopped_by = reason;
+        }
+    }
+
+    /// Apply stress increments, each recorded, until a rule of `stop` holds or `budget`
+    /// increments were made in this call (so that a caller can show progress, save, or stop
+    /// between them). The record starts with the first call; later calls continue it, the
+    /// stress grid and the generator where they stopped, so a run in pieces is bit-identical
+    /// to one in a single call. `stop.increments` counts from this call.
+    pub fn compress_until(&mut self, stop: &Stop, budget: u64) -> Result<Compressed> {
+        if self.damaged {
+            return Err(Error::Damaged);
+        }
+        if self.record.is_none() {
+            let first = self.initial_stress()?;
+            let counts = self.sample.tree().counts_by_order();
+            self.record = Some(Record::new(first, self.stepping.factor, counts));
+        }
+        if let Some(k) = stop.until_triangles {
+            if k > self.sample.tree().n_in_sample() {
+                // Allocate N(k) elements at once rather than growing (paper: the storage for
+                // k triangles is known in advance); the last increment's overshoot grows.
+                self.sample.reserve_for(k.min(stop.max_triangles))?;
+            }
+        }
+        self.check_reachable(stop)?;
+        let mut done = 0u64;
+        let reason = loop {
+            if stop.increments.is_some_and(|k| done >= k) {
+                break Some(StopReason::Increments);
+            }
+            if stop
+                .until_triangles
+                .is_some_and(|k| self.sample.tree().n_in_sample() >= k)
+            {
+                break Some(StopReason::UntilTriangles);
+            }
+            let sigma = self.next_stress()?;
+            if stop.until_stress.is_some_and(|s| sigma > s) {
+                break Some(StopReason::UntilStress);
+            }
+            if done >= budget {
+                break None;
+            }
+            if sigma > crate::weibull::SIGMA_RANGE.1 || !sigma.is_finite() {
+                return Err(Error::StressOverflow {
+                    why: format!(
+                        "the next stress, {sigma:e}, is beyond 1e300: nothing fractures at any \
+                         stress this sample can be given"
+                    ),
+                });
+            }
+            let out = self.guard(|e| e.increment_unchecked(sigma, stop.max_triangles))?;
+            let tree = self.sample.tree();
+            let n = tree.n_in_sample();
+            let continuous = matches!(self.mode, Mode::Events(_));
+            let event_stress = self.event_stress().unwrap_or(sigma);
+            let record = self.record.as_mut().expect("started above");
+            if out.capped {
+                let reached = stop.until_triangles.is_some_and(|k| n >= k);
+                record.capped_at = (!reached).then_some(record.len() as u64);
+                if out.fractured > 0 {
+                    // The passes (or events) before the one that would exceed the cap were
+                    // applied: recorded at the increment's stress (or the last event's) as an
+                    // increment that did not finish; a later call resumes it at that stress.
+                    record.push(Row {
+                        stress: if continuous { event_stress } else { sigma },
+                        n_triangles: n,
+                        passes: u64::from(out.passes),
+                        splits: &out.splits,
+                        hit_max_passes: out.hit_max_passes,
+                        complete: false,
+                    })?;
+                    done += 1;
+                }
+                // (continuous stepping with max_triangles = until_triangles stops at exactly
+                // that many triangles: the target, not the cap)
+                break Some(if reached {
+                    StopReason::UntilTriangles
+                } else {
+                    StopReason::MaxTriangles
+                });
+            }
+            record.push(Row {
+                stress: sigma,
+                n_triangles: n,
+                passes: u64::from(out.passes),
+                splits: &out.splits,
+                hit_max_passes: out.hit_max_passes,
+                complete: true,
+            })?;
+            done += 1;
+            if out.fractured == 0 && self.mode.quenched().is_some() {
+                self.check_next_event(stop, done)?;
+            }
+        };
+        let record = self.record.as_mut().expect("started above");
+        if reason.is_some() {
+            record.stopped_by = reason;
+        }
+        Ok(Compressed {
+            increments: done,
+            stopped_by: reason,
+        })
+    }
+
+    /// A target stress the factor cannot reach in a bounded number of increments, when no
+    /// other rule will stop the run first, is refused before anything is done.
+    fn check_reachable(&self, stop: &Stop) -> Result<()> {
+        let (Some(target), None, None) = (stop.until_stress, stop.until_triangles, stop.increments)
+        else {
+            return Ok(());
+        };
+        let sigma = self.next_stress()?;
+        let steps = libm::log(target / sigma) / libm::log(self.stepping.factor);
+        if steps > MAX_STEPS_TO_PROGRESS {
+            return Err(Error::NoProgress {
+                why: format!(
+                    "until_stress={target:e} is {steps:.3e} increments of factor {} away from \
+                     the next stress {sigma:e}: more than {MAX_STEPS_TO_PROGRESS:e}; raise \
+                     factor",
+                    self.stepping.factor
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// With quenched strengths nothing breaks between events: an increment that split nothing
+    /// checks that the next event is reachable, unless another rule stops the run first.
+    fn check_next_event(&mut self, stop: &Stop, done: u64) -> Result<()> {
+        let next = self.next_critical_stress()?;
+        if next > crate::weibull::SIGMA_RANGE.1 {
+            return Err(Error::StressOverflow {
+                why: format!(
+                    "the weakest triangle breaks at a stress of {next:e}, beyond 1e300: no \
+                     triangle of this sample ever breaks"
+                ),
+            });
+        }
+        let sigma = self.next_stress()?;
+        let steps = libm::log(next / sigma) / libm::log(self.stepping.factor);
+        let before_stress = stop.until_stress.is_some_and(|s| s < next);
+        let before_count = stop.increments.is_some_and(|k| (k - done) as f64 <= steps);
+        if steps > MAX_STEPS_TO_PROGRESS && !before_stress && !before_count {
+            return Err(Error::NoProgress {
+                why: format!(
+                    "the next triangle breaks at a stress of {next:e}, {steps:.3e} increments \
+                     of factor {} away: more than {MAX_STEPS_TO_PROGRESS:e}; raise factor",
+                    self.stepping.factor
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+fn not_quenched() -> Error {
+    Error::parameter(
+        "strength",
+        "'quenched' for thresholds and critical stresses (this sample has the paper's \
+         strengths, a fresh trial every pass)",
+        "'paper'",
+    )
+}
+
+/// Check every parameter of `config` but the grid: (Weibull, stepping, seed).
+pub(crate) fn check_config(config: &Config) -> Result<(Weibull, Stepping, u64)> {
+    let weibull = Weibull::new(config.m, config.a, config.sigma0)?;
+    let seed = u64::try_from(config.seed)
+        .map_err(|_| Error::parameter("seed", "an integer in [0, 2^64 - 1]", config.seed))?;
+    let initial_survival = real("initial_survival", config.initial_survival, 0.0, 1.0, true)?;
+    if initial_survival >= 1.0 {
+        return Err(Error::parameter(
+            "initial_survival",
+            "a number in (0, 1)",
+            initial_survival,
+        ));
+    }
+    let stepping = Stepping {
+        initial_survival,
+        factor: real("factor", config.factor, 1.0, 100.0, true)?,
+        tolerance: real("tolerance", config.tolerance, 0.0, 1.0, false)?,
+        max_passes: integer("max_passes", config.max_passes, 1, u64::from(u32::MAX))? as u32,
+        snapshot_every: integer(
+            "snapshot_every",
+            config.snapshot_every,
+            1,
+            u64::from(u32::MAX),
+        )? as u32,
+    };
+    // (a first stress outside [1e-300, 1e300] is refused when a compression starts: eq. (1)
+    // itself can still be evaluated for such a sample)
+    Ok((weibull, stepping, seed))
+}
+
+/// The mode named by `config` (checked), for `sample`.
+pub(crate) fn make_mode(
+    config: &Config,
+    sample: &Sample,
+    weibull: &Weibull,
+    seed: u64,
+) -> Result<Mode> {
+    let quenched = match config.strength.as_str() {
+        "paper" => false,
+        "quenched" => true,
+        other => {
+            return Err(Error::parameter(
+                "strength",
+                "'paper' or 'quenched'",
+                format!("{other:?}"),
+            ))
+        }
+    };
+    let stepping =
+        config
+            .stepping
+            .as_deref()
+            .unwrap_or(if quenched { "continuous" } else { "increments" });
+    if !matches!(stepping, "increments" | "continuous") {
+        return Err(Error::parameter(
+            "stepping",
+            "'increments' or 'continuous'",
+            format!("{stepping:?}"),
+        ));
+    }
+    if !matches!(config.sampler.as_str(), "paper" | "classes") {
+        return Err(Error::parameter(
+            "sampler",
+            "'paper' or 'classes'",
+            format!("{:?}", config.sampler),
+        ));
+    }
+    let tree = sample.tree();
+    Ok(match (config.sampler.as_str(), quenched, stepping) {
+        ("paper", false, "increments") => Mode::Paper(LeafList::default()),
+        ("classes", false, "increments") => Mode::Classes(ClassBuckets::new(tree)?),
+        (_, false, _) => {
+            return Err(Error::parameter(
+                "stepping",
+                "'increments' with strength='paper' (every pass is a fresh trial: there is no \
+                 event to step to)",
+                "'continuous'",
+            ))
+        }
+        ("paper", true, "continuous") => Mode::Events(Quenched::new(tree, weibull, seed)?),
+        ("paper", true, _) => Mode::Batches(Quenched::new(tree, weibull, seed)?),
+        _ => {
+            return Err(Error::parameter(
+                "sampler",
+                "'paper' with strength='quenched' (quenched strengths need no draws per pass)",
+                "'classes'",
+            ))
+        }
+    })
+}

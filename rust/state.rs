@@ -1,0 +1,573 @@
+//! The saved state of an [`Engine`]: named scalars and plain arrays, one schema ([`ARRAYS`]),
+//! written here once. Saving hands the arrays out in chunks, so a caller can stream them to a
+//! file without a second copy of the sample; restoring is validation: every array's length is
+//! checked against the others before the sample is built, and every derived quantity (the
+//! arrays `P`, `C0`, `C1`, `Z`, `F`, the co-ordination numbers, the class membership, the
+//! queue of critical stresses) is recomputed from the split sequence or checked in full.
+//!
+//! The tree is saved as its split sequence: the element split to make each appended pair of
+//! children, in order. The paper's arrays follow from it (each pair's parent is `P`, its
+//! digits are 0 and 1, `C0` of the parent is the pair's first index, `F` is SPLIT for a parent
+//! and IN_SAMPLE for a new leaf), and a sequence can only be replayed if every split names an
+//! in-sample leaf of its moment, so no file can describe a cycle or a shared child.
+
+use std::collections::BTreeMap;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::classes::ClassBuckets;
+use crate::engine::{check_config, Config, Engine, Mode};
+use crate::error::{try_grow, Error, Result};
+use crate::paper::LeafList;
+use crate::quenched::Quenched;
+use crate::record::{Record, RowsIn, StopReason};
+use crate::split::Sample;
+use crate::tree::{Tree, IN_SAMPLE, SPLIT};
+
+/// Version of the schema below; a file of another version is refused.
+pub const STATE_VERSION: u32 = 2;
+
+/// Element type of a saved array (little-endian in a file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dtype {
+    U8,
+    U32,
+    U64,
+    F64,
+}
+
+impl Dtype {
+    /// numpy's name of the type, little-endian.
+    pub fn numpy(self) -> &'static str {
+        match self {
+            Dtype::U8 => "|u1",
+            Dtype::U32 => "<u4",
+            Dtype::U64 => "<u8",
+            Dtype::F64 => "<f8",
+        }
+    }
+}
+
+/// The arrays of a saved state, in file order.
+pub const ARRAYS: &[(&str, Dtype)] = &[
+    // F of the initial grid's elements as derived (a SPLIT later split is IN_SAMPLE here):
+    // checked against the derivation, and it makes a file's size grow with its grid.
+    ("grid_flags", Dtype::U8),
+    ("split_sequence", Dtype::U32),
+    // The class sampler: (r, C, live members, entries) per class, then the entries.
+    ("class_lists", Dtype::U64),
+    ("class_entries", Dtype::U32),
+    ("history_initial_counts", Dtype::U64),
+    ("history_stress", Dtype::F64),
+    ("history_n_triangles", Dtype::U64),
+    ("history_passes", Dtype::U64),
+    ("history_hit_max_passes", Dtype::U8),
+    ("history_complete", Dtype::U8),
+    // rows × `record_width`, row-major
+    ("history_splits", Dtype::U64),
+];
+
+/// A scalar of the saved state.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Scalar {
+    Int(i128),
+    Float(f64),
+    Str(String),
+    Bool(bool),
+    Null,
+}
+
+/// A chunk of a saved array, handed out by [`Engine::state_chunk`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum ArrayBuf {
+    U8(Vec<u8>),
+    U32(Vec<u32>),
+    U64(Vec<u64>),
+    F64(Vec<f64>),
+}
+
+/// A saved array handed to [`Engine::from_state`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ArrayIn<'a> {
+    U8(&'a [u8]),
+    U32(&'a [u32]),
+    U64(&'a [u64]),
+    F64(&'a [f64]),
+}
+
+impl Engine {
+    /// The scalars of the state, by name.
+    pub fn state_scalars(&self) -> Vec<(&'static str, Scalar)> {
+        let (sampler, strength, stepping) = self.mode.names();
+        let (i, j) = self.tree().grid();
+        let w = &self.weibull;
+        let st = &self.stepping;
+        let q = self.mode_quenched();
+        let r = self.record.as_ref();
+        let seed_hex: String = self
+            .rng
+            .get_seed()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        let int = |v: u64| Scalar::Int(i128::from(v));
+        let opt = |v: Option<Scalar>| v.unwrap_or(Scalar::Null);
+        vec![
+            ("grid_i", int(u64::from(i))),
+            ("grid_j", int(u64::from(j))),
+            ("m", Scalar::Float(w.m)),
+            ("a", Scalar::Float(w.a)),
+            ("sigma0", Scalar::Float(w.sigma0)),
+            ("seed", int(self.seed)),
+            ("initial_survival", Scalar::Float(st.initial_survival)),
+            ("factor", Scalar::Float(st.factor)),
+            ("tolerance", Scalar::Float(st.tolerance)),
+            ("max_passes", int(u64::from(st.max_passes))),
+            ("snapshot_every", int(u64::from(st.snapshot_every))),
+            ("sampler", Scalar::Str(sampler.into())),
+            ("strength", Scalar::Str(strength.into())),
+            ("stepping", Scalar::Str(stepping.into())),
+            ("rng_seed", Scalar::Str(seed_hex)),
+            ("rng_stream", int(self.rng.get_stream())),
+            ("rng_word_pos", Scalar::Int(self.rng.get_word_pos() as i128)),
+            ("quenched_seed_key", opt(q.map(|q| int(q.seed_key())))),
+            ("quenched_stress", opt(q.map(|q| Scalar::Float(q.stress)))),
+            ("record", Scalar::Bool(r.is_some())),
+            ("record_width", int(r.map_or(0, |r| r.width() as u64))),
+            (
+                "stopped_by",
+                Scalar::Str(r.and_then(|r| r.stopped_by).map_or("", |s| s.name()).into()),
+            ),
+            ("capped_at", opt(r.and_then(|r| r.capped_at).map(int))),
+        ]
+    }
+
+    fn mode_quenched(&self) -> Option<&Quenched> {
+        match &self.mode {
+            Mode::Events(q) | Mode::Batches(q) => Some(q),
+            _ => None,
+        }
+    }
+
+    /// Length of saved array `name`.
+    pub fn state_len(&self, name: &str) -> Result<usize> {
+        let tree = self.tree();
+        let rows = self.record.as_ref().map_or(0, Record::len);
+        Ok(match name {
+            "grid_flags" => tree.initial_elements() as usize,
+            "split_sequence" => tree.n_splits(),
+            "class_lists" => match &self.mode {
+                Mode::Classes(b) => 4 * b.n_lists(),
+                _ => 0,
+            },
+            "class_entries" => match &self.mode {
+                Mode::Classes(b) => b.n_entries() as usize,
+                _ => 0,
+            },
+            "history_initial_counts" => self.record.as_ref().map_or(0, |r| r.initial_counts.len()),
+            "history_splits" => self.record.as_ref().map_or(0, |r| rows * r.width()),
+            "history_stress"
+            | "history_n_triangles"
+            | "history_passes"
+            | "history_hit_max_passes"
+            | "history_complete" => rows,
+            other => return Err(unknown(other)),
+        })
+    }
+
+    /// Elements `start..stop` of saved array `name`, in a new buffer.
+    pub fn state_chunk(&self, name: &str, start: usize, stop: usize) -> Result<ArrayBuf> {
+        let len = self.state_len(name)?;
+        if start > stop || stop > len {
+            return Err(Error::IndexOutOfRange {
+                index: stop as u64,
+                len: len as u64,
+            });
+        }
+        let n = stop - start;
+        let tree = self.tree();
+        let slice = |v: &[u64]| ArrayBuf::U64(v[start..stop].to_vec());
+        let record = self.record.as_ref();
+        Ok(match name {
+            "grid_flags" => {
+                ArrayBuf::U8((start..stop).map(|e| grid_flag(tree, e as u32)).collect())
+            }
+            "split_sequence" => {
+                let mut out = zeroed(n)?;
+                tree.split_sequence_into(start, &mut out);
+                ArrayBuf::U32(out)
+            }
+            "class_lists" => match &self.mode {
+                Mode::Classes(b) => slice(&b.export_classes().concat()),
+                _ => ArrayBuf::U64(Vec::new()),
+            },
+            "class_entries" => {
+                let mut out = zeroed(n)?;
+                if let Mode::Classes(b) = &self.mode {
+                    b.export_entries(start as u64, &mut out);
+                }
+                ArrayBuf::U32(out)
+            }
+            _ => {
+                let Some(r) = record else {
+                    return Ok(empty_of(name));
+                };
+                match name {
+                    "history_initial_counts" => slice(&r.initial_counts),
+                    "history_stress" => ArrayBuf::F64(r.stress[start..stop].to_vec()),
+                    "history_n_triangles" => slice(&r.n_triangles),
+                    "history_passes" => slice(&r.passes),
+                    "history_hit_max_passes" => {
+                        ArrayBuf::U8(r.hit_max_passes[start..stop].to_vec())
+                    }
+                    "history_complete" => ArrayBuf::U8(r.complete[start..stop].to_vec()),
+                    _ => ArrayBuf::U64(r.splits_range(r.width(), start, stop)?),
+                }
+            }
+        })
+    }
+
+    /// Rebuild an engine from a saved state (see the module doc). Every failure is an
+    /// [`Error::InvalidState`] naming the field at fault, or a parameter error naming the
+    /// parameter; nothing is allocated in proportion to a size that the arrays do not back.
+    pub fn from_state(
+        scalars: &BTreeMap<String, Scalar>,
+        arrays: &BTreeMap<&str, ArrayIn<'_>>,
+    ) -> Result<Engine> {
+        let config = config_from(scalars).map_err(as_state)?;
+        let get = |name: &'static str| {
+            scalars
+                .get(name)
+                .ok_or_else(|| Error::state(name, "missing"))
+        };
+        let int = |name: &'static str| match get(name)? {
+            Scalar::Int(v) => Ok(*v),
+            other => Err(Error::state(
+                name,
+                format!("an integer expected, got {other:?}"),
+            )),
+        };
+        let string = |name: &'static str| match get(name)? {
+            Scalar::Str(v) => Ok(v.clone()),
+            other => Err(Error::state(
+                name,
+                format!("a string expected, got {other:?}"),
+            )),
+        };
+        let small = |name: &'static str, lo: i128, hi: i128| {
+            let v = int(name)?;
+            if (lo..=hi).contains(&v) {
+                Ok(v as i64)
+            } else {
+                Err(Error::state(name, format!("{v} is outside [{lo}, {hi}]")))
+            }
+        };
+        small("grid_i", 1, 4096)?;
+        small("grid_j", 1, 4096)?;
+        let (weibull, stepping, seed) = check_config(&config).map_err(as_state)?;
+        let (i, j) = (config.grid.0 as u32, config.grid.1 as u32);
+        let grid_flags = array_u8(arrays, "grid_flags")?;
+        let minimum = Tree::min_initial_elements(i, j);
+        if (grid_flags.len() as u64) < minimum {
+            return Err(Error::state(
+                "grid_flags",
+                format!(
+                    "{} values for a {i} x {j} grid, which has at least {minimum} elements",
+                    grid_flags.len()
+                ),
+            ));
+        }
+        let splits = array_u32(arrays, "split_sequence")?;
+        let sample = Sample::from_split_sequence(i, j, splits)?;
+        let tree = sample.tree();
+        if grid_flags.len() != tree.initial_elements() as usize
+            || (0..grid_flags.len()).any(|e| grid_flags[e] != grid_flag(tree, e as u32))
+        {
+            return Err(Error::state(
+                "grid_flags",
+                "the initial grid differs from this grid's derivation",
+            ));
+        }
+        let mode = restore_mode(&config, &sample, &weibull, scalars, arrays).map_err(as_state)?;
+        let rng = restore_rng(
+            &string("rng_seed")?,
+            int("rng_stream")?,
+            int("rng_word_pos")?,
+        )?;
+        let mut engine = Engine {
+            sample,
+            weibull,
+            rng,
+            mode,
+            stepping,
+            seed,
+            record: None,
+            damaged: false,
+        };
+        let record = match get("record")? {
+            Scalar::Bool(true) => {
+                let first = engine.initial_stress()?;
+                let width = small("record_width", 0, 1 << 16)? as usize;
+                let capped_at = match get("capped_at")? {
+                    Scalar::Null => None,
+                    Scalar::Int(v) if *v >= 0 && *v <= i128::from(u32::MAX) => Some(*v as u64),
+                    other => return Err(Error::state("capped_at", format!("{other:?}"))),
+                };
+                let stopped_by = StopReason::parse(&string("stopped_by")?)
+                    .map_err(|e| Error::state("stopped_by", e.to_string()))?;
+                let initial = array_u64(arrays, "history_initial_counts")?;
+                let mut initial_counts = Vec::new();
+                try_grow(&mut initial_counts, initial.len())?;
+                initial_counts.extend_from_slice(initial);
+                Some(Record::restore(
+                    first,
+                    stepping.factor,
+                    initial_counts,
+                    RowsIn {
+                        stress: array_f64(arrays, "history_stress")?,
+                        n_triangles: array_u64(arrays, "history_n_triangles")?,
+                        passes: array_u64(arrays, "history_passes")?,
+                        hit_max_passes: array_u8(arrays, "history_hit_max_passes")?,
+                        complete: array_u8(arrays, "history_complete")?,
+                        splits: array_u64(arrays, "history_splits")?,
+                    },
+                    width,
+                    stopped_by,
+                    capped_at,
+                    &engine.tree().counts_by_order(),
+                )?)
+            }
+            Scalar::Bool(false) => {
+                for (name, _) in ARRAYS.iter().filter(|(n, _)| n.starts_with("history_")) {
+                    if arrays.get(name).is_some_and(|a| !a.is_empty()) {
+                        return Err(Error::state(name, "rows without a record"));
+                    }
+                }
+                None
+            }
+            other => {
+                return Err(Error::state(
+                    "record",
+                    format!("a boolean expected, got {other:?}"),
+                ))
+            }
+        };
+        engine.record = record;
+        Ok(engine)
+    }
+}
+
+impl ArrayIn<'_> {
+    pub fn len(&self) -> usize {
+        match self {
+            ArrayIn::U8(a) => a.len(),
+            ArrayIn::U32(a) => a.len(),
+            ArrayIn::U64(a) => a.len(),
+            ArrayIn::F64(a) => a.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The parameters of a new engine, by the names of [`Engine::state_scalars`] (a missing
+/// `stepping`, or a null one, is the formulation's default). Not range-checked: that is
+/// [`Engine::new`]'s work.
+pub fn config_from(scalars: &BTreeMap<String, Scalar>) -> Result<Config> {
+    let get = |name: &'static str| {
+        scalars
+            .get(name)
+            .ok_or_else(|| Error::parameter(name, "given", "nothing"))
+    };
+    let wrong =
+        |name: &'static str, what: &str, v: &Scalar| Error::parameter(name, what, format!("{v:?}"));
+    let int = |name: &'static str| match get(name)? {
+        Scalar::Int(v) => {
+            i64::try_from(*v).map_err(|_| wrong(name, "a 64-bit integer", &Scalar::Int(*v)))
+        }
+        v => Err(wrong(name, "an integer", v)),
+    };
+    let float = |name: &'static str| match get(name)? {
+        Scalar::Float(v) => Ok(*v),
+        Scalar::Int(v) => Ok(*v as f64),
+        v => Err(wrong(name, "a real number", v)),
+    };
+    let string = |name: &'static str| match get(name)? {
+        Scalar::Str(v) => Ok(v.clone()),
+        v => Err(wrong(name, "a string", v)),
+    };
+    Ok(Config {
+        grid: (int("grid_i")?, int("grid_j")?),
+        m: float("m")?,
+        a: float("a")?,
+        sigma0: float("sigma0")?,
+        seed: match get("seed")? {
+            Scalar::Int(v) => *v,
+            v => return Err(wrong("seed", "an integer", v)),
+        },
+        initial_survival: float("initial_survival")?,
+        factor: float("factor")?,
+        tolerance: float("tolerance")?,
+        max_passes: int("max_passes")?,
+        snapshot_every: int("snapshot_every")?,
+        sampler: string("sampler")?,
+        strength: string("strength")?,
+        stepping: match scalars.get("stepping") {
+            None | Some(Scalar::Null) => None,
+            Some(_) => Some(string("stepping")?),
+        },
+    })
+}
+
+/// A parameter out of range in a saved state is a fault of the state, named by the parameter.
+fn as_state(e: Error) -> Error {
+    match e {
+        Error::InvalidParameter { name, allowed, got } => {
+            Error::state(name, format!("must be {allowed}, got {got}"))
+        }
+        other => other,
+    }
+}
+
+/// F of initial element `e` as the grid derivation left it.
+fn grid_flag(tree: &Tree, e: u32) -> u8 {
+    let f = tree.flag(e);
+    if f == SPLIT && tree.child0(e) >= tree.initial_elements() {
+        IN_SAMPLE
+    } else {
+        f
+    }
+}
+
+fn zeroed<T: Copy + Default>(n: usize) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    try_grow(&mut v, n)?;
+    v.resize(n, T::default());
+    Ok(v)
+}
+
+fn unknown(name: &str) -> Error {
+    Error::state(
+        "arrays",
+        format!("{name:?} is not an array of the saved state"),
+    )
+}
+
+fn empty_of(name: &str) -> ArrayBuf {
+    match ARRAYS.iter().find(|(n, _)| *n == name).map(|(_, d)| *d) {
+        Some(Dtype::U8) => ArrayBuf::U8(Vec::new()),
+        Some(Dtype::U32) => ArrayBuf::U32(Vec::new()),
+        Some(Dtype::F64) => ArrayBuf::F64(Vec::new()),
+        _ => ArrayBuf::U64(Vec::new()),
+    }
+}
+
+macro_rules! typed_array {
+    ($fn:ident, $variant:ident, $t:ty) => {
+        fn $fn<'a>(arrays: &BTreeMap<&str, ArrayIn<'a>>, name: &'static str) -> Result<&'a [$t]> {
+            match arrays.get(name) {
+                None => Ok(&[]),
+                Some(ArrayIn::$variant(a)) => Ok(a),
+                Some(_) => Err(Error::state(name, "wrong element type")),
+            }
+        }
+    };
+}
+typed_array!(array_u8, U8, u8);
+typed_array!(array_u32, U32, u32);
+typed_array!(array_u64, U64, u64);
+typed_array!(array_f64, F64, f64);
+
+fn restore_mode(
+    config: &Config,
+    sample: &Sample,
+    weibull: &crate::weibull::Weibull,
+    scalars: &BTreeMap<String, Scalar>,
+    arrays: &BTreeMap<&str, ArrayIn<'_>>,
+) -> Result<Mode> {
+    let tree = sample.tree();
+    let lists = array_u64(arrays, "class_lists")?;
+    let entries = array_u32(arrays, "class_entries")?;
+    let quenched = (
+        scalars.get("quenched_seed_key"),
+        scalars.get("quenched_stress"),
+    );
+    let names = (
+        config.sampler.as_str(),
+        config.strength.as_str(),
+        config.stepping.as_deref().unwrap_or(""),
+    );
+    let is_classes = names == ("classes", "paper", "increments");
+    if !is_classes && (!lists.is_empty() || !entries.is_empty()) {
+        return Err(Error::state(
+            "class_lists",
+            "lists for a sampler that keeps none",
+        ));
+    }
+    let is_quenched = config.strength == "quenched";
+    if !is_quenched && !matches!(quenched, (Some(Scalar::Null), Some(Scalar::Null))) {
+        return Err(Error::state(
+            "quenched_seed_key",
+            "thresholds for a sample with the paper's strengths",
+        ));
+    }
+    let restored = |weibull| -> Result<Quenched> {
+        let key = match quenched.0 {
+            Some(Scalar::Int(k)) if (0..=i128::from(u64::MAX)).contains(k) => *k as u64,
+            other => return Err(Error::state("quenched_seed_key", format!("{other:?}"))),
+        };
+        let stress = match quenched.1 {
+            Some(Scalar::Float(s)) if s.is_finite() && (0.0..=1e300).contains(s) => *s,
+            other => return Err(Error::state("quenched_stress", format!("{other:?}"))),
+        };
+        Quenched::restore(tree, weibull, key, stress)
+    };
+    Ok(match names {
+        ("paper", "paper", "increments") => Mode::Paper(LeafList::default()),
+        ("classes", "paper", "increments") => {
+            if lists.len() % 4 != 0 {
+                return Err(Error::state("class_lists", "not a whole number of classes"));
+            }
+            let classes: Vec<[u64; 4]> = lists
+                .chunks_exact(4)
+                .map(|c| [c[0], c[1], c[2], c[3]])
+                .collect();
+            Mode::Classes(ClassBuckets::import(tree, &classes, entries)?)
+        }
+        ("paper", "quenched", "continuous") => Mode::Events(restored(weibull)?),
+        ("paper", "quenched", "increments") => Mode::Batches(restored(weibull)?),
+        (sampler, strength, stepping) => {
+            return Err(Error::state(
+                "sampler",
+                format!("no formulation is sampler={sampler:?}, strength={strength:?}, stepping={stepping:?}"),
+            ))
+        }
+    })
+}
+
+fn restore_rng(seed_hex: &str, stream: i128, word_pos: i128) -> Result<ChaCha8Rng> {
+    let bad = |why: &str| Error::state("rng_seed", why.to_string());
+    if seed_hex.len() != 64 || !seed_hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(bad("not 64 hexadecimal digits"));
+    }
+    let mut seed = [0u8; 32];
+    for (k, byte) in seed.iter_mut().enumerate() {
+        *byte = u8::from_str_radix(&seed_hex[2 * k..2 * k + 2], 16)
+            .map_err(|_| bad("not hexadecimal"))?;
+    }
+    let stream =
+        u64::try_from(stream).map_err(|_| Error::state("rng_stream", format!("{stream}")))?;
+    // The generator's position is a 68-bit word counter.
+    if !(0..1i128 << 68).contains(&word_pos) {
+        return Err(Error::state(
+            "rng_word_pos",
+            format!("{word_pos} is outside [0, 2^68)"),
+        ));
+    }
+    let mut rng = ChaCha8Rng::from_seed(seed);
+    rng.set_stream(stream);
+    rng.set_word_pos(word_pos as u128);
+    Ok(rng)
+}
