@@ -1,0 +1,175 @@
+"""Valid input never aborts the interpreter, never loops for ever and never corrupts a sample:
+allocations that fail are `CapacityError` (a MemoryError), runs that cannot progress are
+ValueErrors, a sample used from two threads at once says it is busy, and parameters of the
+wrong type are TypeErrors naming the parameter."""
+
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import fractalcrush as fc
+from fractalcrush import Sample
+
+
+def run_capped(body: str, limit_mb: int) -> subprocess.CompletedProcess:
+    """Run `body` in a fresh interpreter whose address space is capped at `limit_mb` above
+    what it holds once fractalcrush is imported."""
+    script = textwrap.dedent(
+        f"""
+        import resource
+        import fractalcrush as fc
+        from fractalcrush import Sample
+        vm = int(open("/proc/self/status").read().split("VmSize:")[1].split()[0]) * 1024
+        limit = vm + {limit_mb} * 2**20
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        """
+    ) + textwrap.dedent(body)
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+
+
+def test_a_grid_too_large_for_the_memory_is_a_memory_error():
+    out = run_capped(
+        """
+        try:
+            Sample(grid=(4096, 4096))
+        except fc.CapacityError as e:
+            assert isinstance(e, MemoryError)
+            print("refused:", e)
+        """,
+        limit_mb=1024,
+    )
+    assert out.returncode == 0 and "refused: could not allocate" in out.stdout, out.stderr
+
+
+def test_a_compression_beyond_the_memory_is_a_memory_error_and_the_sample_says_so():
+    out = run_capped(
+        """
+        s = Sample(sampler="classes")
+        try:
+            s.compress(until_stress=1e3, max_triangles=2**31 - 1)
+        except fc.CapacityError as e:
+            print("refused:", e)
+        try:
+            s.compress(increments=1)
+        except RuntimeError as e:
+            print("then:", e)
+        """,
+        limit_mb=400,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "refused: could not allocate" in out.stdout
+    assert "then: an allocation failed part-way" in out.stdout
+
+
+def test_a_factor_that_cannot_move_the_stress_is_a_value_error():
+    tiny = 1 + 2**-52
+    with pytest.raises(ValueError, match="raise factor"):
+        Sample(strength="quenched", factor=tiny).compress(until_triangles=1000)
+    with pytest.raises(ValueError, match="raise factor"):
+        Sample(factor=tiny).compress(until_stress=10.0)
+    s = Sample(strength="quenched", stepping="increments", factor=tiny)
+    with pytest.raises(ValueError, match="raise factor"):
+        s.compress(until_triangles=1000)
+    assert s.history.n_triangles[-1:].tolist() in ([], [s.n_in_sample])  # record intact
+
+
+def test_a_second_thread_is_told_the_sample_is_busy():
+    s = Sample(sampler="classes", seed=5)
+    errors, histories = [], []
+    started = threading.Event()
+
+    def compress():
+        started.set()
+        s.compress(until_triangles=3_000_000)
+
+    worker = threading.Thread(target=compress)
+    worker.start()
+    started.wait()
+    deadline = time.monotonic() + 60
+    while worker.is_alive() and time.monotonic() < deadline:
+        for action in (lambda: s.compress(increments=1), lambda: s.save("/nonexistent/x")):
+            try:
+                action()
+            except fc.SampleBusyError as e:
+                errors.append(str(e))
+        try:
+            h = s.history
+            histories.append(h)
+        except fc.SampleBusyError:
+            pass
+        for attr in ("n_in_sample", "flags"):
+            try:
+                getattr(s, attr)
+            except fc.SampleBusyError as e:
+                errors.append(str(e))
+        time.sleep(0.001)
+    worker.join()
+    assert errors and all("sample is busy" in e for e in errors)
+    for h in histories:  # every history seen meanwhile is whole
+        n = len(h)
+        assert h.n_triangles.shape == h.stress.shape == h.passes.shape == (n,)
+        assert h.splits.shape[0] == n
+        assert h.counts(None)[-1].sum() == (h.n_triangles[-1] if n else h.initial_counts.sum())
+    assert s.history.n_triangles[-1] == s.n_in_sample >= 3_000_000
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"m": "5"}, "m"),
+        ({"a": "4"}, "a"),
+        ({"m": True}, "m"),
+        ({"sigma0": np.bool_(True)}, "sigma0"),
+        ({"factor": None}, "factor"),
+        ({"seed": 1.5}, "seed"),
+        ({"grid": ("5", 5)}, "grid columns i"),
+        ({"sampler": 1}, "sampler"),
+    ],
+)
+def test_parameters_of_the_wrong_type_are_type_errors(kwargs, name):
+    with pytest.raises(TypeError, match=f"^{name} must be"):
+        Sample(**kwargs)
+
+
+def test_numpy_reals_and_integers_are_accepted():
+    s = Sample(grid=(np.int64(5), np.int32(5)), m=np.float32(5.0), a=np.int64(4), seed=np.uint64(0))
+    assert (s.grid, s.m, s.a, s.seed) == ((5, 5), 5.0, 4.0, 0)
+    assert s.compress(until_stress=np.float64(0.5)).stopped_by == "until_stress"
+
+
+def test_compress_and_index_arguments_are_checked_for_type():
+    s = Sample()
+    with pytest.raises(TypeError, match="until_stress"):
+        s.compress(until_stress="1")
+    with pytest.raises(TypeError, match="until_triangles"):
+        s.compress(until_triangles=1e4)
+    with pytest.raises(TypeError, match="one-dimensional sequence of integers"):
+        s.search_coordination([96.9])  # would have been truncated to 96
+    with pytest.raises(TypeError, match="one-dimensional"):
+        s.search_coordination(s.leaves().reshape(5, 10))  # would have been flattened
+    leaves = s.leaves()
+    np.testing.assert_array_equal(s.search_coordination(leaves), s.coordination[leaves])
+
+
+def test_the_smallest_initial_survival_gives_its_first_stress():
+    s = Sample(initial_survival=1e-17)
+    assert s.initial_stress() == pytest.approx((-np.log(1e-17)) ** (1 / 5), rel=1e-14)
+    with pytest.raises(ValueError, match="initial_survival"):
+        Sample(initial_survival=1e-17, m=0.001).compress(increments=1)
+
+
+def test_the_version_is_the_crates():
+    import tomllib
+    from pathlib import Path
+
+    cargo = Path(__file__).resolve().parent.parent / "Cargo.toml"
+    if cargo.exists():  # the source tree, not an installed wheel elsewhere
+        assert fc.__version__ == tomllib.loads(cargo.read_text())["package"]["version"]
+    from importlib.metadata import version
+
+    assert version("fractalcrush") == fc.__version__
