@@ -20,7 +20,7 @@ from ._core import (
     NotInSampleError,
 )
 from ._store import SampleFileError
-from .history import FractalFit, History
+from .history import FractalFit, History, ModelWarning
 from .sample import PRESETS, CapacityWarning, Sample
 
 __version__ = "0.1.0"
@@ -35,6 +35,7 @@ __all__ = [
     "CapacityWarning",
     "FractalFit",
     "History",
+    "ModelWarning",
     "NotInSampleError",
     "Sample",
     "SampleFileError",

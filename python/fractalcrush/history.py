@@ -9,11 +9,21 @@ it can be recomputed for other parameters (say another ``K``) without re-running
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["DEFAULT_K", "DEFAULT_E0", "FractalFit", "History"]
+__all__ = [
+    "DEFAULT_K",
+    "DEFAULT_E0",
+    "FRACTAL_MAX_DIMENSION",
+    "FRACTAL_MIN_ORDERS",
+    "FRACTAL_MIN_R2",
+    "FractalFit",
+    "History",
+    "ModelWarning",
+]
 
 #: Default ``e0`` of eq. (10): the paper's arbitrary initial void ratio.
 DEFAULT_E0 = 0.7
@@ -22,12 +32,36 @@ DEFAULT_E0 = 0.7
 #: range of crushed sands; see ``docs/model.md``.
 DEFAULT_K = 5e-4
 
+#: A fit is a fractal dimension only if ``0 < D <= FRACTAL_MAX_DIMENSION``: the particles of a
+#: planar sample fill at most its area, so a power law ``N(≥ d) ∝ d^−D`` steeper than ``d^−2``
+#: cannot hold over a range of sizes that reaches zero (docs/model.md).
+FRACTAL_MAX_DIMENSION = 2.0
+#: ... and only if its R² is at least this. A cumulative count is smooth and monotone, so even a
+#: curved ``log N`` gives R² of 0.8–0.95 (a = 0 and a = 1 give those); the paper's scene gives
+#: 0.987 or more from 500 triangles on (docs/model.md).
+FRACTAL_MIN_R2 = 0.97
+#: ... and only if at least this many size orders of the fit hold a triangle: 5 orders span a
+#: factor 4 in size, and leave 3 degrees of freedom to a straight line.
+FRACTAL_MIN_ORDERS = 5
+
+
+class ModelWarning(UserWarning):
+    """The model has been driven past where it means anything (e.g. eq. (10) giving a negative
+    void ratio); the numbers are still returned, and the warning says from where."""
+
 
 @dataclass(frozen=True)
 class FractalFit:
     """Least-squares fit of ``log N(≥ d) = c − D log d`` over the size orders ``r_min … r_max``
     (sizes ``d_max = d0 2^(−r_min/2)`` down to ``d_min``). ``dimension`` is ``D``; ``r2`` the
-    coefficient of determination; ``points`` the number of size orders in the fit."""
+    coefficient of determination; ``points`` the number of size orders in the fit, of which
+    ``populated`` hold at least one triangle.
+
+    ``is_fractal`` says whether the fit is a fractal dimension at all: False when D falls
+    outside ``(0, FRACTAL_MAX_DIMENSION]``, R² is below `FRACTAL_MIN_R2`, or fewer than
+    `FRACTAL_MIN_ORDERS` size orders are populated in the range; ``reason`` then says which
+    (``""`` when it is fractal). With fewer than two size orders there is no line at all and
+    ``dimension``, ``intercept`` and ``r2`` are NaN."""
 
     dimension: float
     intercept: float
@@ -37,10 +71,35 @@ class FractalFit:
     d_max: float
     points: int
     r2: float
+    populated: int = -1
+    is_fractal: bool = field(init=False)
+    reason: str = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.populated < 0:
+            object.__setattr__(self, "populated", self.points)
+        why = []
+        if self.populated < FRACTAL_MIN_ORDERS:
+            word = "order holds" if self.populated == 1 else "orders hold"
+            why.append(
+                f"{self.populated} size {word} triangles in the fit, fewer than "
+                f"{FRACTAL_MIN_ORDERS}"
+            )
+        if math.isfinite(self.dimension) and not 0.0 < self.dimension <= FRACTAL_MAX_DIMENSION:
+            why.append(
+                f"the slope gives D = {self.dimension:.3g}, outside (0, {FRACTAL_MAX_DIMENSION:g}]"
+            )
+        if math.isfinite(self.r2) and self.r2 < FRACTAL_MIN_R2:
+            why.append(f"R² = {self.r2:.3f}, below {FRACTAL_MIN_R2:g}")
+        object.__setattr__(self, "reason", "; ".join(why))
+        object.__setattr__(self, "is_fractal", not why)
 
     def __str__(self) -> str:
+        where = f"size orders {self.r_min}..{self.r_max}"
+        if not self.is_fractal:
+            return f"no fractal range ({self.reason}; fit over {where})"
         return (
-            f"D = {self.dimension:.3f} (fit over size orders {self.r_min}..{self.r_max}, "
+            f"D = {self.dimension:.3f} (fit over {where}, "
             f"d = {self.d_min:.3g}..{self.d_max:.3g}, {self.points} points, R² = {self.r2:.4f})"
         )
 
@@ -120,8 +179,9 @@ class History:
         return self.d0 * np.exp2(-self.size_orders / 2.0)
 
     def counts(self, increment: int | None = None) -> np.ndarray:
-        """Triangles per size order after `increment` (negative counts from the end; ``None``:
-        every state, shape ``(n + 1, R)`` with row 0 the initial sample). A split of order r
+        """Triangles per size order after `increment` (negative counts from the end, and -1 of a
+        history with no increment is the initial sample; ``None``: every state, shape
+        ``(n + 1, R)`` with row 0 the initial sample). A split of order r
         removes one triangle of order r and adds two of order r + 1. Computed once from
         `splits` and kept (read-only)."""
         states = self._states()
@@ -178,14 +238,20 @@ class History:
         finer = np.cumsum(mass[::-1])[::-1]
         return self.sizes, 100.0 * finer / mass.sum()
 
-    def dxx(self, percent: float, increment: int | None = None) -> np.ndarray | float:
+    def dxx(
+        self, percent: float, increment: int | None = None, *, initial: bool = False
+    ) -> np.ndarray | float:
         """Size ``d_xx`` than which ``percent`` % by mass is finer, interpolated linearly in
         ``log d`` between size orders (``d60``, ``d10``: percent = 60, 10). When the finest
         class alone holds more than ``percent`` %, its size is returned. ``increment=None``
-        gives the value after every increment."""
+        gives the value after every increment, preceded by that of the initial sample if
+        ``initial``."""
         if not 0.0 < percent < 100.0:
             raise ValueError(f"percent must be in (0, 100), got {percent!r}")
-        states = self._states()[1:] if increment is None else self.counts(increment)[None, :]
+        if increment is None:
+            states = self._states() if initial else self._states()[1:]
+        else:
+            states = self.counts(increment)[None, :]
         if len(states) == 0:
             return np.zeros(0)
         d = self.sizes
@@ -206,20 +272,52 @@ class History:
         out = np.exp(out)
         return out if increment is None else float(out[0])
 
-    def uniformity_coefficient(self) -> np.ndarray:
-        """``U_c = d60 / d10`` by mass after every increment (Figure 13(f))."""
-        return self.dxx(60.0) / self.dxx(10.0)
+    def uniformity_coefficient(self, *, initial: bool = False) -> np.ndarray:
+        """``U_c = d60 / d10`` by mass after every increment (Figure 13(f)); ``initial``: the
+        initial sample's first."""
+        return self.dxx(60.0, initial=initial) / self.dxx(10.0, initial=initial)
 
-    def d10_ratio(self) -> np.ndarray:
-        """``d10 / d0`` after every increment (Figure 13(g) plots its log2)."""
-        return self.dxx(10.0) / self.d0
+    def d10_ratio(self, *, initial: bool = False) -> np.ndarray:
+        """``d10 / d0`` after every increment (Figure 13(g) plots its log2); ``initial``: the
+        initial sample's first."""
+        return self.dxx(10.0, initial=initial) / self.d0
 
     # -- void ratio (eq. (10)) --------------------------------------------------------------
-    def void_ratio(self, k: float = DEFAULT_K, e0: float = DEFAULT_E0) -> np.ndarray:
+    def void_ratio(
+        self, k: float = DEFAULT_K, e0: float = DEFAULT_E0, *, initial: bool = False
+    ) -> np.ndarray:
         """Void ratio after every increment by the work equation, eq. (10):
         ``e ← e − (K / σ) Σ_r B_r (d_r / d0)`` per increment, from ``e0``. ``K`` has the unit of
         stress; sizes are relative to ``d0``. The model predicts changes only: ``e0`` is
-        arbitrary (paper: 0.7)."""
+        arbitrary (paper: 0.7). ``initial=True`` puts ``e0``, the initial state, first
+        (``n + 1`` values, aligned with the rows of `counts`).
+
+        Eq. (10) knows no end: crushed far enough (or with a large ``K``) it drives ``e`` below
+        0, where a void ratio means nothing. The values are still returned, with a
+        `ModelWarning` saying at which increment and stress (`void_ratio_exhausted`)."""
+        e = self._void_ratio(k, e0)
+        end = _first_negative(e)
+        if end is not None:
+            warnings.warn(
+                ModelWarning(
+                    f"eq. (10) drives the void ratio below 0 at increment {end + 1}, stress "
+                    f"{self.stress[end]:.6g} (e = {e[end]:.4g}, K = {k:g}, e0 = {e0:g}): the "
+                    "work equation has reached its end, and the void ratios beyond mean nothing"
+                ),
+                stacklevel=2,
+            )
+        return np.concatenate([[float(e0)], e]) if initial else e
+
+    def void_ratio_exhausted(self, k: float = DEFAULT_K, e0: float = DEFAULT_E0) -> int | None:
+        """Index of the first increment after which eq. (10) gives ``e < 0`` for this ``K`` and
+        ``e0`` (its stress is ``stress[i]``), or None if it never does. Warns of nothing."""
+        return _first_negative(self._void_ratio(k, e0))
+
+    def _void_ratio(self, k: float, e0: float) -> np.ndarray:
+        if isinstance(k, bool) or not isinstance(k, (int, float, np.integer, np.floating)):
+            raise TypeError(f"k (K of eq. (10)) must be a real number, got {k!r}")
+        if isinstance(e0, bool) or not isinstance(e0, (int, float, np.integer, np.floating)):
+            raise TypeError(f"e0 must be a real number, got {e0!r}")
         if not (math.isfinite(k) and k >= 0):
             raise ValueError(f"k (K of eq. (10)) must be a finite number >= 0, got {k!r}")
         if not math.isfinite(e0):
@@ -233,22 +331,50 @@ class History:
     ) -> FractalFit:
         """Fractal dimension ``D``: minus the slope of ``log N(≥ d)`` against ``log d``
         (Figure 13(b), (c)), fitted by least squares over the size orders ``fit = (r_min,
-        r_max)`` inclusive. By default the fit spans every order from 0 to the order of
-        ``d10``: finer than that the classes are still filling, and their counts fall away
-        from the power law."""
+        r_max)`` inclusive. By default the fit spans every order from the largest populated
+        one to the order of ``d10``: finer than that the classes are still filling, and their
+        counts fall away from the power law.
+
+        A fit is always returned, but it is a fractal dimension only if
+        ``FractalFit.is_fractal``: D in (0, 2], R² of at least `FRACTAL_MIN_R2`, at least
+        `FRACTAL_MIN_ORDERS` populated size orders; otherwise ``FractalFit.reason`` says why.
+        A `fit` reaching outside the populated size orders (from the largest to the smallest
+        order holding a triangle) is a ValueError naming them. ``increment=-1`` of a history
+        with no increment is the initial sample."""
+        counts = self.counts(increment)
         d, n = self.number_larger(increment)
-        present = np.nonzero(self.counts(increment))[0]
+        present = np.nonzero(counts)[0]
+        lo, hi = int(present[0]), int(present[-1])
         if fit is None:
             r10 = int(np.argmin(np.abs(d - self.dxx(10.0, increment))))
-            fit = (int(present[0]), max(r10, int(present[0]) + 1))
-        r_min, r_max = (int(fit[0]), int(fit[1]))
-        if not 0 <= r_min < r_max:
-            raise ValueError(f"fit must be (r_min, r_max) with 0 <= r_min < r_max, got {fit!r}")
-        sel = np.arange(r_min, min(r_max, len(d) - 1) + 1)
+            r_min, r_max = lo, min(max(r10, lo + 1), hi)
+        else:
+            try:
+                r_min, r_max = (int(fit[0]), int(fit[1]))
+            except (TypeError, ValueError, IndexError):
+                raise TypeError(f"fit must be (r_min, r_max), two integers, got {fit!r}") from None
+            if not 0 <= r_min < r_max:
+                raise ValueError(f"fit must be (r_min, r_max) with 0 <= r_min < r_max, got {fit!r}")
+            if r_min < lo or r_max > hi:
+                raise ValueError(
+                    f"fit {fit!r} reaches outside the populated size orders {lo}..{hi} "
+                    "(from the largest to the smallest holding a triangle): fit within them"
+                )
+        sel = np.arange(r_min, max(r_min, min(r_max, len(d) - 1)) + 1)
         sel = sel[n[sel] > 0]
-        if len(sel) < 2:
-            raise ValueError(
-                f"fit range {fit} holds {len(sel)} populated size orders; at least 2 are needed"
+        populated = int(np.count_nonzero(counts[sel]))
+        if populated < 2:
+            # one size order: no line to fit, and nothing to call a dimension
+            return FractalFit(
+                dimension=math.nan,
+                intercept=math.nan,
+                r_min=r_min,
+                r_max=r_max,
+                d_min=float(d[min(r_max, len(d) - 1)]),
+                d_max=float(d[r_min]),
+                points=len(sel),
+                r2=math.nan,
+                populated=populated,
             )
         x, y = np.log(d[sel]), np.log(n[sel].astype(float))
         slope, intercept = np.polyfit(x, y, 1)
@@ -264,7 +390,13 @@ class History:
             d_max=float(d[sel[0]]),
             points=len(sel),
             r2=r2,
+            populated=populated,
         )
+
+
+def _first_negative(e: np.ndarray) -> int | None:
+    below = np.flatnonzero(e < 0.0)
+    return int(below[0]) if len(below) else None
 
 
 def _pad(a: np.ndarray, width: int) -> np.ndarray:
@@ -274,6 +406,8 @@ def _pad(a: np.ndarray, width: int) -> np.ndarray:
 
 
 def _state_index(increment: int, n: int) -> int:
+    if n == 0 and increment == -1:
+        return 0  # the latest state of a history with no increment: the initial sample
     if not -n <= increment < n:
         raise IndexError(f"increment {increment} out of range for a history of {n} increments")
     return (increment % n) + 1
