@@ -34,17 +34,25 @@ def test_run_writes_every_output(tmp_path):
     final = meta["final"]
     assert final["n_triangles"] >= 4000 and final["stopped_by"] == "until_triangles"
     assert sum(final["counts_by_size_order"]) == final["n_triangles"]
-    assert final["fractal_dimension"]["dimension"] > 0
+    assert final["fractal_dimension"]["is_fractal"] is True
+    assert 0 < final["fractal_dimension"]["dimension"] <= 2
     with open(out / "history.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == final["increments"]
+    # row 0 is the initial sample, unloaded: 48 triangles of order 0, e = e0, U_c = 1
+    assert len(rows) == final["increments"] + 1
+    first = rows[0]
+    assert (first["increment"], first["stress"], first["n_triangles"]) == ("0", "0.0", "48")
+    assert float(first["void_ratio"]) == 0.7 and float(first["uniformity_coefficient"]) == 1.0
+    assert first["fractured"] == "0" and first["splits_r0"] == "0"
     for col in ("stress", "n_triangles", "passes", "void_ratio", "uniformity_coefficient"):
         assert col in rows[0]
     assert int(rows[-1]["n_triangles"]) == final["n_triangles"]
+    assert [int(r["increment"]) for r in rows] == list(range(len(rows)))
     npz = np.load(out / "history.npz")
     assert npz["splits"].shape[0] == final["increments"]
-    np.testing.assert_allclose(npz["stress"], [float(r["stress"]) for r in rows])
+    np.testing.assert_allclose(npz["stress"], [float(r["stress"]) for r in rows[1:]])
     assert "results in" in r.stdout
+    assert not (out / ".fractalcrush.lock").exists()  # released at the end
 
 
 def test_help_gives_units_and_defaults():

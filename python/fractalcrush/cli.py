@@ -1,23 +1,35 @@
 """Command line of fractalcrush.
 
     fractalcrush run [options]      run a scene (default: the paper's) and write its results
-    fractalcrush resume DIR         continue a run from its checkpoint
+    fractalcrush resume DIR         continue a run from its checkpoint, or extend a finished one
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
 fractured triangles), ``figure13.png`` (the seven panels of the paper's Figure 13),
-``history.csv`` and ``history.npz`` (one row per stress increment), ``run.json`` (every
-parameter, the seed, the package version, the wall time, the final counts) and
-``checkpoint.fcs`` (the whole sample, for `resume`).
+``history.csv`` (the initial state, then one row per stress increment), ``history.npz`` (the
+raw record, one row per increment), ``run.json`` (every parameter, the seed, the package
+version, the wall time, the final state) and ``checkpoint.fcs`` (the whole sample, for
+`resume`). ``docs/outputs.md`` lists every column and key with its unit and equation.
+
+Every failure is one line on stderr and exit status 2, and the arguments are checked before
+anything is written. A folder belongs to one run: a lock file (``.fractalcrush.lock``, holding
+the owner's process id) refuses a second live run, and a folder holding a finished or
+interrupted run is refused unless ``--force``. Ctrl-C at any moment prints one line, exits with
+status 130 and leaves a folder that `resume` completes.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +37,17 @@ import numpy as np
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 CHECKPOINT = "checkpoint.fcs"
+RUN_JSON = "run.json"
+LOCK = ".fractalcrush.lock"
+#: The files a run writes (``--force`` removes these, and only these).
+OUTPUTS = ("figure12.png", "figure13.png", "history.csv", "history.npz", RUN_JSON, CHECKPOINT)
+#: The stopping rules, as run.json's ``stopping`` holds them.
+STOPPING = ("until_triangles", "until_stress", "increments", "max_triangles", "until_void_ratio")
+DEFAULT_UNTIL_TRIANGLES = 130_000
+
+
+class CliError(Exception):
+    """A failure the command line reports as one line and exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -50,6 +73,35 @@ def _grid(text: str) -> tuple[int, int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"grid must look like 5x5, got {text!r}") from None
     return i, j
+
+
+def _stopping_options(g, *, resume: bool) -> None:
+    """The stopping rules, shared by `run` and `resume` (where they extend the run)."""
+    g.add_argument("--until-triangles", type=int, help="stop once the sample has this many")
+    g.add_argument(
+        "--until-stress", type=float, help="stop before exceeding this stress (unit: sigma0)"
+    )
+    g.add_argument(
+        "--increments",
+        type=int,
+        help="stop once the run has made this many increments (counted from its start)",
+    )
+    g.add_argument(
+        "--until-void-ratio",
+        type=float,
+        help="stop after the increment at which the void ratio of eq. (10) (--k, --e0) falls "
+        "to this or below; 0 ends the run where the work equation ends",
+    )
+    g.add_argument(
+        "--max-triangles",
+        type=int,
+        help="memory cap: stop, sample intact, before a pass would exceed it "
+        + (
+            "(default: the run's own cap if it set one, else as for run)"
+            if resume
+            else "(default: max(2 x until-triangles, 10^6), or 10^7 without until-triangles)"
+        ),
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -129,17 +181,11 @@ def _parser() -> argparse.ArgumentParser:
         help="quenched only: continuous (exact, event-driven; the default) or increments "
         "(passes at each stress until none is past its threshold)",
     )
-    g = run.add_argument_group("stopping (default: --until-triangles 130000)")
-    g.add_argument("--until-triangles", type=int, help="stop once the sample has this many")
-    g.add_argument(
-        "--until-stress", type=float, help="stop before exceeding this stress (unit: sigma0)"
-    )
-    g.add_argument("--increments", type=int, help="stop after this many increments")
-    g.add_argument(
-        "--max-triangles",
-        type=int,
-        help="memory cap: stop, sample intact, before a pass would exceed it "
-        "(default: max(2 x until-triangles, 10^6))",
+    _stopping_options(
+        run.add_argument_group(
+            "stopping (default: --until-triangles 130000 when no other rule is given)"
+        ),
+        resume=False,
     )
     g = run.add_argument_group("derived quantities (eq. (10))")
     g.add_argument(
@@ -149,6 +195,11 @@ def _parser() -> argparse.ArgumentParser:
     g = run.add_argument_group("output")
     g.add_argument("--out", type=Path, default=Path("fractalcrush-out"), help="output folder")
     g.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the run already in --out (its outputs are removed; other files stay)",
+    )
+    g.add_argument(
         "--checkpoint-every",
         type=int,
         default=0,
@@ -156,33 +207,80 @@ def _parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     g.add_argument("--quiet", action="store_true", help="no progress bar or summary")
-    res = sub.add_parser("resume", help="continue a run from DIR/checkpoint.fcs")
+    res = sub.add_parser(
+        "resume",
+        help="continue a run from DIR/checkpoint.fcs; with a stopping rule, extend it",
+        formatter_class=_Help,
+    )
     res.add_argument("dir", type=Path, help="the --out folder of an earlier run")
+    _stopping_options(
+        res.add_argument_group(
+            "new target (replaces the run's stopping rules; the result is bit-identical to "
+            "a single run to it)"
+        ),
+        resume=True,
+    )
     res.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     res.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     return p
 
 
+class _Session:
+    """What one invocation has done so far: the folder it has made resumable (for the one
+    line printed on Ctrl-C) and the warnings it has shown (each once, as one line)."""
+
+    def __init__(self) -> None:
+        self.out: Path | None = None
+        self.warnings: list[str] = []
+
+    def show(self, message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ARG002
+        text = " ".join(str(message).split())
+        if text not in self.warnings:
+            self.warnings.append(text)
+            print(f"fractalcrush: warning: {text}", file=sys.stderr)
+
+
+#: What `main` reports as one line (anything else is a bug, and keeps its traceback).
+_FAILURES = (CliError, ValueError, TypeError, OverflowError, OSError, MemoryError, RuntimeError)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    session = _Session()
     try:
-        if args.command == "run":
-            return _run(args)
-        return _resume(args)
-    except (ValueError, TypeError, OverflowError, OSError, MemoryError, RuntimeError) as e:
-        print(f"fractalcrush: error: {e}", file=sys.stderr)
-        return EXIT_USAGE if isinstance(e, (ValueError, TypeError)) else 1
+        with warnings.catch_warnings():
+            warnings.simplefilter("always")
+            warnings.showwarning = session.show
+            if args.command == "run":
+                return _run(args, session)
+            return _resume(args, session)
+    except KeyboardInterrupt:
+        if session.out is None:
+            print("fractalcrush: interrupted before anything was written", file=sys.stderr)
+        else:
+            print(
+                f"fractalcrush: interrupted; {session.out} is saved as far as the run got. "
+                f"Continue with: fractalcrush resume {session.out}",
+                file=sys.stderr,
+            )
+        return EXIT_INTERRUPTED
+    except _FAILURES as e:
+        text = " ".join(str(e).split()) or type(e).__name__
+        print(f"fractalcrush: error: {text}", file=sys.stderr)
+        return EXIT_USAGE
 
 
-def _run(args: argparse.Namespace) -> int:
+# -- run and resume -------------------------------------------------------------------------
+def _run(args: argparse.Namespace, session: _Session) -> int:
     from . import __version__
     from .history import DEFAULT_E0, DEFAULT_K
     from .sample import PRESETS, Sample
 
-    if args.until_triangles is None and args.until_stress is None and args.increments is None:
-        args.until_triangles = 130_000
+    stop = _stopping_from(args)
+    if all(stop[k] is None for k in STOPPING if k != "max_triangles"):
+        stop["until_triangles"] = DEFAULT_UNTIL_TRIANGLES
     if args.checkpoint_every < 0:
-        raise ValueError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
+        raise CliError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
     chosen = {
         k: v
         for k, v in {
@@ -206,66 +304,174 @@ def _run(args: argparse.Namespace) -> int:
         snapshot_every=args.snapshot_every,
         **settings,
     )
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    run = {
-        "command": "fractalcrush run",
-        "package_version": __version__,
-        "preset": args.preset,
-        "parameters": sample.parameters(),
-        "seed": sample.seed,
-        "stopping": {
-            "until_triangles": args.until_triangles,
-            "until_stress": args.until_stress,
-            "increments": args.increments,
-            "max_triangles": args.max_triangles,
-        },
-        "derived": {
-            "k": DEFAULT_K if args.k is None else args.k,
-            "e0": DEFAULT_E0 if args.e0 is None else args.e0,
-        },
-        "checkpoint_every": args.checkpoint_every,
-        "wall_time_s": 0.0,
-        "complete": False,
+    derived = {
+        "k": DEFAULT_K if args.k is None else args.k,
+        "e0": DEFAULT_E0 if args.e0 is None else args.e0,
     }
-    _check_derived(run["derived"])
-    _write_json(out / "run.json", run)
-    return _drive(sample, run, out, quiet=args.quiet, figures=not args.no_figures)
+    _check_derived(derived)
+    _check_stopping(sample, stop, derived)
+    out: Path = args.out
+    _make_folder(out)
+    with _Lock(out):
+        _claim(out, force=args.force)
+        _remove_stale(out)
+        run = {
+            "command": "fractalcrush run",
+            "package_version": __version__,
+            "preset": args.preset,
+            "parameters": sample.parameters(),
+            "seed": sample.seed,
+            "stopping": stop,
+            "derived": derived,
+            "checkpoint_every": args.checkpoint_every,
+            "wall_time_s": 0.0,
+            "complete": False,
+        }
+        # The folder is resumable from here on: the record first (from its parameters alone
+        # `resume` can start the run again, to the same result), then a checkpoint.
+        session.out = out
+        with _held_interrupt():
+            _write_json(out / RUN_JSON, run)
+            _save(sample, out)
+        return _drive(sample, run, out, session, quiet=args.quiet, figures=not args.no_figures)
 
 
-def _resume(args: argparse.Namespace) -> int:
+def _resume(args: argparse.Namespace, session: _Session) -> int:
+    out: Path = args.dir
+    if not out.exists():
+        raise CliError(f"{out}: no such folder")
+    if not out.is_dir():
+        raise CliError(f"{out} is a file, not the folder of a run")
+    with _Lock(out):
+        run = _read_run(out)
+        target = _stopping_from(args)
+        extend = any(target[k] is not None for k in STOPPING if k != "max_triangles")
+        if not extend and target["max_triangles"] is not None:
+            raise CliError(
+                "--max-triangles on resume goes with a new target (--until-triangles, "
+                "--until-stress, --increments or --until-void-ratio)"
+            )
+        if run.get("complete") is True and not extend:
+            f = run.get("final") or {}
+            print(
+                f"fractalcrush: {out} is finished (stopped by {f.get('stopped_by', '?')} with "
+                f"{f.get('n_triangles', '?')} triangles after {f.get('increments', '?')} "
+                "increments); nothing changed. Give --until-triangles, --until-stress, "
+                "--increments or --until-void-ratio to extend it",
+                file=sys.stderr,
+            )
+            return 0
+        _remove_stale(out)
+        sample = _load(out, run)
+        if extend:
+            if target["max_triangles"] is None:
+                target["max_triangles"] = run["stopping"]["max_triangles"]
+            _check_stopping(sample, target, run["derived"])
+            run["stopping"] = target
+            run["complete"] = False
+        session.out = out
+        return _drive(
+            sample,
+            run,
+            out,
+            session,
+            quiet=args.quiet,
+            figures=not args.no_figures,
+            extended=extend,
+        )
+
+
+def _load(out: Path, run: dict):
+    """The run's sample: its checkpoint, or, if it has none (a run killed before its first
+    save, or a checkpoint removed), a new sample from the recorded parameters, which the
+    compression takes to the same result (the seed fixes every draw)."""
     from .sample import Sample
 
-    out: Path = args.dir
-    try:
-        run = json.loads((out / "run.json").read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{out} holds no run.json: not the output folder of a run") from None
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{out / 'run.json'} is not valid JSON: {e}") from None
-    missing = [k for k in ("stopping", "checkpoint_every", "derived") if k not in run]
-    if missing:
-        raise ValueError(f"{out / 'run.json'} lacks {', '.join(missing)}: not a run's record")
     checkpoint = out / CHECKPOINT
-    if not checkpoint.exists():
-        raise ValueError(f"{out} holds no {CHECKPOINT}: the run saved no checkpoint")
-    sample = Sample.load(checkpoint)
-    return _drive(sample, run, out, quiet=args.quiet, figures=not args.no_figures)
+    if checkpoint.is_file():
+        try:
+            return Sample.load(checkpoint)
+        except OSError as e:
+            raise CliError(f"cannot read {checkpoint}: {e.strerror or e}") from None
+    params = run.get("parameters")
+    if not isinstance(params, dict):
+        raise CliError(f"{out} holds no {CHECKPOINT} and its {RUN_JSON} no parameters")
+    print(
+        f"fractalcrush: {out} holds no {CHECKPOINT}; starting the run again from the "
+        f"parameters in {RUN_JSON} (same seed, same result)",
+        file=sys.stderr,
+    )
+    return Sample(**params)
 
 
-def _drive(sample, run: dict, out: Path, *, quiet: bool, figures: bool) -> int:
+def _stopping_from(args: argparse.Namespace) -> dict:
+    return {k: getattr(args, k) for k in STOPPING}
+
+
+def _drive(
+    sample,
+    run: dict,
+    out: Path,
+    session: _Session,
+    *,
+    quiet: bool,
+    figures: bool,
+    extended: bool = False,
+) -> int:
     """Compress to the run's stopping rule, checkpointing as asked; write every output."""
     stop = run["stopping"]
-    every = int(run["checkpoint_every"])
-    done_before = sample.n_increments
-    remaining = None if stop["increments"] is None else max(stop["increments"] - done_before, 0)
+    derived = run["derived"]
+    stopped_by = _reached(sample, stop, derived, extended)
+    interrupted = False
+    if stopped_by is None:
+        start = time.perf_counter()
+        try:
+            stopped_by = _compress(sample, stop, derived, out, int(run["checkpoint_every"]), quiet)
+        except KeyboardInterrupt:
+            interrupted = True
+            stopped_by = "interrupted"
+        finally:
+            run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + time.perf_counter() - start
+    history = sample.history
+    # The sample and its record first, together: whatever happens next, `resume` can finish.
+    with _held_interrupt():
+        _save(sample, out)
+        run["complete"] = False
+        run["final"] = _final(sample, history, derived, stopped_by)
+        run["warnings"] = session.warnings
+        _write_json(out / RUN_JSON, run)
+    if interrupted:
+        print(
+            f"fractalcrush: interrupted after {len(history)} increments; checkpoint saved. "
+            f"Continue with: fractalcrush resume {out}",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    with _held_interrupt():
+        _write_history(history, out, **derived)
+    if figures:
+        # Drawing a large sample takes a while, so it stays interruptible; the outputs
+        # already written and the record say the run is not complete until it is done.
+        _write_figures(sample, history, out, **derived)
+    run["complete"] = True
+    run["warnings"] = session.warnings
+    with _held_interrupt():
+        _write_json(out / RUN_JSON, run)
+    if not quiet:
+        _print_summary(sample, run, out)
+    return 0
+
+
+def _compress(sample, stop: dict, derived: dict, out: Path, every: int, quiet: bool) -> str:
+    """Run `Sample.compress` to `stop`; returns what stopped it."""
+    remaining = None if stop["increments"] is None else stop["increments"] - sample.n_increments
     show = not quiet and sys.stderr.isatty()
     bar = _bar(show, sample, stop)
 
     def after_increment(s) -> None:
         n = s.n_increments
         if every and n % every == 0:
-            s.save(out / CHECKPOINT)
+            _save(s, out)
         if bar is not None:
             if stop["until_triangles"]:
                 bar.update(min(s.n_in_sample, bar.total) - bar.n)
@@ -273,49 +479,54 @@ def _drive(sample, run: dict, out: Path, *, quiet: bool, figures: bool) -> int:
                 bar.update(1)
             bar.set_postfix(stress=f"{s.stress:.4g}", triangles=s.n_in_sample)
 
-    start = time.perf_counter()
-    interrupted = False
+    callback = after_increment if (every or bar is not None) else None
+    rules = {
+        "until_triangles": stop["until_triangles"],
+        "until_stress": stop["until_stress"],
+        "max_triangles": stop["max_triangles"],
+        "callback": callback,
+    }
     try:
-        sample.compress(
-            until_triangles=stop["until_triangles"],
-            until_stress=stop["until_stress"],
-            increments=remaining,
-            max_triangles=stop["max_triangles"],
-            callback=after_increment if (every or bar is not None) else None,
-        )
-    except KeyboardInterrupt:
-        interrupted = True
+        target = stop.get("until_void_ratio")
+        if target is None:
+            return sample.compress(increments=remaining, **rules).stopped_by
+        # Sample.compress has no rule on the void ratio, so the run goes one increment per
+        # call and looks at eq. (10) after each. A compression in pieces is bit-identical to
+        # one in a single call (the random stream and the stress grid carry over).
+        while True:
+            if remaining is not None and remaining <= 0:
+                return "increments"
+            h = sample.compress(increments=1, **rules)
+            if h.stopped_by != "increments":
+                return h.stopped_by
+            if remaining is not None:
+                remaining -= 1
+            if h._void_ratio(derived["k"], derived["e0"])[-1] <= target:
+                return "until_void_ratio"
     finally:
         if bar is not None:
             bar.close()
-    run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + time.perf_counter() - start
-    sample.save(out / CHECKPOINT)
-    history = sample.history
-    run["complete"] = not interrupted
-    run["final"] = _final(sample, history, run["derived"])
-    if interrupted:
-        _write_json(out / "run.json", run)
-        print(
-            f"fractalcrush: interrupted after {len(history)} increments; checkpoint saved. "
-            f"Continue with: fractalcrush resume {out}",
-            file=sys.stderr,
-        )
-        return EXIT_INTERRUPTED
-    _write_history(history, out, **run["derived"])
-    if figures and len(history):
-        _write_figures(sample, history, out, **run["derived"])
-    _write_json(out / "run.json", run)
-    if not quiet:
-        f = run["final"]
-        print(
-            f"{sample}\nstopped by {f['stopped_by']} at stress {f['stress']:.4g}: "
-            f"{f['n_triangles']} triangles after {f['increments']} increments "
-            f"({f['passes']} passes) in {run['wall_time_s']:.2f} s\n"
-            f"fractal dimension {f['fractal_dimension']['text']}\n"
-            f"U_c = {f['uniformity_coefficient']:.3g}, void ratio e = {f['void_ratio']:.4g}\n"
-            f"results in {out}/"
-        )
-    return 0
+
+
+def _reached(sample, stop: dict, derived: dict, extended: bool) -> str | None:
+    """The rule `sample` already meets (a run interrupted after its last increment, say while
+    its figures were drawn), or None. Such a run is not compressed again: even a call that
+    makes no increment could, at a memory cap, draw random numbers."""
+    if sample.n_increments == 0:
+        return None
+    h = sample.history
+    if stop["until_triangles"] is not None and sample.n_in_sample >= stop["until_triangles"]:
+        return "until_triangles"
+    if stop["until_stress"] is not None and sample.next_stress > stop["until_stress"]:
+        return "until_stress"
+    if stop["increments"] is not None and sample.n_increments >= stop["increments"]:
+        return "increments"
+    target = stop.get("until_void_ratio")
+    if target is not None and h._void_ratio(derived["k"], derived["e0"])[-1] <= target:
+        return "until_void_ratio"
+    if h.stopped_by == "max_triangles" and not extended:
+        return "max_triangles"
+    return None
 
 
 def _bar(show: bool, sample, stop: dict):
@@ -334,95 +545,380 @@ def _bar(show: bool, sample, stop: dict):
     return tqdm(total=stop["increments"], initial=sample.n_increments, unit="incr")
 
 
+# -- checks made before anything is written --------------------------------------------------
+def _real(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CliError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
 def _check_derived(d: dict) -> None:
-    if not (math.isfinite(d["k"]) and d["k"] >= 0):
-        raise ValueError(f"--k must be a finite number >= 0, got {d['k']}")
-    if not math.isfinite(d["e0"]):
-        raise ValueError(f"--e0 must be finite, got {d['e0']}")
+    k, e0 = _real("--k", d["k"]), _real("--e0", d["e0"])
+    if not (math.isfinite(k) and k >= 0):
+        raise CliError(f"--k must be a finite number >= 0, got {d['k']}")
+    if not math.isfinite(e0):
+        raise CliError(f"--e0 must be finite, got {d['e0']}")
 
 
-def _final(sample, history, derived: dict) -> dict:
-    final = {
+def _check_stopping(sample, stop: dict, derived: dict) -> None:
+    """Refuse a stopping rule that the run could never meet, or that it meets before its
+    first increment (which would write a run of nothing)."""
+    from .sample import MAX_TRIANGLES
+
+    n = sample.n_in_sample
+    done = sample.n_increments
+    ut, us, inc = stop["until_triangles"], stop["until_stress"], stop["increments"]
+    cap, uv = stop["max_triangles"], stop.get("until_void_ratio")
+    have = f"the sample {'already has' if done else 'starts with'} {n} triangles"
+    if ut is not None:
+        if not 0 < ut <= MAX_TRIANGLES:
+            raise CliError(f"--until-triangles must be in [1, {MAX_TRIANGLES}], got {ut}")
+        if ut <= n:
+            raise CliError(f"--until-triangles {ut} is already met: {have}")
+    if us is not None:
+        if not (math.isfinite(us) and us > 0):
+            raise CliError(f"--until-stress must be a finite stress > 0, got {us}")
+        nxt = sample.next_stress
+        if us < nxt:
+            which = "next" if done else "first"
+            raise CliError(
+                f"--until-stress {us:g} is below the {which} stress, {nxt:.6g} (unit: sigma0): "
+                "the run would make no increment"
+            )
+    if inc is not None:
+        if inc < 1:
+            raise CliError(f"--increments must be at least 1, got {inc}")
+        if inc <= done:
+            raise CliError(
+                f"--increments {inc} is already met: the run has made {done} (the count is "
+                "from its start)"
+            )
+    if cap is not None:
+        if not 0 < cap <= MAX_TRIANGLES:
+            raise CliError(f"--max-triangles must be in [1, {MAX_TRIANGLES}], got {cap}")
+        if cap <= n:
+            raise CliError(f"--max-triangles {cap} leaves no room to fracture: {have}")
+        if ut is not None and cap < ut:
+            raise CliError(
+                f"--max-triangles {cap} is below --until-triangles {ut}: the run could never "
+                "reach its target"
+            )
+    if uv is not None:
+        if not math.isfinite(uv):
+            raise CliError(f"--until-void-ratio must be finite, got {uv}")
+        if derived["k"] == 0:
+            raise CliError(
+                "--until-void-ratio needs --k > 0: with K = 0 the void ratio never falls"
+            )
+        e_now = derived["e0"] if done == 0 else sample.history._void_ratio(**derived)[-1]
+        if uv >= e_now:
+            raise CliError(
+                f"--until-void-ratio {uv:g} is already met: the void ratio is {e_now:.4g}"
+            )
+
+
+# -- the folder ------------------------------------------------------------------------------
+def _make_folder(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CliError(f"cannot create the folder {out}: {e.strerror or e}") from None
+
+
+def _claim(out: Path, *, force: bool) -> None:
+    """A folder holds one run: refuse one that holds another, unless `force`, which removes
+    that run's outputs (and nothing else)."""
+    found = [name for name in OUTPUTS if (out / name).exists()]
+    if not found:
+        return
+    if not force:
+        raise CliError(
+            f"{out} holds another run ({', '.join(found)}): continue it with "
+            f"`fractalcrush resume {out}`, or pass --force to replace it"
+        )
+    for name in found:
+        path = out / name
+        try:
+            path.unlink()
+        except OSError as e:
+            raise CliError(f"cannot remove {path}: {e.strerror or e}") from None
+
+
+def _remove_stale(out: Path) -> None:
+    """Remove temporary files that a killed run left (a save is a temporary file renamed over
+    the old one; `kill -9` between the two leaves the temporary file)."""
+    for name in OUTPUTS:
+        for path in [*out.glob(f".{name}.*.tmp"), out / f"{name}.tmp"]:
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+
+
+class _Lock:
+    """``DIR/.fractalcrush.lock``: an advisory lock (``flock``) on a file that holds the owning
+    process id. The kernel releases it when the owner dies, even by ``kill -9``, so a stale
+    lock file is taken over rather than refused; a live owner is named in the refusal."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self.path = folder / LOCK
+        self.fd: int | None = None
+
+    def __enter__(self) -> _Lock:
+        try:
+            import fcntl
+        except ImportError:  # no flock (Windows): a file created exclusively, never taken over
+            return self._exclusive()
+        for _ in range(10):
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as e:
+                raise CliError(f"cannot write {self.path}: {e.strerror or e}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as e:
+                os.close(fd)
+                if e.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                    raise CliError(f"cannot lock {self.path}: {e.strerror or e}") from None
+                raise CliError(
+                    f"{self.folder} is in use by a live run (process {_lock_owner(self.path)}, "
+                    f"lock file {self.path}): wait for it to end, or stop it"
+                ) from None
+            # The file may have been removed (by an owner leaving) between open and lock; the
+            # lock is ours only if the path still names the file we locked.
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            self.fd = fd
+            return self
+        raise CliError(f"cannot lock {self.path}: it keeps being replaced")
+
+    def _exclusive(self) -> _Lock:
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            raise CliError(
+                f"{self.folder} is in use by process {_lock_owner(self.path)} (lock file "
+                f"{self.path}); if that run is gone, remove the lock file"
+            ) from None
+        except OSError as e:
+            raise CliError(f"cannot write {self.path}: {e.strerror or e}") from None
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
+            os.close(self.fd)
+            self.fd = None
+
+
+def _lock_owner(path: Path) -> str:
+    try:
+        return path.read_text().strip() or "unknown"
+    except OSError:
+        return "unknown"
+
+
+@contextlib.contextmanager
+def _held_interrupt():
+    """Hold Ctrl-C while files that belong together are written (the checkpoint and run.json,
+    say), then act on it: a folder is never left half-written by an interrupt."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hit: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: hit.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if hit:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _writing(path: Path):
+    """OS errors (disk full, permission, a folder removed) as one line naming the file."""
+    try:
+        yield
+    except OSError as e:
+        raise CliError(f"cannot write {path}: {e.strerror or e}") from None
+
+
+@contextlib.contextmanager
+def _atomic(path: Path):
+    """Write `path` through a temporary file in its folder, flushed to disk and renamed over
+    it, so that an interrupted or failed write leaves the previous file whole."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with _writing(path):
+        try:
+            with open(tmp, "wb") as fh:
+                yield fh
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+
+
+def _save(sample, out: Path) -> None:
+    with _writing(out / CHECKPOINT):
+        sample.save(out / CHECKPOINT)
+
+
+def _read_run(out: Path) -> dict:
+    path = out / RUN_JSON
+    try:
+        run = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CliError(f"{out} holds no {RUN_JSON}: not the output folder of a run") from None
+    except OSError as e:
+        raise CliError(f"cannot read {path}: {e.strerror or e}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise CliError(f"{path} is not valid JSON: {e}") from None
+    if not isinstance(run, dict):
+        raise CliError(f"{path} is not a run's record")
+    missing = [k for k in ("stopping", "checkpoint_every", "derived") if k not in run]
+    stop, derived = run.get("stopping"), run.get("derived")
+    if isinstance(stop, dict):
+        stop.setdefault("until_void_ratio", None)  # records older than the rule
+        missing += [f"stopping.{k}" for k in STOPPING if k not in stop]
+    elif "stopping" in run:
+        missing.append("stopping (a mapping)")
+    if isinstance(derived, dict):
+        missing += [f"derived.{k}" for k in ("k", "e0") if k not in derived]
+    elif "derived" in run:
+        missing.append("derived (a mapping)")
+    if missing:
+        raise CliError(f"{path} lacks {', '.join(missing)}: not a run's record")
+    for k in STOPPING:
+        v = stop[k]
+        ok = v is None or (
+            not isinstance(v, bool)
+            and isinstance(v, (float, int) if k in ("until_stress", "until_void_ratio") else int)
+        )
+        if not ok:
+            raise CliError(f"{path}: stopping.{k} must be a number or null, got {v!r}")
+    if isinstance(run["checkpoint_every"], bool) or not isinstance(run["checkpoint_every"], int):
+        raise CliError(f"{path}: checkpoint_every must be an integer")
+    _check_derived(derived)
+    return run
+
+
+# -- the outputs -----------------------------------------------------------------------------
+def _final(sample, history, derived: dict, stopped_by: str) -> dict:
+    n = len(history)
+    e = history.void_ratio(initial=True, **derived)
+    end = history.void_ratio_exhausted(**derived)
+    fit = history.fractal_dimension()
+    return {
         "n_triangles": sample.n_in_sample,
         "n_elements": sample.n_elements,
-        "increments": len(history),
+        "increments": n,
         "passes": int(history.passes.sum()),
-        "stopped_by": history.stopped_by,
-        "stress": float(history.stress[-1]) if len(history) else None,
+        "stopped_by": stopped_by,
+        "stress": float(history.stress[-1]) if n else None,
         "counts_by_size_order": [int(v) for v in sample.counts_by_order()],
-        "fractal_dimension": None,
-        "uniformity_coefficient": None,
-        "void_ratio": None,
+        "fractal_dimension": {
+            "is_fractal": fit.is_fractal,
+            "reason": fit.reason,
+            "dimension": fit.dimension if fit.is_fractal else None,
+            "r_min": fit.r_min,
+            "r_max": fit.r_max,
+            "points": fit.points,
+            "populated": fit.populated,
+            "r2": fit.r2 if math.isfinite(fit.r2) else None,
+            "text": str(fit),
+        },
+        "uniformity_coefficient": float(history.uniformity_coefficient(initial=True)[-1]),
+        "void_ratio": float(e[-1]),
+        "void_ratio_below_zero": None
+        if end is None
+        else {
+            "increment": end + 1,
+            "stress": float(history.stress[end]),
+            "void_ratio": float(e[end + 1]),
+        },
         "increments_at_max_passes": int(history.hit_max_passes.sum()),
     }
-    if len(history):
-        try:
-            fit = history.fractal_dimension()
-            final["fractal_dimension"] = {
-                "dimension": fit.dimension,
-                "r_min": fit.r_min,
-                "r_max": fit.r_max,
-                "r2": fit.r2,
-                "text": str(fit),
-            }
-        except ValueError as e:  # too few size classes yet
-            final["fractal_dimension"] = {"dimension": None, "text": str(e)}
-        final["uniformity_coefficient"] = float(history.uniformity_coefficient()[-1])
-        final["void_ratio"] = float(history.void_ratio(**derived)[-1])
-    else:
-        final["fractal_dimension"] = {"dimension": None, "text": "no increment was made"}
-        final["uniformity_coefficient"] = 1.0
-        final["void_ratio"] = derived["e0"]
-    return final
+
+
+def _print_summary(sample, run: dict, out: Path) -> None:
+    f = run["final"]
+    stress = "-" if f["stress"] is None else f"{f['stress']:.4g}"
+    end = f["void_ratio_below_zero"]
+    past = (
+        "" if end is None else f" (below 0 from stress {end['stress']:.4g}: eq. (10) past its end)"
+    )
+    print(
+        f"{sample}\nstopped by {f['stopped_by']} at stress {stress}: "
+        f"{f['n_triangles']} triangles after {f['increments']} increments "
+        f"({f['passes']} passes) in {run['wall_time_s']:.2f} s\n"
+        f"fractal dimension: {f['fractal_dimension']['text']}\n"
+        f"U_c = {f['uniformity_coefficient']:.3g}, void ratio e = {f['void_ratio']:.4g}{past}\n"
+        f"results in {out}/"
+    )
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    # allow_nan=False: a NaN would make the file invalid JSON; none is meant to get there.
+    text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    with _atomic(path) as fh:
+        fh.write(text.encode())
 
 
 def _write_history(history, out: Path, k: float, e0: float) -> None:
-    e = history.void_ratio(k=k, e0=e0)
-    uc = history.uniformity_coefficient()
-    d10 = history.dxx(10.0) / history.d0 if len(history) else np.zeros(0)
-    d60 = history.dxx(60.0) / history.d0 if len(history) else np.zeros(0)
-    fractured = history.splits.sum(axis=1)
+    """history.csv: row 0 the initial sample (stress 0: no load yet), then one row per
+    increment; history.npz: the raw record (one row per increment). Columns and keys are
+    listed in docs/outputs.md."""
+    n = len(history)
+    splits = np.vstack([np.zeros((1, history.splits.shape[1]), np.int64), history.splits])
     cols = {
-        "increment": np.arange(1, len(history) + 1),
-        "stress": history.stress,
-        "n_triangles": history.n_triangles,
-        "passes": history.passes,
-        "fractured": fractured,
-        "hit_max_passes": history.hit_max_passes.astype(int),
-        "void_ratio": e,
-        "uniformity_coefficient": uc,
-        "d10_over_d0": d10,
-        "d60_over_d0": d60,
+        "increment": np.arange(0, n + 1),
+        "stress": np.concatenate([[0.0], history.stress]),
+        "n_triangles": np.concatenate([[history.initial_counts.sum()], history.n_triangles]),
+        "passes": np.concatenate([[0], history.passes]),
+        "fractured": splits.sum(axis=1),
+        "hit_max_passes": np.concatenate([[0], history.hit_max_passes.astype(int)]),
+        "void_ratio": history.void_ratio(k=k, e0=e0, initial=True),
+        "uniformity_coefficient": history.uniformity_coefficient(initial=True),
+        "d10_over_d0": history.dxx(10.0, initial=True) / history.d0,
+        "d60_over_d0": history.dxx(60.0, initial=True) / history.d0,
     }
-    for r in range(history.splits.shape[1]):
-        cols[f"splits_r{r}"] = history.splits[:, r]
-    names = list(cols)
-    with open(out / "history.csv", "w") as fh:
-        fh.write(",".join(names) + "\n")
-        for row in zip(*cols.values()):
-            fh.write(",".join(_fmt(v) for v in row) + "\n")
-    np.savez_compressed(
-        out / "history.npz",
-        stress=history.stress,
-        n_triangles=history.n_triangles,
-        passes=history.passes,
-        splits=history.splits,
-        hit_max_passes=history.hit_max_passes,
-        initial_counts=history.initial_counts,
-        d0=history.d0,
-        snapshot_increments=history.snapshot_increments,
-        snapshots=history.snapshots,
-        void_ratio=e,
-        uniformity_coefficient=uc,
-        k=k,
-        e0=e0,
-    )
+    for r in range(splits.shape[1]):
+        cols[f"splits_r{r}"] = splits[:, r]
+    lines = [",".join(cols)]
+    lines += [",".join(_fmt(v) for v in row) for row in zip(*cols.values())]
+    with _atomic(out / "history.csv") as fh:
+        fh.write(("\n".join(lines) + "\n").encode())
+    with _atomic(out / "history.npz") as fh:
+        np.savez_compressed(
+            fh,
+            stress=history.stress,
+            n_triangles=history.n_triangles,
+            passes=history.passes,
+            splits=history.splits,
+            hit_max_passes=history.hit_max_passes,
+            initial_counts=history.initial_counts,
+            d0=history.d0,
+            snapshot_increments=history.snapshot_increments,
+            snapshots=history.snapshots,
+            void_ratio=cols["void_ratio"][1:],
+            uniformity_coefficient=cols["uniformity_coefficient"][1:],
+            k=k,
+            e0=e0,
+        )
 
 
 def _fmt(v) -> str:
@@ -432,6 +928,8 @@ def _fmt(v) -> str:
 
 
 def _write_figures(sample, history, out: Path, k: float, e0: float) -> None:
+    if not len(history):
+        return
     import matplotlib
 
     matplotlib.use("Agg")
@@ -439,9 +937,13 @@ def _write_figures(sample, history, out: Path, k: float, e0: float) -> None:
 
     from . import plot
 
-    fig = plot.figure12(sample)
-    fig.savefig(out / "figure12.png", dpi=150)
-    plt.close(fig)
-    fig = plot.figure13(history, k=k, e0=e0)
-    fig.savefig(out / "figure13.png", dpi=120)
-    plt.close(fig)
+    for name, draw, dpi in (
+        ("figure12.png", lambda: plot.figure12(sample), 150),
+        ("figure13.png", lambda: plot.figure13(history, k=k, e0=e0), 120),
+    ):
+        fig = draw()
+        try:
+            with _atomic(out / name) as fh:
+                fig.savefig(fh, format="png", dpi=dpi)
+        finally:
+            plt.close(fig)

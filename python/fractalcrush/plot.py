@@ -52,6 +52,7 @@ _SNAPSHOT_RANGE = (0.85, 0.0)
 
 _STRESS_LABEL = r"macroscopic stress $\bar\sigma/\sigma_0$ (log scale)"
 _FIT_GID = "fractal-fit"
+_VOID_END_GID = "void-ratio-end"
 
 
 # -- helpers --------------------------------------------------------------------------------
@@ -131,6 +132,12 @@ def _mark_snapshots(ax: Axes, history: History, x: np.ndarray, y: np.ndarray) ->
     """Dots on a curve against stress at the snapshots of panels (a)-(d), in their colours."""
     incs = history.snapshot_increments
     ax.scatter(x[incs], y[incs], c=_snapshot_colors(len(incs)), s=22, zorder=3, linewidths=0)
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def _legend(ax: Axes, loc: str, **kw: Any) -> None:
@@ -313,22 +320,33 @@ def log_percent_larger(
         last = inc
     if fit is not False:
         ff = history.fractal_dimension(last, fit=None if fit is True else fit)
-        n_total = history.counts(last).sum()
-        d_fit = np.array([ff.d_max, ff.d_min])
-        # log N = intercept − D ln d, and P = 100 N / N_total.
-        log2_p = (ff.intercept - ff.dimension * np.log(d_fit)) / np.log(2) + np.log2(
-            100.0 / n_total
-        )
-        ax.plot(
-            np.log2(_size_axis(history, d_fit, relative)),
-            log2_p,
-            "--",
-            color="tab:red",
-            lw=1.6,
-            zorder=4,
-            gid=_FIT_GID,
-            label=f"D = {ff.dimension:.2f} (orders {ff.r_min}..{ff.r_max})",
-        )
+        if ff.is_fractal:
+            n_total = history.counts(last).sum()
+            d_fit = np.array([ff.d_max, ff.d_min])
+            # log N = intercept − D ln d, and P = 100 N / N_total.
+            log2_p = (ff.intercept - ff.dimension * np.log(d_fit)) / np.log(2) + np.log2(
+                100.0 / n_total
+            )
+            ax.plot(
+                np.log2(_size_axis(history, d_fit, relative)),
+                log2_p,
+                "--",
+                color="tab:red",
+                lw=1.6,
+                zorder=4,
+                gid=_FIT_GID,
+                label=f"D = {ff.dimension:.2f} (orders {ff.r_min}..{ff.r_max})",
+            )
+        else:
+            # No line: a slope drawn through a distribution that is not a power law would be
+            # read as a dimension. An empty handle carries the reason into the legend.
+            ax.plot(
+                [],
+                [],
+                ls="none",
+                gid=_FIT_GID,
+                label=_wrap(f"no fractal range ({ff.reason})", 48),
+            )
     ax.set_xlabel(_size_label(relative, log2=True))
     ax.set_ylabel("$\\log_2$(percentage by number larger than $d$)")
     _integer_ticks(ax.xaxis)
@@ -390,10 +408,23 @@ def void_ratio(
     e0 = DEFAULT_E0 if e0 is None else e0
     ax = _new_axes(ax)
     x = history.stress / _sigma0(history)
-    e = history.void_ratio(k=k, e0=e0)
+    # The panel marks where eq. (10) ends (below) rather than warning: it is seen there.
+    e = history._void_ratio(k, e0)
     ax.plot(x, e, "-", color="black", lw=1.3, label=f"eq. (10): $e_0$ = {e0:g}, K = {k:g} σ0")
     if snapshots:
         _mark_snapshots(ax, history, x, e)
+    end = history.void_ratio_exhausted(k=k, e0=e0)
+    if end is not None:
+        ax.axhline(0.0, color="tab:red", lw=0.8, ls=":")
+        ax.axvspan(
+            x[end],
+            x[-1],
+            color="tab:red",
+            alpha=0.12,
+            lw=0,
+            gid=_VOID_END_GID,
+            label=f"e < 0 from σ/σ0 = {x[end]:.3g}: eq. (10) past its end",
+        )
     _log_stress_axis(ax)
     ax.set_ylabel("void ratio $e$")
     _legend(ax, "lower left")
@@ -450,13 +481,16 @@ def _summary(history: History, k: float, e0: float) -> str:
         f"{history.stress[-1] / s0:.3g}",
         f"{int(history.n_triangles[-1]):,} triangles at the end",
     ]
-    try:
-        ff = history.fractal_dimension()
+    ff = history.fractal_dimension()
+    if ff.is_fractal:
         lines.append(f"D = {ff.dimension:.3f} (orders {ff.r_min}..{ff.r_max}, R² = {ff.r2:.4f})")
-    except ValueError:
-        pass
+    else:
+        lines.append(_wrap(f"no fractal range ({ff.reason})", 60))
+    e = history._void_ratio(k, e0)
+    end = history.void_ratio_exhausted(k=k, e0=e0)
+    past = "" if end is None else f", below 0 from σ/σ0 = {history.stress[end] / s0:.3g}"
     lines += [
-        f"e = {history.void_ratio(k=k, e0=e0)[-1]:.3f}  (e0 = {e0:g}, K = {k:g} σ0)",
+        f"e = {e[-1]:.3f}  (e0 = {e0:g}, K = {k:g} σ0{past})",
         f"Uc = {history.uniformity_coefficient()[-1]:.3g},  d10/d0 = {history.d10_ratio()[-1]:.3g}",
     ]
     return "\n".join(lines)

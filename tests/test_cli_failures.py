@@ -1,0 +1,385 @@
+"""The command line when things go wrong: impossible arguments, files in the way, a full disk,
+Ctrl-C at any moment, two runs in one folder; and extending a finished run."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from test_cli import CMD, run
+
+from fractalcrush import cli, plot
+
+SMALL = ["--until-triangles", "4000", "--seed", "2", "--quiet"]
+ARRAYS = ("stress", "n_triangles", "passes", "splits", "hit_max_passes")
+
+
+def one_line(stderr: str, start: str = "fractalcrush: error: ") -> str:
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert lines[0].startswith(start) and "Traceback" not in stderr
+    return lines[0]
+
+
+def same_history(a, b) -> None:
+    ha, hb = np.load(a / "history.npz"), np.load(b / "history.npz")
+    for name in ARRAYS:
+        np.testing.assert_array_equal(ha[name], hb[name], err_msg=name)
+    assert (a / "history.csv").read_bytes() == (b / "history.csv").read_bytes()
+
+
+def snapshot(folder) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+# -- impossible stopping rules: refused before anything is written -----------------------------
+@pytest.mark.parametrize(
+    "args,said",
+    [
+        (["--until-stress", "0.1"], "below the first stress, 0.458228"),
+        (["--increments", "0"], "--increments must be at least 1, got 0"),
+        (["--increments", "-1"], "--increments must be at least 1, got -1"),
+        (["--max-triangles", "10"], "--max-triangles 10 leaves no room"),
+        (["--until-triangles", "50"], "already met: the sample starts with 50 triangles"),
+        (["--until-triangles", "4000", "--max-triangles", "3000"], "could never reach"),
+        (["--until-stress", "inf"], "finite stress"),
+        (["--until-void-ratio", "0.7"], "already met: the void ratio is 0.7"),
+        (["--until-void-ratio", "0", "--k", "0"], "needs --k > 0"),
+        (["--checkpoint-every", "-1"], "--checkpoint-every must be >= 0"),
+        (["--m", "0"], "m must be"),
+    ],
+)
+def test_impossible_runs_fail_in_one_line_before_writing(tmp_path, args, said):
+    out = tmp_path / "out"
+    r = run("run", "--out", str(out), *args)
+    assert r.returncode == 2
+    assert said in one_line(r.stderr)
+    assert not out.exists()
+
+
+def test_paths_that_are_files(tmp_path):
+    """The issue's `--out afile` and `resume afile` ([Errno 17], [Errno 20], exit 1)."""
+    afile = tmp_path / "afile"
+    afile.write_text("mine\n")
+    r = run("run", "--out", str(afile), *SMALL)
+    assert r.returncode == 2 and f"--out {afile} is a file" in one_line(r.stderr)
+    r = run("run", "--out", str(afile / "sub"), *SMALL)
+    assert r.returncode == 2 and f"cannot create the folder {afile / 'sub'}" in one_line(r.stderr)
+    r = run("resume", str(afile))
+    assert r.returncode == 2 and f"{afile} is a file" in one_line(r.stderr)
+    assert afile.read_text() == "mine\n"
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished") / "out"
+    r = run("run", "--out", str(out), *SMALL)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def copy_run(src, dst):
+    dst.mkdir()
+    for name, data in snapshot(src).items():
+        (dst / name).write_bytes(data)
+    return dst
+
+
+@pytest.mark.parametrize(
+    "edit,said",
+    [
+        (lambda m: m.pop("stopping"), "lacks stopping"),
+        (lambda m: m["stopping"].pop("until_stress"), "lacks stopping.until_stress"),
+        (lambda m: m["derived"].pop("k"), "lacks derived.k"),
+        (lambda m: m["stopping"].update(increments="10"), "stopping.increments must be"),
+    ],
+)
+def test_a_damaged_run_json_is_one_line(tmp_path, finished, edit, said):
+    """The issue's `run.json` without its `stopping` keys (a KeyError traceback)."""
+    out = copy_run(finished, tmp_path / "out")
+    meta = json.loads((out / "run.json").read_text())
+    edit(meta)
+    meta["complete"] = False
+    (out / "run.json").write_text(json.dumps(meta))
+    before = snapshot(out)
+    r = run("resume", str(out))
+    assert r.returncode == 2 and said in one_line(r.stderr)
+    assert snapshot(out) == before
+    (out / "run.json").write_text("{not json")
+    r = run("resume", str(out))
+    assert r.returncode == 2 and "is not valid JSON" in one_line(r.stderr)
+
+
+# -- OS errors name the path (in-process, the disk "fills" by monkeypatching) -----------------
+def failing_fsync(monkeypatch, after: int, err: int):
+    """os.fsync raises `err` from its (after + 1)-th call on: every file the run writes is
+    flushed to disk before it is renamed into place, so this is where a full disk shows."""
+    real = os.fsync
+    calls = {"n": 0}
+
+    def fsync(fd):
+        calls["n"] += 1
+        if calls["n"] > after:
+            raise OSError(err, os.strerror(err))
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    return calls
+
+
+# the writes of a run with figures, in order
+WRITES = [
+    "run.json",
+    "checkpoint.fcs",
+    "checkpoint.fcs",
+    "run.json",
+    "history.csv",
+    "history.npz",
+    "figure12.png",
+    "figure13.png",
+    "run.json",
+]
+
+
+@pytest.mark.parametrize("after", range(len(WRITES)))
+def test_disk_full_at_any_write_is_one_line_naming_the_file(tmp_path, monkeypatch, capsys, after):
+    out = tmp_path / "out"
+    failing_fsync(monkeypatch, after, errno.ENOSPC)
+    assert cli.main(["run", "--out", str(out), *SMALL]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert (
+        line == f"fractalcrush: error: cannot write {out / WRITES[after]}: No space left on device"
+    )
+    assert not (out / ".fractalcrush.lock").exists()
+    assert not list(out.glob(".*.tmp"))  # the failed temporary file is gone
+    monkeypatch.undo()
+    if after >= 1:  # run.json was written: the folder is resumable, and resume finishes it
+        assert cli.main(["resume", str(out), "--quiet"]) == 0
+        assert json.loads((out / "run.json").read_text())["complete"] is True
+
+
+def test_permission_denied_names_the_file(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "out"
+    failing_fsync(monkeypatch, 4, errno.EACCES)
+    assert cli.main(["run", "--out", str(out), *SMALL, "--no-figures"]) == 2
+    assert one_line(capsys.readouterr().err).endswith(f"{out / 'history.csv'}: Permission denied")
+
+
+# -- Ctrl-C at any moment ----------------------------------------------------------------------
+def interrupt_during(monkeypatch, owner, name, nth=1):
+    """Send this process a real SIGINT from inside `owner.name` on its nth call."""
+    real = getattr(owner, name)
+    calls = {"n": 0}
+
+    def wrapped(*a, **kw):
+        calls["n"] += 1
+        if calls["n"] == nth:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # the handler runs here, unless the interrupt is held
+        return real(*a, **kw)
+
+    monkeypatch.setattr(owner, name, wrapped)
+    return calls
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    out = tmp_path_factory.mktemp("straight") / "out"
+    assert cli.main(["run", "--out", str(out), *SMALL, "--checkpoint-every", "20"]) == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    "where",
+    [
+        ("cli", "_check_stopping", 1),  # before anything is written
+        ("cli", "_save", 1),  # the initial checkpoint (held)
+        ("cli", "_save", 3),  # a checkpoint during the compression (held by compress)
+        ("cli", "_write_history", 1),  # the outputs (held)
+        ("plot", "figure12", 1),  # drawing (not held: it can take minutes)
+        ("plot", "figure13", 1),
+        ("cli", "_write_json", 3),  # the last record
+    ],
+)
+def test_ctrl_c_at_any_moment_leaves_a_resumable_folder(
+    tmp_path, monkeypatch, capsys, straight, where
+):
+    """The issue: Ctrl-C while the figures were drawn printed a traceback through matplotlib
+    and left run.json incomplete. Now: one line, status 130, and `resume` finishes the run to
+    the same result as one never interrupted."""
+    module, name, nth = where
+    out = tmp_path / "out"
+    interrupt_during(monkeypatch, {"cli": cli, "plot": plot}[module], name, nth)
+    rc = cli.main(["run", "--out", str(out), *SMALL, "--checkpoint-every", "20"])
+    assert rc == 130
+    line = one_line(capsys.readouterr().err, "fractalcrush: interrupted")
+    monkeypatch.undo()
+    if name == "_check_stopping":
+        assert "before anything was written" in line and not out.exists()
+        return
+    assert f"fractalcrush resume {out}" in line
+    assert not (out / ".fractalcrush.lock").exists()
+    meta = json.loads((out / "run.json").read_text())
+    if name != "_write_json":
+        assert meta["complete"] is False
+        assert cli.main(["resume", str(out), "--quiet"]) == 0
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["complete"] is True and meta["final"]["stopped_by"] == "until_triangles"
+    same_history(out, straight)
+    assert {"figure12.png", "figure13.png"} <= set(os.listdir(out))
+
+
+# -- a folder belongs to one run -----------------------------------------------------------------
+def test_a_folder_holding_a_run_is_refused_unless_forced(tmp_path, finished):
+    out = copy_run(finished, tmp_path / "out")
+    (out / "notes.txt").write_text("mine\n")
+    before = snapshot(out)
+    r = run("run", "--out", str(out), *SMALL, "--seed", "9")
+    assert r.returncode == 2
+    assert "holds another run (figure12.png" in one_line(r.stderr)
+    assert snapshot(out) == before
+    r = run("run", "--out", str(out), *SMALL, "--seed", "9", "--no-figures", "--force")
+    assert r.returncode == 0, r.stderr
+    names = set(os.listdir(out))
+    assert "notes.txt" in names and "figure12.png" not in names  # only the run's files go
+    assert json.loads((out / "run.json").read_text())["seed"] == 9
+
+
+def test_a_second_live_run_is_refused_and_a_dead_ones_lock_taken_over(tmp_path):
+    """The issue: two runs into one folder both exited 0 and left one's run.json beside the
+    other's checkpoint. The lock holds the owner's pid; `kill -9` leaves the lock file and a
+    temporary file, and the next start takes the one over and removes the other."""
+    out = tmp_path / "out"
+    first = subprocess.Popen(
+        [*CMD, "run", "--out", str(out), "--until-triangles", "3000000", "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        lock = out / ".fractalcrush.lock"
+        t0 = time.time()
+        while not (lock.exists() and lock.read_text().strip()):
+            assert first.poll() is None, first.communicate()
+            assert time.time() - t0 < 60
+            time.sleep(0.01)
+        for args in (["run", "--out", str(out), "--force", *SMALL], ["resume", str(out)]):
+            r = run(*args)
+            assert r.returncode == 2
+            assert f"in use by a live run (process {first.pid}" in one_line(r.stderr)
+        while not (out / "checkpoint.fcs").exists():
+            time.sleep(0.01)
+    finally:
+        first.kill()
+        first.communicate()
+    assert lock.exists()  # left by the kill
+    stale = [out / ".checkpoint.fcs.abc123.tmp", out / ".history.csv.999.tmp"]
+    for p in stale:
+        p.write_bytes(b"partial")
+    r = run("resume", str(out), "--until-triangles", "5000", "--quiet", "--no-figures")
+    assert r.returncode == 0, r.stderr
+    assert not lock.exists() and not any(p.exists() for p in stale)
+    assert json.loads((out / "run.json").read_text())["final"]["n_triangles"] >= 5000
+
+
+# -- resume: extend a finished run, or say it is finished ---------------------------------------
+@pytest.mark.parametrize(
+    "first,then",
+    [
+        (["--until-triangles", "4000"], ["--until-triangles", "12000"]),
+        (["--until-stress", "1.2"], ["--until-stress", "2.5"]),
+        (["--increments", "60"], ["--increments", "170"]),
+    ],
+)
+def test_resume_extends_a_run_bit_identically(tmp_path, first, then):
+    """`fractalcrush resume DIR --until-triangles N` was refused. Extending a finished run
+    gives, to the bit, the run made to the new target in one go."""
+    common = ["--seed", "4", "--quiet", "--no-figures", "--checkpoint-every", "7"]
+    a, b = tmp_path / "pieces", tmp_path / "whole"
+    assert run("run", "--out", str(a), *first, *common).returncode == 0
+    r = run("resume", str(a), *then, "--quiet", "--no-figures")
+    assert r.returncode == 0, r.stderr
+    assert run("run", "--out", str(b), *then, *common).returncode == 0
+    same_history(a, b)
+    ma, mb = (json.loads((p / "run.json").read_text()) for p in (a, b))
+    for key in ("stopping", "final", "parameters", "complete"):
+        assert ma[key] == mb[key], key
+
+
+def test_resuming_a_finished_run_changes_nothing(tmp_path, finished):
+    out = copy_run(finished, tmp_path / "out")
+    before = snapshot(out)
+    r = run("resume", str(out))
+    assert r.returncode == 0
+    assert f"{out} is finished (stopped by until_triangles" in one_line(r.stderr, "fractalcrush:")
+    assert snapshot(out) == before
+    # a target the run has already met is refused, and changes nothing either
+    n = json.loads((out / "run.json").read_text())["final"]["n_triangles"]
+    for args, said in [
+        (["--until-triangles", "3000"], f"the sample already has {n} triangles"),
+        (["--increments", "5"], "the run has made"),
+        (["--until-stress", "0.5"], "below the next stress"),
+        (["--max-triangles", "9000"], "goes with a new target"),
+    ]:
+        r = run("resume", str(out), *args)
+        assert r.returncode == 2 and said in one_line(r.stderr), args
+    assert snapshot(out) == before
+
+
+# -- warnings and the void ratio -----------------------------------------------------------------
+def test_no_fractal_and_a_negative_void_ratio_are_said(tmp_path):
+    """The issue's a = 0 to 20,000 triangles: D = 4.9 printed as a dimension and a negative
+    void ratio without a word. Now the summary, run.json and the warning say what they are."""
+    out = tmp_path / "out"
+    r = run("run", "--out", str(out), "--a", "0", "--until-triangles", "20000", "--no-figures")
+    assert r.returncode == 0
+    warning = one_line(r.stderr, "fractalcrush: warning: eq. (10) drives the void ratio below 0")
+    assert "fractal dimension: no fractal range (the slope gives D = " in r.stdout
+    meta = json.loads((out / "run.json").read_text())
+    fd = meta["final"]["fractal_dimension"]
+    assert (
+        fd["is_fractal"] is False and fd["dimension"] is None and "outside (0, 2]" in fd["reason"]
+    )
+    end = meta["final"]["void_ratio_below_zero"]
+    rows = np.genfromtxt(out / "history.csv", delimiter=",", names=True)
+    first = int(np.flatnonzero(rows["void_ratio"] < 0)[0])
+    assert end["increment"] == rows["increment"][first]
+    assert (
+        end["stress"] == rows["stress"][first]
+        and end["void_ratio"] < 0 <= rows["void_ratio"][first - 1]
+    )
+    assert f"stress {end['stress']:.6g}" in warning
+    assert meta["warnings"] == [warning.removeprefix("fractalcrush: warning: ")]
+
+
+def test_until_void_ratio_ends_the_run_where_asked(tmp_path):
+    out, ref = tmp_path / "out", tmp_path / "ref"
+    common = ["--quiet", "--no-figures", "--k", "0.002"]
+    r = run("run", "--out", str(out), "--until-void-ratio", "0.3", *common)
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["final"]["stopped_by"] == "until_void_ratio"
+    e = np.genfromtxt(out / "history.csv", delimiter=",", names=True)["void_ratio"]
+    assert e[-1] <= 0.3 < e[-2]
+    # the same run as one stopped by its number of increments
+    r = run("run", "--out", str(ref), "--increments", str(meta["final"]["increments"]), *common)
+    assert r.returncode == 0
+    same_history(out, ref)
+    # and it extends: to e = 0, where eq. (10) ends
+    r = run("resume", str(out), "--until-void-ratio", "0", "--quiet", "--no-figures")
+    assert r.returncode == 0
+    assert "fractalcrush: warning: eq. (10) drives" in r.stderr
+    e = np.genfromtxt(out / "history.csv", delimiter=",", names=True)["void_ratio"]
+    assert e[-1] <= 0 < e[-2]
+
+
+def test_the_memory_cap_is_one_line(tmp_path):
+    out = tmp_path / "out"
+    r = run("run", "--out", str(out), "--until-stress", "3", "--max-triangles", "2000", "--quiet")
+    assert r.returncode == 0
+    assert "memory cap" in one_line(r.stderr, "fractalcrush: warning: stopped at the memory cap")
+    assert json.loads((out / "run.json").read_text())["final"]["stopped_by"] == "max_triangles"
