@@ -2,11 +2,15 @@
 the stress factor, the sampler and the formulation, over many seeds, and the model at the
 extremes of m and a.
 
-    python benches/accuracy.py [--seeds 10] [--out docs]      # the full study (about 15 min)
+    python benches/accuracy.py --seeds 10 --out docs         # the full study (about 15 min)
+    python benches/accuracy.py --extremes-only --out docs    # only the extremes table
     python benches/accuracy.py --quick --out /tmp/acc        # a few minutes
 
-Writes ``accuracy.md`` (tables and findings) and ``accuracy.png`` (deviation against cost) in
-``--out``, and prints the tables.
+Writes ``accuracy.md`` (tables and findings), ``accuracy.json`` and ``accuracy.png``
+(deviation against cost) in ``--out`` (default ``accuracy-out``: docs/ only when asked), and
+prints the tables. ``--extremes-only`` re-runs the table of the model at its extremes and
+replaces that section of an existing ``accuracy.md`` (and its key in ``accuracy.json``),
+leaving the rest as it was.
 
 Reference of each row: for quenched strengths the exact event-driven run with the same seed
 (and so the same thresholds); for the paper's formulation, which has no exact limit, its own
@@ -177,12 +181,17 @@ def summarise(st: Setting, ref: Setting, grid: np.ndarray) -> dict:
     return row
 
 
+#: Why a fit is no fractal dimension, in the words of `FractalFit.reason`, for the tally.
+WHY_NOT = {"outside (0, 2]": "D > 2", "below": "R² < 0.97", "fewer than": "< 5 orders"}
+
+
 def extremes(seeds: int, until: int) -> list[dict]:
     rows = []
     for strength in ("paper", "quenched"):
         for m in (0.5, 1.0, 5.0, 20.0, 100.0):
             for a in (0.0, 1.0, 4.0, 10.0, 40.0):
                 finals, dims, ucs, stops, finite = [], [], [], set(), True
+                why: dict[str, int] = {}
                 for seed in range(seeds):
                     s = Sample(grid=(3, 3), m=m, a=a, seed=seed, strength=strength)
                     try:
@@ -191,13 +200,15 @@ def extremes(seeds: int, until: int) -> list[dict]:
                     except OverflowError:
                         stops.add("stress beyond 1e300")
                         h = s.history
-                    for arr in (h.stress, h.void_ratio(), h.uniformity_coefficient()):
+                    for arr in (h.stress, h._void_ratio(5e-4, 0.7), h.uniformity_coefficient()):
                         finite &= bool(np.all(np.isfinite(arr)))
                     finals.append(s.n_in_sample)
-                    try:
-                        dims.append(h.fractal_dimension().dimension)
-                    except ValueError:
-                        dims.append(float("nan"))
+                    fit = h.fractal_dimension()
+                    if fit.is_fractal:
+                        dims.append(fit.dimension)
+                    for text, short in WHY_NOT.items():
+                        if text in fit.reason:
+                            why[short] = why.get(short, 0) + 1
                     ucs.append(h.uniformity_coefficient()[-1] if len(h) else 1.0)
                 rows.append(
                     {
@@ -205,9 +216,10 @@ def extremes(seeds: int, until: int) -> list[dict]:
                         "m": m,
                         "a": a,
                         "n": statistics.mean(finals),
-                        "D": float(np.nanmean(dims))
-                        if not all(map(math.isnan, dims))
-                        else float("nan"),
+                        # the mean over the seeds whose fit is a fractal dimension (NaN: none)
+                        "D": statistics.mean(dims) if dims else float("nan"),
+                        "fractal_seeds": len(dims),
+                        "why_not": why,
                         "uc": statistics.mean(ucs),
                         "stops": ",".join(sorted(stops)),
                         "finite": finite,
@@ -294,13 +306,21 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--quick", action="store_true", help="2 seeds, fewer settings, a small scene")
-    p.add_argument("--out", default="docs")
+    p.add_argument("--out", default="accuracy-out", help="folder of the outputs (docs: the docs)")
     p.add_argument("--until-triangles", type=int, default=None)
+    p.add_argument(
+        "--extremes-only",
+        action="store_true",
+        help="re-run only the model at its extremes, replacing that section of --out's files",
+    )
     args = p.parse_args()
     seeds = 2 if args.quick else args.seeds
     until = args.until_triangles or (8000 if args.quick else 130_000)
     grid = (5, 5)
     os.makedirs(args.out, exist_ok=True)
+    if args.extremes_only:
+        rerun_extremes(args.out, seeds, 2000 if args.quick else 5000)
+        return
     all_settings = settings(args.quick)
     t_start = time.perf_counter()
     for st in all_settings:
@@ -324,7 +344,7 @@ def main() -> None:
         rows.append(summarise(st, ref, grid_s))
     drift = refinement_drift(all_settings)
     ext = extremes(seeds, 2000 if args.quick else 5000)
-    md = render(rows, ext, seeds, until, time.perf_counter() - t_start, args.quick, drift)
+    md = render(rows, ext, seeds, until, time.perf_counter() - t_start, args.quick, drift, args.out)
     with open(os.path.join(args.out, "accuracy.md"), "w") as fh:
         fh.write(md)
     with open(os.path.join(args.out, "accuracy.json"), "w") as fh:
@@ -386,11 +406,79 @@ def refinement_drift(all_settings: list[Setting]) -> list[dict]:
     return out
 
 
-def render(rows, ext, seeds, until, seconds, quick, drift) -> str:
+EXTREMES_HEADING = "## The model at its extremes\n"
+
+
+def rerun_extremes(out: str, seeds: int, until: int) -> None:
+    """Re-run the extremes table alone and put it in place of the old one in ``out``."""
+    md_path, json_path = os.path.join(out, "accuracy.md"), os.path.join(out, "accuracy.json")
+    with open(md_path) as fh:
+        md = fh.read()
+    if EXTREMES_HEADING not in md:
+        sys.exit(f"{md_path} has no section {EXTREMES_HEADING.strip()!r} to replace")
+    t0 = time.perf_counter()
+    ext = extremes(seeds, until)
+    seconds = time.perf_counter() - t0
+    cmd = f"python benches/accuracy.py --extremes-only --seeds {seeds} --out {out}"
+    section = render_extremes(ext, seeds, until, f" Re-run alone by `{cmd}` in {seconds:.0f} s.")
+    md = md[: md.index(EXTREMES_HEADING)] + section
+    with open(md_path, "w") as fh:
+        fh.write(md)
+    with open(json_path) as fh:
+        data = json.load(fh)
+    data["extremes"] = ext
+    with open(json_path, "w") as fh:
+        json.dump(data, fh, indent=1)
+    print(section)
+
+
+def render_extremes(ext: list[dict], seeds: int, until: int, note: str = "") -> str:
+    out = [EXTREMES_HEADING]
+    out.append(
+        f"A 3 × 3 grid compressed until {until} triangles (cap 4 × that), seeds 0–{seeds - 1}: "
+        "mean final triangle count; the fractal dimension D, averaged over the seeds whose fit "
+        "is one (`FractalFit.is_fractal`: D in (0, 2], R² ≥ 0.97, at least 5 populated size "
+        "orders; docs/model.md), how many seeds that is and, for the others, why not; mean "
+        "U_c; how the runs stopped; and whether every recorded stress, void ratio (eq. (10), "
+        f"default K) and U_c is finite.{note}\n"
+    )
+    out.append(
+        "| strength | m | a | triangles | D | fractal seeds | why not (seeds) | U_c "
+        "| stopped by | all finite |"
+    )
+    out.append("|---|---|---|---|---|---|---|---|---|---|")
+    for r in ext:
+        d = "no fractal range" if math.isnan(r["D"]) else f"{r['D']:.3f}"
+        why = ", ".join(f"{k} ({v})" for k, v in r.get("why_not", {}).items()) or "–"
+        out.append(
+            f"| {r['strength']} | {r['m']:g} | {r['a']:g} | {r['n']:.0f} | {d} "
+            f"| {r.get('fractal_seeds', '?')}/{seeds} | {why} | {r['uc']:.2f} | {r['stops']} "
+            f"| {'yes' if r['finite'] else 'NO'} |"
+        )
+    none = [r for r in ext if r.get("fractal_seeds") == 0]
+    if none:
+        where = sorted({r["a"] for r in none})
+        text = (
+            f"\n{len(none)} of {len(ext)} settings give no fractal range in any seed "
+            f"(a = {', '.join(f'{a:g}' for a in where)})."
+        )
+        if max(where) <= 1:
+            text += (
+                " Without, or with little, co-ordination effect the sample crushes towards a "
+                "uniform fine array (the discussion's finding for a = 0), whose cumulative "
+                "count is curved and steeper than d^−2: the slope there is not a fractal "
+                "dimension."
+            )
+        out.append(text)
+    return "\n".join(out) + "\n"
+
+
+def render(rows, ext, seeds, until, seconds, quick, drift, where="docs") -> str:
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from scaling import machine
 
     cmd = "python benches/accuracy.py" + (" --quick" if quick else f" --seeds {seeds}")
+    cmd += f" --out {where}"
     out = [
         "# Speed against accuracy\n",
         f"Produced by `{cmd}` in {seconds / 60:.1f} min on {machine()}.\n",
@@ -481,21 +569,7 @@ def render(rows, ext, seeds, until, seconds, quick, drift) -> str:
             f"For the fractal dimension alone the cheapest setting within the noise is "
             f"**{cheapest['label']}** ({cheapest['seconds']:.3f} s).\n"
         )
-    out.append("\n## The model at its extremes\n")
-    out.append(
-        "A 3 × 3 grid compressed until "
-        f"{2000 if quick else 5000} triangles (cap 4 × that), seeds 0–{seeds - 1}: mean "
-        "final triangle count, fractal dimension and U_c, how the runs stopped, and "
-        "whether every recorded stress, void ratio and U_c is finite.\n"
-    )
-    out.append("| strength | m | a | triangles | D | U_c | stopped by | all finite |")
-    out.append("|---|---|---|---|---|---|---|---|")
-    for r in ext:
-        d = "—" if math.isnan(r["D"]) else f"{r['D']:.3f}"
-        out.append(
-            f"| {r['strength']} | {r['m']:g} | {r['a']:g} | {r['n']:.0f} | {d} "
-            f"| {r['uc']:.2f} | {r['stops']} | {'yes' if r['finite'] else 'NO'} |"
-        )
+    out.append("\n" + render_extremes(ext, seeds, 2000 if quick else 5000))
     return "\n".join(out) + "\n"
 
 

@@ -44,9 +44,30 @@ def test_accuracy_quick_runs_and_parses(tmp_path):
             assert row["n_max"] == 0 and row["e_max"] == 0
     ext = data["extremes"]
     assert len(ext) == 2 * 5 * 5 and all(e["finite"] for e in ext)
+    # a = 0 is no fractal in any seed (docs/model.md); a = 4 is one in every seed
+    for e in ext:
+        if e["a"] == 0:
+            assert e["fractal_seeds"] == 0 and e["D"] != e["D"] and e["why_not"]["D > 2"] == 2
+        if e["a"] == 4:
+            assert e["fractal_seeds"] == 2 and 1 < e["D"] < 2
     md = (tmp_path / "accuracy.md").read_text()
     assert "| setting |" in md and "## The model at its extremes" in md
+    assert "| paper | 0.5 | 0 |" in md and "| no fractal range | 0/2 |" in md
     assert (tmp_path / "accuracy.png").stat().st_size > 10_000
+    # the extremes alone: that section is replaced, the rest of the page stays as it was
+    head = md[: md.index("## The model at its extremes")]
+    r = subprocess.run(
+        [sys.executable, os.path.join(BENCHES, "accuracy.py"), "--extremes-only", "--quick"]
+        + ["--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    md2 = (tmp_path / "accuracy.md").read_text()
+    assert md2.startswith(head) and "Re-run alone by `python benches/accuracy.py" in md2
+    assert md2.count("## The model at its extremes") == 1
+    assert json.loads((tmp_path / "accuracy.json").read_text())["extremes"] == ext
 
 
 def test_presets():

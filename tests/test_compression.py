@@ -2,6 +2,7 @@
 quantities derived from the history."""
 
 import math
+import warnings
 
 import mpmath
 import numpy as np
@@ -244,7 +245,9 @@ def test_fractal_dimension_of_an_exact_power_law():
 def test_void_ratio_recomputed_for_any_k_without_rerunning():
     s = Sample(seed=5)
     h = s.compress(until_triangles=5000)
-    e1, e2 = h.void_ratio(k=1e-3), h.void_ratio(k=2e-3, e0=0.9)
+    e1 = h.void_ratio(k=1e-3)
+    with pytest.warns(fc.ModelWarning, match="below 0"):  # twice the fall from 0.9 ends < 0
+        e2 = h.void_ratio(k=2e-3, e0=0.9)
     np.testing.assert_allclose(0.9 - e2, 2 * (0.7 - e1), rtol=1e-12)
     assert np.all(np.diff(e1) <= 0)
 
@@ -310,7 +313,11 @@ def test_saturated_breakage_stops_at_the_memory_cap():
             h = s.compress(until_triangles=10**7, max_triangles=20_000)
         assert h.stopped_by == "max_triangles"
         assert s.n_in_sample <= 20_000
-        assert np.all(np.isfinite(h.stress)) and np.all(np.isfinite(h.void_ratio()))
+        # so much new surface at once that eq. (10) may pass its end: finite all the same
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fc.ModelWarning)
+            e = h.void_ratio()
+        assert np.all(np.isfinite(h.stress)) and np.all(np.isfinite(e))
         assert h.counts(-1).sum() == s.n_in_sample == h.n_triangles[-1]
         # with a larger cap the interrupted increment resumes at its stress
         if strength == "paper":

@@ -223,14 +223,60 @@ def test_void_ratio_panel(scene):
     np.testing.assert_allclose(ln.get_ydata(), h.void_ratio())
     assert ax.get_xscale() == "log"
     ax = plot.void_ratio(h, k=2e-3, e0=0.9)
-    (ln,) = data_lines(ax)
-    np.testing.assert_allclose(ln.get_ydata(), h.void_ratio(k=2e-3, e0=0.9))
+    (ln,) = curves(ax)
+    e = h._void_ratio(2e-3, 0.9)
+    np.testing.assert_allclose(ln.get_ydata(), e)
     # the snapshot dots sit on the curve
     (dots,) = ax.collections
     np.testing.assert_allclose(
-        dots.get_offsets(),
-        np.column_stack([h.stress, h.void_ratio(k=2e-3, e0=0.9)])[h.snapshot_increments],
+        dots.get_offsets(), np.column_stack([h.stress, e])[h.snapshot_increments]
     )
+
+
+def curves(ax):
+    """The data lines, without the marks of where eq. (10) ends."""
+    return [ln for ln in data_lines(ax) if ln.get_gid() != "void-ratio-end"]
+
+
+def test_void_ratio_panel_marks_where_eq10_ends(scene):
+    """The issue: e = −0.041 plotted in panel (e) with nothing said. With K = 2·10^−3 and
+    e0 = 0.9 this scene's void ratio falls below 0 near its end: the panel shades the stresses
+    from there on and says where in its legend, without a warning (it is seen)."""
+    _, h = scene
+    end = h.void_ratio_exhausted(k=2e-3, e0=0.9)
+    assert end is not None and 0 < end < len(h) - 1
+    ax = plot.void_ratio(h, k=2e-3, e0=0.9)
+    (span,) = [p for p in ax.patches if p.get_gid() == "void-ratio-end"]
+    x0 = span.get_x() if hasattr(span, "get_x") else span.get_xy()[0][0]
+    assert x0 == pytest.approx(h.stress[end])
+    label = f"e < 0 from σ/σ0 = {h.stress[end]:.3g}: eq. (10) past its end"
+    assert label in legend_texts(ax)
+    # with the default K it never gets there, and nothing is marked
+    ax = plot.void_ratio(h)
+    assert not [p for p in ax.patches if p.get_gid() == "void-ratio-end"]
+    assert all(not t.startswith("e < 0") for t in legend_texts(ax))
+
+
+def test_no_fractal_range_is_said_not_drawn():
+    """a = 0: panel (b) draws no fit line (a slope there is not a dimension) and its legend,
+    like the summary of Figure 13, says "no fractal range (reason)"."""
+    h = Sample(a=0.0, seed=0).compress(until_triangles=20000)
+    fit = h.fractal_dimension()
+    assert not fit.is_fractal
+    ax = plot.log_percent_larger(h)
+    assert len(data_lines(ax)) == len(h.snapshot_increments) + 1  # the empty legend handle
+    assert all(len(ln.get_xdata()) > 0 for ln in data_lines(ax)[:-1])
+    assert len(data_lines(ax)[-1].get_xdata()) == 0
+    (text,) = [t for t in legend_texts(ax) if t.startswith("no fractal")]
+    assert " ".join(text.split()) == f"no fractal range ({fit.reason})"
+    fig = plot.figure13(h)
+    raw = fig.axes[7].texts[0].get_text()
+    summary = " ".join(raw.split())
+    assert f"no fractal range ({fit.reason})" in summary
+    assert not any(line.startswith("D = ") for line in raw.splitlines())
+    end = h.void_ratio_exhausted()
+    assert f"below 0 from σ/σ0 = {h.stress[end]:.3g}" in summary
+    rendered(fig)
 
 
 def test_uniformity_coefficient_and_d10_panels(scene):
@@ -299,10 +345,11 @@ def test_figure13(scene, tmp_path):
 def test_figure13_passes_k_and_e0_to_the_void_ratio(scene):
     _, h = scene
     fig = plot.figure13(h, k=2e-3, e0=0.9)
-    (ln,) = data_lines(fig.axes[4])
-    np.testing.assert_allclose(ln.get_ydata(), h.void_ratio(k=2e-3, e0=0.9))
+    (ln,) = curves(fig.axes[4])
+    e = h._void_ratio(2e-3, 0.9)
+    np.testing.assert_allclose(ln.get_ydata(), e)
     summary = fig.axes[7].texts[0].get_text()
-    assert f"e = {h.void_ratio(k=2e-3, e0=0.9)[-1]:.3f}" in summary
+    assert f"e = {e[-1]:.3f}" in summary
 
 
 def test_figure13_on_a_given_figure(scene):

@@ -415,7 +415,7 @@ def void_ratio(
         _mark_snapshots(ax, history, x, e)
     end = history.void_ratio_exhausted(k=k, e0=e0)
     if end is not None:
-        ax.axhline(0.0, color="tab:red", lw=0.8, ls=":")
+        ax.axhline(0.0, color="tab:red", lw=0.8, ls=":", gid=_VOID_END_GID)
         ax.axvspan(
             x[end],
             x[-1],
