@@ -96,6 +96,8 @@ def copy_run(src, dst):
         (lambda m: m["stopping"].pop("until_stress"), "lacks stopping.until_stress"),
         (lambda m: m["derived"].pop("k"), "lacks derived.k"),
         (lambda m: m["stopping"].update(increments="10"), "stopping.increments must be"),
+        # the two runs into one folder: one's record beside the other's checkpoint
+        (lambda m: m["parameters"].update(m=7.0, seed=1), "is not the run of"),
     ],
 )
 def test_a_damaged_run_json_is_one_line(tmp_path, finished, edit, said):

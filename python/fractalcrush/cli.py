@@ -249,7 +249,9 @@ def main(argv: list[str] | None = None) -> int:
     session = _Session()
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("always")
+            # The package's warnings (ModelWarning, CapacityWarning) are messages of the run:
+            # each shown once, as one line, and kept for run.json.
+            warnings.simplefilter("always", UserWarning)
             warnings.showwarning = session.show
             if args.command == "run":
                 return _run(args, session)
@@ -388,12 +390,22 @@ def _load(out: Path, run: dict):
     from .sample import Sample
 
     checkpoint = out / CHECKPOINT
+    params = run.get("parameters")
     if checkpoint.is_file():
         try:
-            return Sample.load(checkpoint)
+            sample = Sample.load(checkpoint)
         except OSError as e:
             raise CliError(f"cannot read {checkpoint}: {e.strerror or e}") from None
-    params = run.get("parameters")
+        # A checkpoint of another run (two runs into one folder, before the lock) would be
+        # continued with the wrong record: refuse it.
+        saved = json.loads(json.dumps(sample.parameters()))
+        if isinstance(params, dict) and params != saved:
+            differ = sorted(k for k in {*params, *saved} if params.get(k) != saved.get(k))
+            raise CliError(
+                f"{checkpoint} is not the run of {out / RUN_JSON}: they differ in "
+                f"{', '.join(differ)}"
+            )
+        return sample
     if not isinstance(params, dict):
         raise CliError(f"{out} holds no {CHECKPOINT} and its {RUN_JSON} no parameters")
     print(
