@@ -29,7 +29,9 @@ def run_capped(body: str, limit_mb: int) -> subprocess.CompletedProcess:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
         """
     ) + textwrap.dedent(body)
-    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=600
+    )
 
 
 def test_a_grid_too_large_for_the_memory_is_a_memory_error():

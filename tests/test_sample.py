@@ -149,7 +149,7 @@ def check_geometry(s: Sample) -> None:
     unit = s.master_height / 2**BITS
     verts = s.vertices(leaves)
     total = Fraction(0)
-    for t, v in zip(leaves, verts):
+    for t, v in zip(leaves, verts, strict=False):
         r, a, b = vertices_from_string(strings[t], BITS)
         # right angle, clockwise (B), anticlockwise (A)
         expect = np.array([r, b, a], dtype=float) * unit

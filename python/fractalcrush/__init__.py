@@ -22,7 +22,7 @@ from ._core import (
     SampleFileError,
     __version__,
 )
-from .history import FractalFit, History
+from .history import FractalFit, History, ModelWarning
 from .sample import PRESETS, CapacityWarning, Sample
 
 __all__ = [
@@ -35,6 +35,7 @@ __all__ = [
     "CapacityWarning",
     "FractalFit",
     "History",
+    "ModelWarning",
     "NotInSampleError",
     "Sample",
     "SampleBusyError",

@@ -702,13 +702,9 @@ class Sample:
             increments = 2**62
         # A call with no budget checks the rules, starts the record and reserves the arrays.
         done, stopped = engine.compress(until_triangles, until_stress, increments, cap, 0)
-        e = None
-        if void_rule is not None:
-            e = self._history().void_ratio(k=k, e0=e0)
-            e = float(e[-1]) if len(e) else e0
-            if e <= void_rule:
-                stopped = StopReason.UNTIL_VOID_RATIO
-                engine.set_stopped_by(stopped)
+        if void_rule is not None and self._void_ratio_now(k, e0) <= void_rule:
+            stopped = StopReason.UNTIL_VOID_RATIO
+            engine.set_stopped_by(stopped)
         bar = _progress_bar(progress, until_triangles, increments)
         try:
             with _deferred_interrupt() as interrupted:
@@ -720,9 +716,8 @@ class Sample:
                     left = None if increments is None else increments - done
                     made, stopped = engine.compress(until_triangles, until_stress, left, cap, 1)
                     done += made
-                    if made and e is not None:
-                        e = self._void_ratio_after(e, k)
-                        if stopped is None and e <= void_rule:
+                    if made and void_rule is not None and stopped is None:
+                        if self._void_ratio_now(k, e0) <= void_rule:
                             stopped = StopReason.UNTIL_VOID_RATIO
                             engine.set_stopped_by(stopped)
                     if stopped is not None:
@@ -750,14 +745,11 @@ class Sample:
             raise KeyboardInterrupt
         return self._history()
 
-    def _void_ratio_after(self, e: float, k: float) -> float:
-        """Eq. (10) one increment on: ``e − (K / σ) Σ_r B_r (d_r / d0)`` for the last row."""
-        eng = self._engine
-        n, width = eng.state_len("history_stress"), eng.state_scalars()["record_width"]
-        row = eng.state_chunk("history_splits", (n - 1) * width, n * width)
-        sigma = float(eng.state_chunk("history_stress", n - 1, n)[0])
-        surface = float(row @ np.exp2(-np.arange(width) / 2.0))
-        return e - k * surface / sigma
+    def _void_ratio_now(self, k: float, e0: float) -> float:
+        """Eq. (10) after the last increment, computed as `History.void_ratio` computes it
+        (so that the rule stops exactly where that curve crosses), without its warning."""
+        e = self._history()._void_ratio(k, e0)
+        return float(e[-1]) if len(e) else e0
 
     # -- keeping and resuming ---------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
