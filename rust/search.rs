@@ -155,6 +155,14 @@ pub fn coordination_of_child(
     count + u32::from(base_or_left)
 }
 
+/// [`coordination`] of in-sample leaf `t` with the early stop of [`search_child`] (the same
+/// answer, provably: see there), for computing every leaf's number at once.
+pub fn coordination_early(tree: &Tree, t: u32, scratch: &mut Scratch) -> u32 {
+    let Scratch { digits, chain } = scratch;
+    chain.start(tree, tree.parent(t));
+    coordination_of_child(tree, (t, tree.digit(t)), chain, digits)
+}
+
 /// [`affected_triangle`] for the triangle whose walk is `walk` (started at it), reading its
 /// ancestors from the shared walk.
 pub fn affected_from(tree: &Tree, walk: &mut Ancestors, digit_buffer: &mut Vec<u8>) -> Option<u32> {
@@ -378,6 +386,116 @@ pub fn affected_triangle(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> Opt
     }
     // STEPS 6–11
     descend_complement(tree, i, digit_buffer)
+}
+
+/// Beyond the master's hypotenuse: nothing.
+const FAR: u32 = u32::MAX;
+/// The master's legs, `y = 0` and `x = 0`: the sample's base and left sides.
+const SIDE: u32 = u32::MAX - 1;
+/// Edges of a triangle `(R; A, B)`: the hypotenuse `AB` and the legs `RA`, `RB`.
+const H: u8 = 0;
+const LA: u8 = 1;
+const LB: u8 = 2;
+
+/// Every in-sample leaf's co-ordination number in one walk down the tree, at a cost
+/// proportional to the number of elements and contacts rather than to triangles × depth: the
+/// answers of the paper's search (the tests check that they agree, leaf by leaf), found by
+/// another route, for a sample rebuilt from its split sequence.
+///
+/// Each element carries, for each of its edges, the element of the same size across it in
+/// the uniform triangulation of its level, or the larger leaf that covers that place, or one
+/// of the master's sides. Children inherit them from their parent by the geometry of the split
+/// (digit 0 is `(M; B, R)`, digit 1 is `(M; R, A)`, `M` the midpoint of `AB`): a child's
+/// hypotenuse is a leg of its parent, its legs are the median `MR` (shared with its sibling)
+/// and half of its parent's hypotenuse, and legs always meet legs of the other kind (`RA` of
+/// one triangle lies on `RB` of the other). A leaf then counts the IN_SAMPLE and BOUNDARY leaves
+/// along each edge: the larger leaf across it, or the leaves of the same-size element's subtree
+/// that reach the edge, plus one for an edge on the base or left side (condition (14)).
+#[derive(Debug, Clone)]
+pub struct Contacts {
+    /// Elements still to visit, with the elements across their edges (H, LA, LB).
+    stack: Vec<(u32, [u32; 3])>,
+    descent: Vec<(u32, u8)>,
+}
+
+impl Default for Contacts {
+    fn default() -> Contacts {
+        Contacts {
+            stack: vec![(MASTER, [FAR, SIDE, SIDE])],
+            descent: Vec::new(),
+        }
+    }
+}
+
+impl Contacts {
+    /// Walk on, appending `(leaf, co-ordination)` for in-sample leaves, until `out` holds
+    /// `max` pairs; returns false once every element was visited.
+    pub fn next_block(&mut self, tree: &Tree, out: &mut Vec<(u32, u32)>, max: usize) -> bool {
+        while let Some((t, across)) = self.stack.pop() {
+            match tree.flag(t) {
+                SPLIT => {
+                    let depth = tree.depth(t);
+                    // The same-size element across an edge splits into the child on that
+                    // edge; a larger leaf stays what its children meet there.
+                    let child = |x: u32, second: bool| {
+                        if x < SIDE && tree.flag(x) == SPLIT && tree.depth(x) == depth {
+                            tree.child0(x) + u32::from(second)
+                        } else {
+                            x
+                        }
+                    };
+                    let c0 = tree.child0(t);
+                    let [h, la, lb] = across;
+                    // child 1 (M; R, A): H = parent's RA, LA = MR, LB = MA (half of AB)
+                    self.stack
+                        .push((c0 + 1, [child(la, false), c0, child(h, false)]));
+                    // child 0 (M; B, R): H = parent's RB, LA = MB (half of AB), LB = MR
+                    self.stack
+                        .push((c0, [child(lb, true), child(h, true), c0 + 1]));
+                }
+                IN_SAMPLE => {
+                    let depth = tree.depth(t);
+                    let mut c = u32::from(across.contains(&SIDE));
+                    for (x, edge) in across.into_iter().zip([H, LB, LA]) {
+                        c += self.count_along(tree, x, edge, depth);
+                    }
+                    out.push((t, c));
+                    if out.len() >= max {
+                        return true;
+                    }
+                }
+                _ => {}
+            }
+        }
+        false
+    }
+
+    /// IN_SAMPLE and BOUNDARY leaves of `x`'s subtree (or `x` itself, a leaf) that reach its
+    /// edge `edge` (the edge shared with a triangle of `depth` digits).
+    fn count_along(&mut self, tree: &Tree, x: u32, edge: u8, depth: u32) -> u32 {
+        if x >= SIDE {
+            return 0;
+        }
+        debug_assert!(tree.depth(x) <= depth);
+        self.descent.clear();
+        self.descent.push((x, edge));
+        let mut count = 0;
+        while let Some((m, e)) = self.descent.pop() {
+            if tree.flag(m) != SPLIT {
+                count += u32::from(is_neighbour_flag(tree.flag(m)));
+                continue;
+            }
+            let c0 = tree.child0(m);
+            match e {
+                // both children have half of the hypotenuse as a leg
+                H => self.descent.extend([(c0, LA), (c0 + 1, LB)]),
+                // a leg is the hypotenuse of one child
+                LA => self.descent.push((c0 + 1, H)),
+                _ => self.descent.push((c0, H)),
+            }
+        }
+        count
+    }
 }
 
 /// Adjacency of two leaves decided from their strings alone by conditions (11)–(13), with no

@@ -8,7 +8,7 @@
 
 use crate::error::{try_grow, Result};
 use crate::search::{self, Scratch};
-use crate::tree::{Tree, IN_SAMPLE};
+use crate::tree::Tree;
 
 /// What one split did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -129,49 +129,24 @@ impl Sample {
     }
 }
 
-/// Elements searched per block by [`fill_coordination`]: big enough to amortise starting the
-/// threads, small enough that the block's answers cost little memory.
-const FILL_BLOCK: usize = 1 << 20;
+/// Leaves answered per block by [`fill_coordination`]: their numbers wait in a buffer of this
+/// size (8 bytes each) before they are stored.
+const FILL_BLOCK: usize = 1 << 16;
 
-/// Give every in-sample leaf its co-ordination number by the search. The searches are
-/// independent queries, so each block of elements is split between the machine's cores (at
-/// most four); the answers do not depend on how.
+/// Give every in-sample leaf its co-ordination number, by one walk down the tree
+/// ([`search::Contacts`], which the tests check against the paper's search leaf by leaf).
 fn fill_coordination(tree: &mut Tree) -> Result<()> {
-    let threads = if tree.len() < FILL_BLOCK / 16 {
-        1 // a small grid: starting threads would cost more than the searches
-    } else {
-        std::thread::available_parallelism().map_or(1, |n| n.get().min(4))
-    };
-    let mut values: Vec<u32> = Vec::new();
-    try_grow(&mut values, FILL_BLOCK.min(tree.len()))?;
-    let mut start = 0;
-    while start < tree.len() {
-        let end = (start + FILL_BLOCK).min(tree.len());
-        values.clear();
-        values.resize(end - start, 0);
-        let shared: &Tree = tree;
-        let per = (end - start).div_ceil(threads);
-        std::thread::scope(|scope| {
-            for (part, out) in values.chunks_mut(per).enumerate() {
-                let first = start + part * per;
-                scope.spawn(move || {
-                    let mut digits = Vec::new();
-                    for (k, slot) in out.iter_mut().enumerate() {
-                        let t = (first + k) as u32;
-                        if shared.flag(t) == IN_SAMPLE {
-                            *slot = search::coordination(shared, t, &mut digits);
-                        }
-                    }
-                });
-            }
-        });
-        for (k, &c) in values.iter().enumerate() {
-            let t = (start + k) as u32;
-            if tree.flag(t) == IN_SAMPLE {
-                tree.set_coordination(t, c);
-            }
+    let mut walk = search::Contacts::default();
+    let mut block = Vec::new();
+    try_grow(&mut block, FILL_BLOCK)?;
+    loop {
+        block.clear();
+        let more = walk.next_block(tree, &mut block, FILL_BLOCK);
+        for &(t, c) in &block {
+            tree.set_coordination(t, c);
         }
-        start = end;
+        if !more {
+            return Ok(());
+        }
     }
-    Ok(())
 }
