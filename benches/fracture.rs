@@ -23,7 +23,7 @@ fn config(sampler: &str, strength: &str) -> Config {
 /// engine and the stress of the last increment.
 fn grown(sampler: &str, k: u64) -> (Engine, f64) {
     let mut engine = Engine::new(&config(sampler, "paper")).unwrap();
-    engine.reserve_for(k + k / 8).unwrap();
+    engine.reserve_for((k + k / 8) as i64).unwrap();
     let mut sigma = engine.initial_stress().unwrap();
     while engine.tree().n_in_sample() < k {
         engine.increment(sigma, u64::MAX).unwrap();
@@ -44,7 +44,7 @@ fn passes(c: &mut Criterion) {
             group.bench_with_input(BenchmarkId::new(name, k), &k, |b, _| {
                 b.iter_batched(
                     || engine.clone(), // lists built outside the timing, as in a run
-                    |mut e| e.pass(sigma, u64::MAX).unwrap(),
+                    |mut e| e.pass(sigma, i64::MAX).unwrap(),
                     BatchSize::LargeInput,
                 )
             });

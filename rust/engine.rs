@@ -338,9 +338,14 @@ impl Engine {
         self.sample.affected_triangle(t)
     }
 
-    /// Reserve the arrays for `k` triangles at once (`N(k)` elements).
-    pub fn reserve_for(&mut self, k: u64) -> Result<()> {
-        self.sample.reserve_for(k)
+    /// `N(k) = 2(k + z) − 1`: elements needed for `k` triangles, `k` in [1, 2^32].
+    pub fn elements_for(&self, k: i64) -> Result<u64> {
+        self.tree().elements_for(integer("k", k, 1, 1 << 32)?)
+    }
+
+    /// Reserve the arrays for `k` triangles at once (`N(k)` elements), `k` in [1, 2^32].
+    pub fn reserve_for(&mut self, k: i64) -> Result<()> {
+        self.sample.reserve_for(integer("k", k, 1, 1 << 32)?)
     }
 
     /// Changes outside the stress stepping are allowed only before the compression starts:
@@ -379,8 +384,9 @@ impl Engine {
 
     /// One pass of the paper's strengths at `sigma`, outside the stress stepping (before any
     /// compression): every triangle fractures with probability `1 − Ps` of eq. (1).
-    pub fn pass(&mut self, sigma: f64, max_triangles: u64) -> Result<PassOutcome> {
+    pub fn pass(&mut self, sigma: f64, max_triangles: i64) -> Result<PassOutcome> {
         check_stress("stress", sigma)?;
+        let max_triangles = integer("max_triangles", max_triangles, 1, i64::MAX as u64)?;
         if self.mode.quenched().is_some() {
             return Err(Error::parameter(
                 "strength",

@@ -211,7 +211,7 @@ impl Engine {
                 view.map_err(|_| SampleFileError::new_err(format!("{name}: not contiguous")))?,
             );
         }
-        // Restoring recomputes every co-ordination number (a search per leaf): without the GIL.
+        // Restoring rebuilds the tree and recomputes everything derived: without the GIL.
         let core = py
             .allow_threads(|| Core::from_state(&scalars, &views))
             .map_err(to_py)?;
@@ -377,10 +377,10 @@ impl Engine {
     fn initial_stress(&self) -> R<f64> {
         self.lock()?.initial_stress().map_err(to_py)
     }
-    fn elements_for(&self, k: u64) -> R<u64> {
-        self.lock()?.tree().elements_for(k).map_err(to_py)
+    fn elements_for(&self, k: i64) -> R<u64> {
+        self.lock()?.elements_for(k).map_err(to_py)
     }
-    fn reserve_for(&self, py: Python<'_>, k: u64) -> R<()> {
+    fn reserve_for(&self, py: Python<'_>, k: i64) -> R<()> {
         let mut c = self.lock()?;
         let core = &mut *c;
         py.allow_threads(|| core.reserve_for(k)).map_err(to_py)
@@ -390,7 +390,7 @@ impl Engine {
         &self,
         py: Python<'py>,
         sigma: f64,
-        max_triangles: u64,
+        max_triangles: i64,
     ) -> R<(u64, Bound<'py, PyArray1<u64>>, u64, bool)> {
         let mut c = self.lock()?;
         let core = &mut *c;

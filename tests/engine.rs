@@ -173,7 +173,7 @@ fn class_sampler_counts_have_the_papers_distribution() {
             .0
             .insert("rng_seed".into(), Scalar::Str(format!("{:064x}", s + 1)));
         let mut e = restore(&state).unwrap();
-        let pass = e.pass(sigma, u64::MAX).unwrap();
+        let pass = e.pass(sigma, i64::MAX).unwrap();
         assert_eq!(pass.fractured, pass.splits.iter().sum::<u64>());
         counts.push(pass.fractured as f64);
         if s < 5 {
@@ -272,6 +272,21 @@ fn runs_that_cannot_progress_are_errors() {
 }
 
 #[test]
+fn sizes_that_would_overflow_are_errors() {
+    let e = Engine::new(&Config::default()).unwrap();
+    // N(k) = 2(k + z) − 1 beyond 32-bit indices: an error, not a wrapped number
+    assert!(matches!(
+        e.tree().elements_for(u64::MAX),
+        Err(Error::CapacityExceeded { .. })
+    ));
+    assert!(matches!(
+        e.elements_for(1 << 33),
+        Err(Error::InvalidParameter { name: "k", .. })
+    ));
+    assert_eq!(e.elements_for(50).unwrap(), 2 * (50 + 28) - 1);
+}
+
+#[test]
 fn splits_and_passes_only_before_the_compression() {
     let mut e = Engine::new(&Config::default()).unwrap();
     let leaf = e.tree().leaves().unwrap()[0];
@@ -281,7 +296,7 @@ fn splits_and_passes_only_before_the_compression() {
     let leaf = e.tree().leaves().unwrap()[0];
     assert!(matches!(e.split(leaf), Err(Error::WrongState { .. })));
     assert!(matches!(
-        e.pass(1.0, u64::MAX),
+        e.pass(1.0, i64::MAX),
         Err(Error::WrongState { .. })
     ));
     assert!(matches!(

@@ -115,8 +115,6 @@ def test_bad_input_errors_name_the_parameter():
         s.split(1.5)
     with pytest.raises(ValueError, match="^i must"):
         s.split(2**70)
-    with pytest.raises(fc.CapacityError):
-        s._engine.elements_for(2**63)  # N(k) would overflow: an error, not a wrapped number
     with pytest.raises(ValueError, match="^k must"):
         s.elements_for(2**63)
     with pytest.raises(ValueError, match="m=0.001, sigma0=1"):

@@ -427,15 +427,11 @@ class Sample:
 
     def elements_for(self, k: int) -> int:
         """``N(k) = 2 (k + z) − 1``: array elements needed for ``k`` triangles in the sample."""
-        k = _integer("k", k)
-        if not 1 <= k <= 2**32:
-            raise ValueError(f"k must be an integer in [1, 2^32], got {k}")
-        return self._engine.elements_for(k)
+        return self._engine.elements_for(_integer("k", k))
 
     def reserve(self, k: int) -> None:
         """Allocate the arrays for ``k`` triangles in the sample at once (``N(k)`` elements)."""
-        self.elements_for(k)  # checks k
-        self._engine.reserve_for(k)
+        self._engine.reserve_for(_integer("k", k))
 
     def leaves(self) -> np.ndarray:
         """Indices of the in-sample triangles, in creation order (uint32, a new array)."""
@@ -528,11 +524,8 @@ class Sample:
         splitting at the end of the pass. If they would bring the sample above
         `max_triangles`, nothing splits and ``capped`` is true. Only before the first
         `compress`, and with ``strength="paper"``."""
-        max_triangles = _integer("max_triangles", max_triangles)
-        if max_triangles < 1:
-            raise ValueError(f"max_triangles must be an integer >= 1, got {max_triangles}")
         cand, splits, fractured, capped = self._engine.fracture_pass(
-            _real("stress", stress), max_triangles
+            _real("stress", stress), _integer("max_triangles", max_triangles)
         )
         return PassResult(cand, np.asarray(splits, dtype=np.int64), fractured, capped)
 
