@@ -22,6 +22,7 @@ from ._core import (
 from ._store import SampleFileError
 from .history import FractalFit, History
 from .sample import PRESETS, CapacityWarning, Sample
+from .sweep import SweepDefinitionError, read_sweep, summarize_sweep, sweep
 
 __version__ = "0.1.0"
 
@@ -38,5 +39,9 @@ __all__ = [
     "NotInSampleError",
     "Sample",
     "SampleFileError",
+    "SweepDefinitionError",
     "__version__",
+    "read_sweep",
+    "summarize_sweep",
+    "sweep",
 ]

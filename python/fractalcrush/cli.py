@@ -2,6 +2,7 @@
 
     fractalcrush run [options]      run a scene (default: the paper's) and write its results
     fractalcrush resume DIR         continue a run from its checkpoint
+    fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
 fractured triangles), ``figure13.png`` (the seven panels of the paper's Figure 13),
@@ -160,6 +161,9 @@ def _parser() -> argparse.ArgumentParser:
     res.add_argument("dir", type=Path, help="the --out folder of an earlier run")
     res.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     res.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    from .sweep import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)
     return p
 
 
@@ -168,6 +172,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "sweep":
+            from .sweep import _main as sweep_main
+
+            return sweep_main(args)
         return _resume(args)
     except (ValueError, TypeError, OverflowError, OSError, MemoryError, RuntimeError) as e:
         print(f"fractalcrush: error: {e}", file=sys.stderr)

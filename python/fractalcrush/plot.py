@@ -36,6 +36,7 @@ __all__ = [
     "d10",
     "figure12",
     "figure13",
+    "figure_sweep",
     "fracture_pattern",
     "log_number_larger",
     "log_percent_larger",
@@ -514,4 +515,80 @@ def figure13(
     )
     info.text(0.0, 0.0, _summary(history, k, e0), transform=info.transAxes, va="bottom", ha="left")
     fig.suptitle("Example of output from the numerical simulation (after Figure 13)")
+    return fig
+
+
+# -- parameter studies ----------------------------------------------------------------------
+#: Quantities of `figure_sweep`: (summary column prefix, axis label, log scale).
+SWEEP_PANELS = (
+    ("fractal_dimension", "fractal dimension D", False),
+    ("uniformity_coefficient", "uniformity coefficient $U_c$", True),
+    ("stress", r"final stress $\bar\sigma/\sigma_0$", True),
+    ("void_ratio", "void ratio e (eq. (10))", False),
+)
+
+
+def figure_sweep(summary, parameters, fig: Figure | None = None) -> Figure:
+    """Each quantity of a sweep (rows: D, U_c, final σ, e) against each swept parameter
+    (columns), one line per combination of the other parameters, error bars the confidence
+    interval of the mean across seeds (`fractalcrush.summarize_sweep`). Points whose fit has
+    a fractal range in fewer than half the seeds are drawn hollow in the D row."""
+    plt = _pyplot()
+    parameters = list(parameters)
+    rows = len(SWEEP_PANELS)
+    cols = max(len(parameters), 1)
+    if fig is None:
+        fig = plt.figure(figsize=(4.2 * cols, 2.9 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for j, x in enumerate(parameters):
+        others = [p for p in parameters if p != x]
+        groups = summary.groupby(others, sort=False) if others else [((), summary)]
+        xs = list(dict.fromkeys(summary[x]))
+        numeric = all(isinstance(v, (int, float, np.integer, np.floating)) for v in xs)
+        for key, g in groups:
+            key = key if isinstance(key, tuple) else (key,)
+            label = ", ".join(f"{p}={v}" for p, v in zip(others, key)) or None
+            g = g.sort_values(x) if numeric else g
+            xv = g[x].to_numpy(dtype=float) if numeric else [xs.index(v) for v in g[x]]
+            for i, (q, _, _) in enumerate(SWEEP_PANELS):
+                ax = axes[i, j]
+                mean = g[f"{q}_mean"].to_numpy(dtype=float)
+                err = np.abs(
+                    np.vstack(
+                        [mean - g[f"{q}_lo"].to_numpy(float), g[f"{q}_hi"].to_numpy(float) - mean]
+                    )
+                )
+                line = ax.errorbar(
+                    xv,
+                    mean,
+                    yerr=np.nan_to_num(err),
+                    marker="o",
+                    ms=4,
+                    capsize=2,
+                    lw=1,
+                    label=label if i == 0 else None,
+                )
+                if q == "fractal_dimension":
+                    hollow = g["is_fractal"].to_numpy(float) < 0.5
+                    ax.plot(
+                        np.asarray(xv, float)[hollow],
+                        mean[hollow],
+                        "o",
+                        ms=7,
+                        mfc="white",
+                        color=line.lines[0].get_color(),
+                    )
+        for i, (_, label, log) in enumerate(SWEEP_PANELS):
+            ax = axes[i, j]
+            if log:
+                ax.set_yscale("log")
+            if not numeric:
+                ax.set_xticks(range(len(xs)), [str(v) for v in xs])
+            if i == rows - 1:
+                ax.set_xlabel(x)
+            if j == 0:
+                ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        if others:
+            axes[0, j].legend(fontsize=6, ncol=2, title=f"against {x}", title_fontsize=7)
     return fig

@@ -1,0 +1,842 @@
+"""Parameter studies: many compressions over a grid of parameters and seeds, on one core, a local
+process pool, any `concurrent.futures.Executor` or a Dask cluster, with a store that survives a
+kill and runs only what is missing.
+
+>>> from fractalcrush import sweep
+>>> runs = sweep({"a": [0.0, 4.0]}, seeds=range(2), workers=1, until_triangles=500)
+>>> list(runs[["a", "seed"]].itertuples(index=False, name=None))
+[(0.0, 0), (0.0, 1), (4.0, 0), (4.0, 1)]
+
+Each run is ``Sample(**sample_args).compress(**compress_args)``; its arguments are split between
+the two by their signatures, so any argument of either can be swept or fixed. A run is a pure
+function of its arguments (the seed fixes the engine's generator), so the table is bit-identical
+whatever executes it, except for the ``wall_time_s`` column.
+
+The store (``out=DIR``)::
+
+    DIR/sweep.json       the definition: points, seeds, fixed arguments, curves, package version
+    DIR/runs/*.parquet   one row per finished run; one file per batch of results
+    DIR/curves/*.parquet with curves=True: one row per increment of every run (long format)
+
+Each batch is written to a hidden temporary file (``.*.tmp``, which Parquet readers skip) and
+renamed, so a SIGKILL at any moment loses at most the runs in flight; when the sweep completes
+the batches are merged into one file. `read_sweep` reads a store back.
+"""
+
+from __future__ import annotations
+
+import inspect
+import itertools
+import json
+import math
+import os
+import queue
+import sys
+import time
+import uuid
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+__all__ = ["SweepDefinitionError", "read_sweep", "summarize_sweep", "sweep"]
+
+#: Columns every run has, after the point index, the parameters and the seed. The swept and fixed
+#: arguments come before them; an argument whose name is one of these (``increments``) is stored
+#: as ``<name>_arg``.
+RESULT_COLUMNS = (
+    "n_triangles",
+    "stress",
+    "increments",
+    "passes",
+    "fractal_dimension",
+    "fit_r2",
+    "fit_points",
+    "is_fractal",
+    "fit_reason",
+    "uniformity_coefficient",
+    "void_ratio",
+    "intact_initial",
+    "stopped_by",
+    "error",
+    "warnings",
+    "wall_time_s",
+)
+#: Columns of the per-increment curves (``curves=True``), after ``point`` and ``seed``.
+CURVE_COLUMNS = (
+    "increment",
+    "stress",
+    "n_triangles",
+    "passes",
+    "void_ratio",
+    "uniformity_coefficient",
+)
+#: Quantities summarised across seeds by `summarize_sweep`.
+QUANTITIES = (
+    "fractal_dimension",
+    "fit_r2",
+    "uniformity_coefficient",
+    "void_ratio",
+    "stress",
+    "n_triangles",
+    "intact_initial",
+    "increments",
+    "passes",
+    "wall_time_s",
+)
+#: `stopped_by` of a run that raised.
+ERROR = "error"
+#: Stopping rules of `Sample.compress`: a sweep needs at least one among its arguments.
+_STOPPING = ("until_triangles", "until_stress", "increments")
+#: `compress` arguments that make no sense in a sweep (a bar or a callback per run).
+_REFUSED = ("progress", "callback")
+_FORMAT = "fractalcrush.sweep"
+_DEFINITION = "sweep.json"
+
+
+class SweepDefinitionError(ValueError):
+    """A sweep asked to write into a folder holding another sweep's store."""
+
+
+# -- the definition ---------------------------------------------------------------------------
+def _plain(value, where: str):
+    """`value` as JSON-able plain Python (numpy scalars, tuples), so that a definition compares
+    equal to itself read back from sweep.json and every run gets exactly the stored value."""
+    import numpy as np
+
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, where) for v in value]
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise TypeError(f"{where}: {value!r} is not a number, string, bool or list of them")
+
+
+def _argument_names() -> tuple[set[str], set[str]]:
+    """Names of `Sample` and `Sample.compress` arguments, read from their signatures (so a new
+    argument of either can be swept without touching this module)."""
+    from .sample import Sample
+
+    def names(f) -> set[str]:
+        return {
+            p.name
+            for p in inspect.signature(f).parameters.values()
+            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        }
+
+    return names(Sample.__init__), names(Sample.compress) - set(_REFUSED)
+
+
+def _definition(parameters, seeds, fixed: dict, curves: bool) -> dict:
+    if isinstance(parameters, Mapping):
+        names = list(parameters)
+        values = []
+        for k in names:
+            v = parameters[k]
+            if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
+                raise TypeError(f"parameters[{k!r}] must be a list of values, got {v!r}")
+            values.append(_plain(list(v), f"parameters[{k!r}]"))
+        points = [dict(zip(names, combo)) for combo in itertools.product(*values)]
+    elif isinstance(parameters, Sequence) and not isinstance(parameters, (str, bytes)):
+        points = []
+        for i, p in enumerate(parameters):
+            if not isinstance(p, Mapping):
+                raise TypeError(f"parameters[{i}] must be a dict of arguments, got {p!r}")
+            points.append({k: _plain(v, f"parameters[{i}][{k!r}]") for k, v in p.items()})
+    else:
+        raise TypeError(
+            "parameters must map argument names to lists of values, or be a list of dicts"
+        )
+    if not points:
+        raise ValueError("the sweep has no point: every parameter needs at least one value")
+    if isinstance(seeds, (str, bytes)) or not isinstance(seeds, Iterable):
+        raise TypeError(f"seeds must be an iterable of integers, got {seeds!r}")
+    seeds = list(seeds)
+    for s in seeds:
+        if isinstance(s, bool) or not isinstance(_plain(s, "seeds"), int):
+            raise TypeError(f"seeds must be integers, got {s!r}")
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds is empty")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError("seeds repeat: each seed is one run, and a repeated seed is the same run")
+    fixed = {k: _plain(v, f"{k}=") for k, v in fixed.items()}
+    sample_args, compress_args = _argument_names()
+    known = (sample_args | compress_args) - {"seed"}
+    swept: list[str] = []
+    for p in points:
+        swept += [k for k in p if k not in swept]
+    for k in swept + list(fixed):
+        if k == "seed":
+            raise ValueError("seed is not a parameter of a sweep: give the seeds as `seeds`")
+        if k in _REFUSED:
+            raise ValueError(f"{k} is not allowed in a sweep (the sweep shows its own progress)")
+        if k not in known:
+            raise ValueError(
+                f"{k!r} is neither a Sample nor a Sample.compress argument "
+                f"(those are: {', '.join(sorted(known))})"
+            )
+        if k in fixed and k in swept:
+            raise ValueError(f"{k!r} is both swept and fixed")
+    if not any(k in _STOPPING for k in swept + list(fixed)):
+        raise ValueError(
+            f"a sweep needs a stopping rule for compress: one of {', '.join(_STOPPING)}"
+        )
+    from . import __version__
+
+    return {
+        "format": _FORMAT,
+        "version": 1,
+        "package_version": __version__,
+        "swept": swept,
+        "points": points,
+        "seeds": seeds,
+        "fixed": fixed,
+        "curves": bool(curves),
+    }
+
+
+def _column(name: str) -> str:
+    return f"{name}_arg" if name in RESULT_COLUMNS else name
+
+
+def _cell(value):
+    """A parameter as a table cell: a grid ``[i, j]`` as ``"ixj"``, other lists as JSON."""
+    if isinstance(value, list):
+        if len(value) == 2 and all(isinstance(v, int) for v in value):
+            return f"{value[0]}x{value[1]}"
+        return json.dumps(value)
+    return value
+
+
+def _schema(definition: dict, curves: bool = False):
+    import pyarrow as pa
+
+    fields = [pa.field("point", pa.int64())]
+    names = definition["swept"] + list(definition["fixed"])
+    for name in names:
+        cells = [_cell(p.get(name)) for p in definition["points"]] + [
+            _cell(definition["fixed"][name]) if name in definition["fixed"] else None
+        ]
+        cells = [c for c in cells if c is not None]
+        if cells and all(isinstance(c, bool) for c in cells):
+            t = pa.bool_()
+        elif cells and all(isinstance(c, int) and not isinstance(c, bool) for c in cells):
+            t = pa.int64()
+        elif cells and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in cells):
+            t = pa.float64()
+        else:
+            t = pa.string()
+        fields.append(pa.field(_column(name), t))
+    fields.append(pa.field("seed", pa.int64()))
+    if curves:
+        types = {"increment": pa.int64(), "n_triangles": pa.int64(), "passes": pa.int64()}
+        fields += [pa.field(c, types.get(c, pa.float64())) for c in CURVE_COLUMNS]
+        return pa.schema(fields)
+    types = {
+        "n_triangles": pa.int64(),
+        "increments": pa.int64(),
+        "passes": pa.int64(),
+        "fit_points": pa.int64(),
+        "intact_initial": pa.int64(),
+        "is_fractal": pa.bool_(),
+        "fit_reason": pa.string(),
+        "stopped_by": pa.string(),
+        "error": pa.string(),
+        "warnings": pa.string(),
+    }
+    fields += [pa.field(c, types.get(c, pa.float64())) for c in RESULT_COLUMNS]
+    return pa.schema(fields)
+
+
+def _parameter_cells(definition: dict, point: int) -> dict:
+    args = {**definition["points"][point], **definition["fixed"]}
+    cells = {"point": point}
+    for name in definition["swept"] + list(definition["fixed"]):
+        cells[_column(name)] = _cell(args.get(name))
+    return cells
+
+
+# -- one run ----------------------------------------------------------------------------------
+#: Criterion of a fractal range when `FractalFit` does not carry its own verdict.
+_MIN_R2 = 0.9
+_MIN_ORDERS = 4
+
+
+def _fractal_verdict(fit) -> tuple[bool, str]:
+    is_fractal = getattr(fit, "is_fractal", None)
+    if is_fractal is not None:
+        return bool(is_fractal), str(getattr(fit, "reason", ""))
+    # FALLBACK until FractalFit carries is_fractal and reason (issue 12): the same criterion,
+    # computed here. A power law N(>= d) ~ d^-D of a 2-D packing needs 0 < D <= 2 (D = 2 fills
+    # the plane); R² >= 0.9 over >= 4 populated size orders says there is a range to fit.
+    d, r2, n = fit.dimension, fit.r2, fit.points
+    if not (math.isfinite(d) and 0.0 < d <= 2.0):
+        return False, f"D = {d:.3g} outside (0, 2]: not the dimension of a 2-D fractal"
+    if not r2 >= _MIN_R2:
+        return False, f"R² = {r2:.3f} < {_MIN_R2}: log N against log d is not a line"
+    if n < _MIN_ORDERS:
+        return False, f"{n} populated size orders < {_MIN_ORDERS}: no range to fit"
+    return True, ""
+
+
+def _run(args: dict, point: int, seed: int, curves: bool) -> dict:
+    """Compress one sample and reduce it to a row (and, with `curves`, its curve columns). A run
+    that raises becomes a row with ``stopped_by = "error"`` and the error's text; warnings are
+    recorded in the row, never shown, so every executor gives the same row."""
+    import numpy as np
+
+    from .sample import Sample
+
+    sample_args, compress_args = _argument_names()
+    row: dict = {"n_triangles": None, "stress": math.nan, "increments": 0, "passes": 0}
+    row.update(
+        fractal_dimension=math.nan,
+        fit_r2=math.nan,
+        fit_points=0,
+        is_fractal=False,
+        fit_reason="",
+        uniformity_coefficient=math.nan,
+        void_ratio=math.nan,
+        intact_initial=None,
+        stopped_by=ERROR,
+        error=None,
+        warnings=None,
+    )
+    curve = None
+    start = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            sample = Sample(seed=seed, **{k: v for k, v in args.items() if k in sample_args})
+            h = sample.compress(**{k: v for k, v in args.items() if k in compress_args})
+            row["increments"] = len(h)
+            row["passes"] = int(h.passes.sum())
+            row["stopped_by"] = h.stopped_by
+            row["n_triangles"] = int(h.n_triangles[-1]) if len(h) else int(sample.n_in_sample)
+            row["intact_initial"] = int(h.counts(-1)[0]) if len(h) else int(sample.n_in_sample)
+            if len(h):
+                row["stress"] = float(h.stress[-1])
+                uc = h.uniformity_coefficient()
+                e = h.void_ratio()
+                row["uniformity_coefficient"] = float(uc[-1])
+                row["void_ratio"] = float(e[-1])
+                try:
+                    fit = h.fractal_dimension()
+                except ValueError as err:  # too few populated size orders to fit
+                    row["fit_reason"] = str(err)
+                else:
+                    row["fractal_dimension"] = float(fit.dimension)
+                    row["fit_r2"] = float(fit.r2)
+                    row["fit_points"] = int(fit.points)
+                    row["is_fractal"], row["fit_reason"] = _fractal_verdict(fit)
+                if curves:
+                    curve = {
+                        "increment": np.arange(1, len(h) + 1, dtype=np.int64),
+                        "stress": np.asarray(h.stress, dtype=np.float64),
+                        "n_triangles": np.asarray(h.n_triangles, dtype=np.int64),
+                        "passes": np.asarray(h.passes, dtype=np.int64),
+                        "void_ratio": np.asarray(e, dtype=np.float64),
+                        "uniformity_coefficient": np.asarray(uc, dtype=np.float64),
+                    }
+        except Exception as err:  # a failure is a row: the sweep goes on
+            row["stopped_by"] = ERROR
+            row["error"] = f"{type(err).__name__}: {err}"
+    row["wall_time_s"] = time.perf_counter() - start
+    if caught:
+        row["warnings"] = "; ".join(
+            dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught)
+        )
+    return {"point": point, "seed": seed, "row": row, "curve": curve}
+
+
+def _run_task(task: tuple) -> dict:
+    """The function an executor runs: module level, so it pickles by reference."""
+    return _run(*task)
+
+
+# -- the store --------------------------------------------------------------------------------
+class _Store:
+    """A folder of Parquet files, each one batch, written atomically (temp file, rename)."""
+
+    def __init__(self, out: os.PathLike | str, definition: dict):
+        self.dir = Path(out)
+        self.definition = definition
+        self.dir.mkdir(parents=True, exist_ok=True)
+        path = self.dir / _DEFINITION
+        if path.exists():
+            try:
+                stored = json.loads(path.read_text())
+            except json.JSONDecodeError as e:
+                raise SweepDefinitionError(f"{path} is not valid JSON: {e}") from None
+            if stored != definition:
+                diff = [k for k in definition if stored.get(k) != definition[k]]
+                raise SweepDefinitionError(
+                    f"{self.dir} holds another sweep (its {', '.join(diff) or 'format'} "
+                    "differ): use another folder, or delete this one to start afresh"
+                )
+        else:
+            if any(self.dir.glob("runs/*.parquet")):
+                raise SweepDefinitionError(f"{self.dir} holds runs but no {_DEFINITION}")
+            _write_text(path, json.dumps(definition, indent=1) + "\n")
+        for sub in ("runs", "curves") if definition["curves"] else ("runs",):
+            (self.dir / sub).mkdir(exist_ok=True)
+            for tmp in (self.dir / sub).glob(".*.tmp"):
+                tmp.unlink()  # a batch killed mid-write: its runs were never counted as done
+
+    def read(self, kind: str = "runs"):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        schema = _schema(self.definition, curves=kind == "curves")
+        files = sorted((self.dir / kind).glob("*.parquet"))
+        tables = [pq.read_table(f, schema=schema) for f in files]
+        return pa.concat_tables(tables) if tables else schema.empty_table()
+
+    def append(self, results: list[dict]) -> None:
+        import pyarrow as pa
+
+        name = f"{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
+        if self.definition["curves"]:
+            curves = [_curve_table(self.definition, r) for r in results if r["curve"] is not None]
+            if curves:
+                # Curves before rows: a run counts as done once its row is stored, and its curve
+                # is already there (a curve without a row, after a kill, is written again).
+                _write_parquet(pa.concat_tables(curves), self.dir / "curves" / name)
+        _write_parquet(_rows_table(self.definition, results), self.dir / "runs" / name)
+
+    def compact(self, kind: str) -> None:
+        """Merge the batches into one file (then delete them: if killed in between, the
+        duplicates are dropped on reading)."""
+        files = sorted((self.dir / kind).glob("*.parquet"))
+        if len(files) <= 1:
+            return
+        table = _dedupe(self.read(kind), kind)
+        _write_parquet(table, self.dir / kind / f"{time.time_ns():020d}-all.parquet")
+        for f in files:
+            f.unlink()
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _write_parquet(table, path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def _rows_table(definition: dict, results: list[dict]):
+    import pyarrow as pa
+
+    rows = [
+        {**_parameter_cells(definition, r["point"]), "seed": r["seed"], **r["row"]} for r in results
+    ]
+    return pa.Table.from_pylist(rows, schema=_schema(definition))
+
+
+def _curve_table(definition: dict, result: dict):
+    import numpy as np
+    import pyarrow as pa
+
+    schema = _schema(definition, curves=True)
+    c = result["curve"]
+    n = len(c["increment"])
+    cells = {**_parameter_cells(definition, result["point"]), "seed": result["seed"]}
+    cols = {k: pa.array(np.full(n, v) if v is not None else [None] * n) for k, v in cells.items()}
+    cols.update({k: pa.array(v) for k, v in c.items()})
+    return pa.table({f.name: cols[f.name].cast(f.type) for f in schema}, schema=schema)
+
+
+def _dedupe(table, kind: str):
+    """Drop repeated runs (a run stored twice: a kill between a merge and its clean-up), keep
+    the first, and order by point, seed (and increment)."""
+    import numpy as np
+    import pyarrow as pa
+
+    keys = ["point", "seed"] + (["increment"] if kind == "curves" else [])
+    if table.num_rows == 0:
+        return table
+    cols = [table.column(k).to_numpy() for k in keys]
+    order = np.lexsort(cols[::-1])
+    sorted_cols = [c[order] for c in cols]
+    new = np.ones(len(order), dtype=bool)
+    new[1:] = np.any([c[1:] != c[:-1] for c in sorted_cols], axis=0)
+    return table.take(pa.array(order[new]))
+
+
+def read_sweep(out: os.PathLike | str, curves: bool = False):
+    """The table of the sweep stored in folder `out` (what `sweep` returned, without re-running:
+    finished runs only, ordered by point and seed); with ``curves=True`` a pair ``(runs,
+    curves)``, the curves in long format, one row per run and increment."""
+    path = Path(out) / _DEFINITION
+    if not path.exists():
+        raise FileNotFoundError(f"{out} holds no {_DEFINITION}: not the store of a sweep")
+    store = _Store.__new__(_Store)
+    store.dir, store.definition = Path(out), json.loads(path.read_text())
+    runs = _to_pandas(_dedupe(store.read("runs"), "runs"))
+    if not curves:
+        return runs
+    if not store.definition["curves"]:
+        raise ValueError(f"the sweep in {out} kept no curves (curves=False)")
+    return runs, _to_pandas(_dedupe(store.read("curves"), "curves"))
+
+
+def _to_pandas(table):
+    """Integer columns as pandas' nullable Int64, so that a failed run's missing count is <NA>
+    and not a float NaN that turns the whole column to float."""
+    import pandas as pd
+    import pyarrow as pa
+
+    return table.to_pandas(types_mapper={pa.int64(): pd.Int64Dtype()}.get)
+
+
+# -- executors --------------------------------------------------------------------------------
+def _is_dask(executor) -> bool:
+    return type(executor).__module__.split(".")[0] == "distributed"
+
+
+def _capacity(executor, workers: int | None) -> int:
+    """Runs an executor works on at once (to keep it busy without queueing the whole sweep)."""
+    if workers:
+        return workers
+    if _is_dask(executor):
+        return max(sum(executor.nthreads().values()), 1)
+    return int(getattr(executor, "_max_workers", 0) or os.cpu_count() or 1)
+
+
+def _execute(tasks: list[tuple], executor, capacity: int, on_done) -> None:
+    """Submit `tasks`, keeping at most 2 × `capacity` in flight (a run killed in flight is all
+    a kill can lose), and hand results to `on_done` in batches: whatever finished while the
+    last batch was being handled."""
+    done: queue.Queue = queue.Queue()
+    dask = _is_dask(executor)
+    pending = iter(tasks)
+    in_flight: set = set()
+    limit = 2 * capacity
+
+    def submit() -> None:
+        while len(in_flight) < limit:
+            task = next(pending, None)
+            if task is None:
+                return
+            if dask:
+                fut = executor.submit(_run_task, task, pure=False)
+            else:
+                fut = executor.submit(_run_task, task)
+            in_flight.add(fut)
+            fut.add_done_callback(done.put)
+
+    try:
+        submit()
+        while in_flight:
+            batch = [done.get()]
+            while True:
+                try:
+                    batch.append(done.get_nowait())
+                except queue.Empty:
+                    break
+            for fut in batch:
+                in_flight.discard(fut)
+            results = [fut.result() for fut in batch]  # an executor failure propagates
+            submit()
+            on_done(results)
+    finally:
+        for fut in in_flight:
+            fut.cancel()
+
+
+# -- the sweep --------------------------------------------------------------------------------
+def sweep(
+    parameters: Mapping[str, Iterable] | Sequence[Mapping],
+    seeds: Iterable[int],
+    *,
+    executor=None,
+    workers: int | None = None,
+    out: os.PathLike | str | None = None,
+    curves: bool = False,
+    progress: bool | None = None,
+    **fixed,
+):
+    """Run ``Sample(**args).compress(**args)`` for every point of `parameters` and every seed,
+    and return one row per run.
+
+    Parameters
+    ----------
+    parameters : dict of lists, or list of dicts
+        ``{"a": [0, 4], "m": [2, 5]}`` runs the Cartesian product (points in the order of
+        ``itertools.product``); a list of dicts runs exactly those points. Any argument of
+        `Sample` or `Sample.compress` but the seed (and compress's `progress` and `callback`).
+    seeds : iterable of int
+        The seeds of every point; each seed fixes its run bit for bit.
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the runs are executed. Default: serial in this process when ``workers == 1``,
+        else a local process pool of `workers` processes.
+    workers : int, optional
+        Processes of the default pool (default: the cores, ``os.cpu_count()``); with an
+        `executor`, how many runs it works on at once (default: its workers).
+    out : path, optional
+        Folder of the store (module docstring). Finished runs are appended as they arrive; a
+        second call with the same definition runs only the runs missing from it (none, once
+        complete); a different definition raises `SweepDefinitionError`.
+    curves : bool
+        Also keep each run's per-increment stress σ, triangles n, passes, void ratio e (eq.
+        (10), K = 5·10^−4 σ0, e0 = 0.7) and U_c; needs `out` (read them with `read_sweep`).
+    progress : bool, optional
+        A tqdm bar over runs, with the ETA from finished runs (default: when stderr is a
+        terminal).
+    **fixed
+        Arguments common to every run, e.g. ``until_triangles=100_000``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per run, ordered by point then seed: ``point`` (index into the points), the
+        swept and fixed arguments (a grid as ``"IxJ"``; an argument named like a result column
+        gets ``_arg`` appended), ``seed``, and `RESULT_COLUMNS`: final ``n_triangles``, final
+        ``stress`` (unit σ0), ``increments``, ``passes``, ``fractal_dimension`` D with
+        ``fit_r2``, ``fit_points`` and ``is_fractal`` / ``fit_reason`` (is there a fractal
+        range), ``uniformity_coefficient`` U_c = d60/d10, ``void_ratio`` e (eq. (10), K =
+        5·10^−4 σ0, e0 = 0.7), ``intact_initial`` (initial triangles never broken),
+        ``stopped_by`` (`History.stopped_by`, or ``"error"`` with the exception in ``error``),
+        ``warnings`` (what the run warned, e.g. the memory cap) and ``wall_time_s`` (seconds
+        in the worker; the only column that differs between executors).
+    """
+    definition = _definition(parameters, seeds, fixed, curves)
+    if curves and out is None:
+        raise ValueError("curves=True needs out=DIR: the curves are kept in the store")
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    store = _Store(out, definition) if out is not None else None
+    runs = [(p, s) for p in range(len(definition["points"])) for s in definition["seeds"]]
+    stored = store.read("runs") if store is not None else None
+    done: set = set()
+    if stored is not None and stored.num_rows:
+        done = set(zip(stored.column("point").to_pylist(), stored.column("seed").to_pylist()))
+    todo = [
+        ({**definition["points"][p], **definition["fixed"]}, p, s, definition["curves"])
+        for p, s in runs
+        if (p, s) not in done
+    ]
+    results: list[dict] = []
+    show = sys.stderr.isatty() if progress is None else bool(progress)
+    bar = None
+    if show and todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", desc="sweep")
+
+    def on_done(batch: list[dict]) -> None:
+        if store is not None:
+            store.append(batch)
+        else:
+            results.extend(batch)
+        if bar is not None:
+            bar.update(len(batch))
+            failed = sum(r["row"]["stopped_by"] == ERROR for r in batch)
+            if failed:
+                bar.set_postfix(failed=failed, refresh=False)
+
+    own = None
+    try:
+        if executor is None and (workers or os.cpu_count() or 1) > 1 and len(todo) > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            n = min(workers or os.cpu_count() or 1, len(todo))
+            # spawn, not fork: the caller may hold threads (a progress bar, a Dask client),
+            # and a forked child of a threaded process can deadlock.
+            own = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+            executor = own
+        if executor is None:
+            for task in todo:
+                on_done([_run_task(task)])
+        elif todo:
+            _execute(todo, executor, _capacity(executor, workers), on_done)
+    finally:
+        if own is not None:
+            own.shutdown(wait=True, cancel_futures=True)
+        if bar is not None:
+            bar.close()
+    if store is not None:
+        store.compact("runs")
+        if definition["curves"]:
+            store.compact("curves")
+        table = _dedupe(store.read("runs"), "runs")
+    else:
+        table = _dedupe(_rows_table(definition, results), "runs")
+    return _to_pandas(table)
+
+
+# -- summaries --------------------------------------------------------------------------------
+def _t_cdf_two_sided(t: float, nu: int) -> float:
+    """``P(|T| < t)`` for Student's t with `nu` (integer) degrees of freedom, by the closed
+    form in θ = atan(t / sqrt(ν)) (Abramowitz & Stegun 26.7.3–4)."""
+    theta = math.atan(t / math.sqrt(nu))
+    c2, s = math.cos(theta) ** 2, math.sin(theta)
+    if nu % 2 == 1:
+        term, total = math.cos(theta), 0.0
+        if nu > 1:
+            total = term
+            for k in range(3, nu - 1, 2):
+                term *= c2 * (k - 1) / k
+                total += term
+        return (2.0 / math.pi) * (theta + s * total)
+    term, total = 1.0, 1.0
+    for k in range(2, nu - 1, 2):
+        term *= c2 * (k - 1) / k
+        total += term
+    return s * total
+
+
+def t_quantile(p: float, nu: int) -> float:
+    """Two-sided Student-t quantile: the ``t`` with ``P(|T| < t) = p`` for `nu` degrees of
+    freedom (``t_quantile(0.95, 19) = 2.093``), by bisection on the exact CDF."""
+    lo, hi = 0.0, 1.0
+    while _t_cdf_two_sided(hi, nu) < p:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if _t_cdf_two_sided(mid, nu) < p:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def summarize_sweep(runs, parameters: Sequence[str] | None = None, level: float = 0.95):
+    """Mean and `level` confidence interval of the mean across seeds of every quantity
+    (`QUANTITIES`) per point: ``q_mean``, ``q_lo``, ``q_hi`` = mean ∓ t · s / sqrt(n), with
+    ``t`` Student's quantile for n − 1 degrees of freedom over the n runs where ``q`` is finite
+    (failed runs count in ``n_failed``, not in the mean). ``is_fractal`` becomes the fraction
+    of runs with a fractal range. `parameters` are the columns identifying a point (default:
+    every column before ``seed`` but ``point``)."""
+    import numpy as np
+    import pandas as pd
+
+    cols = list(runs.columns)
+    if parameters is None:
+        parameters = [c for c in cols[: cols.index("seed")] if c != "point"]
+    out = []
+    for key, g in runs.groupby("point", sort=True):
+        rec = {c: g[c].iloc[0] for c in parameters}
+        rec["point"] = key
+        rec["n_runs"] = len(g)
+        rec["n_failed"] = int((g["stopped_by"] == ERROR).sum())
+        rec["is_fractal"] = float(g["is_fractal"].astype(bool).mean())
+        for q in QUANTITIES:
+            v = g[q].to_numpy(dtype=float, na_value=math.nan)
+            v = v[np.isfinite(v)]
+            n = len(v)
+            mean = float(v.mean()) if n else math.nan
+            half = (
+                t_quantile(level, n - 1) * float(v.std(ddof=1)) / math.sqrt(n)
+                if n > 1
+                else math.nan
+            )
+            rec[f"{q}_mean"], rec[f"{q}_lo"], rec[f"{q}_hi"] = mean, mean - half, mean + half
+        out.append(rec)
+    return pd.DataFrame(out)
+
+
+# -- the command line -------------------------------------------------------------------------
+def _load_study(path: Path) -> dict:
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    try:
+        with open(path, "rb") as fh:
+            study = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path} is not valid TOML: {e}") from None
+    for key in ("parameters", "seeds"):
+        if key not in study:
+            raise ValueError(f"{path} names no {key!r}")
+    seeds = study.pop("seeds")
+    if isinstance(seeds, int) and not isinstance(seeds, bool):
+        seeds = list(range(seeds))  # `seeds = 20`: seeds 0..19
+    study["seeds"] = seeds
+    return study
+
+
+def add_parser(sub) -> None:
+    """Register ``fractalcrush sweep`` on the CLI's subparsers."""
+    p = sub.add_parser(
+        "sweep",
+        help="run a parameter study from a TOML file (fractalcrush.sweep)",
+        description="Run every point of STUDY.toml for every seed and write the runs "
+        "(DIR/runs/*.parquet, resumable), summary.csv (mean and 95%% interval across seeds "
+        "per point) and figure_sweep.png. STUDY.toml names `parameters` (a table of lists: "
+        "their product; or [[parameters]] tables: those points), `seeds` (a list, or N for "
+        "0..N-1), optionally `curves = true`, and any fixed Sample/compress argument at the "
+        "top level, e.g. until_triangles = 100000.",
+    )
+    p.add_argument("study", type=Path, help="the study's TOML file")
+    p.add_argument("--out", type=Path, required=True, help="output folder (and run store)")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a Dask scheduler (tcp://host:8786) to run on; needs fractalcrush[dask]",
+    )
+    p.add_argument("--no-figure", action="store_true", help="skip figure_sweep.png")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+def _main(args) -> int:
+    """``fractalcrush sweep``: run the study, write summary.csv and figure_sweep.png."""
+    study = _load_study(args.study)
+    parameters, seeds = study.pop("parameters"), study.pop("seeds")
+    curves = bool(study.pop("curves", False))
+    client = None
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise RuntimeError('--scheduler needs Dask: pip install "fractalcrush[dask]"') from None
+        client = Client(args.scheduler)
+    try:
+        runs = sweep(
+            parameters,
+            seeds,
+            executor=client,
+            workers=args.workers,
+            out=args.out,
+            curves=curves,
+            progress=False if args.quiet else None,
+            **study,
+        )
+    finally:
+        if client is not None:
+            client.close()
+    swept = [_column(k) for k in _definition(parameters, seeds, study, curves)["swept"]]
+    summary = summarize_sweep(runs, swept)
+    summary.to_csv(args.out / "summary.csv", index=False)
+    if not args.no_figure:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from . import plot
+
+        fig = plot.figure_sweep(summary, swept)
+        fig.savefig(args.out / "figure_sweep.png", dpi=120)
+        plt.close(fig)
+    if not args.quiet:
+        failed = int((runs["stopped_by"] == ERROR).sum())
+        print(
+            f"{len(runs)} runs ({len(summary)} points x {len(seeds)} seeds), {failed} failed, "
+            f"{runs['wall_time_s'].sum():.1f} s of compression; results in {args.out}/"
+        )
+    return 0
