@@ -1,6 +1,7 @@
 """fractalcrush.sweep: runs equal to runs made one by one, every executor agreeing, the store's
 resume and refusal rules, failures as rows, summaries and the command line."""
 
+import json
 import math
 import os
 import signal
@@ -301,3 +302,71 @@ def test_cli_sweep(tmp_path):
     study.write_text("seeds = [0]\nuntil_triangles = 1500\n[parameters]\na = [1.0]\n")
     assert main(["sweep", str(study), "--out", str(out), "--quiet"]) == 2
     assert fc.sweep is sweep
+
+
+BENCHES = os.path.join(os.path.dirname(__file__), "..", "benches")
+
+
+def test_studies_quick_writes_its_page_elsewhere_than_docs(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(BENCHES, "studies.py"),
+            "--quick",
+            "--out",
+            str(tmp_path / "out"),
+            "--store",
+            str(tmp_path / "store"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    md = (tmp_path / "out" / "studies.md").read_text()
+    for heading in ("## What holds of the paper's discussion", "## Where the fit has no fractal"):
+        assert heading in md
+    assert "**The effect of m.**" in md and "studies.png" in md
+    summary = pd.read_csv(tmp_path / "out" / "studies_summary.csv")
+    assert len(summary) == 7 * 3 * 2 and (summary["n_runs"] == 3).all()
+    assert (tmp_path / "out" / "studies.png").stat().st_size > 10_000
+    assert len(read_sweep(tmp_path / "store")) == 7 * 3 * 2 * 3
+    docs = os.path.join(BENCHES, "..", "docs")
+    r = subprocess.run(
+        [sys.executable, os.path.join(BENCHES, "studies.py"), "--quick", "--out", docs],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "elsewhere" in r.stderr
+
+
+def test_sweep_bench_small_runs_and_reports(tmp_path):
+    out = tmp_path / "bench.json"
+    r = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(BENCHES, "sweep.py"),
+            "--runs",
+            "40",
+            "--until-triangles",
+            "50000",
+            "--json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["pool"]["same"] and res["dask"]["same"]
+    k = res["kill"]
+    assert k["same_table"]
+    assert 20 <= k["stored_at_kill"] < 40
+    # the restart ran what was not stored, and of what had been started only what was in flight
+    assert k["rerun"] == 40 - k["stored_at_kill"]
+    assert k["rerun_that_had_started"] == k["in_flight_at_kill"] <= 4
+    for key in ("throughput_ratio", "overhead_serial", "overhead_pool", "dask_over_pool"):
+        assert math.isfinite(res[key])
+    assert "| throughput, workers=2 / workers=1 |" in r.stdout

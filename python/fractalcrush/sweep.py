@@ -553,6 +553,35 @@ def _execute(tasks: list[tuple], executor, capacity: int, on_done) -> None:
             fut.cancel()
 
 
+def _watch_parent(parent: int) -> None:
+    """Pool-worker initializer: exit once the sweep's process is gone. A SIGKILLed sweep cannot
+    shut its pool down, and its workers would otherwise wait for work for ever (holding the
+    terminal's pipes and a core's worth of memory)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="fractalcrush-watch-parent").start()
+
+
+def _pool(workers: int):
+    """A process pool for sweeps: spawned workers (not forked: the caller may hold threads, a
+    progress bar or a Dask client, and a forked child of a threaded process can deadlock) that
+    exit when the sweep's process dies."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(
+        workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_watch_parent,
+        initargs=(os.getpid(),),
+    )
+
+
 # -- the sweep --------------------------------------------------------------------------------
 def sweep(
     parameters: Mapping[str, Iterable] | Sequence[Mapping],
@@ -649,13 +678,7 @@ def sweep(
     own = None
     try:
         if executor is None and (workers or os.cpu_count() or 1) > 1 and len(todo) > 1:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
-
-            n = min(workers or os.cpu_count() or 1, len(todo))
-            # spawn, not fork: the caller may hold threads (a progress bar, a Dask client),
-            # and a forked child of a threaded process can deadlock.
-            own = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+            own = _pool(min(workers or os.cpu_count() or 1, len(todo)))
             executor = own
         if executor is None:
             for task in todo:
