@@ -81,7 +81,7 @@ def test_small_sweep_equals_runs_made_one_by_one(serial):
     assert serial.loc[serial.a == 4, "is_fractal"].all()
 
 
-def test_pool_dask_and_serial_agree(serial):
+def test_pool_dask_and_serial_agree(serial, tmp_path):
     from distributed import Client, LocalCluster
 
     _same(serial, sweep(PARAMS, SEEDS, workers=2, **FIXED))
@@ -92,6 +92,16 @@ def test_pool_dask_and_serial_agree(serial):
         Client(cluster) as client,
     ):
         _same(serial, sweep(PARAMS, SEEDS, executor=client, **FIXED))
+        # the command line on the same cluster, by its scheduler's address
+        study = tmp_path / "study.toml"
+        study.write_text(
+            "seeds = [0, 1, 2]\nuntil_triangles = 3000\n[parameters]\na = [0.0, 4.0]\n"
+            'strength = ["paper", "quenched"]\n'
+        )
+        out = tmp_path / "out"
+        argv = ["sweep", str(study), "--out", str(out), "--quiet", "--no-figure"]
+        assert main([*argv, "--scheduler", cluster.scheduler_address]) == 0
+        _same(serial, read_sweep(out))
     # a list of dicts runs exactly those points, in that order
     points = [{"a": 4.0, "strength": "quenched"}, {"a": 0.0, "strength": "paper"}]
     picked = sweep(points, SEEDS, executor=CountingExecutor(), **FIXED)

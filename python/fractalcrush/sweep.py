@@ -798,7 +798,7 @@ def add_parser(sub) -> None:
         "sweep",
         help="run a parameter study from a TOML file (fractalcrush.sweep)",
         description="Run every point of STUDY.toml for every seed and write the runs "
-        "(DIR/runs/*.parquet, resumable), summary.csv (mean and 95%% interval across seeds "
+        "(DIR/runs/*.parquet, resumable), summary.csv (mean and 95 % interval across seeds "
         "per point) and figure_sweep.png. STUDY.toml names `parameters` (a table of lists: "
         "their product; or [[parameters]] tables: those points), `seeds` (a list, or N for "
         "0..N-1), optionally `curves = true`, and any fixed Sample/compress argument at the "
