@@ -90,6 +90,14 @@ def _claims(summary: pd.DataFrame, runs: pd.DataFrame, n: int) -> list[str]:
         upward = len(ok) > 0 and (g.a >= ok.a.min()).sum() == len(ok)
         found += upward
         parts.append(f"{st} m = {m:g}: a ≥ {ok.a.min():g}" if upward else f"{st} m = {m:g}: none")
+    fractal_from = []
+    for (st, m), g in s.groupby(["strength", "m"], sort=False):
+        g = g.sort_values("a")
+        ok = g[g.is_fractal == 1]
+        upward = len(ok) > 0 and (g.a >= ok.a.min()).sum() == len(ok)
+        fractal_from.append(
+            f"{st} m = {m:g}: a ≥ {ok.a.min():g}" if upward else f"{st} m = {m:g}: none"
+        )
     verdict = (
         "holds, from a threshold of a on"
         if found == len(parts)
@@ -107,7 +115,9 @@ def _claims(summary: pd.DataFrame, runs: pd.DataFrame, n: int) -> list[str]:
             f"{r.strength} m = {r.m:g} keeps {_ci(r, 'intact_initial', '.2g')} of the 50"
             for _, r in s[s.a == 4].iterrows()
         )
-        + "."
+        + ". The sizes have a fractal range in every seed only from "
+        + "; ".join(fractal_from)
+        + " (next section)."
     )
     # does U_c keep rising with a?
     peaks, falls_at_end = [], 0
@@ -130,6 +140,7 @@ def _claims(summary: pd.DataFrame, runs: pd.DataFrame, n: int) -> list[str]:
     )
     paper = s[(s.a == 4) & (s.m == 5) & (s.strength == "paper")].iloc[0]
     inside = paper.fractal_dimension_lo <= PAPER_D <= paper.fractal_dimension_hi
+    seeds_d = runs[runs.point == paper.point].fractal_dimension
     out.append(
         f'**"a fractal dimension of approximately {PAPER_D}" (m = 5, a = 4)** — at {n:,} '
         f"triangles (the paper stopped at about 130,000) D = "
@@ -137,8 +148,9 @@ def _claims(summary: pd.DataFrame, runs: pd.DataFrame, n: int) -> list[str]:
         + (
             f"the interval contains {PAPER_D}."
             if inside
-            else f"the 95 % interval of the mean excludes {PAPER_D}, though single seeds scatter "
-            "around it (docs/model.md: D moves with the fit range more than with anything else)."
+            else f"the 95 % interval of the mean excludes {PAPER_D}; single seeds range over "
+            f"{seeds_d.min():.3f}–{seeds_d.max():.3f} (docs/model.md: D moves with the fit range "
+            "more than with anything else, and the paper does not state its range)."
         )
     )
     # -- the effect of m -------------------------------------------------------------------
@@ -155,7 +167,7 @@ def _claims(summary: pd.DataFrame, runs: pd.DataFrame, n: int) -> list[str]:
     for st in pairs:
         g = ms[ms.strength == st].groupby("a")["stress_mean"]
         spread[st] = float(((g.max() - g.min()) / g.mean().abs()).max())
-    negative = s[s.void_ratio_mean < 0]
+    negative = s[s.void_ratio_hi < 0]
     e_rises = {}
     for st in pairs:
         g = s[s.strength == st]
@@ -177,14 +189,14 @@ def _claims(summary: pd.DataFrame, runs: pd.DataFrame, n: int) -> list[str]:
         + " of its mean at any a. With quenched strengths the order of events does not depend "
         "on m at all (docs/model.md), only where the record step stops; with the paper's, a "
         "larger m means fewer increments (σ^m grows by 1.01^m a step), so fewer fresh trials "
-        "to reach the same count. The void ratio, eq. (10), weighs each split by K/σ, so at a "
-        "fixed K it depends on the stress at which each split happens, which m sets: e at "
+        "to reach the same count. The void ratio, eq. (10), charges each split K/σ, and m "
+        "sets the stress at which the splits happen: e at "
         f"m = {s.m.max():g} is above e at m = {s.m.min():g} for "
         + " and ".join(f"{e_rises[st]} of {pairs[st]} values of a ({st})" for st in pairs)
-        + " — with the paper's strengths the first, largest splits happen at the low first "
-        "stress σ_1 = (ln(1/0.98))^(1/m) σ0 of a small m — so e is not comparable across m"
+        + ", so e is not comparable across m"
         + (
-            "; it even goes below 0, the work equation having no floor, at "
+            "; with the paper's K = 5·10^−4 σ0, chosen for its scene, it even goes below 0 (the "
+            "interval entirely), the work equation having no floor, at "
             + ", ".join(f"{r.strength} a = {r.a:g}, m = {r.m:g}" for _, r in negative.iterrows())
             if len(negative)
             else ""
@@ -229,6 +241,11 @@ def main() -> None:
     if args.quick:
         study.update(seeds=list(range(3)), until_triangles=5000)
     parameters, seeds = study.pop("parameters"), study.pop("seeds")
+    from fractalcrush import read_sweep
+
+    ran = not (store / "sweep.json").exists() or len(read_sweep(store)) < (
+        len(seeds) * math.prod(len(v) for v in parameters.values())
+    )
     t0 = time.perf_counter()
     runs = sweep(parameters, seeds, workers=args.workers, out=store, **study)
     wall = time.perf_counter() - t0
@@ -256,8 +273,9 @@ def main() -> None:
         "# A worked study: the effects of a and m",
         "",
         f"Produced by `python benches/studies.py{' --quick' if quick else ''} --out {out}` "
-        f"({len(runs)} runs, {runs.wall_time_s.sum():.0f} s of compression, this call "
-        f"{wall:.0f} s; {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"({len(runs)} runs, {runs.wall_time_s.sum():.0f} s of compression summed over the "
+        f"runs{f', this call {wall:.0f} s' if ran else ', read from the store'}; "
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}). The study is `benches/study_a_m.toml`; "
         f"`fractalcrush sweep benches/study_a_m.toml --out DIR` gives the same table, "
         "`summary.csv` and figure without this page.",
@@ -289,11 +307,26 @@ def main() -> None:
         md += [f"- {c}", ""]
     md += ["## Where the fit has no fractal range", ""]
     md += _no_fractal(summary, runs)
+    bad = summary[summary.is_fractal < 1]
+    poor = bad[bad.fit_r2_mean < 0.9]
+    steep = bad[bad.fit_r2_mean >= 0.9]
     md += [
         "",
-        "A 2-D packing cannot have D > 2: at small a the sizes bunch into a few orders just "
-        "above the finest (a uniform array), and the straight line through log N(≥ d) against "
-        "log d is steep and poor — a number, not a fractal dimension.",
+        "A 2-D packing cannot have D > 2 (D = 2 fills the plane with ever finer grains). Where "
+        "R² is also poor on average ("
+        + (
+            ", ".join(f"{r.strength} a = {r.a:g}, m = {r.m:g}" for _, r in poor.iterrows())
+            or "none"
+        )
+        + ") the sizes bunch into a few orders and log N(≥ d) against log d is no line at all; "
+        "where the line is good but steeper than 2 ("
+        + (
+            ", ".join(f"{r.strength} a = {r.a:g}, m = {r.m:g}" for _, r in steep.iterrows())
+            or "none"
+        )
+        + ") the counts are a power law that no fractal packing has. Either way the fitted "
+        "slope is a number, not a fractal dimension, and the sweep marks it (`is_fractal`, "
+        "`fit_reason`).",
         "",
     ]
     for st in ("paper", "quenched"):

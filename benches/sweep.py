@@ -173,6 +173,7 @@ def main() -> None:
         "same": _same(dask, serial),
     }
     result["dask_over_pool"] = t3 / t2
+    result["overhead_dask"] = _overhead(t3, 2, dask)
 
     with tempfile.TemporaryDirectory() as tmp:
         result["kill"] = _kill_and_resume(runs, n, serial, Path(tmp))
@@ -196,13 +197,20 @@ def main() -> None:
     )
     print(
         f"| Dask LocalCluster(n_workers=2) / process pool | {result['dask_over_pool']:.2f}x "
-        f"({t3:.1f} s, start-up {startup:.1f} s apart) | <= 1.3x |"
+        f"({t3:.1f} s, start-up {startup:.1f} s apart; overhead per run "
+        f"{100 * result['overhead_dask']:.1f} % of a {1e3 * result['dask']['run_s']:.0f} ms run) "
+        "| <= 1.3x |"
     )
     print(
         f"| SIGKILL half-way, restart | {k['stored_at_kill']} stored, "
         f"{k['in_flight_at_kill']} in flight; re-ran {k['rerun']} = {k['runs']} - "
         f"{k['stored_at_kill']}, of which {k['rerun_that_had_started']} had started; "
         f"same table: {k['same_table']} | re-run only the runs in flight |"
+    )
+    print(
+        "mean run inside its worker: "
+        + ", ".join(f"{k} {1e3 * result[k]['run_s']:.0f} ms" for k in ("serial", "pool", "dask"))
+        + " (a run slower in one phase than another is the machine's load, not the sweep's)"
     )
     print(
         f"tables equal to the serial one: pool {result['pool']['same']}, "

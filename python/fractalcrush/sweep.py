@@ -607,7 +607,12 @@ def sweep(
         The seeds of every point; each seed fixes its run bit for bit.
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
         Where the runs are executed. Default: serial in this process when ``workers == 1``,
-        else a local process pool of `workers` processes.
+        else a local process pool of `workers` processes (spawned; they exit if this process
+        is killed). Runs travel as plain dicts and come back as plain dicts (nothing of a
+        `Sample` is pickled). A ``ThreadPoolExecutor`` runs in parallel too, since the engine
+        releases the GIL during each increment; the Python side of a run (the record, the
+        derived quantities) does not, and warnings are caught per process, so the
+        ``warnings`` column may mix between concurrent threads.
     workers : int, optional
         Processes of the default pool (default: the cores, ``os.cpu_count()``); with an
         `executor`, how many runs it works on at once (default: its workers).
