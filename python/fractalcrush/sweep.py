@@ -386,6 +386,13 @@ class _Store:
             for tmp in (self.dir / sub).glob(".*.tmp"):
                 tmp.unlink()  # a batch killed mid-write: its runs were never counted as done
 
+    @classmethod
+    def reader(cls, out: os.PathLike | str, definition: dict) -> _Store:
+        """The store for reading only: no check, no clean-up of a running sweep's files."""
+        store = cls.__new__(cls)
+        store.dir, store.definition = Path(out), definition
+        return store
+
     def read(self, kind: str = "runs"):
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -479,8 +486,7 @@ def read_sweep(out: os.PathLike | str, curves: bool = False):
     path = Path(out) / _DEFINITION
     if not path.exists():
         raise FileNotFoundError(f"{out} holds no {_DEFINITION}: not the store of a sweep")
-    store = _Store.__new__(_Store)
-    store.dir, store.definition = Path(out), json.loads(path.read_text())
+    store = _Store.reader(out, json.loads(path.read_text()))
     runs = _to_pandas(_dedupe(store.read("runs"), "runs"))
     if not curves:
         return runs
@@ -545,9 +551,16 @@ def _execute(tasks: list[tuple], executor, capacity: int, on_done) -> None:
                     break
             for fut in batch:
                 in_flight.discard(fut)
-            results = [fut.result() for fut in batch]  # an executor failure propagates
+            # A run's own failure is a row already; what raises here is the executor's (a
+            # worker killed, a lost connection): keep what did finish, then let it propagate.
+            ok, failed = [], []
+            for fut in batch:
+                (failed if fut.cancelled() or fut.exception() is not None else ok).append(fut)
+            if ok:
+                on_done([fut.result() for fut in ok])
+            if failed:
+                failed[0].result()
             submit()
-            on_done(results)
     finally:
         for fut in in_flight:
             fut.cancel()
