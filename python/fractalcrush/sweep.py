@@ -21,6 +21,10 @@ The store (``out=DIR``)::
 Each batch is written to a hidden temporary file (``.*.tmp``, which Parquet readers skip) and
 renamed, so a SIGKILL at any moment loses at most the runs in flight; when the sweep completes
 the batches are merged into one file. `read_sweep` reads a store back.
+
+The package re-exports `sweep`, `read_sweep`, `summarize_sweep` and `SweepDefinitionError`, so
+``fractalcrush.sweep`` is the function: ``import fractalcrush.sweep as m`` gives the function
+too, while ``from fractalcrush.sweep import t_quantile`` reaches this module.
 """
 
 from __future__ import annotations
