@@ -24,6 +24,7 @@ from ._core import (
 )
 from .history import FractalFit, History, ModelWarning
 from .sample import PRESETS, CapacityWarning, Sample
+from .sweep import SweepDefinitionError, read_sweep, summarize_sweep, sweep
 
 __all__ = [
     "PRESETS",
@@ -40,5 +41,9 @@ __all__ = [
     "Sample",
     "SampleBusyError",
     "SampleFileError",
+    "SweepDefinitionError",
     "__version__",
+    "read_sweep",
+    "summarize_sweep",
+    "sweep",
 ]
