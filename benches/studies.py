@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from fractalcrush import summarize_sweep, sweep
+from fractalcrush.history import FRACTAL_MIN_ORDERS, FRACTAL_MIN_R2
 from fractalcrush.sweep import _load_study
 
 STUDY = Path(__file__).with_name("study_a_m.toml")
@@ -33,10 +34,10 @@ UNIFORM_UC = 2.5
 PAPER_D = 1.36
 
 
-def _ci(row, q: str, fmt: str = ".3g") -> str:
+def _ci(row, q: str, fmt: str = ".3g", missing: str = "–") -> str:
     m, lo, hi = row[f"{q}_mean"], row[f"{q}_lo"], row[f"{q}_hi"]
     if not math.isfinite(m):
-        return "–"
+        return missing
     if not math.isfinite(lo):
         return f"{m:{fmt}}"
     return f"{m:{fmt}} [{lo:{fmt}}, {hi:{fmt}}]"
@@ -50,7 +51,7 @@ def _table(summary: pd.DataFrame, strength: str) -> list[str]:
     ]
     for _, r in summary[summary.strength == strength].iterrows():
         lines.append(
-            f"| {r.a:g} | {r.m:g} | {_ci(r, 'fractal_dimension', '.3f')} | "
+            f"| {r.a:g} | {r.m:g} | {_ci(r, 'fractal_dimension', '.3f', 'no fractal range')} | "
             f"{round(r.is_fractal * r.n_runs)}/{r.n_runs} | {_ci(r, 'uniformity_coefficient')} | "
             f"{_ci(r, 'stress')} | {_ci(r, 'void_ratio', '.3f')} | "
             f"{_ci(r, 'intact_initial', '.2g')} |"
@@ -157,9 +158,12 @@ def _claims(summary: pd.DataFrame, runs: pd.DataFrame, n: int) -> list[str]:
     same_d = {"paper": 0, "quenched": 0}
     same_uc = {"paper": 0, "quenched": 0}
     pairs = {"paper": 0, "quenched": 0}
+    fractal_a = {"paper": 0, "quenched": 0}  # values of a where every m has a fractal range
     for (st, _a), g in s.groupby(["strength", "a"], sort=False):
         pairs[st] += 1
-        same_d[st] += bool(g.fractal_dimension_lo.max() <= g.fractal_dimension_hi.min())
+        if np.isfinite(g.fractal_dimension_mean).all():
+            fractal_a[st] += 1
+            same_d[st] += bool(g.fractal_dimension_lo.max() <= g.fractal_dimension_hi.min())
         same_uc[st] += bool(g.uniformity_coefficient_lo.max() <= g.uniformity_coefficient_hi.min())
     # m ln(σ/σ0) is the exponent eq. (1) sees: the same across m if m only rescales the stress
     ms = summarize_sweep(runs.assign(stress=runs.m * np.log(runs.stress)), ["a", "m", "strength"])
@@ -179,7 +183,10 @@ def _claims(summary: pd.DataFrame, runs: pd.DataFrame, n: int) -> list[str]:
         "the Weibull size effect (smaller grains survive better). In eq. (1) m multiplies only "
         "ln(σ/σ0), so at a given number of triangles it should set the stress, not the sizes. "
         "D agrees across m (all intervals overlap) at "
-        + " and ".join(f"{same_d[st]} of {pairs[st]} values of a ({st})" for st in pairs)
+        + " and ".join(
+            f"{same_d[st]} of the {fractal_a[st]} values of a with a fractal range ({st})"
+            for st in pairs
+        )
         + ", U_c at "
         + " and ".join(f"{same_uc[st]} of {pairs[st]} ({st})" for st in pairs)
         + f". The final stress spans {s.stress_mean.min():.3g} to {s.stress_mean.max():.3g} σ0 "
@@ -214,12 +221,12 @@ def _no_fractal(summary: pd.DataFrame, runs: pd.DataFrame) -> list[str]:
         reason = bad.fit_reason.str.split(":").str[0].value_counts().index[0]
         lines.append(
             f"| {r.strength} | {r.a:g} | {r.m:g} | {len(bad)}/{len(g)} | "
-            f"{_ci(r, 'fractal_dimension', '.2f')} | {_ci(r, 'fit_r2', '.3f')} | {reason} |"
+            f"{_ci(r, 'fit_slope', '.2f')} | {_ci(r, 'fit_r2', '.3f')} | {reason} |"
         )
     if not lines:
         return ["Every run has a fractal range."]
     return [
-        "| formulation | a | m | runs without | D | R² | most common reason |",
+        "| formulation | a | m | runs without | fitted slope | R² | most common reason |",
         "|---|---|---|---|---|---|---|",
         *lines,
     ]
@@ -288,8 +295,10 @@ def main() -> None:
         "are means across seeds with the 95 % confidence interval of the mean (Student's t); "
         "σ is the stress of the last increment, e the void ratio of eq. (10) with K = 5·10^−4 "
         "σ0 and e0 = 0.7, D the fit of `History.fractal_dimension()` (size orders 0 to the "
-        "order of d10). A run has a fractal range when 0 < D ≤ 2, R² ≥ 0.9 and the fit spans "
-        f"at least 4 populated size orders. {failed} runs failed. The slowest point, "
+        "order of d10). A run has a fractal range when 0 < D ≤ 2, "
+        f"R² ≥ {FRACTAL_MIN_R2:g} and the fit spans at least {FRACTAL_MIN_ORDERS} populated "
+        "size orders (`FractalFit.is_fractal`, docs/model.md); D is averaged over the runs "
+        f"that have one. {failed} runs failed. The slowest point, "
         f"{slow.strength} a = {slow.a:g}, m = {slow.m:g}, takes {per_point.max():.3f} s a run "
         f"(the fastest {per_point.min():.3f} s, the median {per_point.median():.3f} s)"
         + (
@@ -308,8 +317,8 @@ def main() -> None:
     md += ["## Where the fit has no fractal range", ""]
     md += _no_fractal(summary, runs)
     bad = summary[summary.is_fractal < 1]
-    poor = bad[bad.fit_r2_mean < 0.9]
-    steep = bad[bad.fit_r2_mean >= 0.9]
+    poor = bad[bad.fit_r2_mean < FRACTAL_MIN_R2]
+    steep = bad[bad.fit_r2_mean >= FRACTAL_MIN_R2]
     md += [
         "",
         "A 2-D packing cannot have D > 2 (D = 2 fills the plane with ever finer grains). Where "

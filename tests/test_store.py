@@ -395,3 +395,6 @@ def test_save_is_atomic(tmp_path, monkeypatch):
         s.save(path)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["s.fcs"]  # no temporary left behind
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask  # an ordinary file, not a private one

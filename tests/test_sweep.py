@@ -20,7 +20,7 @@ import pytest
 import fractalcrush as fc
 from fractalcrush import Sample, SweepDefinitionError, read_sweep, summarize_sweep, sweep
 from fractalcrush.cli import main
-from fractalcrush.sweep import _fractal_verdict, t_quantile
+from fractalcrush.sweep import t_quantile
 
 PARAMS = {"a": [0.0, 4.0], "strength": ["paper", "quenched"]}
 SEEDS = [0, 1, 2]
@@ -68,7 +68,12 @@ def test_small_sweep_equals_runs_made_one_by_one(serial):
         assert row.stress == h.stress[-1]
         assert row.increments == len(h)
         assert row.passes == h.passes.sum()
-        assert row.fractal_dimension == fit.dimension and row.fit_r2 == fit.r2
+        assert row.fit_slope == fit.dimension and row.fit_r2 == fit.r2
+        assert (row.is_fractal, row.fit_reason) == (fit.is_fractal, fit.reason)
+        if fit.is_fractal:
+            assert row.fractal_dimension == fit.dimension
+        else:  # no number where there is no fractal dimension (issue 12)
+            assert math.isnan(row.fractal_dimension)
         assert row.fit_points == fit.points
         assert row.uniformity_coefficient == h.uniformity_coefficient()[-1]
         assert row.void_ratio == h.void_ratio()[-1]
@@ -273,21 +278,6 @@ def test_summary_mean_and_interval():
     assert s["fractal_dimension_hi"].iloc[0] == pytest.approx(d.mean() + half, rel=1e-9)
 
 
-def test_fractal_verdict_fallback_and_issue12_attribute():
-    class Fit:
-        def __init__(self, dimension, r2, points):
-            self.dimension, self.r2, self.points = dimension, r2, points
-
-    assert _fractal_verdict(Fit(1.4, 0.99, 8)) == (True, "")
-    assert not _fractal_verdict(Fit(3.7, 0.99, 8))[0]
-    assert not _fractal_verdict(Fit(0.0, 0.99, 8))[0]
-    assert "R²" in _fractal_verdict(Fit(1.4, 0.85, 8))[1]
-    assert "orders" in _fractal_verdict(Fit(1.4, 0.99, 3))[1]
-    judged = Fit(3.7, 0.5, 2)
-    judged.is_fractal, judged.reason = True, "the fit's own verdict"
-    assert _fractal_verdict(judged) == (True, "the fit's own verdict")
-
-
 def test_cli_sweep(tmp_path):
     study = tmp_path / "study.toml"
     study.write_text(
@@ -305,8 +295,12 @@ def test_cli_sweep(tmp_path):
         (4.0, 5.0),
     ]
     for q in ("fractal_dimension", "uniformity_coefficient", "stress", "void_ratio"):
-        assert (summary[f"{q}_lo"] <= summary[f"{q}_mean"]).all()
-        assert (summary[f"{q}_mean"] <= summary[f"{q}_hi"]).all()
+        s = summary[np.isfinite(summary[f"{q}_mean"])]
+        assert (s[f"{q}_lo"] <= s[f"{q}_mean"]).all() and (s[f"{q}_mean"] <= s[f"{q}_hi"]).all()
+    # a = 0 has no fractal range: no D, and the runs say why; a = 4 has one in every seed
+    assert summary["fractal_dimension_mean"][summary.a == 0].isna().all()
+    assert (summary["is_fractal"][summary.a == 4] == 1).all()
+    assert runs["fit_reason"][runs.a == 0].str.contains("outside|below|populated").all()
     assert (out / "figure_sweep.png").stat().st_size > 10_000
     # the same study again runs nothing; another one into the folder is refused
     assert main(["sweep", str(study), "--workers", "1", "--out", str(out), "--quiet"]) == 0

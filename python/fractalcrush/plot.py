@@ -565,15 +565,18 @@ SWEEP_PANELS = (
 def figure_sweep(summary, parameters, fig: Figure | None = None) -> Figure:
     """Each quantity of a sweep (rows: D, U_c, final σ, e) against each swept parameter
     (columns), one line per combination of the other parameters, error bars the confidence
-    interval of the mean across seeds (`fractalcrush.summarize_sweep`). Points whose fit has
-    a fractal range in fewer than half the seeds are drawn hollow in the D row."""
+    interval of the mean across seeds (`fractalcrush.summarize_sweep`). D is the mean over the
+    runs whose fit has a fractal range: a point with none has no D and is not drawn, one with
+    a range in fewer than half its seeds is drawn hollow. Each column's legend sits below it,
+    clear of the data."""
     plt = _pyplot()
     parameters = list(parameters)
     rows = len(SWEEP_PANELS)
     cols = max(len(parameters), 1)
     if fig is None:
         fig = plt.figure(figsize=(4.2 * cols, 2.9 * rows), layout="constrained")
-    axes = fig.subplots(rows, cols, squeeze=False)
+    # one x axis per column: a point without D leaves the D row the same range as the rest
+    axes = fig.subplots(rows, cols, squeeze=False, sharex="col")
     for j, x in enumerate(parameters):
         others = [p for p in parameters if p != x]
         groups = summary.groupby(others, sort=False) if others else [((), summary)]
@@ -624,5 +627,15 @@ def figure_sweep(summary, parameters, fig: Figure | None = None) -> Figure:
                 ax.set_ylabel(label)
             ax.grid(alpha=0.3)
         if others:
-            axes[0, j].legend(fontsize=6, ncol=2, title=f"against {x}", title_fontsize=7)
+            handles, labels = axes[0, j].get_legend_handles_labels()
+            axes[-1, j].legend(
+                handles,
+                labels,
+                fontsize=6,
+                ncol=2,
+                title=f"lines: {', '.join(others)}",
+                title_fontsize=7,
+                loc="upper center",
+                bbox_to_anchor=(0.5, -0.28),
+            )
     return fig

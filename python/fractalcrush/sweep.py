@@ -53,6 +53,7 @@ RESULT_COLUMNS = (
     "increments",
     "passes",
     "fractal_dimension",
+    "fit_slope",
     "fit_r2",
     "fit_points",
     "is_fractal",
@@ -74,9 +75,11 @@ CURVE_COLUMNS = (
     "void_ratio",
     "uniformity_coefficient",
 )
-#: Quantities summarised across seeds by `summarize_sweep`.
+#: Quantities summarised across seeds by `summarize_sweep` (D over the runs with a fractal
+#: range only).
 QUANTITIES = (
     "fractal_dimension",
+    "fit_slope",
     "fit_r2",
     "uniformity_coefficient",
     "void_ratio",
@@ -264,28 +267,6 @@ def _parameter_cells(definition: dict, point: int) -> dict:
 
 
 # -- one run ----------------------------------------------------------------------------------
-#: Criterion of a fractal range when `FractalFit` does not carry its own verdict.
-_MIN_R2 = 0.9
-_MIN_ORDERS = 4
-
-
-def _fractal_verdict(fit) -> tuple[bool, str]:
-    is_fractal = getattr(fit, "is_fractal", None)
-    if is_fractal is not None:
-        return bool(is_fractal), str(getattr(fit, "reason", ""))
-    # FALLBACK until FractalFit carries is_fractal and reason (issue 12): the same criterion,
-    # computed here. A power law N(>= d) ~ d^-D of a 2-D packing needs 0 < D <= 2 (D = 2 fills
-    # the plane); R² >= 0.9 over >= 4 populated size orders says there is a range to fit.
-    d, r2, n = fit.dimension, fit.r2, fit.points
-    if not (math.isfinite(d) and 0.0 < d <= 2.0):
-        return False, f"D = {d:.3g} outside (0, 2]: not the dimension of a 2-D fractal"
-    if not r2 >= _MIN_R2:
-        return False, f"R² = {r2:.3f} < {_MIN_R2}: log N against log d is not a line"
-    if n < _MIN_ORDERS:
-        return False, f"{n} populated size orders < {_MIN_ORDERS}: no range to fit"
-    return True, ""
-
-
 def _run(args: dict, point: int, seed: int, curves: bool) -> dict:
     """Compress one sample and reduce it to a row (and, with `curves`, its curve columns). A run
     that raises becomes a row with ``stopped_by = "error"`` and the error's text; warnings are
@@ -298,6 +279,7 @@ def _run(args: dict, point: int, seed: int, curves: bool) -> dict:
     row: dict = {"n_triangles": None, "stress": math.nan, "increments": 0, "passes": 0}
     row.update(
         fractal_dimension=math.nan,
+        fit_slope=math.nan,
         fit_r2=math.nan,
         fit_points=0,
         is_fractal=False,
@@ -332,10 +314,14 @@ def _run(args: dict, point: int, seed: int, curves: bool) -> dict:
                 except ValueError as err:  # too few populated size orders to fit
                     row["fit_reason"] = str(err)
                 else:
-                    row["fractal_dimension"] = float(fit.dimension)
+                    # D only where there is a fractal range (issue 12's FractalFit verdict);
+                    # the fitted slope is kept apart, whatever it is
+                    row["fit_slope"] = float(fit.dimension)
                     row["fit_r2"] = float(fit.r2)
                     row["fit_points"] = int(fit.points)
-                    row["is_fractal"], row["fit_reason"] = _fractal_verdict(fit)
+                    row["is_fractal"], row["fit_reason"] = bool(fit.is_fractal), fit.reason
+                    if fit.is_fractal:
+                        row["fractal_dimension"] = float(fit.dimension)
                 if curves:
                     curve = {
                         "increment": np.arange(1, len(h) + 1, dtype=np.int64),
@@ -652,7 +638,8 @@ def sweep(
         One row per run, ordered by point then seed: ``point`` (index into the points), the
         swept and fixed arguments (a grid as ``"IxJ"``; an argument named like a result column
         gets ``_arg`` appended), ``seed``, and `RESULT_COLUMNS`: final ``n_triangles``, final
-        ``stress`` (unit σ0), ``increments``, ``passes``, ``fractal_dimension`` D with
+        ``stress`` (unit σ0), ``increments``, ``passes``, ``fractal_dimension`` D (NaN
+        where the fit has no fractal range: ``fit_slope`` keeps the fitted slope) with
         ``fit_r2``, ``fit_points`` and ``is_fractal`` / ``fit_reason`` (is there a fractal
         range), ``uniformity_coefficient`` U_c = d60/d10, ``void_ratio`` e (eq. (10), K =
         5·10^−4 σ0, e0 = 0.7), ``intact_initial`` (initial triangles never broken),
