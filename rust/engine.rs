@@ -22,6 +22,7 @@ use crate::quenched::{batch_increment, Quenched};
 use crate::record::{Record, Row, StopReason};
 use crate::split::{Sample, Split};
 use crate::weibull::{check_stress, Weibull};
+use crate::wrap::Boundary;
 
 /// Largest sample: element indices are 32-bit, and `N(k) = 2(k + z) − 1` elements hold `k`
 /// triangles.
@@ -82,6 +83,8 @@ pub struct Config {
     pub strength: String,
     /// `None`: "continuous" for quenched strengths, "increments" otherwise.
     pub stepping: Option<String>,
+    /// "walls" (the paper's) or "periodic" (wrap-around, [`crate::wrap`]).
+    pub boundary: String,
 }
 
 impl Default for Config {
@@ -101,6 +104,7 @@ impl Default for Config {
             sampler: "paper".into(),
             strength: "paper".into(),
             stepping: None,
+            boundary: "walls".into(),
         }
     }
 }
@@ -228,7 +232,7 @@ impl Engine {
             side("grid columns i", i)? as u32,
             side("grid rows j", j)? as u32,
         );
-        let sample = Sample::new(i, j)?;
+        let sample = Sample::with_boundary(i, j, Boundary::parse(&config.boundary)?)?;
         let mode = make_mode(config, &sample, &weibull, seed)?;
         Ok(Engine {
             sample,

@@ -14,6 +14,8 @@
 //! - [`search`]: "Searching for adjacent triangles" (Stages 1–3) and the affected-triangle
 //!   routine of "Calculating the probabilities", with the corrections that make them agree with
 //!   geometry, plus a brute-force reference: queries that change nothing.
+//! - [`wrap`]: wrap-around boundaries (the discussion's first scene): the contacts across
+//!   the sides of a periodic sample, by walking the arrays from the initial grid's sides.
 //! - [`geometry`]: "Orientation and position": vertices from `P` and `Z` in exact integers.
 //! - [`split`]: the fracture of one triangle, which keeps the stored co-ordination numbers
 //!   current by the search.
@@ -38,6 +40,7 @@ pub mod split;
 pub mod state;
 pub mod tree;
 pub mod weibull;
+pub mod wrap;
 
 #[cfg(feature = "python")]
 mod python;

@@ -14,7 +14,9 @@
 //! Notation: the string of a triangle is `a_1 a_2 … a_n` with `a_1 = 0` the master's digit.
 //! `digit_buffer` holds the digits read so far, last digit first.
 
-use crate::tree::{Tree, BOUNDARY, DISCARDED, IN_SAMPLE, MASTER, SPLIT};
+use crate::tree::{
+    Tree, BOUNDARY, DISCARDED, EDGE_H as H, EDGE_LA as LA, EDGE_LB as LB, IN_SAMPLE, MASTER, SPLIT,
+};
 
 /// Reusable buffers of the search, so that a query allocates nothing once warm.
 #[derive(Debug, Clone, Default)]
@@ -392,10 +394,6 @@ pub fn affected_triangle(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> Opt
 const FAR: u32 = u32::MAX;
 /// The master's legs, `y = 0` and `x = 0`: the sample's base and left sides.
 const SIDE: u32 = u32::MAX - 1;
-/// Edges of a triangle `(R; A, B)`: the hypotenuse `AB` and the legs `RA`, `RB`.
-const H: u8 = 0;
-const LA: u8 = 1;
-const LB: u8 = 2;
 
 /// Every in-sample leaf's co-ordination number in one walk down the tree, at a cost
 /// proportional to the number of elements and contacts rather than to triangles × depth: the
@@ -411,11 +409,17 @@ const LB: u8 = 2;
 /// one triangle lies on `RB` of the other). A leaf then counts the IN_SAMPLE and BOUNDARY leaves
 /// along each edge: the larger leaf across it, or the leaves of the same-size element's subtree
 /// that reach the edge, plus one for an edge on the base or left side (condition (14)).
+///
+/// [`Contacts::inside`] counts only the IN_SAMPLE leaves inside the sample, and nothing for
+/// its sides: the part of a wrap-around boundary's co-ordination that does not cross a side
+/// (the crossings are [`crate::wrap`]'s).
 #[derive(Debug, Clone)]
 pub struct Contacts {
     /// Elements still to visit, with the elements across their edges (H, LA, LB).
     stack: Vec<(u32, [u32; 3])>,
     descent: Vec<(u32, u8)>,
+    /// The paper's sides: BOUNDARY leaves count, and so do the base and left sides.
+    walls: bool,
 }
 
 impl Default for Contacts {
@@ -423,11 +427,20 @@ impl Default for Contacts {
         Contacts {
             stack: vec![(MASTER, [FAR, SIDE, SIDE])],
             descent: Vec::new(),
+            walls: true,
         }
     }
 }
 
 impl Contacts {
+    /// In-sample neighbours only, nothing for the sides.
+    pub fn inside() -> Contacts {
+        Contacts {
+            walls: false,
+            ..Contacts::default()
+        }
+    }
+
     /// Walk on, appending `(leaf, co-ordination)` for in-sample leaves, until `out` holds
     /// `max` pairs; returns false once every element was visited.
     pub fn next_block(&mut self, tree: &Tree, out: &mut Vec<(u32, u32)>, max: usize) -> bool {
@@ -455,7 +468,7 @@ impl Contacts {
                 }
                 IN_SAMPLE => {
                     let depth = tree.depth(t);
-                    let mut c = u32::from(across.contains(&SIDE));
+                    let mut c = u32::from(self.walls && across.contains(&SIDE));
                     for (x, edge) in across.into_iter().zip([H, LB, LA]) {
                         c += self.count_along(tree, x, edge, depth);
                     }
@@ -482,7 +495,8 @@ impl Contacts {
         let mut count = 0;
         while let Some((m, e)) = self.descent.pop() {
             if tree.flag(m) != SPLIT {
-                count += u32::from(is_neighbour_flag(tree.flag(m)));
+                let flag = tree.flag(m);
+                count += u32::from(flag == IN_SAMPLE || (self.walls && flag == BOUNDARY));
                 continue;
             }
             let c0 = tree.child0(m);

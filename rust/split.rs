@@ -6,9 +6,10 @@
 //! deriving a grid or replaying a split sequence, both of which compute them, and it is
 //! changed only by [`Sample::split`], which keeps them so. The samplers split through it.
 
-use crate::error::{try_grow, Result};
+use crate::error::{push_grow, try_grow, Result};
 use crate::search::{self, Scratch};
-use crate::tree::Tree;
+use crate::tree::{Tree, IN_SAMPLE};
+use crate::wrap::{Boundary, Wrap, WrapScratch};
 
 /// What one split did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,27 +25,56 @@ pub struct Split {
 pub struct Sample {
     tree: Tree,
     scratch: Scratch,
+    /// The wrap-around table, for a periodic boundary only (walls need none).
+    wrap: Option<Wrap>,
+    wrap_scratch: WrapScratch,
 }
 
 impl Sample {
-    /// The initial `i × j` grid, co-ordination numbers found by the search.
+    /// The initial `i × j` grid with the paper's walls, co-ordination numbers found by the
+    /// search.
     pub fn new(i: u32, j: u32) -> Result<Sample> {
-        Sample::from_tree(Tree::new(i, j)?)
+        Sample::with_boundary(i, j, Boundary::Walls)
+    }
+
+    /// The initial `i × j` grid with the given boundary.
+    pub fn with_boundary(i: u32, j: u32, boundary: Boundary) -> Result<Sample> {
+        Sample::from_tree(Tree::new(i, j)?, boundary)
     }
 
     /// A tree replayed from a saved split sequence (see [`Tree::from_split_sequence`]), its
     /// co-ordination numbers recomputed by the search for every leaf: nothing derived is
     /// taken from a file.
-    pub fn from_split_sequence(i: u32, j: u32, splits: &[u32]) -> Result<Sample> {
-        Sample::from_tree(Tree::from_split_sequence(i, j, splits)?)
+    pub fn from_split_sequence(
+        i: u32,
+        j: u32,
+        splits: &[u32],
+        boundary: Boundary,
+    ) -> Result<Sample> {
+        Sample::from_tree(Tree::from_split_sequence(i, j, splits)?, boundary)
     }
 
-    fn from_tree(mut tree: Tree) -> Result<Sample> {
-        fill_coordination(&mut tree)?;
+    fn from_tree(mut tree: Tree, boundary: Boundary) -> Result<Sample> {
+        let wrap = match boundary {
+            Boundary::Walls => None,
+            Boundary::Periodic => Some(Wrap::new(&tree)?),
+        };
+        fill_coordination(&mut tree, wrap.as_ref())?;
         Ok(Sample {
             tree,
             scratch: Scratch::default(),
+            wrap,
+            wrap_scratch: WrapScratch::default(),
         })
+    }
+
+    /// The sample's boundary.
+    pub fn boundary(&self) -> Boundary {
+        if self.wrap.is_some() {
+            Boundary::Periodic
+        } else {
+            Boundary::Walls
+        }
     }
 
     /// The arrays (read only: only [`Sample::split`] changes them).
@@ -71,6 +101,9 @@ impl Sample {
                 format!("a split of element {t}, which already has that many"),
             ));
         }
+        if self.wrap.is_some() {
+            return self.split_periodic(t);
+        }
         let Scratch { digits, chain } = &mut self.scratch;
         chain.start(&self.tree, t);
         let affected = search::affected_from(&self.tree, chain, digits);
@@ -80,20 +113,56 @@ impl Sample {
             let c = search::coordination_of_child(&self.tree, (child, digit), chain, digits);
             self.tree.set_coordination(child, c);
         }
+        Ok(self.raise_affected((a, b), affected))
+    }
+
+    /// The affected triangle's co-ordination rises by one (it now touches both halves of the
+    /// split triangle's hypotenuse).
+    #[inline]
+    fn raise_affected(&mut self, children: (u32, u32), affected: Option<u32>) -> Split {
         if let Some(x) = affected {
             let c = self.tree.coordination_of(x) + 1;
             self.tree.set_coordination(x, c);
         }
-        Ok(Split {
-            children: (a, b),
-            affected,
-        })
+        Split { children, affected }
+    }
+
+    /// [`Sample::split`] on a torus: the same searches, counting in-sample leaves only (a
+    /// BOUNDARY leaf is not a neighbour, and no side counts), plus the contacts across the
+    /// wrap ([`crate::wrap`]); the affected triangle is the paper's, or, when `t`'s
+    /// hypotenuse lies on a side, the one across the wrap that holds all of it.
+    fn split_periodic(&mut self, t: u32) -> Result<Split> {
+        let Some(wrap) = &self.wrap else {
+            unreachable!("called for a periodic boundary only")
+        };
+        let Scratch { digits, chain } = &mut self.scratch;
+        let ws = &mut self.wrap_scratch;
+        chain.start(&self.tree, t);
+        let affected = match search::affected_from(&self.tree, chain, digits) {
+            Some(x) => Some(x),
+            None => wrap.affected(&self.tree, t, ws)?,
+        };
+        let (a, b) = self.tree.append_children(t)?;
+        self.tree.mark_split(t);
+        for (child, digit) in [(a, 0u8), (b, 1u8)] {
+            let tree = &self.tree;
+            let mut c = 0u32;
+            search::search_child(tree, (child, digit), chain, digits, &mut |j| {
+                c += u32::from(tree.flag(j) == IN_SAMPLE)
+            });
+            wrap.contacts(tree, child, ws, &mut |_| c += 1)?;
+            self.tree.set_coordination(child, c);
+        }
+        Ok(self.raise_affected((a, b), affected))
     }
 
     /// Co-ordination number of in-sample leaf `t` by the paper's search (Stages 1–3), not the
-    /// stored value.
+    /// stored value (on a torus: the in-sample neighbours and the contacts across the wrap).
     pub fn search_coordination(&mut self, t: u32) -> Result<u32> {
         self.tree.check_in_sample(t)?;
+        if self.wrap.is_some() {
+            return Ok(self.neighbours(t)?.0.len() as u32);
+        }
         Ok(search::coordination(
             &self.tree,
             t,
@@ -102,30 +171,46 @@ impl Sample {
     }
 
     /// Neighbours of in-sample leaf `t` by the paper's search, in the order the search meets
-    /// them, and whether `t` has an edge on the base or left side of the sample.
+    /// them, and whether `t` has an edge on the base or left side of the sample (which counts
+    /// one). On a torus: the in-sample neighbours, then those across the wrap, once per
+    /// contact (a neighbour met across two edges is listed twice), and no side counts
+    /// (`false`).
     pub fn neighbours(&mut self, t: u32) -> Result<(Vec<u32>, bool)> {
         self.tree.check_in_sample(t)?;
         let mut found = Vec::new();
-        let base_or_left = search::search(&self.tree, t, &mut self.scratch.digits, &mut |j| {
-            found.push(j)
+        let tree = &self.tree;
+        let base_or_left = search::search(tree, t, &mut self.scratch.digits, &mut |j| {
+            if self.wrap.is_none() || tree.flag(j) == IN_SAMPLE {
+                found.push(j)
+            }
         });
-        Ok((found, base_or_left))
+        let Some(wrap) = &self.wrap else {
+            return Ok((found, base_or_left));
+        };
+        let mut across = Vec::new();
+        wrap.contacts(tree, t, &mut self.wrap_scratch, &mut |j| across.push(j))?;
+        try_grow(&mut found, across.len())?;
+        found.extend(across);
+        Ok((found, false))
     }
 
     /// The in-sample triangle whose co-ordination rises when `t` splits, by the paper's own
-    /// affected-triangle routine (the split uses the shared-walk version).
+    /// affected-triangle routine (the split uses the shared-walk version); on a torus, the
+    /// one across the wrap when `t`'s hypotenuse lies on a side.
     pub fn affected_triangle(&mut self, t: u32) -> Result<Option<u32>> {
         self.tree.check_in_sample(t)?;
-        Ok(search::affected_triangle(
-            &self.tree,
-            t,
-            &mut self.scratch.digits,
-        ))
+        let inside = search::affected_triangle(&self.tree, t, &mut self.scratch.digits);
+        match (&self.wrap, inside) {
+            (Some(wrap), None) => wrap.affected(&self.tree, t, &mut self.wrap_scratch),
+            _ => Ok(inside),
+        }
     }
 
     /// Bytes held by the arrays and the scratch space (capacity), for memory reports.
     pub fn heap_bytes(&self) -> usize {
-        self.tree.heap_bytes() + self.scratch.digits.capacity()
+        self.tree.heap_bytes()
+            + self.scratch.digits.capacity()
+            + self.wrap.as_ref().map_or(0, Wrap::heap_bytes)
     }
 }
 
@@ -134,9 +219,29 @@ impl Sample {
 const FILL_BLOCK: usize = 1 << 16;
 
 /// Give every in-sample leaf its co-ordination number, by one walk down the tree
-/// ([`search::Contacts`], which the tests check against the paper's search leaf by leaf).
-fn fill_coordination(tree: &mut Tree) -> Result<()> {
-    let mut walk = search::Contacts::default();
+/// ([`search::Contacts`], which the tests check against the paper's search leaf by leaf); on a
+/// torus the in-sample contacts, then those across the wrap ([`Wrap::fill`]).
+fn fill_coordination(tree: &mut Tree, wrap: Option<&Wrap>) -> Result<()> {
+    if let Some(wrap) = wrap {
+        fill_blocks(tree, search::Contacts::inside())?;
+        let mut across = Vec::new();
+        let mut failed = Ok(());
+        wrap.fill(tree, &mut |t| {
+            if failed.is_ok() {
+                failed = push_grow(&mut across, t, 1024);
+            }
+        })?;
+        failed?;
+        for t in across {
+            let c = tree.coordination_of(t) + 1;
+            tree.set_coordination(t, c);
+        }
+        return Ok(());
+    }
+    fill_blocks(tree, search::Contacts::default())
+}
+
+fn fill_blocks(tree: &mut Tree, mut walk: search::Contacts) -> Result<()> {
     let mut block = Vec::new();
     try_grow(&mut block, FILL_BLOCK)?;
     loop {

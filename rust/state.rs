@@ -24,9 +24,10 @@ use crate::quenched::Quenched;
 use crate::record::{Record, RowsIn, StopReason};
 use crate::split::Sample;
 use crate::tree::{Tree, IN_SAMPLE, SPLIT};
+use crate::wrap::Boundary;
 
 /// Version of the schema below; a file of another version is refused.
-pub const STATE_VERSION: u32 = 2;
+pub const STATE_VERSION: u32 = 3;
 
 /// Element type of a saved array (little-endian in a file).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -128,6 +129,10 @@ impl Engine {
             ("sampler", Scalar::Str(sampler.into())),
             ("strength", Scalar::Str(strength.into())),
             ("stepping", Scalar::Str(stepping.into())),
+            (
+                "boundary",
+                Scalar::Str(self.sample.boundary().name().into()),
+            ),
             ("rng_seed", Scalar::Str(seed_hex)),
             ("rng_stream", int(self.rng.get_stream())),
             ("rng_word_pos", Scalar::Int(self.rng.get_word_pos() as i128)),
@@ -279,7 +284,8 @@ impl Engine {
             ));
         }
         let splits = array_u32(arrays, "split_sequence")?;
-        let sample = Sample::from_split_sequence(i, j, splits)?;
+        let boundary = Boundary::parse(&config.boundary).map_err(as_state)?;
+        let sample = Sample::from_split_sequence(i, j, splits, boundary)?;
         let tree = sample.tree();
         if grid_flags.len() != tree.initial_elements() as usize
             || (0..grid_flags.len()).any(|e| grid_flags[e] != grid_flag(tree, e as u32))
@@ -418,6 +424,7 @@ pub fn config_from(scalars: &BTreeMap<String, Scalar>) -> Result<Config> {
             None | Some(Scalar::Null) => None,
             Some(_) => Some(string("stepping")?),
         },
+        boundary: string("boundary")?,
     })
 }
 

@@ -41,6 +41,34 @@ impl Flag {
     }
 }
 
+/// Edges of a triangle `(R; A, B)` (R the right angle, A and B counter-clockwise): the
+/// hypotenuse `AB` and the legs `RA`, `RB`. An edge is read from its first-named vertex
+/// (`A` of `AB`, `R` of `RA` and `RB`).
+pub const EDGE_H: u8 = 0;
+pub const EDGE_LA: u8 = 1;
+pub const EDGE_LB: u8 = 2;
+
+/// The sides of the sample: `x = 0`, `x = i`, `y = 0`, `y = j` (lattice units). A side and
+/// its opposite differ in the lowest bit.
+pub const SIDE_LEFT: u8 = 0;
+pub const SIDE_RIGHT: u8 = 1;
+pub const SIDE_BASE: u8 = 2;
+pub const SIDE_TOP: u8 = 3;
+
+/// An edge of an initial in-sample triangle that lies on a side of the sample: which side,
+/// which unit segment of it (`[segment, segment + 1]` along the side, lattice units), which
+/// edge of the triangle ([`EDGE_H`], [`EDGE_LA`], [`EDGE_LB`]) and whether the edge's first
+/// vertex is at the segment's lower end. Found with the grid's exact integer coordinates, as
+/// the flags are; the wrap-around boundary ([`crate::wrap`]) starts its walks from these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SideEdge {
+    pub element: u32,
+    pub side: u8,
+    pub segment: u32,
+    pub edge: u8,
+    pub low_start: bool,
+}
+
 /// Index of the master triangle. A `C0`/`C1` entry of 0 on a leaf means "no child": the master
 /// is never anyone's child.
 pub const MASTER: u32 = 0;
@@ -112,6 +140,9 @@ pub struct Tree {
     /// maxima: they never decrease), so a pass can size its table of probabilities.
     max_coordination: u32,
     max_digits: u16,
+    /// Edges of the initial in-sample triangles on the sample's sides, by element (2(i + j)
+    /// of them: one per unit segment of each side).
+    side_edges: Vec<SideEdge>,
 }
 
 impl Tree {
@@ -153,6 +184,7 @@ impl Tree {
             n_in_sample: 0,
             max_coordination: 3,
             max_digits: 1,
+            side_edges: Vec::new(),
         };
         push_grow(&mut tree.nodes, master, 1024)?;
         // Vertices (right angle R, then A, B counter-clockwise) of each element, used only
@@ -192,6 +224,11 @@ impl Tree {
                 DISCARDED
             };
             tree.nodes[t].set_f(flag);
+            if flag == IN_SAMPLE {
+                for side_edge in edges_on_sides(t as u32, v, w, hgt) {
+                    push_grow(&mut tree.side_edges, side_edge, 64)?;
+                }
+            }
         }
         tree.initial = tree.nodes.len() as u32;
         tree.max_digits = tree.nodes.last().map_or(1, |n| n.digits);
@@ -539,6 +576,12 @@ impl Tree {
         counts
     }
 
+    /// Edges of the initial in-sample triangles that lie on the sample's sides, in element
+    /// order.
+    pub fn side_edges(&self) -> &[SideEdge] {
+        &self.side_edges
+    }
+
     /// Bytes held by the arrays (capacity, not length), for memory reports.
     pub fn heap_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node>()
@@ -567,4 +610,34 @@ fn touches_top_or_right(v: &[(i32, i32); 3], w: i32, h: i32) -> bool {
         let right = p.0 == w && q.0 == w && p.1.max(q.1).min(h) > p.1.min(q.1).max(0);
         top || right
     })
+}
+
+/// The edges of initial triangle `t` (vertices `v` = R, A, B in lattice units) that lie on a
+/// side of the rectangle `[0, w] × [0, h]`: at most two (one vertical leg, one horizontal).
+fn edges_on_sides(
+    t: u32,
+    v: &[(i32, i32); 3],
+    w: i32,
+    h: i32,
+) -> impl Iterator<Item = SideEdge> + '_ {
+    let [r, a, b] = *v;
+    [(EDGE_H, a, b), (EDGE_LA, r, a), (EDGE_LB, r, b)]
+        .into_iter()
+        .filter_map(move |(edge, p, q)| {
+            let (side, along) = if p.0 == q.0 && (p.0 == 0 || p.0 == w) {
+                (if p.0 == 0 { SIDE_LEFT } else { SIDE_RIGHT }, (p.1, q.1))
+            } else if p.1 == q.1 && (p.1 == 0 || p.1 == h) {
+                (if p.1 == 0 { SIDE_BASE } else { SIDE_TOP }, (p.0, q.0))
+            } else {
+                return None;
+            };
+            debug_assert_eq!((along.0 - along.1).abs(), 1, "initial legs are one unit");
+            Some(SideEdge {
+                element: t,
+                side,
+                segment: along.0.min(along.1) as u32,
+                edge,
+                low_start: along.0 < along.1,
+            })
+        })
 }

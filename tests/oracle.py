@@ -59,3 +59,27 @@ def geometric_neighbours(strings: dict[int, str], in_sample: set[int], bits: int
 def area(s: str, h: Fraction) -> Fraction:
     """Exact area of the triangle with string s when the master's equal side is h."""
     return h * h / 2 / (2 ** (len(s) - 1))
+
+
+def torus_contacts(strings: dict[int, str], bits: int, width: int, height: int):
+    """For each element of `strings` (the in-sample leaves), its contacts on the torus: one
+    entry per pair of edges sharing a positive length, edges on x = width moved onto x = 0 and
+    y = height onto y = 0 (units of h / 2^bits), sorted."""
+    lines = defaultdict(list)
+    for e, s in strings.items():
+        v = vertices_from_string(s, bits)
+        for k in range(3):
+            key, (lo, hi) = _line(v[k], v[(k + 1) % 3])
+            if key == (0, height) or key == (1, width):
+                key = (key[0], 0)
+            lines[key].append((lo, hi, e))
+    contacts: dict[int, list[int]] = {e: [] for e in strings}
+    for edges in lines.values():
+        edges.sort()
+        for x, (_lo, hi, e) in enumerate(edges):
+            for lo2, _hi2, e2 in edges[x + 1 :]:
+                if lo2 >= hi:
+                    break
+                contacts[e].append(e2)
+                contacts[e2].append(e)
+    return {e: sorted(c) for e, c in contacts.items()}

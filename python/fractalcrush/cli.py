@@ -139,6 +139,13 @@ def _parser() -> argparse.ArgumentParser:
         help="tensile strength of the initial triangles; every stress is in its unit",
     )
     g.add_argument("--seed", type=int, default=0, help="seed of the random number generator")
+    g.add_argument(
+        "--boundary",
+        choices=["walls", "periodic"],
+        default="walls",
+        help="walls: the paper's sides, each adding one to the co-ordination of the triangles "
+        "along it; periodic: wrap-around (a torus), no side adds anything",
+    )
     g = run.add_argument_group("stress stepping")
     g.add_argument(
         "--initial-survival",
@@ -312,6 +319,7 @@ def _run(args: argparse.Namespace, session: _Session) -> int:
         sigma0=args.sigma0,
         max_passes=args.max_passes,
         snapshot_every=args.snapshot_every,
+        boundary=args.boundary,
         **settings,
     )
     derived = {

@@ -191,6 +191,14 @@ class Sample:
         ``"increments"`` steps the stress by `factor` and makes passes in the paper's manner
         (all triangles past their threshold selected at the start of a pass, split at its
         end) until none is past it. The paper's strengths only have ``"increments"``.
+    boundary : {"walls", "periodic"}
+        ``"walls"`` (the paper's): the triangles beyond the top and right sides are neighbours
+        and an edge on the base or left side counts one, so every side adds one to the
+        co-ordination of the triangles along it. ``"periodic"``: the wrap-around the paper's
+        discussion proposes, a torus on which the triangles along a side touch those along
+        the opposite one and no side adds anything; ``coordination`` then counts contacts (a
+        neighbour met across two edges, which only happens on the smallest grids, counts
+        twice). Every grid from 1 × 1 works.
 
     Examples
     --------
@@ -216,6 +224,7 @@ class Sample:
         sampler: str = "paper",
         strength: str = "paper",
         stepping: str | None = None,
+        boundary: str = "walls",
     ) -> None:
         try:
             i, j = grid
@@ -237,6 +246,7 @@ class Sample:
                 "sampler": _text("sampler", sampler),
                 "strength": _text("strength", strength),
                 "stepping": _optional(_text, "stepping", stepping),
+                "boundary": _text("boundary", boundary),
             }
         )
         self._attach(engine)
@@ -307,6 +317,11 @@ class Sample:
         return self._params["sampler"]
 
     @property
+    def boundary(self) -> str:
+        """``"walls"`` (the paper's sides) or ``"periodic"`` (wrap-around, a torus)."""
+        return self._params["boundary"]
+
+    @property
     def factor(self) -> float:
         """Stress ratio between increments."""
         return self._params["factor"]
@@ -334,7 +349,7 @@ class Sample:
     def parameters(self) -> dict[str, object]:
         """Every model and stepping parameter, as a plain dict."""
         names = ["m", "a", "seed", "sigma0", "initial_survival", "factor", "tolerance"]
-        names += ["max_passes", "snapshot_every", "sampler", "strength", "stepping"]
+        names += ["max_passes", "snapshot_every", "sampler", "strength", "stepping", "boundary"]
         return {"grid": list(self.grid), **{k: getattr(self, k) for k in names}}
 
     def threshold(self, i: int) -> float:
@@ -452,7 +467,9 @@ class Sample:
         """In-sample and BOUNDARY triangles sharing a piece of edge with in-sample triangle
         ``i``, found by the paper's search (Stages 1-3). ``coordination[i]`` is their number
         plus one if ``i`` has an edge on the base or left side of the sample (see
-        `on_base_or_left`)."""
+        `on_base_or_left`). With ``boundary="periodic"``: the in-sample triangles it touches,
+        across the sides too, once per contact (one met across two edges is listed twice);
+        ``coordination[i]`` is their number."""
         return self._engine.neighbours(_index("i", i))[0]
 
     def search_coordination(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -464,7 +481,8 @@ class Sample:
 
     def on_base_or_left(self, i: int) -> bool:
         """Whether in-sample triangle ``i`` has an edge on the base or left side (condition
-        (14)); that side counts as one neighbour."""
+        (14)); that side counts as one neighbour. Always False with ``boundary="periodic"``,
+        where no side counts."""
         return self._engine.neighbours(_index("i", i))[1]
 
     def binary_string(self, i: int) -> str:
