@@ -85,6 +85,8 @@ pub struct Config {
     pub stepping: Option<String>,
     /// "walls" (the paper's) or "periodic" (wrap-around, [`crate::wrap`]).
     pub boundary: String,
+    /// Positions (in the order of the new grid's leaves) of initial triangles that are voids.
+    pub voids: Vec<i64>,
 }
 
 impl Default for Config {
@@ -105,6 +107,7 @@ impl Default for Config {
             strength: "paper".into(),
             stepping: None,
             boundary: "walls".into(),
+            voids: Vec::new(),
         }
     }
 }
@@ -232,7 +235,9 @@ impl Engine {
             side("grid columns i", i)? as u32,
             side("grid rows j", j)? as u32,
         );
-        let sample = Sample::with_boundary(i, j, Boundary::parse(&config.boundary)?)?;
+        let voids = void_positions(&config.voids)?;
+        let boundary = Boundary::parse(&config.boundary)?;
+        let sample = Sample::build(i, j, &voids, boundary, keeps_coordination(&weibull))?;
         let mode = make_mode(config, &sample, &weibull, seed)?;
         Ok(Engine {
             sample,
@@ -671,6 +676,34 @@ pub(crate) fn check_config(config: &Config) -> Result<(Weibull, Stepping, u64)> 
     // (a first stress outside [1e-300, 1e300] is refused when a compression starts: eq. (1)
     // itself can still be evaluated for such a sample)
     Ok((weibull, stepping, seed))
+}
+
+/// Whether the run keeps co-ordination numbers: only when eq. (1) reads them (a ≠ 0). With
+/// a = 0 every split skips the search (a scene pays only for what it uses); the numbers are
+/// computed when asked ([`Sample::coordination`]).
+pub(crate) fn keeps_coordination(weibull: &Weibull) -> bool {
+    weibull.a != 0.0
+}
+
+/// The void positions of a scene, sorted; each must be a distinct position of an initial
+/// triangle ([`crate::tree::Tree::make_voids`] checks the range against the grid).
+pub(crate) fn void_positions(voids: &[i64]) -> Result<Vec<u32>> {
+    let mut out = Vec::new();
+    crate::error::try_grow(&mut out, voids.len())?;
+    for &v in voids {
+        let p = u32::try_from(v)
+            .map_err(|_| Error::parameter("voids", "positions of initial triangles (>= 0)", v))?;
+        out.push(p);
+    }
+    out.sort_unstable();
+    if let Some(w) = out.windows(2).find(|w| w[0] == w[1]) {
+        return Err(Error::parameter(
+            "voids",
+            "distinct positions",
+            format!("{} twice", w[0]),
+        ));
+    }
+    Ok(out)
 }
 
 /// The mode named by `config` (checked), for `sample`.

@@ -140,10 +140,19 @@ enum Held<'py> {
 impl Engine {
     /// A new sample from its parameters, by the names of `state_scalars` (grid_i, grid_j, m,
     /// a, sigma0, seed, initial_survival, factor, tolerance, max_passes, snapshot_every,
-    /// sampler, strength, stepping).
+    /// sampler, strength, stepping, boundary), and `voids`, a list of positions.
     #[new]
     fn new(py: Python<'_>, params: &Bound<'_, PyDict>) -> R<Self> {
-        let config = config_from(&scalars_from(params)?).map_err(to_py)?;
+        let params = params.copy()?;
+        let voids: Vec<i64> = match params.get_item("voids")? {
+            Some(v) => {
+                params.del_item("voids")?;
+                v.extract()?
+            }
+            None => Vec::new(),
+        };
+        let mut config = config_from(&scalars_from(&params)?).map_err(to_py)?;
+        config.voids = voids;
         let core = py.allow_threads(|| Core::new(&config)).map_err(to_py)?;
         Ok(Engine {
             core: Mutex::new(core),
@@ -260,8 +269,9 @@ impl Engine {
             "children1" => t.children1().map(ArrayBuf::U32),
             "digits" => t.last_digits().map(ArrayBuf::U8),
             "flags" => t.flags().map(ArrayBuf::U8),
-            "coordination" => t.coordination().map(ArrayBuf::U32),
+            "coordination" => c.sample().coordination().map(ArrayBuf::U32),
             "leaves" => t.leaves().map(ArrayBuf::U32),
+            "void_elements" => Ok(ArrayBuf::U32(t.voids().iter().map(|v| v.1).collect())),
             "counts_by_order" => Ok(ArrayBuf::U64(t.counts_by_order())),
             "size_orders" => {
                 return Ok(t

@@ -15,7 +15,7 @@
 //! `digit_buffer` holds the digits read so far, last digit first.
 
 use crate::tree::{
-    Tree, BOUNDARY, DISCARDED, EDGE_H as H, EDGE_LA as LA, EDGE_LB as LB, IN_SAMPLE, MASTER, SPLIT,
+    Tree, BOUNDARY, EDGE_H as H, EDGE_LA as LA, EDGE_LB as LB, IN_SAMPLE, MASTER, SPLIT,
 };
 
 /// Reusable buffers of the search, so that a query allocates nothing once warm.
@@ -311,13 +311,11 @@ fn stage3(tree: &Tree, start: u32, visit: &mut impl FnMut(u32)) {
         };
         let leaf = tree.flag(i) != SPLIT;
         // Erratum C: each branch that meets an un-split triangle counts it; the printed steps
-        // never count. DISCARDED leaves cannot be reached here (a split element overlaps the
-        // sample, so the line it shares with the given triangle is inside the sample), but the
-        // flag is checked rather than assumed.
+        // never count. The only DISCARDED leaves reached here are voids (a split element
+        // overlaps the sample, so the line it shares with the given triangle is inside it),
+        // which are not neighbours: the flag is checked rather than assumed.
         if leaf && is_neighbour_flag(tree.flag(i)) {
             visit(i);
-        } else if leaf {
-            debug_assert!(tree.flag(i) != DISCARDED, "stage 3 met a DISCARDED leaf");
         }
         // STEPS 3–4.3. Slip 5: the final "otherwise let mode = …" belongs to the outer
         // `If F[i] ≠ SPLIT`; a leaf in mode 2 or 3 leaves the mode at 2 (or unchanged when the

@@ -28,6 +28,10 @@ pub struct Sample {
     /// The wrap-around table, for a periodic boundary only (walls need none).
     wrap: Option<Wrap>,
     wrap_scratch: WrapScratch,
+    /// The stored co-ordination numbers are kept (false when nothing reads them: with a = 0,
+    /// eq. (1) does not depend on C, and a split skips the search; they are 0, and
+    /// [`Sample::coordination`] computes them when asked).
+    tracking: bool,
 }
 
 impl Sample {
@@ -39,7 +43,26 @@ impl Sample {
 
     /// The initial `i × j` grid with the given boundary.
     pub fn with_boundary(i: u32, j: u32, boundary: Boundary) -> Result<Sample> {
-        Sample::from_tree(Tree::new(i, j)?, boundary)
+        Sample::with_scene(i, j, &[], boundary)
+    }
+
+    /// The initial `i × j` grid with the given boundary and the initial triangles at
+    /// `voids` made voids (see [`Tree::make_voids`]).
+    pub fn with_scene(i: u32, j: u32, voids: &[u32], boundary: Boundary) -> Result<Sample> {
+        Sample::build(i, j, voids, boundary, true)
+    }
+
+    /// [`Sample::with_scene`], keeping the co-ordination numbers or not (`tracking`).
+    pub fn build(
+        i: u32,
+        j: u32,
+        voids: &[u32],
+        boundary: Boundary,
+        tracking: bool,
+    ) -> Result<Sample> {
+        let mut tree = Tree::new(i, j)?;
+        tree.make_voids(voids)?;
+        Sample::from_tree(tree, boundary, tracking)
     }
 
     /// A tree replayed from a saved split sequence (see [`Tree::from_split_sequence`]), its
@@ -48,24 +71,56 @@ impl Sample {
     pub fn from_split_sequence(
         i: u32,
         j: u32,
+        voids: &[u32],
         splits: &[u32],
         boundary: Boundary,
+        tracking: bool,
     ) -> Result<Sample> {
-        Sample::from_tree(Tree::from_split_sequence(i, j, splits)?, boundary)
+        let tree = Tree::from_split_sequence(i, j, voids, splits)?;
+        Sample::from_tree(tree, boundary, tracking)
     }
 
-    fn from_tree(mut tree: Tree, boundary: Boundary) -> Result<Sample> {
+    fn from_tree(mut tree: Tree, boundary: Boundary, tracking: bool) -> Result<Sample> {
         let wrap = match boundary {
             Boundary::Walls => None,
             Boundary::Periodic => Some(Wrap::new(&tree)?),
         };
-        fill_coordination(&mut tree, wrap.as_ref())?;
+        if tracking {
+            fill_coordination(&mut tree, wrap.as_ref())?;
+        }
         Ok(Sample {
             tree,
             scratch: Scratch::default(),
             wrap,
             wrap_scratch: WrapScratch::default(),
+            tracking,
         })
+    }
+
+    /// Whether the stored co-ordination numbers are kept (see the field).
+    pub fn tracking(&self) -> bool {
+        self.tracking
+    }
+
+    /// The co-ordination number of every element (0 for those not in the sample): the stored
+    /// numbers, or, when they are not kept, computed now by one walk down the tree (as on a
+    /// restore), costing a vector of the elements and the walk.
+    pub fn coordination(&self) -> Result<Vec<u32>> {
+        if self.tracking {
+            return self.tree.coordination();
+        }
+        let mut out = Vec::new();
+        try_grow(&mut out, self.tree.len())?;
+        out.resize(self.tree.len(), 0);
+        let walk = match self.wrap {
+            Some(_) => search::Contacts::inside(),
+            None => search::Contacts::default(),
+        };
+        blocks(&self.tree, walk, &mut |t, c| out[t as usize] = c)?;
+        if let Some(wrap) = &self.wrap {
+            wrap.fill(&self.tree, &mut |t| out[t as usize] += 1)?;
+        }
+        Ok(out)
     }
 
     /// The sample's boundary.
@@ -100,6 +155,15 @@ impl Sample {
                 format!("at most {} digits", crate::tree::MAX_DIGITS),
                 format!("a split of element {t}, which already has that many"),
             ));
+        }
+        if !self.tracking {
+            // nothing reads co-ordination: no search, and no one is affected
+            let children = self.tree.append_children(t)?;
+            self.tree.mark_split(t);
+            return Ok(Split {
+                children,
+                affected: None,
+            });
         }
         if self.wrap.is_some() {
             return self.split_periodic(t);
@@ -239,6 +303,22 @@ fn fill_coordination(tree: &mut Tree, wrap: Option<&Wrap>) -> Result<()> {
         return Ok(());
     }
     fill_blocks(tree, search::Contacts::default())
+}
+
+/// Every in-sample leaf's number by `walk`, handed to `set` block by block.
+fn blocks(tree: &Tree, mut walk: search::Contacts, set: &mut impl FnMut(u32, u32)) -> Result<()> {
+    let mut block = Vec::new();
+    try_grow(&mut block, FILL_BLOCK)?;
+    loop {
+        block.clear();
+        let more = walk.next_block(tree, &mut block, FILL_BLOCK);
+        for &(t, c) in &block {
+            set(t, c);
+        }
+        if !more {
+            return Ok(());
+        }
+    }
 }
 
 fn fill_blocks(tree: &mut Tree, mut walk: search::Contacts) -> Result<()> {

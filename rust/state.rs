@@ -55,6 +55,9 @@ pub const ARRAYS: &[(&str, Dtype)] = &[
     // F of the initial grid's elements as derived (a SPLIT later split is IN_SAMPLE here):
     // checked against the derivation, and it makes a file's size grow with its grid.
     ("grid_flags", Dtype::U8),
+    // Positions (in the order of the new grid's leaves) of the initial triangles that are
+    // voids, increasing.
+    ("voids", Dtype::U32),
     ("split_sequence", Dtype::U32),
     // The class sampler: (r, C, live members, entries) per class, then the entries.
     ("class_lists", Dtype::U64),
@@ -161,6 +164,7 @@ impl Engine {
         let rows = self.record.as_ref().map_or(0, Record::len);
         Ok(match name {
             "grid_flags" => tree.initial_elements() as usize,
+            "voids" => tree.voids().len(),
             "split_sequence" => tree.n_splits(),
             "class_lists" => match &self.mode {
                 Mode::Classes(b) => 4 * b.n_lists(),
@@ -198,6 +202,7 @@ impl Engine {
             "grid_flags" => {
                 ArrayBuf::U8((start..stop).map(|e| grid_flag(tree, e as u32)).collect())
             }
+            "voids" => ArrayBuf::U32(tree.voids()[start..stop].iter().map(|v| v.0).collect()),
             "split_sequence" => {
                 let mut out = zeroed(n)?;
                 tree.split_sequence_into(start, &mut out);
@@ -285,7 +290,16 @@ impl Engine {
         }
         let splits = array_u32(arrays, "split_sequence")?;
         let boundary = Boundary::parse(&config.boundary).map_err(as_state)?;
-        let sample = Sample::from_split_sequence(i, j, splits, boundary)?;
+        let voids = array_u32(arrays, "voids")?;
+        if voids.len() as u64 >= 2 * u64::from(i) * u64::from(j) {
+            return Err(Error::state(
+                "voids",
+                format!("{} voids on a grid of {} triangles", voids.len(), 2 * i * j),
+            ));
+        }
+        let tracking = crate::engine::keeps_coordination(&weibull);
+        let sample = Sample::from_split_sequence(i, j, voids, splits, boundary, tracking)
+            .map_err(as_state)?;
         let tree = sample.tree();
         if grid_flags.len() != tree.initial_elements() as usize
             || (0..grid_flags.len()).any(|e| grid_flags[e] != grid_flag(tree, e as u32))
@@ -425,6 +439,8 @@ pub fn config_from(scalars: &BTreeMap<String, Scalar>) -> Result<Config> {
             Some(_) => Some(string("stepping")?),
         },
         boundary: string("boundary")?,
+        // (an array of the state, not a scalar: read by `Engine::from_state`)
+        voids: Vec::new(),
     })
 }
 

@@ -20,7 +20,8 @@ pub enum Flag {
     /// Outside the sample, un-split, touching its top or right side along an edge of positive
     /// length: counted as a neighbour by the search.
     Boundary = 2,
-    /// Outside the sample and not touching its top or right side.
+    /// Outside the sample and not touching its top or right side; also an initial triangle
+    /// made a void ([`Tree::make_voids`]): no search counts it, no pass breaks it.
     Discarded = 3,
 }
 
@@ -143,6 +144,9 @@ pub struct Tree {
     /// Edges of the initial in-sample triangles on the sample's sides, by element (2(i + j)
     /// of them: one per unit segment of each side).
     side_edges: Vec<SideEdge>,
+    /// Initial triangles that are voids: (position among the initial in-sample triangles,
+    /// element), in increasing order.
+    voids: Vec<(u32, u32)>,
 }
 
 impl Tree {
@@ -185,6 +189,7 @@ impl Tree {
             max_coordination: 3,
             max_digits: 1,
             side_edges: Vec::new(),
+            voids: Vec::new(),
         };
         push_grow(&mut tree.nodes, master, 1024)?;
         // Vertices (right angle R, then A, B counter-clockwise) of each element, used only
@@ -247,8 +252,9 @@ impl Tree {
     /// with co-ordination numbers still 0. Each entry must name an in-sample leaf that exists
     /// when it is replayed, so no sequence can make a cycle, a duplicate or a child outside
     /// the sample; anything else is an [`Error::InvalidState`] naming the split.
-    pub fn from_split_sequence(i: u32, j: u32, splits: &[u32]) -> Result<Tree> {
+    pub fn from_split_sequence(i: u32, j: u32, voids: &[u32], splits: &[u32]) -> Result<Tree> {
         let mut tree = Tree::new(i, j)?;
+        tree.make_voids(voids)?;
         let total = u64::from(tree.initial) + 2 * splits.len() as u64;
         if total > u64::from(u32::MAX) {
             return Err(Error::state(
@@ -274,6 +280,51 @@ impl Tree {
             tree.mark_split(t);
         }
         Ok(tree)
+    }
+
+    /// Make the initial in-sample triangles at `positions` (in the order of [`Tree::leaves`]
+    /// on the new grid; strictly increasing, each below `2 i j`) voids, flagged DISCARDED: the
+    /// discussion's third scene, "some of the initial triangles [that] explicitly represent
+    /// voids". A void is not in the sample: it never breaks, no search counts it (so it adds
+    /// to no one's co-ordination), and it has none. It still takes its elements (`z` counts
+    /// it), so `N(k)` stays right. Only on a grid not yet split.
+    pub fn make_voids(&mut self, positions: &[u32]) -> Result<()> {
+        if positions.is_empty() {
+            return Ok(());
+        }
+        if self.nodes.len() != self.initial as usize || !self.voids.is_empty() {
+            return Err(Error::WrongState {
+                why: "voids are made on a new grid only".into(),
+            });
+        }
+        let leaves = self.leaves()?;
+        let n = leaves.len() as u64;
+        let increasing = positions.windows(2).all(|w| w[0] < w[1]);
+        let last = u64::from(*positions.last().unwrap_or(&0));
+        if !increasing || last >= n || positions.len() as u64 >= n {
+            return Err(Error::parameter(
+                "voids",
+                format!(
+                    "distinct positions in [0, {n}) (the initial triangles, in the order of \
+                     leaves()), fewer than {n}"
+                ),
+                format!("{} positions up to {last}", positions.len()),
+            ));
+        }
+        try_grow(&mut self.voids, positions.len())?;
+        for &p in positions {
+            let t = leaves[p as usize];
+            self.nodes[t as usize].set_f(DISCARDED);
+            self.n_in_sample -= 1;
+            self.outside += 1;
+            self.voids.push((p, t));
+        }
+        Ok(())
+    }
+
+    /// The voids: (position among the initial triangles, element), in increasing order.
+    pub fn voids(&self) -> &[(u32, u32)] {
+        &self.voids
     }
 
     /// `splits[k]` of [`Tree::from_split_sequence`] for `k` in `start..start + out.len()`.

@@ -48,11 +48,13 @@ impl Weibull {
     /// size order `r` (`(d/d0)² = 2^−r`) and co-ordination `c ≥ 3`. Finite for the allowed
     /// ranges (|ln x| < 1.4·10^6 + r ln 2): the ratio σ/σ0 is formed in log space.
     ///
-    /// Every in-sample triangle has C ≥ 3 (three edges, each touching a neighbour or a side of
-    /// the sample; the tests assert it); `c.max(3)` only keeps a caller's C < 3 from taking the
-    /// logarithm of zero or of a negative number.
+    /// Without voids every in-sample triangle has C ≥ 3 (three edges, each touching a
+    /// neighbour or a side of the sample; the tests assert it). A triangle beside a void can
+    /// have fewer contacts, where `(C − 2)^a` is 0 or undefined. Departure from the paper (which
+    /// has no voids): eq. (1) takes `max(C, 3)`, so a grain with fewer than three contacts is
+    /// loaded as one with the least co-ordination the paper considers (C = 3, a grain between
+    /// platens, eq. (4)).
     pub fn log_exponent(&self, r: i64, c: u32, sigma: f64) -> f64 {
-        debug_assert!(c >= 3, "co-ordination below 3");
         let coordination_term = if self.a == 0.0 {
             0.0 // (C−2)^0 = 1 for every C, without forming 0 · ln(C−2)
         } else {

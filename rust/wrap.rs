@@ -157,8 +157,10 @@ fn along(
     descent.push((x, edge));
     while let Some((m, e)) = descent.pop() {
         if tree.flag(m) != SPLIT {
-            debug_assert_eq!(tree.flag(m), IN_SAMPLE, "a side leaf outside the sample");
-            visit(m);
+            // (a void is the only leaf along a side that is not in the sample)
+            if tree.flag(m) == IN_SAMPLE {
+                visit(m);
+            }
             continue;
         }
         let c0 = tree.child0(m);
@@ -264,7 +266,9 @@ impl Wrap {
             let mut halves = track.halves.iter();
             loop {
                 if tree.flag(at.t) != SPLIT {
-                    visit(at.t);
+                    if tree.flag(at.t) == IN_SAMPLE {
+                        visit(at.t);
+                    }
                     break;
                 }
                 if at.edge != EDGE_H {
@@ -294,7 +298,7 @@ impl Wrap {
         let mut halves = track.halves.iter();
         loop {
             if tree.flag(at.t) != SPLIT {
-                return Ok(Some(at.t));
+                return Ok((tree.flag(at.t) == IN_SAMPLE).then_some(at.t));
             }
             if at.edge != EDGE_H {
                 at = leg_child(tree, at.t, at.edge, at.low);
@@ -322,6 +326,9 @@ impl Wrap {
                     let (a_leaf, b_leaf) = (tree.flag(a.t) != SPLIT, tree.flag(b.t) != SPLIT);
                     if a_leaf || b_leaf {
                         let (leaf, other) = if a_leaf { (a, b) } else { (b, a) };
+                        if tree.flag(leaf.t) != IN_SAMPLE {
+                            continue; // a void touches nothing
+                        }
                         along(tree, other.t, other.edge, &mut descent, &mut |x| {
                             add(x);
                             add(leaf.t);

@@ -92,3 +92,25 @@ def test_cli_periodic(tmp_path):
     run = json.loads((out / "run.json").read_text())
     assert run["parameters"]["boundary"] == "periodic"
     assert Sample.load(out / "checkpoint.fcs").boundary == "periodic"
+
+
+@pytest.mark.parametrize("boundary", ["walls", "periodic"])
+def test_a_zero_computes_coordination_when_asked(boundary):
+    """With a = 0 the engine keeps no co-ordination; `coordination` computes it on demand, equal
+    to the paper's search on every triangle."""
+    s = Sample(a=0.0, boundary=boundary, seed=5)
+    s.compress(until_triangles=3000)
+    leaves = s.leaves()
+    c = s.coordination
+    assert np.all(c[leaves] >= 3)
+    np.testing.assert_array_equal(s.search_coordination(leaves), c[leaves])
+
+
+def test_skipping_coordination_changes_no_draw():
+    """a = 1e-300 changes no probability of eq. (1) in floating point ((C − 2)^a rounds to 1)
+    but keeps co-ordination; a = 0 skips it: the paper's sampler draws the same either way."""
+    fast, kept = Sample(a=0.0, seed=7), Sample(a=1e-300, seed=7)
+    fast.compress(until_triangles=4000)
+    kept.compress(until_triangles=4000)
+    np.testing.assert_array_equal(fast.parents, kept.parents)
+    np.testing.assert_array_equal(fast.coordination, kept.coordination)

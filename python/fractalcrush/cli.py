@@ -76,6 +76,68 @@ def _grid(text: str) -> tuple[int, int]:
     return i, j
 
 
+def _positions(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"voids must look like 0,7,19 (integers), got {text!r}"
+        ) from None
+
+
+#: Options of `run` that a scene file may not set (they say where and how to write, not what).
+_NOT_IN_SCENES = {"command", "scene", "out", "force", "quiet", "no_figures"}
+
+
+def _apply_scene(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict:
+    """Read `args.scene` (TOML) into `args`: each key is a `run` option by its name (dashes or
+    underscores), its value of that option's type; an option given on the command line (a
+    value other than its default) wins. Returns the table as read, for run.json."""
+    import tomllib
+
+    path: Path = args.scene
+    try:
+        table = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise CliError(f"cannot read the scene {path}: {e.strerror or e}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise CliError(f"the scene {path} is not TOML: {e}") from None
+    run = parser.run_parser  # type: ignore[attr-defined]
+    actions = {a.dest: a for a in run._actions if a.dest not in _NOT_IN_SCENES}
+    unknown = sorted(k for k in table if k.replace("-", "_") not in actions)
+    if unknown:
+        raise CliError(
+            f"the scene {path} sets {', '.join(unknown)}, which are not options of run "
+            f"(known: {', '.join(sorted(actions))})"
+        )
+    for key, value in table.items():
+        action = actions[key.replace("-", "_")]
+        if getattr(args, action.dest) != action.default:
+            continue  # given on the command line
+        if action.dest == "grid":
+            value = _scene_grid(path, value)
+        elif isinstance(value, str) and action.type is not None and action.dest != "boundary":
+            value = action.type(value)
+        if action.choices is not None and value not in action.choices:
+            raise CliError(
+                f"the scene {path}: {key} must be one of {sorted(action.choices)}, got {value!r}"
+            )
+        setattr(args, action.dest, value)
+    return table
+
+
+def _scene_grid(path: Path, value) -> tuple[int, int]:
+    if isinstance(value, str):
+        return _grid(value)
+    if (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    ):
+        return (value[0], value[1])
+    raise CliError(f'the scene {path}: grid must be [i, j] or "IxJ", got {value!r}')
+
+
 def _stopping_options(g, *, resume: bool) -> None:
     """The stopping rules, shared by `run` and `resume` (where they extend the run)."""
     g.add_argument("--until-triangles", type=int, help="stop once the sample has this many")
@@ -123,6 +185,15 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="named settings (docs/accuracy.md); explicit options below override them",
     )
+    p.run_parser = run  # type: ignore[attr-defined]  (the scene file's options are run's)
+    run.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help="a TOML file of the scene: grid (e.g. [5, 5]), boundary, voids and any option "
+        "below by its name (until_triangles = 20000, m = 5, ...); options given on the "
+        "command line win",
+    )
     g = run.add_argument_group("model (eq. (1): Ps = exp(-(d/d0)^2 (s/s0)^m / (C-2)^a))")
     g.add_argument(
         "--grid",
@@ -145,6 +216,13 @@ def _parser() -> argparse.ArgumentParser:
         default="walls",
         help="walls: the paper's sides, each adding one to the co-ordination of the triangles "
         "along it; periodic: wrap-around (a torus), no side adds anything",
+    )
+    g.add_argument(
+        "--voids",
+        type=_positions,
+        default=[],
+        help="initial triangles that are voids: their positions in the order of "
+        "Sample.leaves() on a new sample, comma-separated (e.g. 0,7,19)",
     )
     g = run.add_argument_group("stress stepping")
     g.add_argument(
@@ -256,7 +334,8 @@ _FAILURES = (CliError, ValueError, TypeError, OverflowError, OSError, MemoryErro
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     session = _Session()
     try:
         with warnings.catch_warnings():
@@ -265,7 +344,8 @@ def main(argv: list[str] | None = None) -> int:
             warnings.simplefilter("always", UserWarning)
             warnings.showwarning = session.show
             if args.command == "run":
-                return _run(args, session)
+                scene = _apply_scene(args, parser) if args.scene is not None else None
+                return _run(args, session, scene)
             if args.command == "sweep":
                 from .sweep import _main as sweep_main
 
@@ -288,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 # -- run and resume -------------------------------------------------------------------------
-def _run(args: argparse.Namespace, session: _Session) -> int:
+def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None) -> int:
     from . import __version__
     from .history import DEFAULT_E0, DEFAULT_K
     from .sample import PRESETS, Sample
@@ -320,6 +400,7 @@ def _run(args: argparse.Namespace, session: _Session) -> int:
         max_passes=args.max_passes,
         snapshot_every=args.snapshot_every,
         boundary=args.boundary,
+        voids=args.voids,
         **settings,
     )
     derived = {
@@ -337,6 +418,7 @@ def _run(args: argparse.Namespace, session: _Session) -> int:
             "command": "fractalcrush run",
             "package_version": __version__,
             "preset": args.preset,
+            "scene": None if scene is None else {"file": str(args.scene), "table": scene},
             "parameters": sample.parameters(),
             "seed": sample.seed,
             "stopping": stop,

@@ -131,6 +131,8 @@ class History:
         What ended the last `Sample.compress` call.
     parameters : dict
         The sample's model and stepping parameters.
+    void_area : float
+        Fraction of the grid's area that is explicit voids (`Sample.voids`), in [0, 1).
     """
 
     stress: np.ndarray
@@ -143,6 +145,7 @@ class History:
     snapshot_every: int = 35
     stopped_by: str = ""
     parameters: dict = field(default_factory=dict)
+    void_area: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.stress)
@@ -292,6 +295,13 @@ class History:
         arbitrary (paper: 0.7). ``initial=True`` puts ``e0``, the initial state, first
         (``n + 1`` values, aligned with the rows of `counts`).
 
+        With explicit voids (a fraction ``f`` of the grid's area, `void_area`) the void ratio
+        is the implicit voids of eq. (10) plus the explicit ones, both per unit area of solids
+        ``A_s = 1 − f`` (eq. (8) divides by the volume of solids, which is 1 for the paper's
+        full grid of unit area): ``e = e0 + f / A_s − Σ (K / σ) Σ_r B_r (d_r / d0) / A_s``. No
+        sub-triangle falls into a void (the paper's algorithms cannot move grains), so the
+        explicit part stays ``f / A_s``; with no voids this is eq. (10) exactly.
+
         Eq. (10) knows no end: crushed far enough (or with a large ``K``) it drives ``e`` below
         0, where a void ratio means nothing. The values are still returned, with a
         `ModelWarning` saying at which increment and stress (`void_ratio_exhausted`)."""
@@ -306,7 +316,7 @@ class History:
                 ),
                 stacklevel=2,
             )
-        return np.concatenate([[float(e0)], e]) if initial else e
+        return np.concatenate([[self._void_start(e0)], e]) if initial else e
 
     def void_ratio_exhausted(self, k: float = DEFAULT_K, e0: float = DEFAULT_E0) -> int | None:
         """Index of the first increment after which eq. (10) gives ``e < 0`` for this ``K`` and
@@ -323,7 +333,14 @@ class History:
         if not math.isfinite(e0):
             raise ValueError(f"e0 must be finite, got {e0!r}")
         surface = self.splits @ (self.sizes / self.d0)
-        return e0 - np.cumsum(k * surface / self.stress)
+        if self.void_area == 0.0:
+            return e0 - np.cumsum(k * surface / self.stress)
+        solid = 1.0 - self.void_area
+        return self._void_start(e0) - np.cumsum(k * surface / self.stress) / solid
+
+    def _void_start(self, e0: float) -> float:
+        """The void ratio before any crushing: ``e0`` plus the explicit voids per solid area."""
+        return float(e0) + self.void_area / (1.0 - self.void_area)
 
     # -- fractal dimension ------------------------------------------------------------------
     def fractal_dimension(

@@ -156,6 +156,7 @@ def fracture_pattern(
     edgecolor: Any = "black",
     facecolor: Any = "white",
     colorbar: bool = True,
+    void_color: Any = "0.25",
     **kwargs: Any,
 ) -> Axes:
     """The pattern of fractured triangles (the paper's Figure 12): every in-sample triangle,
@@ -179,6 +180,8 @@ def fracture_pattern(
         edge ink; pass ``linewidth=0`` with a ``color_by`` to see only the faces.
     colorbar : bool
         Add a colour bar when ``color_by`` is given.
+    void_color
+        Face colour of the explicit voids (`Sample.voids`), drawn over the grains.
     **kwargs
         Passed to `PolyCollection` (e.g. ``rasterized=True`` for vector output of 10^6
         triangles).
@@ -222,6 +225,20 @@ def fracture_pattern(
         coll.set_cmap(cm)
         coll.set_norm(norm)
     ax.add_collection(coll, autolim=False)
+    voids = sample.void_elements()
+    if len(voids):
+        # the voids' own collection, so that colouring the grains never colours them
+        ax.add_collection(
+            PolyCollection(
+                sample.vertices(voids),
+                closed=True,
+                facecolors=void_color,
+                edgecolors=edgecolor,
+                linewidths=linewidth,
+                hatch="//",
+            ),
+            autolim=False,
+        )
     i, j = sample.grid
     ax.set_xlim(0.0, i * sample.d0)
     ax.set_ylim(0.0, j * sample.d0)

@@ -48,6 +48,13 @@ def _integer(name: str, value: object, bits: int = 63) -> int:
     return v
 
 
+def _positions(name: str, value: object) -> list[int]:
+    """A sequence of integer positions (not a string, not a single number)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise TypeError(f"{name} must be a sequence of integers, got {type(value).__name__}")
+    return [_integer(name, v) for v in value]
+
+
 def _optional(check, name: str, value: object):
     return None if value is None else check(name, value)
 
@@ -199,6 +206,12 @@ class Sample:
         the opposite one and no side adds anything; ``coordination`` then counts contacts (a
         neighbour met across two edges, which only happens on the smallest grids, counts
         twice). Every grid from 1 × 1 works.
+    voids : sequence of int
+        Positions, in the order of `leaves` on a new sample, of initial triangles that are
+        voids (the discussion's third scene): a void never breaks and touches nothing (it
+        adds to no one's co-ordination, and has none), is drawn filled in Figure 12, and its
+        area enters the void ratio (`History.void_ratio`). A triangle left with fewer than
+        three contacts beside voids is loaded in eq. (1) as one with C = 3.
 
     Examples
     --------
@@ -225,6 +238,7 @@ class Sample:
         strength: str = "paper",
         stepping: str | None = None,
         boundary: str = "walls",
+        voids: Sequence[int] = (),
     ) -> None:
         try:
             i, j = grid
@@ -247,6 +261,7 @@ class Sample:
                 "strength": _text("strength", strength),
                 "stepping": _optional(_text, "stepping", stepping),
                 "boundary": _text("boundary", boundary),
+                "voids": _positions("voids", voids),
             }
         )
         self._attach(engine)
@@ -255,6 +270,9 @@ class Sample:
         self._engine = engine
         #: The parameters never change: read them once.
         self._params = engine.state_scalars()
+        self._voids = tuple(
+            int(v) for v in engine.state_chunk("voids", 0, engine.state_len("voids"))
+        )
         self._geometry = engine.grid_geometry()
         #: Held by `compress` and `save` for their whole call, so that two threads cannot
         #: interleave them; single calls are guarded by the engine's own lock.
@@ -322,6 +340,23 @@ class Sample:
         return self._params["boundary"]
 
     @property
+    def voids(self) -> tuple[int, ...]:
+        """Positions (in the order of `leaves` on a new sample) of the initial triangles that
+        are voids, increasing."""
+        return self._voids
+
+    def void_elements(self) -> np.ndarray:
+        """Element indices of the voids (uint32, a new array)."""
+        return self._engine.array("void_elements")
+
+    @property
+    def void_area(self) -> float:
+        """Fraction of the grid's area that is explicit voids (each initial triangle is
+        ``1 / (2 i j)`` of it)."""
+        i, j = self.grid
+        return len(self._voids) / (2 * i * j)
+
+    @property
     def factor(self) -> float:
         """Stress ratio between increments."""
         return self._params["factor"]
@@ -350,7 +385,11 @@ class Sample:
         """Every model and stepping parameter, as a plain dict."""
         names = ["m", "a", "seed", "sigma0", "initial_survival", "factor", "tolerance"]
         names += ["max_passes", "snapshot_every", "sampler", "strength", "stepping", "boundary"]
-        return {"grid": list(self.grid), **{k: getattr(self, k) for k in names}}
+        return {
+            "grid": list(self.grid),
+            **{k: getattr(self, k) for k in names},
+            "voids": list(self.voids),
+        }
 
     def threshold(self, i: int) -> float:
         """Quenched strengths: the threshold ``x*`` of element ``i`` (the same for the life of
@@ -594,6 +633,7 @@ class Sample:
             snapshot_every=self.snapshot_every,
             stopped_by=sc["stopped_by"],
             parameters=self.parameters(),
+            void_area=self.void_area,
         )
         self._history_cache = (key, h)
         return h
