@@ -80,3 +80,17 @@ def test_presets():
     assert set(fc.PRESETS) == {"paper-1997", "recommended", "quenched"}
     with pytest.raises(ValueError, match="preset"):
         Sample.from_preset("fastest")
+
+
+def test_scenes_quick_runs_and_writes_where_told(tmp_path):
+    r = subprocess.run(
+        [sys.executable, os.path.join(BENCHES, "scenes.py"), "--quick", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "scenes.md").read_text()
+    for row in ("| walls |", "| periodic |", "| dense |", "| 10 % voids |", "| 1·10^5 |"):
+        assert row in text
+    assert (tmp_path / "scenes.png").stat().st_size > 10_000
