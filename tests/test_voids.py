@@ -101,3 +101,12 @@ def test_figure12_draws_the_voids(tmp_path):
     assert len(ax.collections) == 2
     assert len(ax.collections[1].get_paths()) == len(VOIDS)
     fig.savefig(tmp_path / "f12.png", dpi=60)
+
+
+def test_until_void_ratio_starts_from_the_voids():
+    """The void-ratio rule and its checks start from e0 plus the voids' own ratio."""
+    s = Sample(voids=VOIDS, seed=2)
+    start = 0.7 + 0.1 / 0.9
+    h = s.compress(until_void_ratio=start - 0.05)
+    assert h.stopped_by == "until_void_ratio"
+    assert h.void_ratio()[-1] <= start - 0.05 < h.void_ratio()[-2]

@@ -720,7 +720,8 @@ def _check_stopping(sample, stop: dict, derived: dict) -> None:
             raise CliError(
                 "--until-void-ratio needs --k > 0: with K = 0 the void ratio never falls"
             )
-        e_now = derived["e0"] if done == 0 else sample.history._void_ratio(**derived)[-1]
+        h = sample.history
+        e_now = h._void_start(derived["e0"]) if done == 0 else h._void_ratio(**derived)[-1]
         if uv >= e_now:
             raise CliError(
                 f"--until-void-ratio {uv:g} is already met: the void ratio is {e_now:.4g}"

@@ -434,7 +434,8 @@ class Sample:
     @property
     def coordination(self) -> np.ndarray:
         """Co-ordination number C of each element (uint32): current for in-sample triangles,
-        0 for the others. A read-only copy."""
+        0 for the others. A read-only copy. With ``a = 0`` the engine keeps none (eq. (1) does
+        not read it), and each call computes them by one walk down the tree."""
         return _read_only(self._engine.array("coordination"))
 
     @property
@@ -799,8 +800,9 @@ class Sample:
     def _void_ratio_now(self, k: float, e0: float) -> float:
         """Eq. (10) after the last increment, computed as `History.void_ratio` computes it
         (so that the rule stops exactly where that curve crosses), without its warning."""
-        e = self._history()._void_ratio(k, e0)
-        return float(e[-1]) if len(e) else e0
+        h = self._history()
+        e = h._void_ratio(k, e0)
+        return float(e[-1]) if len(e) else h._void_start(e0)
 
     # -- keeping and resuming ---------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
