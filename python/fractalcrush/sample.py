@@ -48,6 +48,13 @@ def _integer(name: str, value: object, bits: int = 63) -> int:
     return v
 
 
+def _positions(name: str, value: object) -> list[int]:
+    """A sequence of integer positions (not a string, not a single number)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise TypeError(f"{name} must be a sequence of integers, got {type(value).__name__}")
+    return [_integer(name, v) for v in value]
+
+
 def _optional(check, name: str, value: object):
     return None if value is None else check(name, value)
 
@@ -191,6 +198,20 @@ class Sample:
         ``"increments"`` steps the stress by `factor` and makes passes in the paper's manner
         (all triangles past their threshold selected at the start of a pass, split at its
         end) until none is past it. The paper's strengths only have ``"increments"``.
+    boundary : {"walls", "periodic"}
+        ``"walls"`` (the paper's): the triangles beyond the top and right sides are neighbours
+        and an edge on the base or left side counts one, so every side adds one to the
+        co-ordination of the triangles along it. ``"periodic"``: the wrap-around the paper's
+        discussion proposes, a torus on which the triangles along a side touch those along
+        the opposite one and no side adds anything; ``coordination`` then counts contacts (a
+        neighbour met across two edges, which only happens on the smallest grids, counts
+        twice). Every grid from 1 × 1 works.
+    voids : sequence of int
+        Positions, in the order of `leaves` on a new sample, of initial triangles that are
+        voids (the discussion's third scene): a void never breaks and touches nothing (it
+        adds to no one's co-ordination, and has none), is drawn filled in Figure 12, and its
+        area enters the void ratio (`History.void_ratio`). A triangle left with fewer than
+        three contacts beside voids is loaded in eq. (1) as one with C = 3.
 
     Examples
     --------
@@ -216,6 +237,8 @@ class Sample:
         sampler: str = "paper",
         strength: str = "paper",
         stepping: str | None = None,
+        boundary: str = "walls",
+        voids: Sequence[int] = (),
     ) -> None:
         try:
             i, j = grid
@@ -237,6 +260,8 @@ class Sample:
                 "sampler": _text("sampler", sampler),
                 "strength": _text("strength", strength),
                 "stepping": _optional(_text, "stepping", stepping),
+                "boundary": _text("boundary", boundary),
+                "voids": _positions("voids", voids),
             }
         )
         self._attach(engine)
@@ -245,6 +270,9 @@ class Sample:
         self._engine = engine
         #: The parameters never change: read them once.
         self._params = engine.state_scalars()
+        self._voids = tuple(
+            int(v) for v in engine.state_chunk("voids", 0, engine.state_len("voids"))
+        )
         self._geometry = engine.grid_geometry()
         #: Held by `compress` and `save` for their whole call, so that two threads cannot
         #: interleave them; single calls are guarded by the engine's own lock.
@@ -307,6 +335,28 @@ class Sample:
         return self._params["sampler"]
 
     @property
+    def boundary(self) -> str:
+        """``"walls"`` (the paper's sides) or ``"periodic"`` (wrap-around, a torus)."""
+        return self._params["boundary"]
+
+    @property
+    def voids(self) -> tuple[int, ...]:
+        """Positions (in the order of `leaves` on a new sample) of the initial triangles that
+        are voids, increasing."""
+        return self._voids
+
+    def void_elements(self) -> np.ndarray:
+        """Element indices of the voids (uint32, a new array)."""
+        return self._engine.array("void_elements")
+
+    @property
+    def void_area(self) -> float:
+        """Fraction of the grid's area that is explicit voids (each initial triangle is
+        ``1 / (2 i j)`` of it)."""
+        i, j = self.grid
+        return len(self._voids) / (2 * i * j)
+
+    @property
     def factor(self) -> float:
         """Stress ratio between increments."""
         return self._params["factor"]
@@ -334,8 +384,12 @@ class Sample:
     def parameters(self) -> dict[str, object]:
         """Every model and stepping parameter, as a plain dict."""
         names = ["m", "a", "seed", "sigma0", "initial_survival", "factor", "tolerance"]
-        names += ["max_passes", "snapshot_every", "sampler", "strength", "stepping"]
-        return {"grid": list(self.grid), **{k: getattr(self, k) for k in names}}
+        names += ["max_passes", "snapshot_every", "sampler", "strength", "stepping", "boundary"]
+        return {
+            "grid": list(self.grid),
+            **{k: getattr(self, k) for k in names},
+            "voids": list(self.voids),
+        }
 
     def threshold(self, i: int) -> float:
         """Quenched strengths: the threshold ``x*`` of element ``i`` (the same for the life of
@@ -380,7 +434,8 @@ class Sample:
     @property
     def coordination(self) -> np.ndarray:
         """Co-ordination number C of each element (uint32): current for in-sample triangles,
-        0 for the others. A read-only copy."""
+        0 for the others. A read-only copy. With ``a = 0`` the engine keeps none (eq. (1) does
+        not read it), and each call computes them by one walk down the tree."""
         return _read_only(self._engine.array("coordination"))
 
     @property
@@ -452,7 +507,9 @@ class Sample:
         """In-sample and BOUNDARY triangles sharing a piece of edge with in-sample triangle
         ``i``, found by the paper's search (Stages 1-3). ``coordination[i]`` is their number
         plus one if ``i`` has an edge on the base or left side of the sample (see
-        `on_base_or_left`)."""
+        `on_base_or_left`). With ``boundary="periodic"``: the in-sample triangles it touches,
+        across the sides too, once per contact (one met across two edges is listed twice);
+        ``coordination[i]`` is their number."""
         return self._engine.neighbours(_index("i", i))[0]
 
     def search_coordination(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -464,7 +521,8 @@ class Sample:
 
     def on_base_or_left(self, i: int) -> bool:
         """Whether in-sample triangle ``i`` has an edge on the base or left side (condition
-        (14)); that side counts as one neighbour."""
+        (14)); that side counts as one neighbour. Always False with ``boundary="periodic"``,
+        where no side counts."""
         return self._engine.neighbours(_index("i", i))[1]
 
     def binary_string(self, i: int) -> str:
@@ -576,6 +634,7 @@ class Sample:
             snapshot_every=self.snapshot_every,
             stopped_by=sc["stopped_by"],
             parameters=self.parameters(),
+            void_area=self.void_area,
         )
         self._history_cache = (key, h)
         return h
@@ -741,8 +800,9 @@ class Sample:
     def _void_ratio_now(self, k: float, e0: float) -> float:
         """Eq. (10) after the last increment, computed as `History.void_ratio` computes it
         (so that the rule stops exactly where that curve crosses), without its warning."""
-        e = self._history()._void_ratio(k, e0)
-        return float(e[-1]) if len(e) else e0
+        h = self._history()
+        e = h._void_ratio(k, e0)
+        return float(e[-1]) if len(e) else h._void_start(e0)
 
     # -- keeping and resuming ---------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
