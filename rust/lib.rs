@@ -21,6 +21,8 @@
 //! - [`paper`]: the paper's pass (one uniform draw per triangle).
 //! - [`classes`]: the class sampler (one binomial draw per size/co-ordination class).
 //! - [`quenched`]: strengths drawn once, and the exact event-driven compression.
+//! - [`raster`]: Figure 12 as a picture: each pixel takes the size order or co-ordination of
+//!   the triangle under it, scan-converted from exact vertices.
 //! - [`record`]: the per-increment record of a compression.
 //! - [`engine`]: the run: parameters, formulation, stress stepping and stopping rules.
 //! - [`state`]: the saved state (one schema of plain arrays), and its validation on restore.
@@ -32,6 +34,7 @@ pub mod geometry;
 pub mod outcome;
 pub mod paper;
 pub mod quenched;
+pub mod raster;
 pub mod record;
 pub mod search;
 pub mod split;

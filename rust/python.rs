@@ -6,8 +6,8 @@
 use std::collections::BTreeMap;
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
-use numpy::ndarray::Array3;
-use numpy::{IntoPyArray, PyArray1, PyArray3, PyReadonlyArray1};
+use numpy::ndarray::{Array2, Array3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1};
 use pyo3::create_exception;
 use pyo3::exceptions::{
     PyIndexError, PyMemoryError, PyOverflowError, PyRuntimeError, PyValueError,
@@ -18,6 +18,7 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 use crate::engine::{Engine as Core, Stop};
 use crate::error::Error;
 use crate::geometry;
+use crate::raster::{rasterise, Quantity, Window};
 use crate::record::StopReason;
 use crate::state::{config_from, ArrayBuf, ArrayIn, Dtype, Scalar, ARRAYS, STATE_VERSION};
 use crate::tree::{BOUNDARY, DISCARDED, IN_SAMPLE, MAX_GRID_SIDE, SPLIT};
@@ -250,7 +251,7 @@ impl Engine {
         ))
     }
     /// A per-element array (parents, children0, children1, digits, flags, coordination,
-    /// size_orders), or leaves, or counts_by_order.
+    /// size_orders), or leaves, initial_triangles, or counts_by_order.
     fn array(&self, py: Python<'_>, name: &str) -> R<PyObject> {
         let c = self.lock()?;
         let t = c.tree();
@@ -262,6 +263,7 @@ impl Engine {
             "flags" => t.flags().map(ArrayBuf::U8),
             "coordination" => t.coordination().map(ArrayBuf::U32),
             "leaves" => t.leaves().map(ArrayBuf::U32),
+            "initial_triangles" => t.initial_triangles().map(ArrayBuf::U32),
             "counts_by_order" => Ok(ArrayBuf::U64(t.counts_by_order())),
             "size_orders" => {
                 return Ok(t
@@ -350,6 +352,38 @@ impl Engine {
         let arr = Array3::from_shape_vec((checked.len(), 3, 2), flat)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(arr.into_pyarray(py))
+    }
+    /// Figure 12 as a picture, without the GIL: (height × width int32 array of the size order
+    /// or co-ordination under each pixel, row 0 at y0, −1 outside the sample; in-sample
+    /// triangles met). `extent` = (x0, x1, y0, y1), default the whole sample.
+    fn raster<'py>(
+        &self,
+        py: Python<'py>,
+        quantity: &str,
+        width: usize,
+        height: usize,
+        extent: Option<(f64, f64, f64, f64)>,
+    ) -> R<(Bound<'py, PyArray2<i32>>, u64)> {
+        let quantity = match quantity {
+            "size" => Quantity::SizeOrder,
+            "coordination" => Quantity::Coordination,
+            other => {
+                let e = Error::parameter("color_by", "'size' or 'coordination'", other);
+                return Err(to_py(e));
+            }
+        };
+        let c = self.lock()?;
+        let tree = c.tree();
+        let window = extent.map_or_else(
+            || Window::sample(tree),
+            |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
+        );
+        let r = py
+            .allow_threads(|| rasterise(tree, window, width, height, quantity))
+            .map_err(to_py)?;
+        let arr = Array2::from_shape_vec((r.height, r.width), r.values)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok((arr.into_pyarray(py), r.leaves))
     }
     /// (threshold x*, critical stress σ_c or None for a triangle not in the sample): quenched.
     fn strength_of(&self, t: i64) -> R<(f64, Option<f64>)> {

@@ -525,6 +525,19 @@ impl Tree {
         out.extend((0..self.nodes.len() as u32).filter(|&t| self.flag(t) == IN_SAMPLE));
         Ok(out)
     }
+    /// The triangles of the initial grid (size order 0, in the sample or split since), in
+    /// index order: the outline a picture of the sample overlays.
+    pub fn initial_triangles(&self) -> Result<Vec<u32>> {
+        let base = (2 * self.n + 1) as u16;
+        let mut out = Vec::new();
+        try_grow(&mut out, 0)?;
+        for (t, node) in self.nodes[..self.initial as usize].iter().enumerate() {
+            if node.digits == base && matches!(node.f(), SPLIT | IN_SAMPLE) {
+                push_grow(&mut out, t as u32, 64)?;
+            }
+        }
+        Ok(out)
+    }
     /// Triangles in the sample per size order r (index r).
     pub fn counts_by_order(&self) -> Vec<u64> {
         let mut counts = vec![0u64; self.max_size_order().max(0) as usize + 1];

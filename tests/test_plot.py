@@ -128,6 +128,151 @@ def test_figure12(scene, tmp_path):
     rendered(fig)
 
 
+# -- Figure 12 as a picture -----------------------------------------------------------------
+def _centre_claims(s, width, height, extent, quantity):
+    """The raster's rule recomputed in numpy from the exact vertices: for each pixel, the
+    largest (order, C) key among the triangles whose closed triangle holds its centre, and
+    among those holding no centre, the pixel of their centroid. Returns the keys with the
+    centre test loosened and tightened by 1e-9 of a pixel (a centre on an edge is either)."""
+    x0, x1, y0, y1 = extent
+    leaves = s.leaves()
+    v = s.vertices()
+    px = np.empty_like(v)
+    px[..., 0] = (v[..., 0] - x0) / (x1 - x0) * width
+    px[..., 1] = (v[..., 1] - y0) / (y1 - y0) * height
+    key = (s.size_orders[leaves].astype(np.int64) + 1) << 32 | s.coordination[leaves]
+    cx, cy = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    cx, cy = cx.ravel(), cy.ravel()
+    u, w = px[:, 1] - px[:, 0], px[:, 2] - px[:, 0]
+    area = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    out = []
+    for tol in (1e-9, -1e-9):
+        best = np.zeros(width * height, np.int64)
+        holds_any = np.zeros(len(leaves), bool)
+        for k in range(len(leaves)):
+            p = px[k]
+            e = [
+                np.sign(area[k])
+                * ((p[b, 0] - p[a, 0]) * (cy - p[a, 1]) - (p[b, 1] - p[a, 1]) * (cx - p[a, 0]))
+                for a, b in ((0, 1), (1, 2), (2, 0))
+            ]
+            scale = np.hypot(*(p[1] - p[0]))
+            inside = np.all(np.array(e) >= -tol * scale, axis=0)
+            holds_any[k] = inside.any()
+            best[inside] = np.maximum(best[inside], key[k])
+        for k in np.flatnonzero(~holds_any):
+            c = px[k].mean(axis=0)
+            if 0 <= c[0] < width and 0 <= c[1] < height:
+                slot = int(c[1]) * width + int(c[0])
+                best[slot] = max(best[slot], key[k])
+        value = np.where(
+            best == 0, -1, (best >> 32) - 1 if quantity == "size" else best & 0xFFFFFFFF
+        )
+        out.append(value.reshape(height, width))
+    return out
+
+
+@pytest.mark.parametrize("quantity", ["size", "coordination"])
+@pytest.mark.parametrize(
+    "extent", [None, (0.1, 0.55, 0.3, 0.6), (-0.2, 0.5, 0.5, 1.3)], ids=["all", "zoom", "edge"]
+)
+def test_raster_agrees_with_the_exact_vertices(quantity, extent):
+    s = Sample(grid=(3, 2), seed=4)
+    s.compress(until_triangles=600)
+    width, height = 90, 70
+    window = extent or (0.0, 3 * s.d0, 0.0, 2 * s.d0)
+    got = s.raster(quantity, pixels=(width, height), extent=extent)
+    assert got.shape == (height, width) and got.dtype == np.int32
+    assert not got.flags.writeable
+    loose, tight = _centre_claims(s, width, height, window, quantity)
+    # The tightened and loosened tests differ only where a centre lies on an edge: there the
+    # raster may take either side, anywhere else it must be exact.
+    exact = loose == tight
+    assert exact.mean() > 0.9
+    np.testing.assert_array_equal(got[exact], loose[exact])
+    assert np.all((got == loose) | (got == tight))
+    if extent is not None and extent[0] < 0:
+        assert (got == -1).any() and (got >= 0).any()  # outside the sample, and inside
+    else:
+        assert (got >= 0).all()
+    if quantity == "size":
+        assert got.max() == s.size_orders[s.leaves()].max() or extent is not None
+
+
+def test_raster_gives_a_pixel_the_finest_order_met():
+    # Pixels far larger than most triangles: each takes the finest order among the triangles
+    # it holds (their centroids), or of the one over its centre, by the same rule as above.
+    s = Sample(grid=(2, 2), seed=0)
+    s.compress(until_triangles=3000)
+    coarse = s.raster("size", pixels=(8, 8))
+    loose, tight = _centre_claims(s, 8, 8, (0.0, 1.0, 0.0, 1.0), "size")
+    exact = loose == tight  # (elsewhere a centre on an edge: either side)
+    assert exact.mean() > 0.8
+    np.testing.assert_array_equal(coarse[exact], loose[exact])
+    assert np.all((coarse == loose) | (coarse == tight))
+    assert coarse.max() == s.size_orders[s.leaves()].max()
+    # the finest order shows though the pixel centres lie in coarser triangles
+    centres = s.raster("size", pixels=(8, 8), extent=(0.0, 1.0, 0.0, 1.0))
+    fine = s.raster("size", pixels=(512, 512))
+    assert (coarse == centres).all() and (coarse > fine[32::64, 32::64]).any()
+
+
+def test_raster_refuses_bad_arguments(scene):
+    s, _ = scene
+    with pytest.raises(ValueError, match="color_by"):
+        s.raster("stress")
+    with pytest.raises(ValueError, match="pixels"):
+        s.raster(pixels=(0, 10))
+    with pytest.raises(ValueError, match="extent"):
+        s.raster(extent=(0.5, 0.5, 0.0, 1.0))
+    with pytest.raises(ValueError, match="extent"):
+        s.raster(extent=(0.0, 1.0))
+
+
+@pytest.mark.parametrize("color_by", [None, "size", "coordination"])
+def test_figure12_raster_has_its_colour_bar_labels_and_grid(scene, color_by):
+    s, _ = scene
+    fig = plot.figure12(s, raster=True, color_by=color_by, pixels=300)
+    ax = fig.axes[0]
+    (image,) = ax.get_images()
+    assert image.get_array().shape == (300, 300)
+    assert not ax.collections[0].get_facecolor().any()  # the grid's outline, no faces
+    assert ax.collections[0].get_gid() == "initial-grid"
+    assert len(ax.collections[0].get_paths()) == 50
+    assert len(fig.axes) == 2  # the colour bar
+    label = fig.axes[1].get_ylabel()
+    assert ("size order" in label) if color_by != "coordination" else ("co-ordination" in label)
+    assert ax.get_xlabel() and ax.get_ylabel()
+    assert "finest size order" in ax.get_title() and f"{s.n_in_sample:,}" in ax.get_title()
+    px = rendered(fig)[..., :3].reshape(-1, 3)
+    assert len(np.unique(px, axis=0)) > 10  # coloured, not one block
+
+
+def test_fracture_pattern_extent_zooms(scene):
+    s, _ = scene
+    ax = plot.fracture_pattern(s, raster=True, extent=(0.2, 0.4, 0.1, 0.2), pixels=200)
+    assert ax.get_xlim() == (0.2, 0.4) and ax.get_ylim() == (0.1, 0.2)
+    (image,) = ax.get_images()
+    assert image.get_array().shape == (100, 200)  # the region's aspect
+    np.testing.assert_array_equal(
+        image.get_array().filled(-1), s.raster(pixels=(200, 100), extent=(0.2, 0.4, 0.1, 0.2))
+    )
+    ax = plot.fracture_pattern(s, extent=(0.2, 0.4, 0.1, 0.2))  # vector: the same window
+    assert ax.get_xlim() == (0.2, 0.4) and not ax.get_images()
+    with pytest.raises(ValueError, match="extent"):
+        plot.fracture_pattern(s, extent=(0.4, 0.2, 0.0, 1.0))
+
+
+def test_figure12_chooses_the_raster_above_the_vector_limit(scene, monkeypatch):
+    s, _ = scene
+    monkeypatch.setattr(plot, "VECTOR_LIMIT", s.n_in_sample - 1)
+    fig = plot.figure12(s)
+    assert fig.axes[0].get_images() and len(fig.axes) == 2
+    monkeypatch.setattr(plot, "VECTOR_LIMIT", s.n_in_sample)
+    fig = plot.figure12(s)
+    assert not fig.axes[0].get_images() and len(fig.axes) == 1
+
+
 # -- Figure 13 panels -----------------------------------------------------------------------
 def test_percent_larger_by_number_one_curve_per_snapshot(scene):
     _, h = scene

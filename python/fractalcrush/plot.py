@@ -33,6 +33,9 @@ if TYPE_CHECKING:
     from .sample import Sample
 
 __all__ = [
+    "GRID_EDGE_LIMIT",
+    "RASTER_PIXELS",
+    "VECTOR_LIMIT",
     "d10",
     "figure12",
     "figure13",
@@ -145,6 +148,83 @@ def _legend(ax: Axes, loc: str, **kw: Any) -> None:
 
 
 # -- Figure 12 ------------------------------------------------------------------------------
+#: Up to this many in-sample triangles Figure 12 is drawn exactly, one polygon per triangle;
+#: above it as a picture from the engine (`Sample.raster`), whose cost grows with the
+#: triangles plus the pixels and needs no Python object per triangle.
+VECTOR_LIMIT = 200_000
+
+#: Pixels along the longer side of the window in a raster drawing (by default).
+RASTER_PIXELS = 1400
+
+#: The edges of the initial grid are overlaid on a raster drawing up to this many initial
+#: triangles (beyond it they would cover the picture).
+GRID_EDGE_LIMIT = 20_000
+
+
+def _check_extent(extent) -> tuple[float, float, float, float] | None:
+    if extent is None:
+        return None
+    try:
+        x0, x1, y0, y1 = (float(v) for v in extent)
+    except (TypeError, ValueError):
+        raise ValueError(f"extent must be (x0, x1, y0, y1), got {extent!r}") from None
+    if not all(np.isfinite((x0, x1, y0, y1))) or not (x0 < x1 and y0 < y1):
+        raise ValueError(f"extent must be finite with x0 < x1 and y0 < y1, got {extent!r}")
+    return x0, x1, y0, y1
+
+
+def _colour_scale(color_by: str, cmap: Any, lo: int, hi: int):
+    """(colormap, norm, colour-bar label) of a Figure 12 coloured by size order (one colour
+    per order present) or by co-ordination (log scale)."""
+    import matplotlib
+    from matplotlib.colors import BoundaryNorm, LogNorm
+
+    if color_by == "size":
+        cm = matplotlib.colormaps[cmap or "viridis"] if not hasattr(cmap, "N") else cmap
+        cm = cm.resampled(hi - lo + 1)
+        norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), cm.N)
+        return cm, norm, r"size order $r$   ($d/d_0 = 2^{-r/2}$)"
+    cm = matplotlib.colormaps[cmap or "plasma"] if not hasattr(cmap, "N") else cmap
+    return cm, LogNorm(vmin=3, vmax=max(hi, 4)), "co-ordination number $C$ (log scale)"
+
+
+def _colour_bar(ax: Axes, mappable, color_by: str, label: str, lo: int, hi: int) -> None:
+    from matplotlib.ticker import FixedLocator, FuncFormatter
+
+    cb = ax.figure.colorbar(mappable, ax=ax, shrink=0.85, pad=0.02)
+    cb.set_label(label)
+    if color_by == "size":
+        step = max(1, int(np.ceil((hi - lo + 1) / 12)))
+        cb.set_ticks(np.arange(lo, hi + 1, step))
+        cb.minorticks_off()
+    else:
+        hi = max(hi, 4)
+        ticks = [t for t in (3, 4, 5, 6, 8, 10, 20, 50, 100, 200, 500, 1000) if t <= hi]
+        cb.ax.yaxis.set_major_locator(FixedLocator(ticks))
+        cb.ax.yaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+        cb.ax.yaxis.set_minor_locator(FixedLocator([]))
+
+
+def _initial_grid_edges(ax: Axes, sample: Sample, linewidth: float) -> None:
+    from matplotlib.collections import PolyCollection
+
+    tri = sample.initial_triangles()
+    if len(tri) == 0 or len(tri) > GRID_EDGE_LIMIT:
+        return
+    ax.add_collection(
+        PolyCollection(
+            sample.vertices(tri),
+            closed=True,
+            facecolors="none",
+            edgecolors="white",
+            linewidths=linewidth,
+            alpha=0.6,
+            gid="initial-grid",
+        ),
+        autolim=False,
+    )
+
+
 def fracture_pattern(
     sample: Sample,
     ax: Axes | None = None,
@@ -155,41 +235,81 @@ def fracture_pattern(
     edgecolor: Any = "black",
     facecolor: Any = "white",
     colorbar: bool = True,
+    extent: tuple[float, float, float, float] | None = None,
+    raster: bool | None = None,
+    pixels: int | tuple[int, int] | None = None,
     **kwargs: Any,
 ) -> Axes:
-    """The pattern of fractured triangles (the paper's Figure 12): every in-sample triangle,
-    drawn as one `matplotlib.collections.PolyCollection` straight from `Sample.vertices` (the
-    paths are in the order of `Sample.leaves`).
+    """The pattern of fractured triangles (the paper's Figure 12).
+
+    Up to `VECTOR_LIMIT` triangles (or with ``raster=False``) every in-sample triangle is drawn
+    as one `matplotlib.collections.PolyCollection` straight from `Sample.vertices` (the paths
+    are in the order of `Sample.leaves`). Above it (or with ``raster=True``) the engine draws a
+    picture (`Sample.raster`): each pixel takes the size order (or co-ordination) of the
+    triangle under its centre, a pixel holding triangles finer than itself the finest order
+    among them, shown with `imshow` and a colour bar, the edges of the initial grid overlaid
+    in white; its cost grows with the triangles plus the pixels, about 1 s per 10^7 triangles.
 
     Parameters
     ----------
     sample : Sample
     ax : Axes, optional
     color_by : None, "size" or "coordination"
-        None: white faces (the paper's figure). "size": faces coloured by size order ``r``
-        (``d/d0 = 2^(−r/2)``), one colour per order. "coordination": by the current
-        co-ordination number ``C`` on a log colour scale (a few large survivors reach C of a
-        few hundred while most triangles have 3 to 6).
+        None: white faces (the paper's figure; a raster drawing, which has no edges to show,
+        then colours by size). "size": by size order ``r`` (``d/d0 = 2^(−r/2)``), one colour
+        per order. "coordination": by the co-ordination number ``C`` on a log colour scale (a
+        few large survivors reach C of a few hundred while most triangles have 3 to 6).
     cmap : colormap or name, optional
         Defaults: "viridis" for size, "plasma" for coordination.
     linewidth, edgecolor, facecolor
-        Edges (black; 0.15 pt, or 0.05 pt when coloured) and the face colour used when
-        ``color_by`` is None. With 10^5 or more triangles the finest crushed zones are mostly
-        edge ink; pass ``linewidth=0`` with a ``color_by`` to see only the faces.
+        Vector drawing: edges (black; 0.15 pt, or 0.05 pt when coloured) and the face colour
+        used when ``color_by`` is None. Raster drawing: ``linewidth`` is that of the initial
+        grid's edges (0.4 pt).
     colorbar : bool
-        Add a colour bar when ``color_by`` is given.
+        Add a colour bar when colouring.
+    extent : (x0, x1, y0, y1), optional
+        Draw only this region (unit: grid of unit area), at full detail: a raster drawing puts
+        all its pixels in the region.
+    raster : bool, optional
+        Force the drawing (None: vector up to `VECTOR_LIMIT` triangles, raster above).
+    pixels : int or (width, height), optional
+        Raster size; an int is the longer side (default `RASTER_PIXELS`), the other follows
+        the region's aspect ratio.
     **kwargs
-        Passed to `PolyCollection` (e.g. ``rasterized=True`` for vector output of 10^6
-        triangles).
+        Passed to `PolyCollection` (vector) or `imshow` (raster).
     """
-    import matplotlib
-    from matplotlib.collections import PolyCollection
-    from matplotlib.colors import BoundaryNorm, LogNorm
-    from matplotlib.ticker import FixedLocator, FuncFormatter
-
     if color_by not in (None, "size", "coordination"):
         raise ValueError(f"color_by must be None, 'size' or 'coordination', got {color_by!r}")
+    window = _check_extent(extent)
+    if raster is None:
+        raster = sample.n_in_sample > VECTOR_LIMIT
+    if raster and color_by is None:
+        color_by = "size"
     ax = _new_axes(ax, figsize=(6.5, 6.0) if color_by else (6.0, 6.0))
+    i, j = sample.grid
+    x0, x1, y0, y1 = window or (0.0, i * sample.d0, 0.0, j * sample.d0)
+    if raster:
+        mappable, lo, hi = _raster_pattern(
+            sample, ax, color_by, cmap, (x0, x1, y0, y1), pixels, kwargs
+        )
+        _initial_grid_edges(ax, sample, 0.4 if linewidth is None else linewidth)
+    else:
+        mappable, lo, hi = _vector_pattern(
+            sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs
+        )
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("$x$ (grid of unit area)")
+    ax.set_ylabel("$y$ (grid of unit area)")
+    if color_by is not None and colorbar:
+        _colour_bar(ax, mappable, color_by, _colour_scale(color_by, cmap, lo, hi)[2], lo, hi)
+    return ax
+
+
+def _vector_pattern(sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs):
+    from matplotlib.collections import PolyCollection
+
     verts = sample.vertices()
     if linewidth is None:
         linewidth = 0.05 if color_by else 0.15
@@ -201,66 +321,72 @@ def fracture_pattern(
         linewidths=linewidth,
         **kwargs,
     )
-    label = None
+    lo = hi = 0
     if color_by is not None:
         leaves = sample.leaves()
-        if color_by == "size":
-            values = sample.size_orders[leaves].astype(np.int64)
-            lo, hi = (int(values.min()), int(values.max())) if len(values) else (0, 0)
-            cm = matplotlib.colormaps[cmap or "viridis"] if not hasattr(cmap, "N") else cmap
-            cm = cm.resampled(hi - lo + 1)
-            norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), cm.N)
-            label = r"size order $r$   ($d/d_0 = 2^{-r/2}$)"
-        else:
-            values = sample.coordination[leaves].astype(np.int64)
-            hi = max(int(values.max()) if len(values) else 4, 4)
-            cm = matplotlib.colormaps[cmap or "plasma"] if not hasattr(cmap, "N") else cmap
-            norm = LogNorm(vmin=3, vmax=hi)
-            label = "co-ordination number $C$ (log scale)"
+        name = "size_orders" if color_by == "size" else "coordination"
+        values = getattr(sample, name)[leaves].astype(np.int64)
+        if len(values):
+            lo, hi = int(values.min()), int(values.max())
+        cm, norm, _ = _colour_scale(color_by, cmap, lo, hi)
         coll.set_array(values)
         coll.set_cmap(cm)
         coll.set_norm(norm)
     ax.add_collection(coll, autolim=False)
-    i, j = sample.grid
-    ax.set_xlim(0.0, i * sample.d0)
-    ax.set_ylim(0.0, j * sample.d0)
-    ax.set_aspect("equal")
-    ax.set_xlabel("$x$ (grid of unit area)")
-    ax.set_ylabel("$y$ (grid of unit area)")
-    if color_by is not None and colorbar:
-        cb = ax.figure.colorbar(coll, ax=ax, shrink=0.85, pad=0.02)
-        cb.set_label(label)
-        if color_by == "size":
-            step = max(1, int(np.ceil((hi - lo + 1) / 12)))
-            cb.set_ticks(np.arange(lo, hi + 1, step))
-            cb.minorticks_off()
-        else:
-            ticks = [t for t in (3, 4, 5, 6, 8, 10, 20, 50, 100, 200, 500, 1000) if t <= hi]
-            cb.ax.yaxis.set_major_locator(FixedLocator(ticks))
-            cb.ax.yaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
-            cb.ax.yaxis.set_minor_locator(FixedLocator([]))
-    return ax
+    return coll, lo, hi
+
+
+def _raster_pattern(sample, ax, color_by, cmap, window, pixels, kwargs):
+    x0, x1, y0, y1 = window
+    if pixels is None:
+        pixels = RASTER_PIXELS
+    if isinstance(pixels, (int, np.integer)):
+        aspect = (x1 - x0) / (y1 - y0)
+        n = int(pixels)
+        size = (n, max(1, round(n / aspect))) if aspect >= 1 else (max(1, round(n * aspect)), n)
+    else:
+        size = tuple(int(v) for v in pixels)
+    values = sample.raster(color_by, pixels=size, extent=window)
+    present = values[values >= 0]
+    lo, hi = (int(present.min()), int(present.max())) if present.size else (0, 0)
+    cm, norm, _ = _colour_scale(color_by, cmap, lo, hi)
+    image = ax.imshow(
+        np.ma.masked_less(values, 0),
+        origin="lower",
+        extent=(x0, x1, y0, y1),
+        cmap=cm,
+        norm=norm,
+        interpolation="nearest",
+        **kwargs,
+    )
+    return image, lo, hi
 
 
 def figure12(sample: Sample, fig: Figure | None = None, **kw: Any) -> Figure:
     """The paper's Figure 12, "Pattern of fractured triangles at end of analysis", as a figure:
     `fracture_pattern` (``**kw`` go to it) titled with the number of triangles and the last
-    stress."""
+    stress (and, for a raster drawing, the pixel size in size orders: a pixel is the size of a
+    triangle of the order given)."""
+    raster = kw.get("raster")
+    if raster is None:
+        raster = sample.n_in_sample > VECTOR_LIMIT
     if fig is None:
-        size = (7.5, 7.0) if kw.get("color_by") else (7.0, 7.0)
+        size = (7.5, 7.0) if kw.get("color_by") or raster else (7.0, 7.0)
         fig = _pyplot().figure(figsize=size, layout="constrained")
     ax = fig.add_subplot()
-    fracture_pattern(sample, ax=ax, **kw)
+    fracture_pattern(sample, ax=ax, raster=raster, **{k: v for k, v in kw.items() if k != "raster"})
     h = sample.history
     state = f"{sample.n_in_sample:,} triangles"
     if len(h):
         state += rf", $\bar\sigma/\sigma_0$ = {h.stress[-1] / sample.sigma0:.3g}"
     i, j = sample.grid
-    ax.set_title(
+    title = (
         f"Pattern of fractured triangles at end of analysis\n{i} × {j} grid, "
-        f"m = {sample.m:g}, a = {sample.a:g}, seed {sample.seed}: {state}",
-        fontsize="medium",
+        f"m = {sample.m:g}, a = {sample.a:g}, seed {sample.seed}: {state}"
     )
+    if raster:
+        title += "\n(one pixel per cell: the finest size order under it)"
+    ax.set_title(title, fontsize="medium")
     return fig
 
 

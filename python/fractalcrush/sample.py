@@ -503,6 +503,49 @@ class Sample:
             idx = _indices(indices)
         return self._engine.vertices(idx)
 
+    def initial_triangles(self) -> np.ndarray:
+        """Indices of the triangles of the initial grid (size order 0; those split since
+        included), in index order (uint32, a new array)."""
+        return self._engine.array("initial_triangles")
+
+    def raster(
+        self,
+        color_by: str = "size",
+        pixels: tuple[int, int] = (1024, 1024),
+        extent: tuple[float, float, float, float] | None = None,
+    ) -> np.ndarray:
+        """The sample as a picture, drawn by the engine without the GIL: an int32 array of
+        shape ``(height, width)`` (``pixels = (width, height)``, each in [1, 8192]), row 0 at
+        the bottom, holding for each pixel the size order ``r`` (``color_by="size"``) or the
+        co-ordination ``C`` (``"coordination"``) of the in-sample triangle containing the
+        pixel's centre, or −1 where no in-sample triangle lies. A triangle containing no pixel
+        centre goes to the pixel holding its centroid, and where triangles compete for a pixel
+        the finest order wins (then the larger ``C``), so a region crushed below the pixel
+        size shows its finest order. `extent` = ``(x0, x1, y0, y1)`` (unit: grid of unit
+        area; default the whole sample, ``[0, i d0] × [0, j d0]``). Cost: one step per
+        element in the region plus one test per pixel centre near each triangle, no Python
+        object per triangle; a new array of ``4 · width · height`` bytes (and twice that
+        while drawing)."""
+        if color_by not in ("size", "coordination"):
+            raise ValueError(f"color_by must be 'size' or 'coordination', got {color_by!r}")
+        try:
+            width, height = (_integer("pixels", v) for v in pixels)
+        except (TypeError, ValueError):
+            raise ValueError(f"pixels must be (width, height), got {pixels!r}") from None
+        window = None
+        if extent is not None:
+            try:
+                window = tuple(_real("extent", v) for v in extent)
+            except TypeError:
+                raise ValueError(f"extent must be (x0, x1, y0, y1), got {extent!r}") from None
+            if len(window) != 4:
+                raise ValueError(f"extent must be (x0, x1, y0, y1), got {extent!r}")
+        for name, v in (("width", width), ("height", height)):
+            if not 1 <= v <= 8192:
+                raise ValueError(f"pixels: {name} must be in [1, 8192], got {v}")
+        values, _ = self._engine.raster(color_by, width, height, window)
+        return _read_only(values)
+
     # -- eq. (1) ----------------------------------------------------------------------------
     def survival_probability(self, r: int, c: int, stress: float) -> float:
         """``Ps = exp(−(d/d0)² (σ/σ0)^m / (C−2)^a)`` (eq. (1)) for size order ``r`` (so

@@ -1,0 +1,274 @@
+//! A picture of the sample (the paper's Figure 12 at any size): every pixel of a fixed-size
+//! image takes the size order `r` (or the co-ordination `C`) of the in-sample triangle under
+//! its centre, scan-converted from each leaf's exact vertices ("Orientation and position").
+//!
+//! The vertices come from one walk of the tree from the master down, each child's from its
+//! parent's by the midpoint rule of Figure 2 (digit 0: `(M; B, R)`, digit 1: `(M; R, A)`, with
+//! `M` the midpoint of the hypotenuse `AB`), so a leaf costs one step rather than a walk of its
+//! whole string; in units of the master's side `h` every coordinate is a dyadic rational and the
+//! midpoints are exact in `f64` down to strings of about a hundred digits (far finer than any
+//! pixel). Subtrees wholly outside the window are not entered, so a zoom costs what it shows.
+//!
+//! A triangle covers the pixels whose centres it contains (edges included). A triangle that
+//! contains no pixel centre (smaller than a pixel, or a sliver between centres) is given to
+//! the pixel holding its centroid. Where several triangles claim one pixel the finest size
+//! order wins (then the larger `C`): regions crushed below the pixel size show their finest
+//! order, not a blend. The cost is one step per element in the window plus one test per pixel
+//! centre in each leaf's bounding box (about twice the pixels it covers): it grows with the
+//! triangles plus the pixels, never with their product.
+
+use crate::error::{try_grow, Error, Result};
+use crate::tree::{Tree, IN_SAMPLE, MASTER, SPLIT};
+
+/// What each pixel shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Size order `r` (`d/d0 = 2^(−r/2)`).
+    SizeOrder,
+    /// Stored co-ordination number `C`.
+    Coordination,
+}
+
+/// Largest image: 2^13 pixels a side (64 Mpixel, 512 MB of working keys).
+pub const MAX_PIXELS_SIDE: usize = 1 << 13;
+
+/// The region drawn, `[x0, x1] × [y0, y1]`, in the unit of [`crate::geometry::vertices`]
+/// (grid of unit area, bottom-left corner at the origin).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    pub x0: f64,
+    pub x1: f64,
+    pub y0: f64,
+    pub y1: f64,
+}
+
+impl Window {
+    /// The whole sample, `[0, i d0] × [0, j d0]`.
+    pub fn sample(tree: &Tree) -> Window {
+        let (i, j) = tree.grid();
+        let d0 = tree.d0();
+        Window {
+            x0: 0.0,
+            x1: f64::from(i) * d0,
+            y0: 0.0,
+            y1: f64::from(j) * d0,
+        }
+    }
+
+    fn check(&self) -> Result<()> {
+        let ok = [self.x0, self.x1, self.y0, self.y1]
+            .iter()
+            .all(|v| v.is_finite())
+            && self.x1 > self.x0
+            && self.y1 > self.y0;
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::parameter(
+                "extent",
+                "finite (x0, x1, y0, y1) with x0 < x1 and y0 < y1",
+                format!("({}, {}, {}, {})", self.x0, self.x1, self.y0, self.y1),
+            ))
+        }
+    }
+}
+
+/// The picture: `values[row * width + col]`, row 0 at the bottom (`y0`), −1 where no in-sample
+/// triangle lies (outside the sample). `leaves` counts the in-sample triangles met in the
+/// window (those drawn).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Raster {
+    pub width: usize,
+    pub height: usize,
+    pub values: Vec<i32>,
+    pub leaves: u64,
+}
+
+type Pt = [f64; 2];
+
+/// Rasterise the in-sample triangles of `tree` inside `window` into `width × height` pixels.
+pub fn rasterise(
+    tree: &Tree,
+    window: Window,
+    width: usize,
+    height: usize,
+    quantity: Quantity,
+) -> Result<Raster> {
+    window.check()?;
+    for (name, v) in [("width", width), ("height", height)] {
+        if !(1..=MAX_PIXELS_SIDE).contains(&v) {
+            return Err(Error::parameter(
+                name,
+                format!("an integer in [1, {MAX_PIXELS_SIDE}] (pixels)"),
+                v,
+            ));
+        }
+    }
+    // Key of a claim: (r + 1) in the high half and C in the low half, so that the largest key
+    // is the finest order (then the largest C); 0 is "nothing here".
+    let mut keys: Vec<u64> = Vec::new();
+    try_grow(&mut keys, width * height)?;
+    keys.resize(width * height, 0);
+    // Pixel coordinates: p = (x·h − x0) / dx, in which pixel (col, row) has its centre at
+    // (col + 1/2, row + 1/2).
+    let h = tree.master_height();
+    let (sx, sy) = (
+        h * width as f64 / (window.x1 - window.x0),
+        h * height as f64 / (window.y1 - window.y0),
+    );
+    let (ox, oy) = (
+        window.x0 * width as f64 / (window.x1 - window.x0),
+        window.y0 * height as f64 / (window.y1 - window.y0),
+    );
+    let to_px = |p: Pt| [p[0] * sx - ox, p[1] * sy - oy];
+    let (wf, hf) = (width as f64, height as f64);
+    let base = i64::from(2 * tree.n() + 1);
+    let mut leaves = 0u64;
+    // Depth-first from the master: (element, [R, A, B] in units of h).
+    let mut stack: Vec<(u32, [Pt; 3])> = Vec::new();
+    try_grow(&mut stack, 256)?;
+    stack.push((MASTER, [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]));
+    while let Some((t, [r, a, b])) = stack.pop() {
+        let px = [to_px(r), to_px(a), to_px(b)];
+        let (lo_x, hi_x) = min_max(px[0][0], px[1][0], px[2][0]);
+        let (lo_y, hi_y) = min_max(px[0][1], px[1][1], px[2][1]);
+        if hi_x < 0.0 || lo_x > wf || hi_y < 0.0 || lo_y > hf {
+            continue; // nothing of this triangle, nor of its descendants, is in the window
+        }
+        match tree.flag(t) {
+            SPLIT => {
+                let c0 = tree.child0(t);
+                tree.prefetch(c0);
+                let m = [(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5];
+                if stack.len() == stack.capacity() {
+                    let extra = stack.len();
+                    try_grow(&mut stack, extra)?;
+                }
+                stack.push((c0 + 1, [m, r, a]));
+                stack.push((c0, [m, b, r]));
+            }
+            IN_SAMPLE => {
+                leaves += 1;
+                let order = i64::from(tree.depth(t)) - base;
+                let key = ((order.max(0) as u64 + 1) << 32) | u64::from(tree.coordination_of(t));
+                let claimed = cover(&mut keys, width, height, &px, key);
+                if !claimed {
+                    // No pixel centre inside: the pixel holding the centroid.
+                    let cx = (px[0][0] + px[1][0] + px[2][0]) / 3.0;
+                    let cy = (px[0][1] + px[1][1] + px[2][1]) / 3.0;
+                    if (0.0..wf).contains(&cx) && (0.0..hf).contains(&cy) {
+                        let slot = &mut keys[cy as usize * width + cx as usize];
+                        *slot = (*slot).max(key);
+                    }
+                }
+            }
+            _ => {} // outside the sample
+        }
+    }
+    let mut values: Vec<i32> = Vec::new();
+    try_grow(&mut values, keys.len())?;
+    values.extend(keys.iter().map(|&k| match (k, quantity) {
+        (0, _) => -1,
+        (k, Quantity::SizeOrder) => ((k >> 32) - 1).min(i32::MAX as u64) as i32,
+        (k, Quantity::Coordination) => (k & 0xffff_ffff).min(i32::MAX as u64) as i32,
+    }));
+    Ok(Raster {
+        width,
+        height,
+        values,
+        leaves,
+    })
+}
+
+fn min_max(a: f64, b: f64, c: f64) -> (f64, f64) {
+    (a.min(b).min(c), a.max(b).max(c))
+}
+
+/// Claim, with `key`, every pixel whose centre lies in the (closed) triangle `p`; whether any.
+fn cover(keys: &mut [u64], width: usize, height: usize, p: &[Pt; 3], key: u64) -> bool {
+    let (lo_x, hi_x) = min_max(p[0][0], p[1][0], p[2][0]);
+    let (lo_y, hi_y) = min_max(p[0][1], p[1][1], p[2][1]);
+    // Centres c + 1/2 with lo ≤ c + 1/2 ≤ hi, clipped to the image.
+    let first = |lo: f64| (lo - 0.5).ceil().max(0.0) as usize;
+    let last = |hi: f64, n: usize| ((hi - 0.5).floor()).min(n as f64 - 1.0);
+    let (c0, r0) = (first(lo_x), first(lo_y));
+    let (c1, r1) = (last(hi_x, width), last(hi_y, height));
+    if c1 < c0 as f64 || r1 < r0 as f64 {
+        return false;
+    }
+    let (c1, r1) = (c1 as usize, r1 as usize);
+    // Edge functions, oriented so that the interior is where all three are ≥ 0.
+    let area =
+        (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
+    let sign = if area < 0.0 { -1.0 } else { 1.0 };
+    let edges = [(p[0], p[1]), (p[1], p[2]), (p[2], p[0])].map(|(u, v)| {
+        // e(x, y) = ex·x + ey·y + e0
+        let ex = -(v[1] - u[1]) * sign;
+        let ey = (v[0] - u[0]) * sign;
+        let e0 = -(ex * u[0] + ey * u[1]);
+        [ex, ey, e0]
+    });
+    let mut any = false;
+    for row in r0..=r1 {
+        let y = row as f64 + 0.5;
+        let line = &mut keys[row * width..(row + 1) * width];
+        for (col, slot) in line.iter_mut().enumerate().take(c1 + 1).skip(c0) {
+            let x = col as f64 + 0.5;
+            if edges.iter().all(|e| e[0] * x + e[1] * y + e[2] >= 0.0) {
+                *slot = (*slot).max(key);
+                any = true;
+            }
+        }
+    }
+    any
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::split::Sample;
+
+    #[test]
+    fn every_pixel_of_the_initial_grid_is_order_zero() {
+        let s = Sample::new(5, 5).unwrap();
+        let r = rasterise(
+            s.tree(),
+            Window::sample(s.tree()),
+            40,
+            40,
+            Quantity::SizeOrder,
+        )
+        .unwrap();
+        assert!(r.values.iter().all(|&v| v == 0));
+        assert_eq!(r.leaves, 50);
+    }
+
+    #[test]
+    fn bad_windows_and_sizes_are_errors() {
+        let s = Sample::new(2, 2).unwrap();
+        let w = Window::sample(s.tree());
+        let flat = Window { x1: w.x0, ..w };
+        assert!(rasterise(s.tree(), flat, 10, 10, Quantity::SizeOrder).is_err());
+        let nan = Window { y0: f64::NAN, ..w };
+        assert!(rasterise(s.tree(), nan, 10, 10, Quantity::SizeOrder).is_err());
+        assert!(rasterise(s.tree(), w, 0, 10, Quantity::SizeOrder).is_err());
+        assert!(rasterise(s.tree(), w, 10, MAX_PIXELS_SIDE + 1, Quantity::SizeOrder).is_err());
+    }
+
+    #[test]
+    fn outside_the_sample_is_minus_one() {
+        let s = Sample::new(2, 1).unwrap();
+        let w = Window::sample(s.tree());
+        let wide = Window {
+            x1: 2.0 * w.x1,
+            ..w
+        };
+        let r = rasterise(s.tree(), wide, 20, 5, Quantity::SizeOrder).unwrap();
+        for row in 0..5 {
+            for col in 0..20 {
+                let v = r.values[row * 20 + col];
+                assert_eq!(v, if col < 10 { 0 } else { -1 }, "pixel ({col}, {row})");
+            }
+        }
+    }
+}
