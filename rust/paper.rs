@@ -1,6 +1,9 @@
 //! The paper's pass (the description after eq. (10)): one uniform draw per in-sample
 //! triangle, selected if `u > Ps` of eq. (1), the selected triangles split at the end of the
-//! pass in index order.
+//! pass in index order. The draws are taken in index order against a one-byte class code per
+//! element ([`LeafList`]), so a pass reads one byte per element, not each triangle's record.
+
+use std::collections::BTreeMap;
 
 use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
@@ -8,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{try_grow, Result};
 use crate::outcome::PassOutcome;
 use crate::split::Sample;
-use crate::tree::Tree;
+use crate::tree::{Tree, IN_SAMPLE};
 use crate::weibull::Weibull;
 
 /// A uniform variate on (0, 1) whose resolution near 0 is that of `f64` itself (not 2^−53): the
@@ -71,30 +74,138 @@ impl<'w> ClassTable<'w> {
     }
 }
 
-/// The in-sample triangles in index order, kept between passes so that a pass visits the
-/// triangles only, not every element (half of which are split). A pass's children come after
-/// every older element, so dropping the split triangles and appending the new elements keeps
-/// the order. Rebuilt from the tree if the tree was split by other means.
+/// A class code that names no entry of the table: the triangle's (r, C) is read from the
+/// tree.
+const ESCAPE: u8 = u8::MAX;
+/// The code of an element that is not an in-sample triangle (split, or outside the sample).
+const NOT_LEAF: u8 = u8::MAX - 1;
+/// In `code_of`: a class without a code yet.
+const NO_CODE: u8 = u8::MAX;
+/// Codes that name a class of the table.
+const CODES: usize = NOT_LEAF as usize;
+
+/// One byte per element naming the (size order, co-ordination) class of each in-sample
+/// triangle in a table of up to 254 classes (the commonest; [`ESCAPE`] for the rest), or
+/// [`NOT_LEAF`]. A pass reads this byte per element and a table of 254 probabilities computed
+/// once per pass, instead of each triangle's 16-byte record: eq. (1) depends on nothing else.
+/// Being indexed by element, the codes stay in the paper's index order with no list to
+/// compact: a split marks its triangle, appends its children's codes, and re-codes the
+/// triangle whose co-ordination it raised ([`crate::split::Split::affected`]). The draws,
+/// and so the results, are those of the paper's pass exactly. Rebuilt from the tree if the
+/// tree was split by other means (and when the triangles outside the table pass 1/64 of the
+/// sample).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LeafList {
-    list: Vec<u32>,
+    class: Vec<u8>,
+    /// (r, C) of each code.
+    codes: Vec<(u32, u32)>,
+    /// Code of each (r, C) in `codes`, at `r * stride + C` (`NO_CODE` for the others).
+    code_of: Vec<u8>,
+    stride: usize,
+    /// In-sample triangles coded [`ESCAPE`].
+    escapes: u64,
     synced: (usize, u64),
 }
 
 impl LeafList {
-    /// Rebuild from `tree` if it changed since the list was last used.
+    /// Rebuild from `tree` if it changed since the codes were last used.
     pub fn sync(&mut self, tree: &Tree) -> Result<()> {
         if self.synced != (tree.len(), tree.n_in_sample()) {
-            self.list = tree.leaves()?;
+            self.recode(tree)?;
             self.synced = (tree.len(), tree.n_in_sample());
         }
         Ok(())
     }
 
+    /// Give the 254 commonest classes a code and re-code every element (one read of every
+    /// record: when the codes are built, and again only when the triangles outside the table
+    /// pass 1/64 of the sample).
+    fn recode(&mut self, tree: &Tree) -> Result<()> {
+        let mut counts: BTreeMap<(u32, u32), u64> = BTreeMap::new();
+        for t in 0..tree.len() as u32 {
+            if tree.flag(t) == IN_SAMPLE {
+                *counts.entry(class_of(tree, t)).or_default() += 1;
+            }
+        }
+        let mut by_count: Vec<((u32, u32), u64)> = counts.into_iter().collect();
+        by_count.sort_by(|x, y| y.1.cmp(&x.1).then(x.0.cmp(&y.0)));
+        self.codes = by_count.iter().take(CODES).map(|&(k, _)| k).collect();
+        self.code_of.clear();
+        self.stride = 0;
+        for i in 0..self.codes.len() {
+            let (r, c) = self.codes[i];
+            *self.slot(r, c)? = i as u8;
+        }
+        self.class.clear();
+        try_grow(&mut self.class, tree.len())?;
+        self.escapes = 0;
+        for t in 0..tree.len() as u32 {
+            let code = if tree.flag(t) == IN_SAMPLE {
+                self.code(tree, t)?
+            } else {
+                NOT_LEAF
+            };
+            self.escapes += u64::from(code == ESCAPE);
+            self.class.push(code);
+        }
+        Ok(())
+    }
+
+    /// `code_of`'s entry for (r, C), the table grown (and re-laid) to hold it.
+    fn slot(&mut self, r: u32, c: u32) -> Result<&mut u8> {
+        let (r, c) = (r as usize, c as usize);
+        if c >= self.stride || (r + 1) * self.stride > self.code_of.len() {
+            // Rare: the largest order or co-ordination met grew. Room for some more of both.
+            let stride = self.stride.max(c + 1 + c / 4).max(16);
+            let rows = (self.code_of.len() / self.stride.max(1))
+                .max(r + 1 + r / 4)
+                .max(8);
+            let mut grown = Vec::new();
+            try_grow(&mut grown, rows * stride)?;
+            grown.resize(rows * stride, NO_CODE);
+            for (i, &code) in self.code_of.iter().enumerate() {
+                if code != NO_CODE {
+                    grown[(i / self.stride) * stride + i % self.stride] = code;
+                }
+            }
+            self.code_of = grown;
+            self.stride = stride;
+        }
+        Ok(&mut self.code_of[r * self.stride + c])
+    }
+
+    /// The code of in-sample triangle `t`'s class, assigning a free one if there is.
+    fn code(&mut self, tree: &Tree, t: u32) -> Result<u8> {
+        let (r, c) = class_of(tree, t);
+        let code = self.codes.len();
+        let slot = self.slot(r, c)?;
+        if *slot != NO_CODE {
+            return Ok(*slot);
+        }
+        if code == CODES {
+            return Ok(ESCAPE); // every code taken
+        }
+        *slot = code as u8;
+        self.codes.push((r, c));
+        Ok(code as u8)
+    }
+
+    /// Set element `t`'s code to `code`, keeping the count of escapes.
+    fn set(&mut self, t: u32, code: u8) {
+        let slot = &mut self.class[t as usize];
+        self.escapes -= u64::from(*slot == ESCAPE);
+        self.escapes += u64::from(code == ESCAPE);
+        *slot = code;
+    }
+
     /// Bytes held (capacity).
     pub fn heap_bytes(&self) -> usize {
-        self.list.capacity() * 4
+        self.class.capacity() + self.code_of.capacity() + self.codes.capacity() * 8
     }
+}
+
+fn class_of(tree: &Tree, t: u32) -> (u32, u32) {
+    (tree.size_order(t) as u32, tree.coordination_of(t))
 }
 
 /// One pass exactly as the paper: every in-sample triangle is selected with probability
@@ -112,23 +223,31 @@ pub fn paper_pass(
 ) -> Result<PassOutcome> {
     let tree = sample.tree();
     leaves.sync(tree)?;
+    if leaves.escapes > tree.n_in_sample() / 64 {
+        leaves.recode(tree)?;
+    }
     let mut table = ClassTable::new(tree, weibull, sigma)?;
+    // 1 − Ps of each coded class, once per pass (the same values as `table` gives).
+    let coded: Vec<f64> = leaves
+        .codes
+        .iter()
+        .map(|&(r, c)| table.get(i64::from(r), c))
+        .collect();
     let mut selected = Vec::new();
     let mut outcome = PassOutcome {
         candidates: tree.n_in_sample(),
         ..PassOutcome::default()
     };
-    for (x, &t) in leaves.list.iter().enumerate() {
-        // The records of successive triangles are close but not adjacent (split elements lie
-        // between them): ask for them a little ahead.
-        if let Some(&ahead) = leaves.list.get(x + 32) {
-            tree.prefetch(ahead);
-        }
-        let q = table.get(tree.size_order(t), tree.coordination_of(t));
+    for (t, &code) in leaves.class.iter().enumerate() {
+        let q = match code {
+            NOT_LEAF => continue,
+            ESCAPE => table.get(tree.size_order(t as u32), tree.coordination_of(t as u32)),
+            _ => coded[code as usize],
+        };
         // Selected if u > Ps, written as v < 1 − Ps with v = 1 − u, so that it is exact for
         // fracture probabilities below 2^−53 (see `uniform_fine`).
         if uniform_fine(rng) < q {
-            crate::error::push_grow(&mut selected, t, 1024)?;
+            crate::error::push_grow(&mut selected, t as u32, 1024)?;
         }
     }
     if tree.n_in_sample() + selected.len() as u64 > max_triangles {
@@ -140,22 +259,82 @@ pub fn paper_pass(
     for (x, &t) in selected.iter().enumerate() {
         sample.tree().prefetch_for_splits(&selected, x);
         outcome.splits[sample.tree().size_order(t) as usize] += 1;
-        sample.split(t)?;
+        let split = sample.split(t)?;
+        leaves.set(t, NOT_LEAF);
+        // The triangle whose co-ordination rose changes class (one made in this pass gets its
+        // code below, with the others made in it).
+        if let Some(a) = split.affected.filter(|&a| a < first_new) {
+            let code = leaves.code(sample.tree(), a)?;
+            leaves.set(a, code);
+        }
     }
     outcome.fractured = selected.len() as u64;
     let tree = sample.tree();
-    if !selected.is_empty() {
-        // `selected` is a subsequence of the list (same order): drop it without touching the
-        // records, then append the children.
-        let mut next = 0;
-        leaves.list.retain(|&t| {
-            let split = selected.get(next) == Some(&t);
-            next += usize::from(split);
-            !split
-        });
-        try_grow(&mut leaves.list, tree.len() - first_new as usize)?;
-        leaves.list.extend(first_new..tree.len() as u32);
+    let added = tree.len() - first_new as usize;
+    if added > 0 {
+        let grow = added.max(leaves.class.len() / 8);
+        if leaves.class.capacity() - leaves.class.len() < added {
+            try_grow(&mut leaves.class, grow)?;
+        }
+        for t in first_new..tree.len() as u32 {
+            let code = leaves.code(tree, t)?;
+            leaves.escapes += u64::from(code == ESCAPE);
+            leaves.class.push(code);
+        }
     }
     leaves.synced = (tree.len(), tree.n_in_sample());
     Ok(outcome)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Every code names its triangle's current class, and the list is the tree's leaves.
+    fn check(leaves: &LeafList, tree: &Tree) {
+        assert_eq!(leaves.class.len(), tree.len());
+        let mut escapes = 0;
+        for (t, &code) in leaves.class.iter().enumerate() {
+            let t = t as u32;
+            assert_eq!(code == NOT_LEAF, tree.flag(t) != IN_SAMPLE, "element {t}");
+            if code == ESCAPE {
+                escapes += 1;
+                assert!(leaves.codes.len() == CODES, "escape with codes free");
+            } else if code != NOT_LEAF {
+                assert_eq!(
+                    leaves.codes[code as usize],
+                    class_of(tree, t),
+                    "triangle {t}"
+                );
+            }
+        }
+        assert_eq!(escapes, leaves.escapes);
+    }
+
+    #[test]
+    fn class_codes_follow_every_split() {
+        let weibull = Weibull::new(5.0, 4.0, 1.0).unwrap();
+        let mut sample = Sample::new(5, 5).unwrap();
+        let mut leaves = LeafList::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut sigma = weibull.initial_stress(0.98).unwrap();
+        let mut saw_escape = false;
+        while sample.tree().n_in_sample() < 60_000 {
+            paper_pass(
+                &mut sample,
+                &mut leaves,
+                &mut rng,
+                &weibull,
+                sigma,
+                u64::MAX,
+            )
+            .unwrap();
+            check(&leaves, sample.tree());
+            saw_escape |= leaves.escapes > 0;
+            sigma *= 1.02;
+        }
+        // With a = 4 the classes outnumber the codes: the escape path is taken too.
+        assert!(saw_escape && leaves.codes.len() == CODES);
+    }
 }
