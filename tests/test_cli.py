@@ -149,3 +149,62 @@ def test_module_and_console_script_agree(tmp_path):
     module = run("run", "--help")
     assert script.returncode == module.returncode == 0
     assert script.stdout == module.stdout and "--until-triangles" in script.stdout
+
+
+# -- figure options ------------------------------------------------------------------------------
+def test_figures_format_and_dpi(tmp_path):
+    from PIL import Image
+
+    def size(path):
+        with Image.open(path) as im:
+            return im.size
+
+    out = tmp_path / "out"
+    args = ("--until-triangles", "3000", "--seed", "1")
+    r = run("run", "--out", str(out), *args, "--figures", "13", "--format", "svg", "--quiet")
+    assert r.returncode == 0, r.stderr
+    names = {p.name for p in out.iterdir()}
+    assert "figure13.svg" in names and not {n for n in names if n.startswith("figure12")}
+    assert (out / "figure13.svg").read_text().lstrip().startswith("<?xml")
+    r = run("run", "--out", str(out), *args, "--figures", "12", "--dpi", "40", "--force")
+    assert r.returncode == 0, r.stderr
+    assert "figure13.svg" not in {p.name for p in out.iterdir()}  # --force: the old run goes
+    small = size(out / "figure12.png")
+    r = run("run", "--out", str(out), *args, "--figures", "12", "--dpi", "80", "--force")
+    assert r.returncode == 0, r.stderr
+    big = size(out / "figure12.png")
+    assert big[0] == pytest.approx(2 * small[0], rel=0.02)
+    # the summary says how long each stage took, and run.json keeps it
+    assert "outputs written in" in r.stdout and "figures" in r.stdout
+    timings = json.loads((out / "run.json").read_text())["timings"]
+    assert set(timings) == {"compression_s", "checkpoint_s", "history_s", "figures_s"}
+    assert timings["compression_s"] > 0 and timings["figures_s"] > 0
+    for none in (["--figures", "none"], ["--no-figures"]):
+        r = run("run", "--out", str(out), *args, *none, "--force", "--quiet")
+        assert r.returncode == 0, r.stderr
+        assert not {p.name for p in out.iterdir() if p.name.startswith("figure")}
+
+
+@pytest.mark.parametrize(
+    "bad", [["--figures", "14"], ["--figures", ""], ["--dpi", "5"], ["--format", "jpg"]]
+)
+def test_bad_figure_options_are_one_line(tmp_path, bad):
+    r = run("run", "--out", str(tmp_path / "out"), *bad)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0] and bad[0] in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_vector_format_above_the_vector_limit_says_it_embeds_a_picture(
+    tmp_path, monkeypatch, capsys
+):
+    from fractalcrush import cli, plot
+
+    monkeypatch.setattr(plot, "VECTOR_LIMIT", 1000)
+    out = tmp_path / "out"
+    args = ["--until-triangles", "3000", "--quiet", "--format", "pdf", "--figures", "12"]
+    assert cli.main(["run", "--out", str(out), *args]) == 0
+    err = capsys.readouterr().err
+    assert "figure12.pdf shows" in err and "embedded picture" in err
+    assert (out / "figure12.pdf").read_bytes()[:5] == b"%PDF-"

@@ -4,7 +4,8 @@
     fractalcrush resume DIR         continue a run from its checkpoint, or extend a finished one
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
-fractured triangles), ``figure13.png`` (the seven panels of the paper's Figure 13),
+fractured triangles; a picture of size orders above 200,000 triangles), ``figure13.png`` (the
+seven panels of the paper's Figure 13; ``--figures``, ``--format png|pdf|svg``, ``--dpi``),
 ``history.csv`` (the initial state, then one row per stress increment), ``history.npz`` (the
 raw record, one row per increment), ``run.json`` (every parameter, the seed, the package
 version, the wall time, the final state) and ``checkpoint.fcs`` (the whole sample, for
@@ -40,7 +41,18 @@ CHECKPOINT = "checkpoint.fcs"
 RUN_JSON = "run.json"
 LOCK = ".fractalcrush.lock"
 #: The files a run writes (``--force`` removes these, and only these).
-OUTPUTS = ("figure12.png", "figure13.png", "history.csv", "history.npz", RUN_JSON, CHECKPOINT)
+#: Formats of the figures (``--format``).
+FORMATS = ("png", "pdf", "svg")
+FIGURES = ("12", "13")
+OUTPUTS = (
+    *(f"figure{f}.{ext}" for f in FIGURES for ext in FORMATS),
+    "history.csv",
+    "history.npz",
+    RUN_JSON,
+    CHECKPOINT,
+)
+#: Default resolution of each figure (dots per inch) when --dpi is not given.
+DEFAULT_DPI = {"12": 150, "13": 120}
 #: The stopping rules, as run.json's ``stopping`` holds them.
 STOPPING = ("until_triangles", "until_stress", "increments", "max_triangles", "until_void_ratio")
 DEFAULT_UNTIL_TRIANGLES = 130_000
@@ -205,7 +217,7 @@ def _parser() -> argparse.ArgumentParser:
         default=0,
         help="save the sample every N increments (0: only at the end and on Ctrl-C)",
     )
-    g.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _figure_options(g)
     g.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     res = sub.add_parser(
         "resume",
@@ -221,8 +233,58 @@ def _parser() -> argparse.ArgumentParser:
         resume=True,
     )
     res.add_argument("--quiet", action="store_true", help="no progress bar or summary")
-    res.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _figure_options(res)
     return p
+
+
+def _figure_list(text: str) -> tuple[str, ...]:
+    if text.strip().lower() == "none":
+        return ()
+    names = tuple(dict.fromkeys(v.strip() for v in text.split(",")))
+    if not names or any(v not in FIGURES for v in names):
+        raise argparse.ArgumentTypeError(f"expected 12, 13, 12,13 or none, got {text!r}")
+    return names
+
+
+def _dpi(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 20 <= v <= 2400:
+        raise argparse.ArgumentTypeError(f"must be in [20, 2400] dots per inch, got {v}")
+    return v
+
+
+def _figure_options(g) -> None:
+    g.add_argument(
+        "--figures",
+        type=_figure_list,
+        default=FIGURES,
+        metavar="12,13|none",
+        help="which of the paper's figures to draw (default: both)",
+    )
+    g.add_argument(
+        "--no-figures",
+        dest="figures",
+        action="store_const",
+        const=(),
+        help="draw no figure (the same as --figures none)",
+    )
+    g.add_argument(
+        "--format",
+        choices=FORMATS,
+        default="png",
+        help="file format of the figures; pdf and svg draw Figure 12 as vectors up to "
+        "200,000 triangles, as an embedded picture above",
+    )
+    g.add_argument(
+        "--dpi",
+        type=_dpi,
+        default=None,
+        help="resolution of the figures, dots per inch (default: 150 for Figure 12, 120 for "
+        "Figure 13); also sets the pixels of Figure 12 drawn as a picture",
+    )
 
 
 class _Session:
@@ -335,7 +397,7 @@ def _run(args: argparse.Namespace, session: _Session) -> int:
         with _held_interrupt():
             _write_json(out / RUN_JSON, run)
             _save(sample, out)
-        return _drive(sample, run, out, session, quiet=args.quiet, figures=not args.no_figures)
+        return _drive(sample, run, out, session, quiet=args.quiet, figures=_figure_choice(args))
 
 
 def _resume(args: argparse.Namespace, session: _Session) -> int:
@@ -378,7 +440,7 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             out,
             session,
             quiet=args.quiet,
-            figures=not args.no_figures,
+            figures=_figure_choice(args),
             extended=extend,
         )
 
@@ -416,6 +478,11 @@ def _load(out: Path, run: dict):
     return Sample(**params)
 
 
+def _figure_choice(args: argparse.Namespace) -> dict:
+    """The figures asked for: names, format and dpi."""
+    return {"names": args.figures, "format": args.format, "dpi": args.dpi}
+
+
 def _stopping_from(args: argparse.Namespace) -> dict:
     return {k: getattr(args, k) for k in STOPPING}
 
@@ -427,11 +494,13 @@ def _drive(
     session: _Session,
     *,
     quiet: bool,
-    figures: bool,
+    figures: dict,
     extended: bool = False,
 ) -> int:
-    """Compress to the run's stopping rule, checkpointing as asked; write every output."""
+    """Compress to the run's stopping rule, checkpointing as asked; write every output. The
+    time of each stage goes into run.json (``timings``) and the summary."""
     stop = run["stopping"]
+    timings = {"compression_s": 0.0}
     derived = run["derived"]
     stopped_by = _reached(sample, stop, derived, extended)
     interrupted = False
@@ -443,11 +512,14 @@ def _drive(
             interrupted = True
             stopped_by = "interrupted"
         finally:
-            run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + time.perf_counter() - start
+            timings["compression_s"] = time.perf_counter() - start
+            run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + timings["compression_s"]
     history = sample.history
     # The sample and its record first, together: whatever happens next, `resume` can finish.
+    start = time.perf_counter()
     with _held_interrupt():
         _save(sample, out)
+        timings["checkpoint_s"] = time.perf_counter() - start
         run["complete"] = False
         run["final"] = _final(sample, history, derived, stopped_by)
         run["warnings"] = session.warnings
@@ -459,12 +531,17 @@ def _drive(
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
+    start = time.perf_counter()
     with _held_interrupt():
         _write_history(history, out, **derived)
-    if figures:
+    timings["history_s"] = time.perf_counter() - start
+    start = time.perf_counter()
+    if figures["names"]:
         # Drawing a large sample takes a while, so it stays interruptible; the outputs
         # already written and the record say the run is not complete until it is done.
-        _write_figures(sample, history, out, **derived)
+        _write_figures(sample, history, out, figures, **derived)
+    timings["figures_s"] = time.perf_counter() - start
+    run["timings"] = timings
     run["complete"] = True
     run["warnings"] = session.warnings
     with _held_interrupt():
@@ -873,10 +950,18 @@ def _print_summary(sample, run: dict, out: Path) -> None:
     past = (
         "" if end is None else f" (below 0 from stress {end['stress']:.4g}: eq. (10) past its end)"
     )
+    t = run.get("timings", {})
+    rest = sum(v for k, v in t.items() if k != "compression_s")
+    stages = ", ".join(
+        f"{k.removesuffix('_s').replace('_', ' ')} {v:.2f} s"
+        for k, v in t.items()
+        if k != "compression_s"
+    )
     print(
         f"{sample}\nstopped by {f['stopped_by']} at stress {stress}: "
-        f"{f['n_triangles']} triangles after {f['increments']} increments "
-        f"({f['passes']} passes) in {run['wall_time_s']:.2f} s\n"
+        f"{f['n_triangles']:,} triangles after {f['increments']:,} increments "
+        f"({f['passes']:,} passes) in {run['wall_time_s']:.2f} s of compression\n"
+        f"outputs written in {rest:.2f} s ({stages})\n"
         f"fractal dimension: {f['fractal_dimension']['text']}\n"
         f"U_c = {f['uniformity_coefficient']:.3g}, void ratio e = {f['void_ratio']:.4g}{past}\n"
         f"results in {out}/"
@@ -939,7 +1024,7 @@ def _fmt(v) -> str:
     return str(int(v))
 
 
-def _write_figures(sample, history, out: Path, k: float, e0: float) -> None:
+def _write_figures(sample, history, out: Path, figures: dict, k: float, e0: float) -> None:
     if not len(history):
         return
     import matplotlib
@@ -949,13 +1034,24 @@ def _write_figures(sample, history, out: Path, k: float, e0: float) -> None:
 
     from . import plot
 
-    for name, draw, dpi in (
-        ("figure12.png", lambda: plot.figure12(sample), 150),
-        ("figure13.png", lambda: plot.figure13(history, k=k, e0=e0), 120),
-    ):
-        fig = draw()
+    ext = figures["format"]
+    for name in figures["names"]:
+        dpi = figures["dpi"] or DEFAULT_DPI[name]
+        if name == "12":
+            raster = sample.n_in_sample > plot.VECTOR_LIMIT
+            if raster and ext != "png":
+                print(
+                    f"fractalcrush: note: figure12.{ext} shows {sample.n_in_sample:,} "
+                    f"triangles as an embedded picture ({dpi} dpi); it is drawn as vectors "
+                    f"up to {plot.VECTOR_LIMIT:,} triangles",
+                    file=sys.stderr,
+                )
+            # One picture pixel per printed pixel of the axes (about 5.6 inches wide).
+            fig = plot.figure12(sample, raster=raster, pixels=max(200, round(5.6 * dpi)))
+        else:
+            fig = plot.figure13(history, k=k, e0=e0)
         try:
-            with _atomic(out / name) as fh:
-                fig.savefig(fh, format="png", dpi=dpi)
+            with _atomic(out / f"figure{name}.{ext}") as fh:
+                fig.savefig(fh, format=ext, dpi=dpi)
         finally:
             plt.close(fig)
