@@ -34,6 +34,8 @@ def test_run_writes_every_output(tmp_path):
     final = meta["final"]
     assert final["n_triangles"] >= 4000 and final["stopped_by"] == "until_triangles"
     assert sum(final["counts_by_size_order"]) == final["n_triangles"]
+    saved = fractalcrush.Sample.load(out / "checkpoint.fcs")
+    assert final["counts_by_size_order"] == saved.counts_by_order().tolist()
     assert final["fractal_dimension"]["is_fractal"] is True
     assert 0 < final["fractal_dimension"]["dimension"] <= 2
     with open(out / "history.csv") as fh:

@@ -918,7 +918,7 @@ def _final(sample, history, derived: dict, stopped_by: str) -> dict:
         "passes": int(history.passes.sum()),
         "stopped_by": stopped_by,
         "stress": float(history.stress[-1]) if n else None,
-        "counts_by_size_order": [int(v) for v in sample.counts_by_order()],
+        "counts_by_size_order": _final_counts(sample, history),
         "fractal_dimension": {
             "is_fractal": fit.is_fractal,
             "reason": fit.reason,
@@ -941,6 +941,14 @@ def _final(sample, history, derived: dict, stopped_by: str) -> dict:
         },
         "increments_at_max_passes": int(history.hit_max_passes.sum()),
     }
+
+
+def _final_counts(sample, history) -> list[int]:
+    """Triangles per size order at the end, from the history (its cost does not grow with the
+    triangles) when it has increments, else from the sample (before any, the grid)."""
+    counts = history.counts(-1) if len(history) else sample.counts_by_order()
+    last = int(np.flatnonzero(counts)[-1]) + 1 if counts.any() else 1
+    return [int(v) for v in counts[:last]]
 
 
 def _print_summary(sample, run: dict, out: Path) -> None:

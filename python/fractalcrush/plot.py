@@ -180,7 +180,8 @@ def _colour_scale(color_by: str, cmap: Any, lo: int, hi: int):
     from matplotlib.colors import BoundaryNorm, LogNorm
 
     if color_by == "size":
-        cm = matplotlib.colormaps[cmap or "viridis"] if not hasattr(cmap, "N") else cmap
+        # turbo: neighbouring orders get distinct hues even with 20-30 orders present
+        cm = matplotlib.colormaps[cmap or "turbo"] if not hasattr(cmap, "N") else cmap
         cm = cm.resampled(hi - lo + 1)
         norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), cm.N)
         return cm, norm, r"size order $r$   ($d/d_0 = 2^{-r/2}$)"
@@ -260,7 +261,7 @@ def fracture_pattern(
         per order. "coordination": by the co-ordination number ``C`` on a log colour scale (a
         few large survivors reach C of a few hundred while most triangles have 3 to 6).
     cmap : colormap or name, optional
-        Defaults: "viridis" for size, "plasma" for coordination.
+        Defaults: "turbo" for size, "plasma" for coordination.
     linewidth, edgecolor, facecolor
         Vector drawing: edges (black; 0.15 pt, or 0.05 pt when coloured) and the face colour
         used when ``color_by`` is None. Raster drawing: ``linewidth`` is that of the initial
@@ -385,7 +386,7 @@ def figure12(sample: Sample, fig: Figure | None = None, **kw: Any) -> Figure:
         f"m = {sample.m:g}, a = {sample.a:g}, seed {sample.seed}: {state}"
     )
     if raster:
-        title += "\n(one pixel per cell: the finest size order under it)"
+        title += "\n(a picture: each pixel shows the finest size order under it)"
     ax.set_title(title, fontsize="medium")
     return fig
 
