@@ -124,45 +124,65 @@ pub fn rasterise(
     let (wf, hf) = (width as f64, height as f64);
     let base = i64::from(2 * tree.n() + 1);
     let mut leaves = 0u64;
-    // Depth-first from the master: (element, [R, A, B] in units of h).
-    let mut stack: Vec<(u32, [Pt; 3])> = Vec::new();
-    try_grow(&mut stack, 256)?;
-    stack.push((MASTER, [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]));
-    while let Some((t, [r, a, b])) = stack.pop() {
-        let px = [to_px(r), to_px(a), to_px(b)];
-        let (lo_x, hi_x) = min_max(px[0][0], px[1][0], px[2][0]);
-        let (lo_y, hi_y) = min_max(px[0][1], px[1][1], px[2][1]);
-        if hi_x < 0.0 || lo_x > wf || hi_y < 0.0 || lo_y > hf {
-            continue; // nothing of this triangle, nor of its descendants, is in the window
-        }
-        match tree.flag(t) {
-            SPLIT => {
-                let c0 = tree.child0(t);
-                tree.prefetch(c0);
-                let m = [(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5];
-                if stack.len() == stack.capacity() {
-                    let extra = stack.len();
-                    try_grow(&mut stack, extra)?;
-                }
-                stack.push((c0 + 1, [m, r, a]));
-                stack.push((c0, [m, b, r]));
+    // Depth-first from the master, (element, [R, A, B] in units of h), on LANES stacks taken
+    // in turn: each step's record was asked for (prefetched) when it was pushed, LANES steps
+    // earlier, so the walk waits on LANES cache misses at once rather than one after another
+    // (a walk of 10^8 triangles is bound by those misses). A lane that runs dry takes the
+    // oldest entry (the largest pending subtree) of the longest lane.
+    let mut lanes: Vec<Vec<(u32, [Pt; 3])>> = Vec::new();
+    try_grow(&mut lanes, LANES)?;
+    for _ in 0..LANES {
+        let mut lane = Vec::new();
+        try_grow(&mut lane, 64)?;
+        lanes.push(lane);
+    }
+    lanes[0].push((MASTER, [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]));
+    let mut idle = 0;
+    while idle < LANES {
+        idle = 0;
+        for k in 0..LANES {
+            let Some((t, [r, a, b])) = lanes[k].pop().or_else(|| steal(&mut lanes)) else {
+                idle += 1;
+                continue;
+            };
+            let px = [to_px(r), to_px(a), to_px(b)];
+            let (lo_x, hi_x) = min_max(px[0][0], px[1][0], px[2][0]);
+            let (lo_y, hi_y) = min_max(px[0][1], px[1][1], px[2][1]);
+            if hi_x < 0.0 || lo_x > wf || hi_y < 0.0 || lo_y > hf {
+                continue; // nothing of this triangle, nor of its descendants, is in the window
             }
-            IN_SAMPLE => {
-                leaves += 1;
-                let order = i64::from(tree.depth(t)) - base;
-                let key = ((order.max(0) as u64 + 1) << 32) | u64::from(tree.coordination_of(t));
-                let claimed = cover(&mut keys, width, height, &px, key);
-                if !claimed {
-                    // No pixel centre inside: the pixel holding the centroid.
-                    let cx = (px[0][0] + px[1][0] + px[2][0]) / 3.0;
-                    let cy = (px[0][1] + px[1][1] + px[2][1]) / 3.0;
-                    if (0.0..wf).contains(&cx) && (0.0..hf).contains(&cy) {
-                        let slot = &mut keys[cy as usize * width + cx as usize];
-                        *slot = (*slot).max(key);
+            match tree.flag(t) {
+                SPLIT => {
+                    let c0 = tree.child0(t);
+                    tree.prefetch(c0);
+                    tree.prefetch(c0 + 1);
+                    let m = [(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5];
+                    let lane = &mut lanes[k];
+                    if lane.capacity() - lane.len() < 2 {
+                        let extra = lane.len().max(2);
+                        try_grow(lane, extra)?;
+                    }
+                    lane.push((c0 + 1, [m, r, a]));
+                    lane.push((c0, [m, b, r]));
+                }
+                IN_SAMPLE => {
+                    leaves += 1;
+                    let order = i64::from(tree.depth(t)) - base;
+                    let key =
+                        ((order.max(0) as u64 + 1) << 32) | u64::from(tree.coordination_of(t));
+                    let claimed = cover(&mut keys, width, height, &px, key);
+                    if !claimed {
+                        // No pixel centre inside: the pixel holding the centroid.
+                        let cx = (px[0][0] + px[1][0] + px[2][0]) / 3.0;
+                        let cy = (px[0][1] + px[1][1] + px[2][1]) / 3.0;
+                        if (0.0..wf).contains(&cx) && (0.0..hf).contains(&cy) {
+                            let slot = &mut keys[cy as usize * width + cx as usize];
+                            *slot = (*slot).max(key);
+                        }
                     }
                 }
+                _ => {} // outside the sample
             }
-            _ => {} // outside the sample
         }
     }
     let mut values: Vec<i32> = Vec::new();
@@ -178,6 +198,19 @@ pub fn rasterise(
         values,
         leaves,
     })
+}
+
+/// Stacks walked in turn (see [`rasterise`]).
+const LANES: usize = 16;
+
+/// The oldest entry of the longest lane (at least two entries), for a lane that ran dry.
+fn steal(lanes: &mut [Vec<(u32, [Pt; 3])>]) -> Option<(u32, [Pt; 3])> {
+    let (k, len) = lanes
+        .iter()
+        .enumerate()
+        .map(|(k, l)| (k, l.len()))
+        .max_by_key(|&(_, len)| len)?;
+    (len >= 2).then(|| lanes[k].remove(0))
 }
 
 fn min_max(a: f64, b: f64, c: f64) -> (f64, f64) {

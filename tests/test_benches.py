@@ -80,3 +80,19 @@ def test_presets():
     assert set(fc.PRESETS) == {"paper-1997", "recommended", "quenched"}
     with pytest.raises(ValueError, match="preset"):
         Sample.from_preset("fastest")
+
+
+def test_large_run_prints_its_tables(tmp_path):
+    r = subprocess.run(
+        [sys.executable, os.path.join(BENCHES, "large_run.py"), "--sizes", "5000"]
+        + ["--samplers", "classes", "--keep", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    rows = [ln for ln in r.stdout.splitlines() if ln.startswith("| classes |")]
+    assert len(rows) == 4  # printed as it came, then in each of the three tables
+    cells = rows[1].strip("|").split("|")
+    assert float(cells[2]) > 0 and float(cells[3]) >= float(cells[2])  # whole run ≥ compression
+    assert {"figure12.png", "figure13.png", "run.json"} <= set(os.listdir(tmp_path / "classes-5e+03"))
