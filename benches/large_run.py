@@ -108,8 +108,8 @@ def main() -> None:
             tri = meta["final"]["n_triangles"]
             comp = t["compression_s"]
             rows.append(
-                f"| {kind} | {tri:.3g} | {comp:.1f} | {whole:.1f} | {whole / comp:.2f} "
-                f"| {peak / 1e6:,.0f} | {alone['seconds']:.1f} | {alone['peak'] / 1e6:,.0f} "
+                f"| {kind} | {tri:.3g} | {comp:.3g} | {whole:.3g} | {whole / comp:.2f} "
+                f"| {peak / 1e6:,.0f} | {alone['seconds']:.3g} | {alone['peak'] / 1e6:,.0f} "
                 f"| {peak / alone['peak']:.2f} | {peak / tri:.1f} |"
             )
             stages.append(
