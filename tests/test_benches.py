@@ -95,4 +95,5 @@ def test_large_run_prints_its_tables(tmp_path):
     assert len(rows) == 4  # printed as it came, then in each of the three tables
     cells = rows[1].strip("|").split("|")
     assert float(cells[2]) > 0 and float(cells[3]) >= float(cells[2])  # whole run ≥ compression
-    assert {"figure12.png", "figure13.png", "run.json"} <= set(os.listdir(tmp_path / "classes-5e+03"))
+    kept = set(os.listdir(tmp_path / "classes-5e+03"))
+    assert {"figure12.png", "figure13.png", "run.json"} <= kept
