@@ -157,14 +157,6 @@ pub fn coordination_of_child(
     count + u32::from(base_or_left)
 }
 
-/// [`coordination`] of in-sample leaf `t` with the early stop of [`search_child`] (the same
-/// answer, provably: see there), for computing every leaf's number at once.
-pub fn coordination_early(tree: &Tree, t: u32, scratch: &mut Scratch) -> u32 {
-    let Scratch { digits, chain } = scratch;
-    chain.start(tree, tree.parent(t));
-    coordination_of_child(tree, (t, tree.digit(t)), chain, digits)
-}
-
 /// [`affected_triangle`] for the triangle whose walk is `walk` (started at it), reading its
 /// ancestors from the shared walk.
 pub fn affected_from(tree: &Tree, walk: &mut Ancestors, digit_buffer: &mut Vec<u8>) -> Option<u32> {
