@@ -1,13 +1,14 @@
 """The paper's next scenes, measured (docs/scenes.md): the wall effect its discussion worried
-about (walls against wrap-around boundaries), explicit voids against the dense scene, and the
-speed-up of a = 0, where the engine keeps no co-ordination.
+about (walls against wrap-around boundaries), explicit voids against the dense scene, a mélange
+of two materials against each alone, and the speed-up of a = 0, where the engine keeps no
+co-ordination.
 
     python benches/scenes.py --out docs            # 20 seeds, 130,000 triangles, 10^6 and 10^7
     python benches/scenes.py --quick    # 3 seeds, 5,000 triangles, 10^5, into fractalcrush-out/
 
-Writes ``scenes.md`` (the tables) and ``scenes.png`` (Figure 12 of one seed of each scene and
-the size distributions) into the folder given by ``--out`` (``fractalcrush-out`` unless
-given), and prints the tables.
+Writes ``scenes.md`` (the tables), ``scenes.png`` (Figure 12 of one seed of each scene and
+the size distributions) and ``melange.png`` (the mélange's Figure 12 and size distributions)
+into the folder given by ``--out`` (``fractalcrush-out`` unless given), and prints the tables.
 
 Definitions. A triangle "touches a side" when one of its edges lies on x = 0, x = W, y = 0 or
 y = H (the same triangles on walls and on a torus). "Broken" initial triangles: those of the
@@ -144,6 +145,81 @@ def voids(seeds: int, n: int) -> tuple[list[str], dict]:
     return rows, kept
 
 
+#: The mélange: a checkerboard of two materials, per square [x, y] (x from the left, y from the
+#: base); the square at the bottom-left corner has the first.
+CHECKER = np.indices((5, 5)).sum(axis=0) % 2
+MATERIALS = {"A": {"m": 5.0, "a": 4.0}, "B": {"m": 10.0, "a": 1.0}}
+MELANGE = {
+    "m = 5, a = 4 alone": MATERIALS["A"],
+    "m = 10, a = 1 alone": MATERIALS["B"],
+    "checkerboard of both": {
+        k: np.where(CHECKER, MATERIALS["B"][k], MATERIALS["A"][k]) for k in ("m", "a")
+    },
+}
+
+
+def melange(seeds: int, n: int) -> tuple[list[str], dict]:
+    """The checkerboard against each pure material: D, U_c and the final stress, and in the
+    checkerboard the fragments per initial triangle of each material."""
+    rows = []
+    kept = {}
+    for name, kw in MELANGE.items():
+        ds, ucs, sig, frag = [], [], [], {0: [], 1: []}
+        for seed in range(seeds):
+            s = Sample(seed=seed, **kw)
+            h = s.compress(until_triangles=n)
+            fit = h.fractal_dimension()
+            if fit.is_fractal:  # (a slope outside a fractal range means nothing)
+                ds.append(fit.dimension)
+            ucs.append(float(h.uniformity_coefficient()[-1]))
+            sig.append(float(h.stress[-1] / s.initial_stress()))
+            if len(s.materials) > 1:
+                per_leaf = np.bincount(s.material[s.leaves()], minlength=2)
+                per_initial = np.bincount(s.material_map, minlength=2)
+                for k in (0, 1):  # 0: m = 5, a = 4; 1: m = 10, a = 1
+                    index = [mat.m for mat in s.materials].index(MATERIALS["AB"[k]]["m"])
+                    frag[k].append(float(per_leaf[index] / per_initial[index]))
+            if seed == 0:
+                kept[name] = (s, h)
+        split = " | ".join(_interval(frag[k]) if frag[k] else "–" for k in (0, 1))
+        d = f"{_interval(ds)} ({len(ds)} of {seeds} fractal)" if ds else f"none of {seeds} fractal"
+        rows.append(f"| {name} | {d} | {_interval(ucs)} | {_interval(sig)} | {split} |")
+    return rows, kept
+
+
+def melange_figure(kept: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(15, 7), layout="constrained")
+    s, _h = kept["checkerboard of both"]
+    plot.fracture_pattern(s, ax=left, linewidth=0.1)
+    side = s.d0
+    for x, y in zip(*np.nonzero(CHECKER), strict=True):
+        left.add_patch(
+            Rectangle((x * side, y * side), side, side, fill=False, ec="tab:red", lw=1.5)
+        )
+    left.set_title(
+        f"checkerboard, seed 0: {s.n_in_sample:,} triangles; squares outlined in red: "
+        "m = 10, a = 1, the others m = 5, a = 4",
+        fontsize="medium",
+    )
+    for name, (_s, h) in kept.items():
+        d, p = h.percent_larger_by_number()
+        right.plot(d / h.d0, p, "o-", ms=3, label=f"{name} (seed 0)")
+    right.set_xscale("log")
+    right.set_yscale("log")
+    right.set_xlabel("$d/d_0$")
+    right.set_ylabel("percentage by number larger than $d$ (%)")
+    right.set_title(f"size distributions at {s.n_in_sample:,} triangles", fontsize="medium")
+    right.legend()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 ONE_RUN = r"""
 import json, sys, time
 from fractalcrush import Sample
@@ -227,8 +303,10 @@ def main() -> None:
     t0 = time.perf_counter()
     wall_rows, walls = wall_effect(seeds, n)
     void_rows, holes = voids(seeds, n)
+    melange_rows, mixed = melange(seeds, n)
     speed_rows = speed(sizes, repeats)
     figure(walls, holes, os.path.join(out, "scenes.png"))
+    melange_figure(mixed, os.path.join(out, "melange.png"))
     text = f"""# The paper's next scenes, measured
 
 Made by `python benches/scenes.py --out docs` ({seeds} seeds of the paper's scene, 5 × 5,
@@ -249,6 +327,33 @@ e is the void ratio with K = 5·10^−4 σ0 and e0 = 0.7, the explicit voids inc
 | scene | D | e at the end | e, grains only | final σ/σ0 |
 |---|---|---|---|---|
 {chr(10).join(void_rows)}
+
+## A mélange: a checkerboard of two materials
+
+The discussion's second scene: the 25 squares alternate between m = 5, a = 4 (the paper's
+material, the square at the bottom-left corner among them) and m = 10, a = 1, both triangles
+of a square alike (`Sample(m=map, a=map)` with i × j maps; in a scene file, `[materials]`
+and `material_map`). Each run stops at {n:,} triangles like the others; the stress is given
+in units of the first stress σ_1 of each run (the checkerboard's is the weaker material's, so
+its σ_1 is that of m = 5).
+
+| scene | D | U_c | final σ/σ_1 | fragments per initial triangle, m = 5, a = 4 | … m = 10, a = 1 |
+|---|---|---|---|---|---|
+{chr(10).join(melange_rows)}
+
+How to read it. m = 10, a = 1 alone is a narrow strength distribution with little cushioning by
+neighbours: its grains break nearly all together, size order after size order, so its
+distribution is a steep front, not a power law (no seed has a fractal range; its stress is the
+same increment for every seed). In the checkerboard the two materials do not meet in between:
+the m = 10 squares take nearly all the fragments and crush to that front while the m = 5
+squares, cushioned (a = 4) and broader in strength, stay coarse, and the sum of the two
+populations is no power law either (a D fitted to it would mean nothing, so the table gives
+none). Its uniformity coefficient is large again, near that of m = 5 alone, because the two
+ends of the grading lie in different materials: the m = 10 squares (12 of the 25, all fine)
+hold d10 and the coarse m = 5 squares d60. A mélange is thus a mixture of its materials'
+distributions, each formed in its own squares at the common stress, and not a new fractal.
+
+![the mélange](melange.png)
 
 ## What a = 0 saves: no co-ordination kept
 

@@ -22,10 +22,27 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Binomial, Distribution};
 
 use crate::error::{push_grow, try_grow, Error, Result};
+use crate::material::Materials;
 use crate::outcome::PassOutcome;
 use crate::split::Sample;
 use crate::tree::{Tree, IN_SAMPLE};
-use crate::weibull::Weibull;
+
+/// A class: (material, size order r, co-ordination C), packed into one word as
+/// `material · 2^48 + r · 2^32 + C` (r < 2^16: strings have at most 65,535 digits), so that
+/// the map compares one integer and orders classes as the triple does. With one material
+/// (index 0) the classes, their order and so the random choices are the (r, C) classes of the
+/// paper's scene.
+type Key = u64;
+
+#[inline]
+fn pack(k: u8, r: u32, c: u32) -> Key {
+    (u64::from(k) << 48) | (u64::from(r) << 32) | u64::from(c)
+}
+
+#[inline]
+fn unpack(key: Key) -> (u8, u32, u32) {
+    ((key >> 48) as u8, ((key >> 32) & 0xffff) as u32, key as u32)
+}
 
 #[derive(Debug, Clone, Default, PartialEq)]
 struct Class {
@@ -33,11 +50,11 @@ struct Class {
     entries: Vec<u32>,
 }
 
-/// Members of every (size order, co-ordination) class of in-sample triangles.
+/// Members of every (material, size order, co-ordination) class of in-sample triangles.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ClassBuckets {
     /// Ordered map, so that classes are visited in the same order on every machine.
-    classes: BTreeMap<(u32, u32), Class>,
+    classes: BTreeMap<Key, Class>,
     entries: u64,
     live: u64,
     /// (elements, triangles) of the tree the buckets describe; a tree split by other means
@@ -74,8 +91,12 @@ impl ClassBuckets {
         Ok(())
     }
 
-    fn key(tree: &Tree, t: u32) -> (u32, u32) {
-        (tree.size_order(t) as u32, tree.coordination_of(t))
+    fn key(tree: &Tree, t: u32) -> Key {
+        pack(
+            tree.material(t),
+            tree.size_order(t) as u32,
+            tree.coordination_of(t),
+        )
     }
 
     fn insert(&mut self, tree: &Tree, t: u32) -> Result<()> {
@@ -92,8 +113,9 @@ impl ClassBuckets {
     /// `t`'s co-ordination just rose by one: it leaves class (r, C − 1) (its entry there
     /// goes stale) and joins (r, C).
     fn moved_up(&mut self, tree: &Tree, t: u32) -> Result<()> {
-        let (r, c) = Self::key(tree, t);
-        if let Some(old) = self.classes.get_mut(&(r, c - 1)) {
+        let key = Self::key(tree, t);
+        // (C ≥ 1 after a rise, so key − 1 is the same material and size order at C − 1)
+        if let Some(old) = self.classes.get_mut(&(key - 1)) {
             old.live -= 1;
         }
         self.live -= 1;
@@ -101,7 +123,8 @@ impl ClassBuckets {
     }
 
     fn compact(&mut self, tree: &Tree) {
-        for (&(_, c), class) in self.classes.iter_mut() {
+        for (&key, class) in self.classes.iter_mut() {
+            let c = unpack(key).2;
             class
                 .entries
                 .retain(|&t| tree.flag(t) == IN_SAMPLE && tree.coordination_of(t) == c);
@@ -138,13 +161,15 @@ impl ClassBuckets {
         self.entries
     }
 
-    /// The per-class part of the saved state, in class order: (r, C, live, entries kept).
+    /// The per-class part of the saved state, in class order: (material · 2^32 + r, C, live,
+    /// entries kept). With one material the first column is r, as before materials.
     pub fn export_classes(&self) -> Vec<[u64; 4]> {
         self.classes
             .iter()
-            .map(|(&(r, c), class)| {
+            .map(|(&key, class)| {
+                let (k, r, c) = unpack(key);
                 [
-                    u64::from(r),
+                    (u64::from(k) << 32) | u64::from(r),
                     u64::from(c),
                     class.live,
                     class.entries.len() as u64,
@@ -171,7 +196,7 @@ impl ClassBuckets {
     }
 
     /// Rebuild from saved lists: `classes` as [`ClassBuckets::export_classes`] gives them
-    /// (r, C, live, number of entries), `entries` concatenated. Checked in full against the
+    /// (material · 2^32 + r, C, live, number of entries), `entries` concatenated. Checked in full against the
     /// tree: classes in strictly increasing order, every entry an element of the tree, each
     /// class's live count equal to its entries that are in-sample triangles of that class, no
     /// triangle live twice, and every in-sample triangle live once. Stale entries (triangles
@@ -193,11 +218,16 @@ impl ClassBuckets {
         try_grow(&mut seen, tree.len().div_ceil(64))?;
         seen.resize(tree.len().div_ceil(64), 0);
         let mut b = ClassBuckets::default();
-        let mut previous: Option<(u32, u32)> = None;
+        let mut previous: Option<Key> = None;
         let mut offset = 0usize;
         for &[r, c, live, size] in classes {
-            let key = match (u32::try_from(r), u32::try_from(c)) {
-                (Ok(r), Ok(c)) => (r, c),
+            // r below 2^16: a string has at most 65,535 digits
+            let key = match (
+                u8::try_from(r >> 32),
+                u16::try_from(r & 0xffff_ffff),
+                u32::try_from(c),
+            ) {
+                (Ok(k), Ok(r), Ok(c)) => pack(k, u32::from(r), c),
                 _ => return Err(bad(format!("class ({r}, {c}) out of range"))),
             };
             if previous.is_some_and(|p| p >= key) {
@@ -257,7 +287,7 @@ pub fn classes_pass(
     sample: &mut Sample,
     buckets: &mut ClassBuckets,
     rng: &mut ChaCha8Rng,
-    weibull: &Weibull,
+    materials: &Materials,
     sigma: f64,
     max_triangles: u64,
 ) -> Result<PassOutcome> {
@@ -269,12 +299,15 @@ pub fn classes_pass(
     };
     let mut counts = Vec::with_capacity(buckets.classes.len());
     let mut total = 0u64;
-    for (&(r, c), class) in buckets.classes.iter() {
+    for (&key, class) in buckets.classes.iter() {
+        let (k, r, c) = unpack(key);
         if class.live == 0 {
             counts.push(0);
             continue;
         }
-        let q = weibull.fracture_probability(i64::from(r), c, sigma);
+        let q = materials
+            .get(k)
+            .fracture_probability(i64::from(r), c, sigma);
         let k = if q >= 1.0 {
             class.live
         } else if q <= 0.0 {
@@ -295,7 +328,8 @@ pub fn classes_pass(
     let mut selected = Vec::new();
     try_grow(&mut selected, total as usize)?;
     let mut stale = 0u64;
-    for ((&(_, c), class), &k) in buckets.classes.iter_mut().zip(&counts) {
+    for ((&key, class), &k) in buckets.classes.iter_mut().zip(&counts) {
+        let c = unpack(key).2;
         let mut chosen = 0;
         while chosen < k {
             let pos = rng.random_range(0..class.entries.len());

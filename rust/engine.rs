@@ -16,6 +16,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::classes::{classes_pass, ClassBuckets};
 use crate::error::{Error, Result};
+use crate::material::Materials;
 use crate::outcome::{IncrementOutcome, PassOutcome};
 use crate::paper::{paper_pass, LeafList};
 use crate::quenched::{batch_increment, Quenched};
@@ -87,6 +88,10 @@ pub struct Config {
     pub boundary: String,
     /// Positions (in the order of the new grid's leaves) of initial triangles that are voids.
     pub voids: Vec<i64>,
+    /// Per-triangle materials: `(m, a, σ0)` of each initial triangle, in the order of the new
+    /// grid's leaves (voids included, their values unused); empty for `m`, `a`, `sigma0`
+    /// above everywhere. When given, the scalars are not read.
+    pub materials: Vec<[f64; 3]>,
 }
 
 impl Default for Config {
@@ -108,6 +113,7 @@ impl Default for Config {
             stepping: None,
             boundary: "walls".into(),
             voids: Vec::new(),
+            materials: Vec::new(),
         }
     }
 }
@@ -214,7 +220,7 @@ pub struct Compressed {
 #[derive(Debug, Clone)]
 pub struct Engine {
     pub(crate) sample: Sample,
-    pub(crate) weibull: Weibull,
+    pub(crate) materials: Materials,
     pub(crate) rng: ChaCha8Rng,
     pub(crate) mode: Mode,
     pub(crate) stepping: Stepping,
@@ -228,7 +234,7 @@ pub struct Engine {
 impl Engine {
     /// A new sample: the initial grid with its co-ordination numbers, every parameter checked.
     pub fn new(config: &Config) -> Result<Engine> {
-        let (weibull, stepping, seed) = check_config(config)?;
+        let (materials, map, stepping, seed) = check_config(config)?;
         let (i, j) = config.grid;
         let side = |name, v: i64| integer(name, v, 1, u64::from(crate::tree::MAX_GRID_SIDE));
         let (i, j) = (
@@ -237,11 +243,12 @@ impl Engine {
         );
         let voids = void_positions(&config.voids)?;
         let boundary = Boundary::parse(&config.boundary)?;
-        let sample = Sample::build(i, j, &voids, boundary, keeps_coordination(&weibull))?;
-        let mode = make_mode(config, &sample, &weibull, seed)?;
+        let tracking = materials.keeps_coordination();
+        let sample = Sample::build(i, j, &voids, &map, boundary, tracking)?;
+        let mode = make_mode(config, &sample, &materials, seed)?;
         Ok(Engine {
             sample,
-            weibull,
+            materials,
             rng: ChaCha8Rng::seed_from_u64(seed),
             mode,
             stepping,
@@ -257,8 +264,9 @@ impl Engine {
     pub fn tree(&self) -> &crate::tree::Tree {
         self.sample.tree()
     }
-    pub fn weibull(&self) -> &Weibull {
-        &self.weibull
+    /// The materials: eq. (1)'s parameters, one set per material ([`crate::material`]).
+    pub fn materials(&self) -> &Materials {
+        &self.materials
     }
     pub fn stepping(&self) -> &Stepping {
         &self.stepping
@@ -277,10 +285,22 @@ impl Engine {
         self.record.as_ref()
     }
 
-    /// The first stress of a compression: an initial triangle (`d = d0`, `C = 3`) survives it
-    /// with probability `initial_survival`, `σ0 (ln(1/Ps))^(1/m)`.
+    /// The first stress of a compression: the weakest initial triangle (`d = d0`, `C = 3`)
+    /// survives it with probability `initial_survival`, `σ0 (ln(1/Ps))^(1/m)` (the least over
+    /// the materials of the initial triangles that are not voids).
     pub fn initial_stress(&self) -> Result<f64> {
-        self.weibull.initial_stress(self.stepping.initial_survival)
+        let tree = self.sample.tree();
+        // Initial triangles in the sample or split since (a void is DISCARDED: it never
+        // breaks).
+        let mut present = [false; crate::material::MAX_MATERIALS];
+        for t in 0..tree.initial_elements() {
+            let initial = tree.size_order(t) == 0;
+            if initial && matches!(tree.flag(t), crate::tree::IN_SAMPLE | crate::tree::SPLIT) {
+                present[tree.material(t) as usize] = true;
+            }
+        }
+        self.materials
+            .initial_stress(self.stepping.initial_survival, &present)
     }
 
     /// The stress of the next increment: `σ_1 · factor^k` after `k` complete increments.
@@ -297,9 +317,9 @@ impl Engine {
 
     /// With quenched strengths, `σ_c` of the weakest in-sample triangle (the next event).
     pub fn next_critical_stress(&mut self) -> Result<f64> {
-        let (tree, weibull) = (self.sample.tree(), &self.weibull);
+        let (tree, materials) = (self.sample.tree(), &self.materials);
         match &mut self.mode {
-            Mode::Events(q) | Mode::Batches(q) => q.next_critical_stress(tree, weibull),
+            Mode::Events(q) | Mode::Batches(q) => q.next_critical_stress(tree, materials),
             _ => Err(not_quenched()),
         }
     }
@@ -317,7 +337,7 @@ impl Engine {
         let tree = self.sample.tree();
         tree.check_in_sample(t)?;
         let q = self.mode.quenched().ok_or_else(not_quenched)?;
-        Ok(q.critical_stress(tree, &self.weibull, t))
+        Ok(q.critical_stress(tree, &self.materials, t))
     }
 
     /// Bytes held by the sampler's or the event queue's own lists (capacity).
@@ -408,10 +428,10 @@ impl Engine {
     }
 
     fn one_pass(&mut self, sigma: f64, max_triangles: u64) -> Result<PassOutcome> {
-        let (sample, rng, weibull) = (&mut self.sample, &mut self.rng, &self.weibull);
+        let (sample, rng, materials) = (&mut self.sample, &mut self.rng, &self.materials);
         match &mut self.mode {
-            Mode::Paper(l) => paper_pass(sample, l, rng, weibull, sigma, max_triangles),
-            Mode::Classes(b) => classes_pass(sample, b, rng, weibull, sigma, max_triangles),
+            Mode::Paper(l) => paper_pass(sample, l, rng, materials, sigma, max_triangles),
+            Mode::Classes(b) => classes_pass(sample, b, rng, materials, sigma, max_triangles),
             Mode::Events(_) | Mode::Batches(_) => Err(not_quenched()),
         }
     }
@@ -435,7 +455,7 @@ impl Engine {
         } = self.stepping;
         match &mut self.mode {
             Mode::Events(q) => {
-                let ev = q.advance(&mut self.sample, &self.weibull, sigma, max_triangles)?;
+                let ev = q.advance(&mut self.sample, &self.materials, sigma, max_triangles)?;
                 Ok(IncrementOutcome {
                     passes: 0,
                     splits: ev.splits,
@@ -447,7 +467,7 @@ impl Engine {
             Mode::Batches(q) => batch_increment(
                 q,
                 &mut self.sample,
-                &self.weibull,
+                &self.materials,
                 sigma,
                 max_passes,
                 max_triangles,
@@ -648,9 +668,22 @@ fn not_quenched() -> Error {
     )
 }
 
-/// Check every parameter of `config` but the grid: (Weibull, stepping, seed).
-pub(crate) fn check_config(config: &Config) -> Result<(Weibull, Stepping, u64)> {
-    let weibull = Weibull::new(config.m, config.a, config.sigma0)?;
+/// Check every parameter of `config` but the grid: (materials, the material of each initial
+/// triangle or empty for one material, stepping, seed).
+pub(crate) fn check_config(config: &Config) -> Result<(Materials, Vec<u8>, Stepping, u64)> {
+    let (materials, map) = if config.materials.is_empty() {
+        let weibull = Weibull::new(config.m, config.a, config.sigma0)?;
+        (Materials::uniform(weibull), Vec::new())
+    } else {
+        let (materials, map) = Materials::per_position(&config.materials)?;
+        // One material: the scalars' scene exactly, with nothing per triangle to keep.
+        let map = if materials.is_uniform() {
+            Vec::new()
+        } else {
+            map
+        };
+        (materials, map)
+    };
     let seed = u64::try_from(config.seed)
         .map_err(|_| Error::parameter("seed", "an integer in [0, 2^64 - 1]", config.seed))?;
     let initial_survival = real("initial_survival", config.initial_survival, 0.0, 1.0, true)?;
@@ -675,14 +708,7 @@ pub(crate) fn check_config(config: &Config) -> Result<(Weibull, Stepping, u64)> 
     };
     // (a first stress outside [1e-300, 1e300] is refused when a compression starts: eq. (1)
     // itself can still be evaluated for such a sample)
-    Ok((weibull, stepping, seed))
-}
-
-/// Whether the run keeps co-ordination numbers: only when eq. (1) reads them (a ≠ 0). With
-/// a = 0 every split skips the search (a scene pays only for what it uses); the numbers are
-/// computed when asked ([`Sample::coordination`]).
-pub(crate) fn keeps_coordination(weibull: &Weibull) -> bool {
-    weibull.a != 0.0
+    Ok((materials, map, stepping, seed))
 }
 
 /// The void positions of a scene, sorted; each must be a distinct position of an initial
@@ -710,7 +736,7 @@ pub(crate) fn void_positions(voids: &[i64]) -> Result<Vec<u32>> {
 pub(crate) fn make_mode(
     config: &Config,
     sample: &Sample,
-    weibull: &Weibull,
+    materials: &Materials,
     seed: u64,
 ) -> Result<Mode> {
     let quenched = match config.strength.as_str() {
@@ -755,8 +781,8 @@ pub(crate) fn make_mode(
                 "'continuous'",
             ))
         }
-        ("paper", true, "continuous") => Mode::Events(Quenched::new(tree, weibull, seed)?),
-        ("paper", true, _) => Mode::Batches(Quenched::new(tree, weibull, seed)?),
+        ("paper", true, "continuous") => Mode::Events(Quenched::new(tree, materials, seed)?),
+        ("paper", true, _) => Mode::Batches(Quenched::new(tree, materials, seed)?),
         _ => {
             return Err(Error::parameter(
                 "sampler",

@@ -11,6 +11,8 @@
 //! - [`weibull`]: eq. (1), `Ps = exp(−(d/d0)² (σ/σ0)^m / (C−2)^a)`, in log space.
 //! - [`tree`]: the chronological arrays `P`, `C0`, `C1`, `Z`, `F` of "Representation of
 //!   triangles" (one 16-byte record per element) and the "Derivation of the initial grid".
+//! - [`material`]: per-triangle materials (the discussion's second scene): the distinct sets
+//!   of eq. (1)'s parameters, indexed by a byte of each element's record.
 //! - [`search`]: "Searching for adjacent triangles" (Stages 1–3) and the affected-triangle
 //!   routine of "Calculating the probabilities", with the corrections that make them agree with
 //!   geometry, plus a brute-force reference: queries that change nothing.
@@ -33,6 +35,7 @@ pub mod classes;
 pub mod engine;
 pub mod error;
 pub mod geometry;
+pub mod material;
 pub mod outcome;
 pub mod paper;
 pub mod quenched;

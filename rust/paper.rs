@@ -9,10 +9,10 @@ use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{try_grow, Result};
+use crate::material::Materials;
 use crate::outcome::PassOutcome;
 use crate::split::Sample;
 use crate::tree::{Tree, IN_SAMPLE};
-use crate::weibull::Weibull;
 
 /// A uniform variate on (0, 1) whose resolution near 0 is that of `f64` itself (not 2^−53): the
 /// selection test `v < 1 − Ps` then has probability `1 − Ps` even for fracture probabilities
@@ -40,39 +40,49 @@ pub fn uniform_fine(rng: &mut ChaCha8Rng) -> f64 {
     }
 }
 
-/// Fracture probabilities of the (size order, co-ordination) classes met in a pass, each
-/// evaluated once: eq. (1) depends on nothing else.
+/// Fracture probabilities of the (material, size order, co-ordination) classes met in a pass,
+/// each evaluated once: eq. (1) depends on nothing else.
 struct ClassTable<'w> {
-    weibull: &'w Weibull,
+    materials: &'w Materials,
     sigma: f64,
+    rows: usize,
     stride: usize,
     q: Vec<f64>,
 }
 
 impl<'w> ClassTable<'w> {
-    fn new(tree: &Tree, weibull: &'w Weibull, sigma: f64) -> Result<ClassTable<'w>> {
+    fn new(tree: &Tree, materials: &'w Materials, sigma: f64) -> Result<ClassTable<'w>> {
         let rows = tree.max_size_order().max(0) as usize + 1;
         let stride = tree.max_coordination() as usize + 1;
+        let cells = materials.len() * rows * stride;
         let mut q = Vec::new();
-        try_grow(&mut q, rows * stride)?;
-        q.resize(rows * stride, f64::NAN);
+        try_grow(&mut q, cells)?;
+        q.resize(cells, f64::NAN);
         Ok(ClassTable {
-            weibull,
+            materials,
             sigma,
+            rows,
             stride,
             q,
         })
     }
 
     #[inline]
-    fn get(&mut self, r: i64, c: u32) -> f64 {
-        let slot = &mut self.q[r as usize * self.stride + c as usize];
+    fn get(&mut self, (k, r, c): Class) -> f64 {
+        let at = (k as usize * self.rows + r as usize) * self.stride + c as usize;
+        let slot = &mut self.q[at];
         if slot.is_nan() {
-            *slot = self.weibull.fracture_probability(r, c, self.sigma);
+            *slot = self
+                .materials
+                .get(k)
+                .fracture_probability(i64::from(r), c, self.sigma);
         }
         *slot
     }
 }
+
+/// A triangle's class: (material, size order, co-ordination).
+type Class = (u8, u32, u32);
 
 /// A class code that names no entry of the table: the triangle's (r, C) is read from the
 /// tree.
@@ -84,7 +94,7 @@ const NO_CODE: u8 = u8::MAX;
 /// Codes that name a class of the table.
 const CODES: usize = NOT_LEAF as usize;
 
-/// One byte per element naming the (size order, co-ordination) class of each in-sample
+/// One byte per element naming the (material, size order, co-ordination) class of each in-sample
 /// triangle in a table of up to 254 classes (the commonest; [`ESCAPE`] for the rest), or
 /// [`NOT_LEAF`]. A pass reads this byte per element and a table of 254 probabilities computed
 /// once per pass, instead of each triangle's 16-byte record: eq. (1) depends on nothing else.
@@ -97,11 +107,14 @@ const CODES: usize = NOT_LEAF as usize;
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LeafList {
     class: Vec<u8>,
-    /// (r, C) of each code.
-    codes: Vec<(u32, u32)>,
-    /// Code of each (r, C) in `codes`, at `r * stride + C` (`NO_CODE` for the others).
+    /// (material, r, C) of each code.
+    codes: Vec<Class>,
+    /// Code of each class in `codes`, at `(r · materials + material) · stride + C`
+    /// (`NO_CODE` for the others).
     code_of: Vec<u8>,
     stride: usize,
+    /// Number of materials (the rows of `code_of` interleave them).
+    materials: usize,
     /// In-sample triangles coded [`ESCAPE`].
     escapes: u64,
     synced: (usize, u64),
@@ -109,7 +122,11 @@ pub struct LeafList {
 
 impl LeafList {
     /// Rebuild from `tree` if it changed since the codes were last used.
-    pub fn sync(&mut self, tree: &Tree) -> Result<()> {
+    pub fn sync(&mut self, tree: &Tree, materials: &Materials) -> Result<()> {
+        if self.materials != materials.len() {
+            self.materials = materials.len();
+            self.synced = (0, 0);
+        }
         if self.synced != (tree.len(), tree.n_in_sample()) {
             self.recode(tree)?;
             self.synced = (tree.len(), tree.n_in_sample());
@@ -121,20 +138,20 @@ impl LeafList {
     /// record: when the codes are built, and again only when the triangles outside the table
     /// pass 1/64 of the sample).
     fn recode(&mut self, tree: &Tree) -> Result<()> {
-        let mut counts: BTreeMap<(u32, u32), u64> = BTreeMap::new();
+        let mut counts: BTreeMap<Class, u64> = BTreeMap::new();
         for t in 0..tree.len() as u32 {
             if tree.flag(t) == IN_SAMPLE {
                 *counts.entry(class_of(tree, t)).or_default() += 1;
             }
         }
-        let mut by_count: Vec<((u32, u32), u64)> = counts.into_iter().collect();
+        let mut by_count: Vec<(Class, u64)> = counts.into_iter().collect();
         by_count.sort_by(|x, y| y.1.cmp(&x.1).then(x.0.cmp(&y.0)));
         self.codes = by_count.iter().take(CODES).map(|&(k, _)| k).collect();
         self.code_of.clear();
         self.stride = 0;
         for i in 0..self.codes.len() {
-            let (r, c) = self.codes[i];
-            *self.slot(r, c)? = i as u8;
+            let class = self.codes[i];
+            *self.slot(class)? = i as u8;
         }
         self.class.clear();
         try_grow(&mut self.class, tree.len())?;
@@ -151,9 +168,11 @@ impl LeafList {
         Ok(())
     }
 
-    /// `code_of`'s entry for (r, C), the table grown (and re-laid) to hold it.
-    fn slot(&mut self, r: u32, c: u32) -> Result<&mut u8> {
-        let (r, c) = (r as usize, c as usize);
+    /// `code_of`'s entry for a class, the table grown (and re-laid) to hold it.
+    fn slot(&mut self, (k, r, c): Class) -> Result<&mut u8> {
+        // One row per (size order, material): with one material, a row per size order.
+        let r = r as usize * self.materials.max(1) + k as usize;
+        let c = c as usize;
         if c >= self.stride || (r + 1) * self.stride > self.code_of.len() {
             // Rare: the largest order or co-ordination met grew. Room for some more of both.
             let stride = self.stride.max(c + 1 + c / 4).max(16);
@@ -176,9 +195,9 @@ impl LeafList {
 
     /// The code of in-sample triangle `t`'s class, assigning a free one if there is.
     fn code(&mut self, tree: &Tree, t: u32) -> Result<u8> {
-        let (r, c) = class_of(tree, t);
+        let class = class_of(tree, t);
         let code = self.codes.len();
-        let slot = self.slot(r, c)?;
+        let slot = self.slot(class)?;
         if *slot != NO_CODE {
             return Ok(*slot);
         }
@@ -186,7 +205,7 @@ impl LeafList {
             return Ok(ESCAPE); // every code taken
         }
         *slot = code as u8;
-        self.codes.push((r, c));
+        self.codes.push(class);
         Ok(code as u8)
     }
 
@@ -204,8 +223,12 @@ impl LeafList {
     }
 }
 
-fn class_of(tree: &Tree, t: u32) -> (u32, u32) {
-    (tree.size_order(t) as u32, tree.coordination_of(t))
+fn class_of(tree: &Tree, t: u32) -> Class {
+    (
+        tree.material(t),
+        tree.size_order(t) as u32,
+        tree.coordination_of(t),
+    )
 }
 
 /// One pass exactly as the paper: every in-sample triangle is selected with probability
@@ -217,22 +240,18 @@ pub fn paper_pass(
     sample: &mut Sample,
     leaves: &mut LeafList,
     rng: &mut ChaCha8Rng,
-    weibull: &Weibull,
+    materials: &Materials,
     sigma: f64,
     max_triangles: u64,
 ) -> Result<PassOutcome> {
     let tree = sample.tree();
-    leaves.sync(tree)?;
+    leaves.sync(tree, materials)?;
     if leaves.escapes > tree.n_in_sample() / 64 {
         leaves.recode(tree)?;
     }
-    let mut table = ClassTable::new(tree, weibull, sigma)?;
+    let mut table = ClassTable::new(tree, materials, sigma)?;
     // 1 − Ps of each coded class, once per pass (the same values as `table` gives).
-    let coded: Vec<f64> = leaves
-        .codes
-        .iter()
-        .map(|&(r, c)| table.get(i64::from(r), c))
-        .collect();
+    let coded: Vec<f64> = leaves.codes.iter().map(|&class| table.get(class)).collect();
     let mut selected = Vec::new();
     let mut outcome = PassOutcome {
         candidates: tree.n_in_sample(),
@@ -241,7 +260,7 @@ pub fn paper_pass(
     for (t, &code) in leaves.class.iter().enumerate() {
         let q = match code {
             NOT_LEAF => continue,
-            ESCAPE => table.get(tree.size_order(t as u32), tree.coordination_of(t as u32)),
+            ESCAPE => table.get(class_of(tree, t as u32)),
             _ => coded[code as usize],
         };
         // Selected if u > Ps, written as v < 1 − Ps with v = 1 − u, so that it is exact for
@@ -314,7 +333,8 @@ mod tests {
 
     #[test]
     fn class_codes_follow_every_split() {
-        let weibull = Weibull::new(5.0, 4.0, 1.0).unwrap();
+        let weibull = crate::weibull::Weibull::new(5.0, 4.0, 1.0).unwrap();
+        let materials = Materials::uniform(weibull);
         let mut sample = Sample::new(5, 5).unwrap();
         let mut leaves = LeafList::default();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -325,7 +345,7 @@ mod tests {
                 &mut sample,
                 &mut leaves,
                 &mut rng,
-                &weibull,
+                &materials,
                 sigma,
                 u64::MAX,
             )

@@ -129,6 +129,17 @@ fn scalars_from(d: &Bound<'_, PyDict>) -> R<BTreeMap<String, Scalar>> {
     Ok(out)
 }
 
+/// Remove `key` from `params` and convert it (absent: the default).
+fn take<'py, T: FromPyObject<'py> + Default>(params: &Bound<'py, PyDict>, key: &str) -> R<T> {
+    match params.get_item(key)? {
+        Some(v) => {
+            params.del_item(key)?;
+            v.extract()
+        }
+        None => Ok(T::default()),
+    }
+}
+
 /// Read-only views of the arrays handed to `from_state`, held while the engine reads them.
 enum Held<'py> {
     U8(PyReadonlyArray1<'py, u8>),
@@ -141,19 +152,16 @@ enum Held<'py> {
 impl Engine {
     /// A new sample from its parameters, by the names of `state_scalars` (grid_i, grid_j, m,
     /// a, sigma0, seed, initial_survival, factor, tolerance, max_passes, snapshot_every,
-    /// sampler, strength, stepping, boundary), and `voids`, a list of positions.
+    /// sampler, strength, stepping, boundary), `voids`, a list of positions, and `materials`,
+    /// a list of (m, a, sigma0) per initial triangle (or empty).
     #[new]
     fn new(py: Python<'_>, params: &Bound<'_, PyDict>) -> R<Self> {
         let params = params.copy()?;
-        let voids: Vec<i64> = match params.get_item("voids")? {
-            Some(v) => {
-                params.del_item("voids")?;
-                v.extract()?
-            }
-            None => Vec::new(),
-        };
+        let voids: Vec<i64> = take(&params, "voids")?;
+        let materials: Vec<(f64, f64, f64)> = take(&params, "materials")?;
         let mut config = config_from(&scalars_from(&params)?).map_err(to_py)?;
         config.voids = voids;
+        config.materials = materials.into_iter().map(|(m, a, s)| [m, a, s]).collect();
         let core = py.allow_threads(|| Core::new(&config)).map_err(to_py)?;
         Ok(Engine {
             core: Mutex::new(core),
@@ -271,6 +279,8 @@ impl Engine {
             "digits" => t.last_digits().map(ArrayBuf::U8),
             "flags" => t.flags().map(ArrayBuf::U8),
             "coordination" => c.sample().coordination().map(ArrayBuf::U32),
+            "materials" => t.materials().map(ArrayBuf::U8),
+            "initial_positions" => t.initial_positions().map(ArrayBuf::U32),
             "leaves" => t.leaves().map(ArrayBuf::U32),
             "void_elements" => Ok(ArrayBuf::U32(t.voids().iter().map(|v| v.1).collect())),
             "initial_triangles" => t.initial_triangles().map(ArrayBuf::U32),
@@ -407,12 +417,18 @@ impl Engine {
     fn next_critical_stress(&self) -> R<f64> {
         self.lock()?.next_critical_stress().map_err(to_py)
     }
-    /// (ln Ps, 1 − Ps) of eq. (1) for size order r, co-ordination c and stress σ.
-    fn survival(&self, r: i64, c: i64, sigma: f64) -> R<(f64, f64)> {
+    /// (ln Ps, 1 − Ps) of eq. (1) for size order r, co-ordination c and stress σ, in
+    /// material k.
+    fn survival(&self, r: i64, c: i64, sigma: f64, k: usize) -> R<(f64, f64)> {
         crate::weibull::check_stress("stress", sigma).map_err(to_py)?;
         let bad = || to_py(Error::parameter("c", "an integer in [3, 2^32 - 1]", c));
         let c = u32::try_from(c).ok().filter(|&c| c >= 3).ok_or_else(bad)?;
-        let w = *self.lock()?.weibull();
+        let engine = self.lock()?;
+        let list = engine.materials().list();
+        let allowed = format!("a material index in [0, {})", list.len());
+        let w = *list
+            .get(k)
+            .ok_or_else(|| to_py(Error::parameter("material", allowed, k)))?;
         Ok((
             w.log_survival(r, c, sigma),
             w.fracture_probability(r, c, sigma),

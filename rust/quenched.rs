@@ -6,6 +6,9 @@
 //! σ_c = σ0 · (x* (C − 2)^a / (d/d0)²)^(1/m),   ln σ_c = ln σ0 + (ln x* + a ln(C−2) + r ln 2)/m.
 //! ```
 //!
+//! With several materials ([`crate::material`]) `m`, `a` and `σ0` are the triangle's own; the
+//! threshold does not depend on them.
+//!
 //! A split never lowers anyone's co-ordination (only the affected triangle's rises, raising its
 //! `σ_c`), so the compression is exactly a sequence of events in increasing `σ_c`: take the
 //! weakest triangle, raise the stress to its `σ_c` if higher, split it; its children bring their
@@ -33,6 +36,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{push_grow, Result};
+use crate::material::Materials;
 use crate::outcome::{IncrementOutcome, PassOutcome};
 use crate::split::Sample;
 use crate::tree::{Tree, IN_SAMPLE};
@@ -135,11 +139,11 @@ fn bucket_of(log_sigma: f64) -> i64 {
 
 impl Quenched {
     /// Thresholds for `tree`'s triangles from `seed`, and a queue holding them all.
-    pub fn new(tree: &Tree, weibull: &Weibull, seed: u64) -> Result<Quenched> {
+    pub fn new(tree: &Tree, materials: &Materials, seed: u64) -> Result<Quenched> {
         // The strengths have a generator stream of their own (stream 1; passes use stream 0).
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(1);
-        Quenched::restore(tree, weibull, rng.next_u64(), 0.0)
+        Quenched::restore(tree, materials, rng.next_u64(), 0.0)
     }
 
     /// Key of any element: drawn for the initial grid's elements, derived below them.
@@ -163,14 +167,14 @@ impl Quenched {
     }
 
     /// `σ_c` of in-sample triangle `t` at its current co-ordination.
-    pub fn critical_stress(&self, tree: &Tree, weibull: &Weibull, t: u32) -> f64 {
-        libm::exp(self.log_sigma(tree, weibull, t, self.key_of(tree, t)))
+    pub fn critical_stress(&self, tree: &Tree, materials: &Materials, t: u32) -> f64 {
+        libm::exp(self.log_sigma(tree, materials, t, self.key_of(tree, t)))
     }
 
     #[inline]
-    fn log_sigma(&self, tree: &Tree, weibull: &Weibull, t: u32, key: u64) -> f64 {
+    fn log_sigma(&self, tree: &Tree, materials: &Materials, t: u32, key: u64) -> f64 {
         log_critical_stress(
-            weibull,
+            materials.of(tree, t),
             tree.size_order(t),
             tree.coordination_of(t),
             threshold(key),
@@ -181,7 +185,7 @@ impl Quenched {
     /// initial triangle (a depth-first walk carrying the key), so the cost is one step per
     /// element rather than a walk to the root per triangle. The order of insertion does not
     /// matter: the heap orders by (σ_c, index), a total order.
-    fn rebuild(&mut self, tree: &Tree, weibull: &Weibull) -> Result<()> {
+    fn rebuild(&mut self, tree: &Tree, materials: &Materials) -> Result<()> {
         self.heap.clear();
         self.buckets.clear();
         self.loaded = i64::MIN;
@@ -195,7 +199,7 @@ impl Quenched {
             stack.push((root, self.root_key(root)));
             while let Some((t, key)) = stack.pop() {
                 if tree.flag(t) == IN_SAMPLE {
-                    self.insert(tree, weibull, t, key)?;
+                    self.insert(tree, materials, t, key)?;
                 } else {
                     let c0 = tree.child0(t);
                     push_grow(&mut stack, (c0 + 1, child_key(key, 1)), 64)?;
@@ -212,8 +216,8 @@ impl Quenched {
         mix(self.seed_key ^ mix(u64::from(i) + 1))
     }
 
-    fn insert(&mut self, tree: &Tree, weibull: &Weibull, t: u32, key: u64) -> Result<()> {
-        let log_sigma = self.log_sigma(tree, weibull, t, key);
+    fn insert(&mut self, tree: &Tree, materials: &Materials, t: u32, key: u64) -> Result<()> {
+        let log_sigma = self.log_sigma(tree, materials, t, key);
         let b = bucket_of(log_sigma);
         if b <= self.loaded {
             if self.heap.len() == self.heap.capacity() {
@@ -234,7 +238,7 @@ impl Quenched {
     }
 
     /// The weakest triangle, verified against its current co-ordination, left in the heap.
-    fn peek(&mut self, tree: &Tree, weibull: &Weibull) -> Result<Option<Entry>> {
+    fn peek(&mut self, tree: &Tree, materials: &Materials) -> Result<Option<Entry>> {
         loop {
             // Bring in every bucket that could hold something below the heap's minimum.
             while let Some((&b, _)) = self.buckets.first_key_value() {
@@ -249,34 +253,34 @@ impl Quenched {
                 self.loaded = self.loaded.max(b);
                 for (&t, &key) in bucket.t.iter().zip(&bucket.key) {
                     // Below the loaded level it goes to the heap; if its C rose it moves up.
-                    self.insert(tree, weibull, t, key)?;
+                    self.insert(tree, materials, t, key)?;
                 }
             }
             let Some(&top) = self.heap.peek() else {
                 return Ok(None);
             };
-            let now = self.log_sigma(tree, weibull, top.t, top.key);
+            let now = self.log_sigma(tree, materials, top.t, top.key);
             if now == top.log_sigma {
                 return Ok(Some(top));
             }
             // Its co-ordination rose since it was queued: re-queue at its true place.
             self.heap.pop();
-            self.insert(tree, weibull, top.t, top.key)?;
+            self.insert(tree, materials, top.t, top.key)?;
         }
     }
 
-    fn sync(&mut self, tree: &Tree, weibull: &Weibull) -> Result<()> {
+    fn sync(&mut self, tree: &Tree, materials: &Materials) -> Result<()> {
         if self.synced != (tree.len(), tree.n_in_sample()) {
-            self.rebuild(tree, weibull)?;
+            self.rebuild(tree, materials)?;
         }
         Ok(())
     }
 
-    fn split(&mut self, sample: &mut Sample, weibull: &Weibull, e: Entry) -> Result<()> {
+    fn split(&mut self, sample: &mut Sample, materials: &Materials, e: Entry) -> Result<()> {
         let (a, b) = sample.split(e.t)?.children;
         // The affected triangle's σ_c rose; its entry is corrected when met (see the module).
-        self.insert(sample.tree(), weibull, a, child_key(e.key, 0))?;
-        self.insert(sample.tree(), weibull, b, child_key(e.key, 1))
+        self.insert(sample.tree(), materials, a, child_key(e.key, 0))?;
+        self.insert(sample.tree(), materials, b, child_key(e.key, 1))
     }
 
     /// Split, in increasing `σ_c`, every triangle whose `σ_c` is at most `sigma` (children
@@ -285,17 +289,17 @@ impl Quenched {
     pub fn advance(
         &mut self,
         sample: &mut Sample,
-        weibull: &Weibull,
+        materials: &Materials,
         sigma: f64,
         max_triangles: u64,
     ) -> Result<PassOutcome> {
-        self.sync(sample.tree(), weibull)?;
+        self.sync(sample.tree(), materials)?;
         let limit = libm::log(sigma);
         let mut out = PassOutcome {
             candidates: sample.tree().n_in_sample(),
             ..PassOutcome::default()
         };
-        while let Some(e) = self.peek(sample.tree(), weibull)? {
+        while let Some(e) = self.peek(sample.tree(), materials)? {
             if e.log_sigma > limit {
                 break;
             }
@@ -306,7 +310,7 @@ impl Quenched {
             self.heap.pop();
             self.stress = self.stress.max(libm::exp(e.log_sigma));
             out.count(sample.tree().size_order(e.t));
-            self.split(sample, weibull, e)?;
+            self.split(sample, materials, e)?;
         }
         self.synced = (sample.tree().len(), sample.tree().n_in_sample());
         Ok(out)
@@ -318,14 +322,14 @@ impl Quenched {
     pub fn batch_pass(
         &mut self,
         sample: &mut Sample,
-        weibull: &Weibull,
+        materials: &Materials,
         sigma: f64,
         max_triangles: u64,
     ) -> Result<PassOutcome> {
-        self.sync(sample.tree(), weibull)?;
+        self.sync(sample.tree(), materials)?;
         let limit = libm::log(sigma);
         let mut selected = Vec::new();
-        while let Some(e) = self.peek(sample.tree(), weibull)? {
+        while let Some(e) = self.peek(sample.tree(), materials)? {
             if e.log_sigma > limit {
                 break;
             }
@@ -347,7 +351,7 @@ impl Quenched {
         selected.sort_unstable_by_key(|e| e.t);
         for &e in &selected {
             out.count(sample.tree().size_order(e.t));
-            self.split(sample, weibull, e)?;
+            self.split(sample, materials, e)?;
         }
         if out.fractured > 0 {
             self.stress = self.stress.max(sigma);
@@ -357,10 +361,10 @@ impl Quenched {
     }
 
     /// `σ_c` of the weakest triangle (infinite for an empty sample).
-    pub fn next_critical_stress(&mut self, tree: &Tree, weibull: &Weibull) -> Result<f64> {
-        self.sync(tree, weibull)?;
+    pub fn next_critical_stress(&mut self, tree: &Tree, materials: &Materials) -> Result<f64> {
+        self.sync(tree, materials)?;
         Ok(self
-            .peek(tree, weibull)?
+            .peek(tree, materials)?
             .map_or(f64::INFINITY, |e| libm::exp(e.log_sigma)))
     }
 
@@ -380,7 +384,12 @@ impl Quenched {
     }
 
     /// Restore from a saved seed key and running stress: the queue is rebuilt from the tree.
-    pub fn restore(tree: &Tree, weibull: &Weibull, seed_key: u64, stress: f64) -> Result<Quenched> {
+    pub fn restore(
+        tree: &Tree,
+        materials: &Materials,
+        seed_key: u64,
+        stress: f64,
+    ) -> Result<Quenched> {
         let mut q = Quenched {
             seed_key,
             initial: tree.initial_elements(),
@@ -390,7 +399,7 @@ impl Quenched {
             stress,
             synced: (0, 0),
         };
-        q.rebuild(tree, weibull)?;
+        q.rebuild(tree, materials)?;
         Ok(q)
     }
 }
@@ -400,14 +409,14 @@ impl Quenched {
 pub fn batch_increment(
     q: &mut Quenched,
     sample: &mut Sample,
-    weibull: &Weibull,
+    materials: &Materials,
     sigma: f64,
     max_passes: u32,
     max_triangles: u64,
 ) -> Result<IncrementOutcome> {
     let mut out = IncrementOutcome::default();
     loop {
-        let pass = q.batch_pass(sample, weibull, sigma, max_triangles)?;
+        let pass = q.batch_pass(sample, materials, sigma, max_triangles)?;
         if pass.capped {
             out.capped = true;
             return Ok(out);

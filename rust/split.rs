@@ -49,19 +49,20 @@ impl Sample {
     /// The initial `i × j` grid with the given boundary and the initial triangles at
     /// `voids` made voids (see [`Tree::make_voids`]).
     pub fn with_scene(i: u32, j: u32, voids: &[u32], boundary: Boundary) -> Result<Sample> {
-        Sample::build(i, j, voids, boundary, true)
+        Sample::build(i, j, voids, &[], boundary, true)
     }
 
-    /// [`Sample::with_scene`], keeping the co-ordination numbers or not (`tracking`).
+    /// [`Sample::with_scene`] with the initial triangles' materials (see [`Tree::scene`]),
+    /// keeping the co-ordination numbers or not (`tracking`).
     pub fn build(
         i: u32,
         j: u32,
         voids: &[u32],
+        materials: &[u8],
         boundary: Boundary,
         tracking: bool,
     ) -> Result<Sample> {
-        let mut tree = Tree::new(i, j)?;
-        tree.make_voids(voids)?;
+        let tree = Tree::scene(i, j, voids, materials)?;
         Sample::from_tree(tree, boundary, tracking)
     }
 
@@ -72,11 +73,12 @@ impl Sample {
         i: u32,
         j: u32,
         voids: &[u32],
+        materials: &[u8],
         splits: &[u32],
         boundary: Boundary,
         tracking: bool,
     ) -> Result<Sample> {
-        let tree = Tree::from_split_sequence(i, j, voids, splits)?;
+        let tree = Tree::from_split_sequence(i, j, voids, materials, splits)?;
         Sample::from_tree(tree, boundary, tracking)
     }
 

@@ -27,7 +27,7 @@ use crate::tree::{Tree, IN_SAMPLE, SPLIT};
 use crate::wrap::Boundary;
 
 /// Version of the schema below; a file of another version is refused.
-pub const STATE_VERSION: u32 = 3;
+pub const STATE_VERSION: u32 = 4;
 
 /// Element type of a saved array (little-endian in a file).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,6 +58,11 @@ pub const ARRAYS: &[(&str, Dtype)] = &[
     // Positions (in the order of the new grid's leaves) of the initial triangles that are
     // voids, increasing.
     ("voids", Dtype::U32),
+    // Per-triangle materials (empty for one material, whose parameters are the scalars m, a,
+    // sigma0): (m, a, sigma0) of each material, then the material of each initial triangle
+    // by position.
+    ("materials", Dtype::F64),
+    ("material_map", Dtype::U8),
     ("split_sequence", Dtype::U32),
     // The class sampler: (r, C, live members, entries) per class, then the entries.
     ("class_lists", Dtype::U64),
@@ -105,7 +110,9 @@ impl Engine {
     pub fn state_scalars(&self) -> Vec<(&'static str, Scalar)> {
         let (sampler, strength, stepping) = self.mode.names();
         let (i, j) = self.tree().grid();
-        let w = &self.weibull;
+        // (one material: the scene's parameters; several: the first initial triangle's, the
+        // arrays `materials` and `material_map` holding all)
+        let w = self.materials.get(0);
         let st = &self.stepping;
         let q = self.mode_quenched();
         let r = self.record.as_ref();
@@ -165,6 +172,10 @@ impl Engine {
         Ok(match name {
             "grid_flags" => tree.initial_elements() as usize,
             "voids" => tree.voids().len(),
+            "materials" if self.materials.is_uniform() => 0,
+            "materials" => 3 * self.materials.len(),
+            "material_map" if self.materials.is_uniform() => 0,
+            "material_map" => 2 * tree.grid().0 as usize * tree.grid().1 as usize,
             "split_sequence" => tree.n_splits(),
             "class_lists" => match &self.mode {
                 Mode::Classes(b) => 4 * b.n_lists(),
@@ -203,6 +214,23 @@ impl Engine {
                 ArrayBuf::U8((start..stop).map(|e| grid_flag(tree, e as u32)).collect())
             }
             "voids" => ArrayBuf::U32(tree.voids()[start..stop].iter().map(|v| v.0).collect()),
+            "materials" => {
+                let flat = self
+                    .materials
+                    .list()
+                    .iter()
+                    .flat_map(|w| [w.m, w.a, w.sigma0]);
+                ArrayBuf::F64(flat.skip(start).take(n).collect())
+            }
+            "material_map" => {
+                let positions = tree.initial_positions()?;
+                ArrayBuf::U8(
+                    positions[start..stop]
+                        .iter()
+                        .map(|&t| tree.material(t))
+                        .collect(),
+                )
+            }
             "split_sequence" => {
                 let mut out = zeroed(n)?;
                 tree.split_sequence_into(start, &mut out);
@@ -245,7 +273,11 @@ impl Engine {
         scalars: &BTreeMap<String, Scalar>,
         arrays: &BTreeMap<&str, ArrayIn<'_>>,
     ) -> Result<Engine> {
-        let config = config_from(scalars).map_err(as_state)?;
+        let mut config = config_from(scalars).map_err(as_state)?;
+        config.materials = saved_materials(
+            array_f64(arrays, "materials")?,
+            array_u8(arrays, "material_map")?,
+        )?;
         let get = |name: &'static str| {
             scalars
                 .get(name)
@@ -275,7 +307,7 @@ impl Engine {
         };
         small("grid_i", 1, 4096)?;
         small("grid_j", 1, 4096)?;
-        let (weibull, stepping, seed) = check_config(&config).map_err(as_state)?;
+        let (materials, map, stepping, seed) = check_config(&config).map_err(as_state)?;
         let (i, j) = (config.grid.0 as u32, config.grid.1 as u32);
         let grid_flags = array_u8(arrays, "grid_flags")?;
         let minimum = Tree::min_initial_elements(i, j);
@@ -297,8 +329,8 @@ impl Engine {
                 format!("{} voids on a grid of {} triangles", voids.len(), 2 * i * j),
             ));
         }
-        let tracking = crate::engine::keeps_coordination(&weibull);
-        let sample = Sample::from_split_sequence(i, j, voids, splits, boundary, tracking)
+        let tracking = materials.keeps_coordination();
+        let sample = Sample::from_split_sequence(i, j, voids, &map, splits, boundary, tracking)
             .map_err(as_state)?;
         let tree = sample.tree();
         if grid_flags.len() != tree.initial_elements() as usize
@@ -309,7 +341,7 @@ impl Engine {
                 "the initial grid differs from this grid's derivation",
             ));
         }
-        let mode = restore_mode(&config, &sample, &weibull, scalars, arrays).map_err(as_state)?;
+        let mode = restore_mode(&config, &sample, &materials, scalars, arrays).map_err(as_state)?;
         let rng = restore_rng(
             &string("rng_seed")?,
             int("rng_stream")?,
@@ -317,7 +349,7 @@ impl Engine {
         )?;
         let mut engine = Engine {
             sample,
-            weibull,
+            materials,
             rng,
             mode,
             stepping,
@@ -439,9 +471,46 @@ pub fn config_from(scalars: &BTreeMap<String, Scalar>) -> Result<Config> {
             Some(_) => Some(string("stepping")?),
         },
         boundary: string("boundary")?,
-        // (an array of the state, not a scalar: read by `Engine::from_state`)
+        // (arrays of the state, not scalars: read by `Engine::from_state`)
         voids: Vec::new(),
+        materials: Vec::new(),
     })
+}
+
+/// The per-position `(m, a, σ0)` of a saved state's materials (empty for one material):
+/// `materials` holds 3 values per material, `material_map` one index per initial triangle.
+/// The sets are checked by [`check_config`] like new ones; the map's length by the grid.
+fn saved_materials(materials: &[f64], map: &[u8]) -> Result<Vec<[f64; 3]>> {
+    if materials.is_empty() && map.is_empty() {
+        return Ok(Vec::new());
+    }
+    if materials.is_empty() || map.is_empty() {
+        return Err(Error::state(
+            "material_map",
+            "materials without a map, or a map without materials",
+        ));
+    }
+    let n = materials.len() / 3;
+    if materials.len() % 3 != 0 || n == 0 || n > crate::material::MAX_MATERIALS {
+        return Err(Error::state(
+            "materials",
+            format!(
+                "{} values: 3 per material, 1 to {} materials",
+                materials.len(),
+                crate::material::MAX_MATERIALS
+            ),
+        ));
+    }
+    if let Some(k) = map.iter().find(|&&k| usize::from(k) >= n) {
+        return Err(Error::state("material_map", format!("material {k} of {n}")));
+    }
+    let mut out = Vec::new();
+    try_grow(&mut out, map.len())?;
+    out.extend(map.iter().map(|&k| {
+        let m = &materials[3 * usize::from(k)..3 * usize::from(k) + 3];
+        [m[0], m[1], m[2]]
+    }));
+    Ok(out)
 }
 
 /// A parameter out of range in a saved state is a fault of the state, named by the parameter.
@@ -506,7 +575,7 @@ typed_array!(array_f64, F64, f64);
 fn restore_mode(
     config: &Config,
     sample: &Sample,
-    weibull: &crate::weibull::Weibull,
+    materials: &crate::material::Materials,
     scalars: &BTreeMap<String, Scalar>,
     arrays: &BTreeMap<&str, ArrayIn<'_>>,
 ) -> Result<Mode> {
@@ -536,7 +605,7 @@ fn restore_mode(
             "thresholds for a sample with the paper's strengths",
         ));
     }
-    let restored = |weibull| -> Result<Quenched> {
+    let restored = |materials| -> Result<Quenched> {
         let key = match quenched.0 {
             Some(Scalar::Int(k)) if (0..=i128::from(u64::MAX)).contains(k) => *k as u64,
             other => return Err(Error::state("quenched_seed_key", format!("{other:?}"))),
@@ -545,7 +614,7 @@ fn restore_mode(
             Some(Scalar::Float(s)) if s.is_finite() && (0.0..=1e300).contains(s) => *s,
             other => return Err(Error::state("quenched_stress", format!("{other:?}"))),
         };
-        Quenched::restore(tree, weibull, key, stress)
+        Quenched::restore(tree, materials, key, stress)
     };
     Ok(match names {
         ("paper", "paper", "increments") => Mode::Paper(LeafList::default()),
@@ -559,8 +628,8 @@ fn restore_mode(
                 .collect();
             Mode::Classes(ClassBuckets::import(tree, &classes, entries)?)
         }
-        ("paper", "quenched", "continuous") => Mode::Events(restored(weibull)?),
-        ("paper", "quenched", "increments") => Mode::Batches(restored(weibull)?),
+        ("paper", "quenched", "continuous") => Mode::Events(restored(materials)?),
+        ("paper", "quenched", "increments") => Mode::Batches(restored(materials)?),
         (sampler, strength, stepping) => {
             return Err(Error::state(
                 "sampler",

@@ -98,9 +98,15 @@ pub(crate) struct Node {
     /// Number of digits of the element's string (master = 1). Stored because the fracture
     /// probability needs the size of every triangle in every pass.
     pub(crate) digits: u16,
-    /// `Z[]` in bit 0 and `F[]` in bits 1–2 (the record's last byte is padding).
+    /// `Z[]` in bit 0 and `F[]` in bits 1–2.
     pub(crate) zf: u8,
+    /// Index of the element's material ([`crate::material`]), inherited from its parent: the
+    /// record's last byte, which would otherwise be padding.
+    pub(crate) material: u8,
 }
+
+// The interleaved record stays one quarter of a cache line.
+const _: () = assert!(std::mem::size_of::<Node>() == 16);
 
 impl Node {
     #[inline]
@@ -252,9 +258,14 @@ impl Tree {
     /// with co-ordination numbers still 0. Each entry must name an in-sample leaf that exists
     /// when it is replayed, so no sequence can make a cycle, a duplicate or a child outside
     /// the sample; anything else is an [`Error::InvalidState`] naming the split.
-    pub fn from_split_sequence(i: u32, j: u32, voids: &[u32], splits: &[u32]) -> Result<Tree> {
-        let mut tree = Tree::new(i, j)?;
-        tree.make_voids(voids)?;
+    pub fn from_split_sequence(
+        i: u32,
+        j: u32,
+        voids: &[u32],
+        materials: &[u8],
+        splits: &[u32],
+    ) -> Result<Tree> {
+        let mut tree = Tree::scene(i, j, voids, materials)?;
         let total = u64::from(tree.initial) + 2 * splits.len() as u64;
         if total > u64::from(u32::MAX) {
             return Err(Error::state(
@@ -280,6 +291,46 @@ impl Tree {
             tree.mark_split(t);
         }
         Ok(tree)
+    }
+
+    /// The initial `i × j` grid of a scene: the initial triangles given their materials
+    /// (`materials[p]` for position `p` in the order of [`Tree::leaves`], or all material 0
+    /// when empty) and those at `voids` made voids.
+    pub fn scene(i: u32, j: u32, voids: &[u32], materials: &[u8]) -> Result<Tree> {
+        let mut tree = Tree::new(i, j)?;
+        tree.set_materials(materials)?;
+        tree.make_voids(voids)?;
+        Ok(tree)
+    }
+
+    /// Give initial triangle `p` (in the order of [`Tree::leaves`] on the new grid, voids not
+    /// yet made) material `materials[p]`; their descendants inherit it. Empty: all 0.
+    fn set_materials(&mut self, materials: &[u8]) -> Result<()> {
+        if materials.is_empty() {
+            return Ok(());
+        }
+        let leaves = self.leaves()?;
+        if materials.len() != leaves.len() {
+            return Err(Error::parameter(
+                "m, a, sigma0",
+                format!(
+                    "a real number, or a sequence of one value per initial triangle ({}, in \
+                     the order of leaves() on a new sample)",
+                    leaves.len()
+                ),
+                format!("{} values", materials.len()),
+            ));
+        }
+        for (&t, &k) in leaves.iter().zip(materials) {
+            self.nodes[t as usize].material = k;
+        }
+        Ok(())
+    }
+
+    /// Material index of element `t` ([`crate::material::Materials::get`]).
+    #[inline]
+    pub fn material(&self, t: u32) -> u8 {
+        self.nodes[t as usize].material
     }
 
     /// Make the initial in-sample triangles at `positions` (in the order of [`Tree::leaves`]
@@ -322,6 +373,21 @@ impl Tree {
         Ok(())
     }
 
+    /// The initial triangles' elements by position (the order of [`Tree::leaves`] on the new
+    /// grid, voids included): the positions that voids and materials are given by.
+    pub fn initial_positions(&self) -> Result<Vec<u32>> {
+        let mut out = Vec::new();
+        try_grow(&mut out, 0)?;
+        for t in 0..self.initial {
+            let in_grid = matches!(self.flag(t), IN_SAMPLE | SPLIT)
+                || self.voids.binary_search_by_key(&t, |v| v.1).is_ok();
+            if self.size_order(t) == 0 && in_grid {
+                push_grow(&mut out, t, 64)?;
+            }
+        }
+        Ok(out)
+    }
+
     /// The voids: (position among the initial triangles, element), in increasing order.
     pub fn voids(&self) -> &[(u32, u32)] {
         &self.voids
@@ -356,6 +422,7 @@ impl Tree {
         }
         let first = self.nodes.len() as u32;
         let digits = self.nodes[t as usize].digits + 1;
+        let material = self.nodes[t as usize].material;
         for digit in 0..2u8 {
             let child = Node {
                 p: t,
@@ -363,6 +430,7 @@ impl Tree {
                 coordination: 0,
                 digits,
                 zf: digit | (IN_SAMPLE << 1),
+                material,
             };
             push_grow(&mut self.nodes, child, 1024)?;
         }
@@ -600,6 +668,10 @@ impl Tree {
     /// Co-ordination of every element (0 for those not in the sample).
     pub fn coordination(&self) -> Result<Vec<u32>> {
         self.per_element(|n| n.coordination)
+    }
+    /// Material index of every element.
+    pub fn materials(&self) -> Result<Vec<u8>> {
+        self.per_element(|n| n.material)
     }
     /// Size order r of every element (negative above the initial grid).
     pub fn size_orders(&self) -> Result<Vec<i32>> {

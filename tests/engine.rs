@@ -157,9 +157,11 @@ fn class_sampler_counts_have_the_papers_distribution() {
     let q: Vec<f64> = (0..tree.len() as u32)
         .filter(|&t| tree.flag(t) == IN_SAMPLE)
         .map(|t| {
-            grown
-                .weibull()
-                .fracture_probability(tree.size_order(t), tree.coordination_of(t), sigma)
+            grown.materials().get(0).fracture_probability(
+                tree.size_order(t),
+                tree.coordination_of(t),
+                sigma,
+            )
         })
         .collect();
     let mean: f64 = q.iter().sum();

@@ -310,7 +310,8 @@ fn walls_and_torus_share_the_tree() {
         .count();
     assert!(differ > 0, "no triangle on a side changed");
     let replayed =
-        Sample::from_split_sequence(5, 5, &[], &splits_of(b), Boundary::Periodic, true).unwrap();
+        Sample::from_split_sequence(5, 5, &[], &[], &splits_of(b), Boundary::Periodic, true)
+            .unwrap();
     assert_eq!(
         replayed.tree().coordination().unwrap(),
         b.coordination().unwrap(),
@@ -399,7 +400,7 @@ fn a_zero_keeps_no_coordination_but_computes_it_when_asked() {
                 let positions: Vec<u32> = voids.iter().map(|&v| v as u32).collect();
                 let b = Boundary::parse(boundary).unwrap();
                 let mut kept =
-                    Sample::from_split_sequence(5, 5, &positions, &splits_of(tree), b, true)
+                    Sample::from_split_sequence(5, 5, &positions, &[], &splits_of(tree), b, true)
                         .unwrap();
                 let asked = e.sample().coordination().unwrap();
                 assert_eq!(
@@ -413,4 +414,32 @@ fn a_zero_keeps_no_coordination_but_computes_it_when_asked() {
     }
     let e = Engine::new(&Config::default()).unwrap();
     assert!(e.sample().tracking(), "a = 4 keeps its numbers");
+}
+
+/// Per-triangle materials: co-ordination is kept exactly when some material has a ≠ 0.
+#[test]
+fn materials_keep_coordination_when_some_a_is_not_zero() {
+    let per = |a_odd: f64| -> Vec<[f64; 3]> {
+        (0..50)
+            .map(|p| {
+                [
+                    5.0 + 5.0 * f64::from(p % 2),
+                    if p % 2 == 1 { a_odd } else { 0.0 },
+                    1.0,
+                ]
+            })
+            .collect()
+    };
+    let none = Engine::new(&Config {
+        materials: per(0.0),
+        ..Config::default()
+    })
+    .unwrap();
+    assert!(!none.sample().tracking() && none.materials().len() == 2);
+    let mixed = Engine::new(&Config {
+        materials: per(4.0),
+        ..Config::default()
+    })
+    .unwrap();
+    assert!(mixed.sample().tracking());
 }

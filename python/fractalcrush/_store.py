@@ -35,6 +35,9 @@ __all__ = ["SampleFileError", "engine_from", "load", "save", "state_of", "write_
 
 MAGIC = b"FRACTALCRUSH SAMPLE\n"
 VERSION = _core.STATE_VERSION
+#: Versions this reads: 3 is 4 without per-triangle materials (arrays `materials` and
+#: `material_map`, absent there, mean one material, the scalars m, a, sigma0).
+READABLE = (3, VERSION)
 FORMAT = "fractalcrush.sample"
 _FIXED = len(MAGIC) + 12
 _DIGEST = 32
@@ -147,9 +150,10 @@ def _parse(data: mmap.mmap, where: str) -> tuple[dict, dict[str, np.ndarray]]:
     if data[: len(MAGIC)] != MAGIC:
         raise SampleFileError(f"{where} is not a fractalcrush sample file")
     version, head_len = struct.unpack("<IQ", data[len(MAGIC) : _FIXED])
-    if version != VERSION:
+    if version not in READABLE:
         raise SampleFileError(
-            f"{where} has format version {version}; this fractalcrush reads version {VERSION}"
+            f"{where} has format version {version}; this fractalcrush reads versions "
+            f"{', '.join(map(str, READABLE))}"
         )
     size = len(data)
     body_end = size - _DIGEST
@@ -206,8 +210,10 @@ def state_of(engine: _core.Engine) -> dict:
 
 def engine_from(state: dict) -> _core.Engine:
     """Rebuild an engine from `state_of`'s dict, with the checks of `load`."""
-    if not isinstance(state, dict) or state.get("version") != VERSION:
-        raise SampleFileError(f"a pickled sample of another state version; this reads {VERSION}")
+    if not isinstance(state, dict) or state.get("version") not in READABLE:
+        raise SampleFileError(
+            f"a pickled sample of another state version; this reads {', '.join(map(str, READABLE))}"
+        )
     arrays = {
         name: np.ascontiguousarray(a, dtype=np.dtype(_SCHEMA[name]).newbyteorder("="))
         for name, a in state.get("arrays", {}).items()

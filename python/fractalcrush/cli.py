@@ -116,13 +116,17 @@ def _apply_scene(args: argparse.Namespace, parser: argparse.ArgumentParser) -> d
         raise CliError(f"the scene {path} is not TOML: {e}") from None
     run = parser.run_parser  # type: ignore[attr-defined]
     actions = {a.dest: a for a in run._actions if a.dest not in _NOT_IN_SCENES}
-    unknown = sorted(k for k in table if k.replace("-", "_") not in actions)
+    unknown = sorted(
+        k for k in table if k.replace("-", "_") not in actions and k not in _SCENE_ONLY
+    )
     if unknown:
         raise CliError(
             f"the scene {path} sets {', '.join(unknown)}, which are not options of run "
             f"(known: {', '.join(sorted(actions))})"
         )
     for key, value in table.items():
+        if key in _SCENE_ONLY:
+            continue
         action = actions[key.replace("-", "_")]
         if getattr(args, action.dest) != action.default:
             continue  # given on the command line
@@ -136,6 +140,61 @@ def _apply_scene(args: argparse.Namespace, parser: argparse.ArgumentParser) -> d
             )
         setattr(args, action.dest, value)
     return table
+
+
+#: Keys of a scene file that are not options of `run`: the materials and where they are.
+_SCENE_ONLY = {"materials", "material_map"}
+
+
+def _scene_materials(path: Path, table: dict, args: argparse.Namespace) -> dict:
+    """`m`, `a` and `sigma0` as i × j maps (one value per square) from a scene's
+    ``[materials]`` (a table per material, named by one character, of any of m, a and sigma0;
+    the run's options fill in the rest) and ``material_map`` (one string per row of squares,
+    the top row first as Figure 12 draws it, one character per square from the left). Empty
+    without materials."""
+    materials, rows = table.get("materials"), table.get("material_map")
+    if materials is None and rows is None:
+        return {}
+    where = f"the scene {path}"
+    if not isinstance(materials, dict) or not materials:
+        raise CliError(f"{where}: [materials] must name at least one material, e.g. [materials.A]")
+    if rows is None:
+        raise CliError(f"{where}: [materials] needs a material_map (one string per row)")
+    defaults = {"m": args.m, "a": args.a, "sigma0": args.sigma0}
+    params = {}
+    for name, spec in materials.items():
+        if len(name) != 1 or not isinstance(spec, dict):
+            raise CliError(
+                f"{where}: each material is a table named by one character, e.g. "
+                f"[materials.A] m = 5, got {name!r} = {spec!r}"
+            )
+        bad = sorted(set(spec) - set(defaults))
+        if bad:
+            raise CliError(f"{where}: material {name} sets {', '.join(bad)}; allowed: m, a, sigma0")
+        for k, v in spec.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise CliError(f"{where}: material {name}: {k} must be a number, got {v!r}")
+        params[name] = {**defaults, **{k: float(v) for k, v in spec.items()}}
+    i, j = args.grid
+    if (
+        not isinstance(rows, list)
+        or len(rows) != j
+        or not all(isinstance(r, str) and len(r) == i for r in rows)
+    ):
+        raise CliError(
+            f"{where}: material_map must be {j} strings (rows, the top one first) of {i} "
+            f"characters (squares, from the left) for the {i}x{j} grid"
+        )
+    unknown = sorted({c for r in rows for c in r} - set(params))
+    if unknown:
+        raise CliError(
+            f"{where}: material_map uses {', '.join(map(repr, unknown))}, not in [materials] "
+            f"({', '.join(sorted(params))})"
+        )
+    # Sample's maps are indexed [column from the left, row from the base].
+    return {
+        k: [[params[rows[j - 1 - y][x]][k] for y in range(j)] for x in range(i)] for k in defaults
+    }
 
 
 def _scene_grid(path: Path, value) -> tuple[int, int]:
@@ -202,9 +261,10 @@ def _parser() -> argparse.ArgumentParser:
         "--scene",
         type=Path,
         default=None,
-        help="a TOML file of the scene: grid (e.g. [5, 5]), boundary, voids and any option "
-        "below by its name (until_triangles = 20000, m = 5, ...); options given on the "
-        "command line win",
+        help="a TOML file of the scene: grid (e.g. [5, 5]), boundary, voids, materials "
+        '([materials.A] m = 5, a = 4 ... and material_map = ["ABABA", ...], one string '
+        "per row of squares, the top row first) and any option below by its name "
+        "(until_triangles = 20000, m = 5, ...); options given on the command line win",
     )
     g = run.add_argument_group("model (eq. (1): Ps = exp(-(d/d0)^2 (s/s0)^m / (C-2)^a))")
     g.add_argument(
@@ -453,12 +513,13 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
         if v is not None
     }
     settings = {**(PRESETS[args.preset] if args.preset else {}), **chosen}
+    model = {"m": args.m, "a": args.a, "sigma0": args.sigma0}
+    if scene is not None:
+        model.update(_scene_materials(args.scene, scene, args))
     sample = Sample(
         grid=args.grid,
-        m=args.m,
-        a=args.a,
         seed=args.seed,
-        sigma0=args.sigma0,
+        **model,
         max_passes=args.max_passes,
         snapshot_every=args.snapshot_every,
         boundary=args.boundary,

@@ -79,7 +79,19 @@ def _require_increments(history: History) -> None:
 
 
 def _sigma0(history: History) -> float:
-    return float(history.parameters.get("sigma0", 1.0))
+    """The stress unit of the axes: σ0, or with several materials the least of their σ0."""
+    s0 = history.parameters.get("sigma0", 1.0)
+    return float(min(s0)) if isinstance(s0, list) else float(s0)
+
+
+def _model_text(m, a) -> str:
+    """``m = 5, a = 4``, or for several materials each distinct pair (per-triangle lists)."""
+    if not isinstance(m, (list, tuple, np.ndarray)):
+        return f"m = {m:g}, a = {a:g}"
+    pairs = sorted(
+        set(zip(np.asarray(m, float).tolist(), np.asarray(a, float).tolist(), strict=True))
+    )
+    return f"{len(pairs)} materials: " + "; ".join(f"m = {x:g}, a = {y:g}" for x, y in pairs)
 
 
 def _snapshot_colors(n: int) -> np.ndarray:
@@ -405,11 +417,11 @@ def figure12(sample: Sample, fig: Figure | None = None, **kw: Any) -> Figure:
     h = sample.history
     state = f"{sample.n_in_sample:,} triangles"
     if len(h):
-        state += rf", $\bar\sigma/\sigma_0$ = {h.stress[-1] / sample.sigma0:.3g}"
+        state += rf", $\bar\sigma/\sigma_0$ = {h.stress[-1] / _sigma0(h):.3g}"
     i, j = sample.grid
     title = (
         f"Pattern of fractured triangles at end of analysis\n{i} × {j} grid, "
-        f"m = {sample.m:g}, a = {sample.a:g}, seed {sample.seed}: {state}"
+        f"{_model_text(sample.m, sample.a)}, seed {sample.seed}: {state}"
     )
     if raster:
         title += "\n(a picture: each pixel shows the finest size order under it)"
@@ -625,8 +637,9 @@ def _summary(history: History, k: float, e0: float) -> str:
     if p:
         grid = p.get("grid", ("?", "?"))
         lines.append(
-            f"{grid[0]} × {grid[1]} grid, m = {p.get('m', float('nan')):g}, "
-            f"a = {p.get('a', float('nan')):g}, seed {p.get('seed', '?')}"
+            f"{grid[0]} × {grid[1]} grid, "
+            f"{_model_text(p.get('m', float('nan')), p.get('a', float('nan')))}, "
+            f"seed {p.get('seed', '?')}"
         )
     s0 = _sigma0(history)
     lines += [

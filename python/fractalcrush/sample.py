@@ -55,6 +55,94 @@ def _positions(name: str, value: object) -> list[int]:
     return [_integer(name, v) for v in value]
 
 
+def _material_values(name: str, value: object) -> float | np.ndarray:
+    """A parameter of eq. (1): a real number, a sequence of one per initial triangle (1-d), or
+    one per square (2-d, shape ``(i, j)``), as floats."""
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        return float(value)
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise TypeError(
+            f"{name} must be a real number, or a sequence with one per initial triangle, or an "
+            f"i x j array with one per square, got {type(value).__name__} {value!r}"
+        )
+    try:
+        arr = np.asarray(value)
+    except ValueError:
+        raise ValueError(
+            f"{name} must be a real number, a 1-d sequence or a 2-d i x j array, got a ragged "
+            "sequence"
+        ) from None
+    if arr.ndim not in (1, 2) or arr.size == 0:
+        raise ValueError(
+            f"{name} must be a real number, a 1-d sequence (one per initial triangle) or a 2-d "
+            f"i x j array (one per square), got an array of shape {arr.shape}"
+        )
+    if arr.dtype == np.bool_ or not (
+        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
+    ):
+        raise TypeError(f"{name} must hold real numbers, got {arr.dtype} values")
+    return arr.astype(np.float64)
+
+
+def _squares(i: int, j: int) -> np.ndarray:
+    """``(column, row)`` of the square holding each initial triangle, by position (the order
+    of `Sample.leaves` on a new sample): from the exact vertices of a new grid."""
+    probe = _core.Engine({**_PROBE, "grid_i": i, "grid_j": j})
+    positions = probe.array("initial_positions").astype(np.int64)
+    centre = probe.vertices(positions).mean(axis=1)
+    d0 = probe.grid_geometry()[3]
+    return np.floor(centre / d0).astype(np.int64)
+
+
+#: A new grid's parameters, for its geometry alone (a = 0: no co-ordination is computed).
+_PROBE = {
+    "m": 5.0,
+    "a": 0.0,
+    "sigma0": 1.0,
+    "seed": 0,
+    "initial_survival": 0.98,
+    "factor": 1.01,
+    "tolerance": 0.02,
+    "max_passes": 1,
+    "snapshot_every": 1,
+    "sampler": "paper",
+    "strength": "paper",
+    "stepping": None,
+    "boundary": "walls",
+}
+
+
+def _materials(grid: tuple[int, int], **values: float | np.ndarray) -> list[tuple] | None:
+    """``(m, a, sigma0)`` of each initial triangle when any of them is not a single number,
+    else None (the scalars): a 2-d map gives both triangles of a square its value."""
+    if all(isinstance(v, float) for v in values.values()):
+        return None
+    i, j = grid
+    n = 2 * i * j
+    squares = None
+    columns = []
+    for name, v in values.items():
+        if isinstance(v, float):
+            columns.append(np.full(n, v))
+        elif v.ndim == 1:
+            if len(v) != n:
+                raise ValueError(
+                    f"{name} must have one value per initial triangle: {n} for a {i} x {j} "
+                    f"grid (in the order of leaves() on a new sample), got {len(v)}"
+                )
+            columns.append(v)
+        else:
+            if v.shape != (i, j):
+                raise ValueError(
+                    f"{name}: a map of one value per square must have shape (i, j) = "
+                    f"({i}, {j}) (column from the left, row from the base), got {v.shape}"
+                )
+            if squares is None:
+                squares = _squares(i, j)
+            columns.append(v[squares[:, 0], squares[:, 1]])
+    return [tuple(float(x) for x in row) for row in np.column_stack(columns)]
+
+
 def _optional(check, name: str, value: object):
     return None if value is None else check(name, value)
 
@@ -120,6 +208,14 @@ PRESETS: dict[str, dict] = {
 }
 
 
+class Material(NamedTuple):
+    """The parameters of eq. (1) of one material."""
+
+    m: float
+    a: float
+    sigma0: float
+
+
 class PassResult(NamedTuple):
     """What `Sample.fracture_pass` did."""
 
@@ -151,16 +247,22 @@ class Sample:
     grid : (int, int)
         ``(i, j)``: squares along x and along y, each in [1, 4096]. The grid has unit area, so
         the initial triangles have equal sides ``d0 = 1 / sqrt(i j)``.
-    m : float
-        Weibull modulus of eq. (1), in (0, 1000].
-    a : float
+    m : float, sequence or array
+        Weibull modulus of eq. (1), in (0, 1000]. Like `a` and `sigma0` it may differ between
+        initial triangles (the discussion's mélange; their descendants inherit it): a
+        sequence of ``2 i j`` values, one per initial triangle in the order of `leaves` on a new
+        sample, or an ``(i, j)`` array with one per square, ``m[x, y]`` for the square ``x``-th
+        from the left and ``y``-th from the base, given to both its triangles. At most 256
+        distinct ``(m, a, sigma0)`` sets (`materials`); a uniform sequence is the scalar's
+        run bit for bit. The first stress is then that of the weakest initial triangle.
+    a : float, sequence or array
         Co-ordination exponent ``a`` (α of eq. (5)), in [0, 100]: the induced tensile stress is
         ``σ / (C − 2)^a``.
     seed : int
         Seed of the engine's random number generator (ChaCha8 from the ``rand_chacha`` crate,
         expanded from this 64-bit value by ``SeedableRng::seed_from_u64``). The same seed gives
         bit-identical results on every machine.
-    sigma0 : float
+    sigma0 : float, sequence or array
         Tensile strength ``σ0`` of the initial triangles (stress unit), in [1e-300, 1e300];
         the paper sets it to 1.
     initial_survival : float
@@ -224,11 +326,11 @@ class Sample:
     def __init__(
         self,
         grid: Sequence[int] = (5, 5),
-        m: float = 5.0,
-        a: float = 4.0,
+        m: float | Sequence[float] | np.ndarray = 5.0,
+        a: float | Sequence[float] | np.ndarray = 4.0,
         seed: int = 0,
         *,
-        sigma0: float = 1.0,
+        sigma0: float | Sequence[float] | np.ndarray = 1.0,
         initial_survival: float = 0.98,
         factor: float = 1.01,
         tolerance: float = 0.02,
@@ -244,13 +346,17 @@ class Sample:
             i, j = grid
         except (TypeError, ValueError):
             raise TypeError(f"grid must be a pair of integers (i, j), got {grid!r}") from None
+        i, j = _integer("grid columns i", i), _integer("grid rows j", j)
+        values = {k: _material_values(k, v) for k, v in (("m", m), ("a", a), ("sigma0", sigma0))}
+        materials = None
+        if 1 <= i <= 4096 and 1 <= j <= 4096:  # (the engine names a bad grid)
+            materials = _materials((i, j), **values)
+        first = {k: v if isinstance(v, float) else 0.0 for k, v in values.items()}
         engine = _core.Engine(
             {
-                "grid_i": _integer("grid columns i", i),
-                "grid_j": _integer("grid rows j", j),
-                "m": _real("m", m),
-                "a": _real("a", a),
-                "sigma0": _real("sigma0", sigma0),
+                "grid_i": i,
+                "grid_j": j,
+                **first,
                 "seed": _integer("seed", seed, bits=64),
                 "initial_survival": _real("initial_survival", initial_survival),
                 "factor": _real("factor", factor),
@@ -262,6 +368,7 @@ class Sample:
                 "stepping": _optional(_text, "stepping", stepping),
                 "boundary": _text("boundary", boundary),
                 "voids": _positions("voids", voids),
+                "materials": materials or [],
             }
         )
         self._attach(engine)
@@ -274,6 +381,13 @@ class Sample:
             int(v) for v in engine.state_chunk("voids", 0, engine.state_len("voids"))
         )
         self._geometry = engine.grid_geometry()
+        flat = engine.state_chunk("materials", 0, engine.state_len("materials"))
+        self._material_list = tuple(
+            Material(*(float(x) for x in flat[k : k + 3])) for k in range(0, len(flat), 3)
+        ) or (Material(self._params["m"], self._params["a"], self._params["sigma0"]),)
+        self._material_map = _read_only(
+            engine.state_chunk("material_map", 0, engine.state_len("material_map"))
+        )
         #: Held by `compress` and `save` for their whole call, so that two threads cannot
         #: interleave them; single calls are guarded by the engine's own lock.
         self._busy = threading.RLock()
@@ -300,19 +414,52 @@ class Sample:
         return (self._params["grid_i"], self._params["grid_j"])
 
     @property
-    def m(self) -> float:
-        """Weibull modulus of eq. (1)."""
-        return self._params["m"]
+    def m(self) -> float | np.ndarray:
+        """Weibull modulus of eq. (1): a number, or with several materials one per initial
+        triangle (by position, as given)."""
+        return self._per_position(0)
 
     @property
-    def a(self) -> float:
-        """Co-ordination exponent of eq. (1)."""
-        return self._params["a"]
+    def a(self) -> float | np.ndarray:
+        """Co-ordination exponent of eq. (1) (a number, or one per initial triangle)."""
+        return self._per_position(1)
 
     @property
-    def sigma0(self) -> float:
-        """Tensile strength of the initial triangles (stress unit)."""
-        return self._params["sigma0"]
+    def sigma0(self) -> float | np.ndarray:
+        """Tensile strength of the initial triangles (stress unit; a number, or one per
+        initial triangle)."""
+        return self._per_position(2)
+
+    def _model_repr(self) -> str:
+        if len(self._material_list) == 1:
+            return f"m={self.m:g}, a={self.a:g}"
+        return f"{len(self._material_list)} materials"
+
+    def _per_position(self, k: int) -> float | np.ndarray:
+        if len(self._material_list) == 1:
+            return self._material_list[0][k]
+        values = np.array([mat[k] for mat in self._material_list])
+        return _read_only(values[self._material_map])
+
+    @property
+    def materials(self) -> tuple[Material, ...]:
+        """The distinct ``(m, a, sigma0)`` of the sample, in order of first appearance among
+        the initial triangles (one for the paper's scene)."""
+        return self._material_list
+
+    @property
+    def material_map(self) -> np.ndarray:
+        """Index in `materials` of each initial triangle, by position (uint8)."""
+        if len(self._material_list) == 1:
+            i, j = self.grid
+            return _read_only(np.zeros(2 * i * j, dtype=np.uint8))
+        return self._material_map
+
+    @property
+    def material(self) -> np.ndarray:
+        """Index in `materials` of every element (inherited from its initial triangle;
+        uint8, a read-only copy)."""
+        return _read_only(self._engine.array("materials"))
 
     @property
     def seed(self) -> int:
@@ -385,11 +532,11 @@ class Sample:
         """Every model and stepping parameter, as a plain dict."""
         names = ["m", "a", "seed", "sigma0", "initial_survival", "factor", "tolerance"]
         names += ["max_passes", "snapshot_every", "sampler", "strength", "stepping", "boundary"]
-        return {
-            "grid": list(self.grid),
-            **{k: getattr(self, k) for k in names},
-            "voids": list(self.voids),
-        }
+        plain = {k: getattr(self, k) for k in names}
+        for k in ("m", "a", "sigma0"):  # one per initial triangle with several materials
+            if isinstance(plain[k], np.ndarray):
+                plain[k] = [float(x) for x in plain[k]]
+        return {"grid": list(self.grid), **plain, "voids": list(self.voids)}
 
     def threshold(self, i: int) -> float:
         """Quenched strengths: the threshold ``x*`` of element ``i`` (the same for the life of
@@ -398,7 +545,7 @@ class Sample:
 
     def critical_stress(self, i: int) -> float:
         """Quenched strengths: ``σ_c = σ0 (x* (C−2)^a / (d/d0)²)^(1/m)`` of in-sample triangle
-        ``i`` at its current co-ordination (stress unit of σ0)."""
+        ``i`` at its current co-ordination, with its own material's m, a, σ0."""
         sigma_c = self._engine.strength_of(_index("i", i))[1]
         if sigma_c is None:
             raise _core.NotInSampleError(f"element {i} is not an in-sample triangle")
@@ -601,22 +748,32 @@ class Sample:
         return _read_only(values)
 
     # -- eq. (1) ----------------------------------------------------------------------------
-    def survival_probability(self, r: int, c: int, stress: float) -> float:
+    def survival_probability(self, r: int, c: int, stress: float, material: int = 0) -> float:
         """``Ps = exp(−(d/d0)² (σ/σ0)^m / (C−2)^a)`` (eq. (1)) for size order ``r`` (so
-        ``(d/d0)² = 2^−r``), co-ordination ``c ≥ 3`` and macroscopic stress ``σ``."""
-        return math.exp(self.log_survival_probability(r, c, stress))
+        ``(d/d0)² = 2^−r``), co-ordination ``c ≥ 3`` and macroscopic stress ``σ``, with the
+        parameters of `materials` [``material``]."""
+        return math.exp(self.log_survival_probability(r, c, stress, material))
 
-    def log_survival_probability(self, r: int, c: int, stress: float) -> float:
+    def log_survival_probability(self, r: int, c: int, stress: float, material: int = 0) -> float:
         """``ln Ps`` of eq. (1), computed in log space (may be ``-inf`` when Ps underflows)."""
-        return self._engine.survival(_integer("r", r), _integer("c", c), _real("stress", stress))[0]
+        return self._eq1(r, c, stress, material)[0]
 
-    def fracture_probability(self, r: int, c: int, stress: float) -> float:
+    def fracture_probability(self, r: int, c: int, stress: float, material: int = 0) -> float:
         """``1 − Ps`` of eq. (1), via ``expm1``: accurate down to the smallest doubles."""
-        return self._engine.survival(_integer("r", r), _integer("c", c), _real("stress", stress))[1]
+        return self._eq1(r, c, stress, material)[1]
+
+    def _eq1(self, r: int, c: int, stress: float, material: int) -> tuple[float, float]:
+        k = _integer("material", material)
+        if not 0 <= k < len(self._material_list):
+            raise ValueError(
+                f"material must be an index in [0, {len(self._material_list)}), got {k}"
+            )
+        return self._engine.survival(_integer("r", r), _integer("c", c), _real("stress", stress), k)
 
     def initial_stress(self) -> float:
-        """First stress of a compression: an initial triangle (``d = d0``, ``C = 3``) survives
-        it with probability `initial_survival`: ``σ0 (ln(1/Ps))^(1/m)`` (stress unit)."""
+        """First stress of a compression: the weakest initial triangle (``d = d0``, ``C = 3``)
+        survives it with probability `initial_survival`: ``σ0 (ln(1/Ps))^(1/m)`` (stress unit),
+        the least over the materials of the initial triangles that are not voids."""
         return self._engine.initial_stress()
 
     def fracture_pass(self, stress: float, max_triangles: int = MAX_TRIANGLES) -> PassResult:
@@ -880,7 +1037,7 @@ class Sample:
         state = f", {n} increments to stress {self.stress:.4g}" if n else ""
         return (
             f"<fractalcrush.Sample {i}x{j} grid, {self.n_in_sample} triangles in the sample "
-            f"({self.n_elements} elements), m={self.m:g}, a={self.a:g}, seed={self.seed}{state}>"
+            f"({self.n_elements} elements), {self._model_repr()}, seed={self.seed}{state}>"
         )
 
 
