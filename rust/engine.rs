@@ -244,7 +244,12 @@ impl Engine {
         let voids = void_positions(&config.voids)?;
         let boundary = Boundary::parse(&config.boundary)?;
         let tracking = materials.keeps_coordination();
-        let sample = Sample::build(i, j, &voids, &map, boundary, tracking)?;
+        let scene = crate::tree::Scene {
+            grid: (i, j),
+            voids: &voids,
+            materials: &map,
+        };
+        let sample = Sample::build(&scene, boundary, tracking)?;
         let mode = make_mode(config, &sample, &materials, seed)?;
         Ok(Engine {
             sample,

@@ -8,7 +8,7 @@
 
 use crate::error::{push_grow, try_grow, Result};
 use crate::search::{self, Scratch};
-use crate::tree::{Tree, IN_SAMPLE};
+use crate::tree::{Scene, Tree, IN_SAMPLE};
 use crate::wrap::{Boundary, Wrap, WrapScratch};
 
 /// What one split did.
@@ -49,36 +49,29 @@ impl Sample {
     /// The initial `i × j` grid with the given boundary and the initial triangles at
     /// `voids` made voids (see [`Tree::make_voids`]).
     pub fn with_scene(i: u32, j: u32, voids: &[u32], boundary: Boundary) -> Result<Sample> {
-        Sample::build(i, j, voids, &[], boundary, true)
+        let scene = Scene {
+            voids,
+            ..Scene::grid(i, j)
+        };
+        Sample::build(&scene, boundary, true)
     }
 
-    /// [`Sample::with_scene`] with the initial triangles' materials (see [`Tree::scene`]),
-    /// keeping the co-ordination numbers or not (`tracking`).
-    pub fn build(
-        i: u32,
-        j: u32,
-        voids: &[u32],
-        materials: &[u8],
-        boundary: Boundary,
-        tracking: bool,
-    ) -> Result<Sample> {
-        let tree = Tree::scene(i, j, voids, materials)?;
-        Sample::from_tree(tree, boundary, tracking)
+    /// The initial grid of `scene` (see [`Tree::scene`]), keeping the co-ordination numbers or
+    /// not (`tracking`).
+    pub fn build(scene: &Scene<'_>, boundary: Boundary, tracking: bool) -> Result<Sample> {
+        Sample::from_tree(Tree::scene(scene)?, boundary, tracking)
     }
 
     /// A tree replayed from a saved split sequence (see [`Tree::from_split_sequence`]), its
     /// co-ordination numbers recomputed by the search for every leaf: nothing derived is
     /// taken from a file.
     pub fn from_split_sequence(
-        i: u32,
-        j: u32,
-        voids: &[u32],
-        materials: &[u8],
+        scene: &Scene<'_>,
         splits: &[u32],
         boundary: Boundary,
         tracking: bool,
     ) -> Result<Sample> {
-        let tree = Tree::from_split_sequence(i, j, voids, materials, splits)?;
+        let tree = Tree::from_split_sequence(scene, splits)?;
         Sample::from_tree(tree, boundary, tracking)
     }
 

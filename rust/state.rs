@@ -330,8 +330,13 @@ impl Engine {
             ));
         }
         let tracking = materials.keeps_coordination();
-        let sample = Sample::from_split_sequence(i, j, voids, &map, splits, boundary, tracking)
-            .map_err(as_state)?;
+        let scene = crate::tree::Scene {
+            grid: (i, j),
+            voids,
+            materials: &map,
+        };
+        let sample =
+            Sample::from_split_sequence(&scene, splits, boundary, tracking).map_err(as_state)?;
         let tree = sample.tree();
         if grid_flags.len() != tree.initial_elements() as usize
             || (0..grid_flags.len()).any(|e| grid_flags[e] != grid_flag(tree, e as u32))

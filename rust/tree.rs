@@ -131,6 +131,27 @@ impl Node {
     }
 }
 
+/// What a new grid is made of: `i × j` squares, the positions (in the order of
+/// [`Tree::leaves`] on the new grid) of the initial triangles that are voids, and the material
+/// index of each initial triangle by position (empty: all material 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Scene<'a> {
+    pub grid: (u32, u32),
+    pub voids: &'a [u32],
+    pub materials: &'a [u8],
+}
+
+impl Scene<'_> {
+    /// The `i × j` grid with no voids and one material.
+    pub fn grid(i: u32, j: u32) -> Scene<'static> {
+        Scene {
+            grid: (i, j),
+            voids: &[],
+            materials: &[],
+        }
+    }
+}
+
 /// A sample: the paper's arrays plus the stored co-ordination number of every in-sample leaf.
 #[derive(Debug, Clone)]
 pub struct Tree {
@@ -258,14 +279,8 @@ impl Tree {
     /// with co-ordination numbers still 0. Each entry must name an in-sample leaf that exists
     /// when it is replayed, so no sequence can make a cycle, a duplicate or a child outside
     /// the sample; anything else is an [`Error::InvalidState`] naming the split.
-    pub fn from_split_sequence(
-        i: u32,
-        j: u32,
-        voids: &[u32],
-        materials: &[u8],
-        splits: &[u32],
-    ) -> Result<Tree> {
-        let mut tree = Tree::scene(i, j, voids, materials)?;
+    pub fn from_split_sequence(scene: &Scene<'_>, splits: &[u32]) -> Result<Tree> {
+        let mut tree = Tree::scene(scene)?;
         let total = u64::from(tree.initial) + 2 * splits.len() as u64;
         if total > u64::from(u32::MAX) {
             return Err(Error::state(
@@ -293,13 +308,12 @@ impl Tree {
         Ok(tree)
     }
 
-    /// The initial `i × j` grid of a scene: the initial triangles given their materials
-    /// (`materials[p]` for position `p` in the order of [`Tree::leaves`], or all material 0
-    /// when empty) and those at `voids` made voids.
-    pub fn scene(i: u32, j: u32, voids: &[u32], materials: &[u8]) -> Result<Tree> {
-        let mut tree = Tree::new(i, j)?;
-        tree.set_materials(materials)?;
-        tree.make_voids(voids)?;
+    /// The initial grid of a scene: its initial triangles given their materials and those at
+    /// its voids made voids.
+    pub fn scene(scene: &Scene<'_>) -> Result<Tree> {
+        let mut tree = Tree::new(scene.grid.0, scene.grid.1)?;
+        tree.set_materials(scene.materials)?;
+        tree.make_voids(scene.voids)?;
         Ok(tree)
     }
 

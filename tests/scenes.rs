@@ -10,7 +10,7 @@ use std::collections::HashMap;
 
 use _core::engine::{Config, Engine, Stop};
 use _core::split::Sample;
-use _core::tree::{Tree, BOUNDARY, DISCARDED, IN_SAMPLE, SPLIT};
+use _core::tree::{Scene, Tree, BOUNDARY, DISCARDED, IN_SAMPLE, SPLIT};
 use _core::wrap::Boundary;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -310,7 +310,7 @@ fn walls_and_torus_share_the_tree() {
         .count();
     assert!(differ > 0, "no triangle on a side changed");
     let replayed =
-        Sample::from_split_sequence(5, 5, &[], &[], &splits_of(b), Boundary::Periodic, true)
+        Sample::from_split_sequence(&Scene::grid(5, 5), &splits_of(b), Boundary::Periodic, true)
             .unwrap();
     assert_eq!(
         replayed.tree().coordination().unwrap(),
@@ -399,9 +399,16 @@ fn a_zero_keeps_no_coordination_but_computes_it_when_asked() {
                     .all(|&t| tree.coordination_of(t) == 0));
                 let positions: Vec<u32> = voids.iter().map(|&v| v as u32).collect();
                 let b = Boundary::parse(boundary).unwrap();
-                let mut kept =
-                    Sample::from_split_sequence(5, 5, &positions, &[], &splits_of(tree), b, true)
-                        .unwrap();
+                let mut kept = Sample::from_split_sequence(
+                    &Scene {
+                        voids: &positions,
+                        ..Scene::grid(5, 5)
+                    },
+                    &splits_of(tree),
+                    b,
+                    true,
+                )
+                .unwrap();
                 let asked = e.sample().coordination().unwrap();
                 assert_eq!(
                     asked,

@@ -272,3 +272,18 @@ def test_bad_scene_materials_are_one_line(tmp_path, text, match):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
     assert __import__("re").search(match, lines[0]), lines[0]
+
+
+def test_figures_of_a_melange_name_its_materials():
+    from fractalcrush import plot
+
+    s = Sample(seed=1, sigma0=np.where(CHECKER, 2.0, 1.0), **MELANGE)
+    h = s.compress(until_triangles=3000)
+    fig = plot.figure12(s)
+    title = fig.axes[0].get_title()
+    assert "2 materials: m = 5, a = 4; m = 10, a = 1" in title
+    # the stress unit of the figures is the least sigma0
+    assert f"{h.stress[-1] / 1.0:.3g}" in title
+    fig13 = plot.figure13(h)
+    summary = " ".join(t.get_text() for ax in fig13.axes for t in ax.texts)
+    assert "5 × 5 grid, 2 materials: m = 5, a = 4; m = 10, a = 1, seed 1" in summary
