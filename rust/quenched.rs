@@ -18,12 +18,23 @@
 //! same triangle has the same strength in an event-driven run and in a run by increments, which
 //! is what lets the two be compared realisation by realisation.
 //!
-//! **Queue.** Entries are (element, key) pairs in buckets of width [`BUCKET_WIDTH`] in `ln σ_c`;
-//! only the lowest buckets are held in an exact binary heap. A rise of co-ordination is not
-//! chased: the triangle's entry keeps its old, lower position and is corrected when it is met
-//! (its `σ_c` is recomputed from its key and current `C`, and it moves up). Keys only rise, so
-//! every entry sits at or below its true place, and the minimum of the heap, once verified, is
-//! the true weakest triangle.
+//! **Queue.** Triangles wait in buckets of width [`BUCKET_WIDTH`] in `ln σ_c`; only the lowest
+//! buckets are held in an exact binary heap. A rise of co-ordination is not chased: the
+//! triangle's entry keeps its old, lower position and is corrected when it is met (its `σ_c` is
+//! recomputed from its key and current `C`, and it moves up). Keys only rise, so every entry
+//! sits at or below its true place, and the minimum of the heap, once verified, is the true
+//! weakest triangle.
+//!
+//! **Memory.** Nearly every in-sample triangle waits in a bucket, so a bucket entry is the
+//! element alone (4 bytes, not the 12 of element and key): a quenched run takes about 38 bytes
+//! per triangle at 10^7 rather than 47, of which the tree's records are 32. The key is derived
+//! again when the bucket moves into the heap, by a walk up to the nearest ancestor whose key is
+//! known and back down with [`child_key`] (so it is the same key, bit for bit, and the run the
+//! same run). Two things keep that cheap: a direct-mapped cache of the ancestors' keys met by
+//! recent walks (about 1 byte per triangle; consecutive buckets share ancestors, so at 10^7 a
+//! walk takes ~4 steps instead of ~25 to the initial triangle), and walks advanced 16 at a
+//! time with their next records prefetched, so that their cache misses overlap. Heap entries
+//! keep their key: there are few of them, and the children of a split know theirs.
 
 use std::cmp::Ordering;
 use std::collections::{BTreeMap, BinaryHeap};
@@ -35,7 +46,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{push_grow, Result};
 use crate::outcome::{IncrementOutcome, PassOutcome};
 use crate::split::Sample;
-use crate::tree::{Tree, IN_SAMPLE};
+use crate::tree::{prefetch, Tree, IN_SAMPLE};
 use crate::weibull::Weibull;
 
 /// Width of a bucket in `ln σ_c` (about ln 1.01).
@@ -101,10 +112,110 @@ impl PartialOrd for Entry {
     }
 }
 
+/// One slot of [`KeyCache`]: an element and its key, 12 bytes (the key as two words, so that
+/// the slot is 4-aligned and not padded to 16).
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    element: u32,
+    key: [u32; 2],
+}
+
+const EMPTY: Slot = Slot {
+    element: u32::MAX,
+    key: [0; 2],
+};
+
+/// In-sample triangles per slot of the key cache: the cache is sized with the sample, at
+/// 0.75–1.5 bytes per triangle.
+const TRIANGLES_PER_SLOT: u64 = 16;
+
+/// Keys of the ancestors met by recent walks, by element: direct-mapped (a slot keeps the
+/// last element hashed to it). An element's key never changes, so a hit is always right and
+/// eviction only costs a longer walk. Entries leave the buckets in increasing `σ_c`, and
+/// those of neighbouring buckets share ancestors, so a walk from a bucket entry up to the
+/// nearest cached ancestor is a few steps, not the ~25 to its initial triangle at 10^7
+/// triangles.
 #[derive(Debug, Clone, Default)]
-struct Bucket {
-    t: Vec<u32>,
-    key: Vec<u64>,
+struct KeyCache {
+    slots: Vec<Slot>,
+    bits: u32,
+}
+
+impl KeyCache {
+    /// Grow (emptied) to about one slot per [`TRIANGLES_PER_SLOT`] triangles of a sample of
+    /// `n` triangles. A failed allocation keeps the smaller cache: it only costs time.
+    fn fit(&mut self, n: u64) {
+        let want = (n / TRIANGLES_PER_SLOT)
+            .next_power_of_two()
+            .trailing_zeros()
+            .clamp(10, 26);
+        if want <= self.bits {
+            return;
+        }
+        let mut slots = Vec::new();
+        if slots.try_reserve_exact(1 << want).is_ok() {
+            slots.resize(1 << want, EMPTY);
+            self.slots = slots;
+            self.bits = want;
+        }
+    }
+
+    fn clear(&mut self) {
+        self.slots.fill(EMPTY);
+    }
+
+    /// Fibonacci hashing: consecutive elements (siblings) land far apart.
+    #[inline]
+    fn slot(&self, t: u32) -> usize {
+        (t.wrapping_mul(0x9e37_79b1) >> (32 - self.bits)) as usize
+    }
+
+    #[inline]
+    fn get(&self, t: u32) -> Option<u64> {
+        let s = self.slots.get(self.slot(t))?;
+        (s.element == t).then(|| u64::from(s.key[0]) | (u64::from(s.key[1]) << 32))
+    }
+
+    #[inline]
+    fn put(&mut self, t: u32, key: u64) {
+        let i = self.slot(t);
+        if let Some(s) = self.slots.get_mut(i) {
+            *s = Slot {
+                element: t,
+                key: [key as u32, (key >> 32) as u32],
+            };
+        }
+    }
+
+    #[inline]
+    fn prefetch(&self, t: u32) {
+        if let Some(s) = self.slots.get(self.slot(t)) {
+            prefetch(s);
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        self.slots.capacity() * std::mem::size_of::<Slot>()
+    }
+}
+
+/// Walks from bucket entries up to an element of known key advance in turn, this many at a
+/// time: each step's records were asked for (prefetched) one round earlier, so the cache
+/// misses of different walks overlap instead of following one another.
+const LANES: usize = 16;
+
+/// Longest walk kept in a lane (digits in a `u64`); a longer one finishes by [`Quenched::key_of`].
+const MAX_WALK: usize = 64;
+
+/// One walk: from bucket entry `ts[entry]` up through `path` to `cur`.
+#[derive(Clone, Copy)]
+struct Lane {
+    entry: usize,
+    cur: u32,
+    len: usize,
+    /// Digit of `path[j]` in bit `j`.
+    digits: u64,
+    path: [u32; MAX_WALK],
 }
 
 /// The thresholds and the event queue of a quenched sample.
@@ -114,8 +225,10 @@ pub struct Quenched {
     /// Elements of the initial grid: keys of those are drawn, the others derived.
     initial: u32,
     heap: BinaryHeap<Entry>,
-    /// Buckets above the heap's, by index `⌊ln σ_c / BUCKET_WIDTH⌋`.
-    buckets: BTreeMap<i64, Bucket>,
+    /// Buckets above the heap's, by index `⌊ln σ_c / BUCKET_WIDTH⌋`: elements only, their
+    /// keys are derived again when the bucket is loaded.
+    buckets: BTreeMap<i64, Vec<u32>>,
+    cache: KeyCache,
     /// Highest bucket index moved into the heap so far.
     loaded: i64,
     /// The stress reached so far (the largest `σ_c` of a split; 0 before any).
@@ -184,6 +297,8 @@ impl Quenched {
     fn rebuild(&mut self, tree: &Tree, weibull: &Weibull) -> Result<()> {
         self.heap.clear();
         self.buckets.clear();
+        // A rebuild follows a change of tree the queue did not see: trust no cached key.
+        self.cache.clear();
         self.loaded = i64::MIN;
         let mut stack: Vec<(u32, u64)> = Vec::new();
         for root in 0..self.initial.min(tree.len() as u32) {
@@ -226,9 +341,73 @@ impl Quenched {
             }
             self.heap.push(Entry { log_sigma, t, key });
         } else {
-            let bucket = self.buckets.entry(b).or_default();
-            push_grow(&mut bucket.t, t, 16)?;
-            push_grow(&mut bucket.key, key, 16)?;
+            push_grow(self.buckets.entry(b).or_default(), t, 16)?;
+        }
+        Ok(())
+    }
+
+    /// Move a bucket's entries into the queue: each entry's key is derived again, by a walk up
+    /// to the nearest ancestor whose key is known (an initial triangle, or one in the cache)
+    /// and back down with [`child_key`]; the ancestors walked go into the cache. [`LANES`]
+    /// walks advance in turn so that their cache misses overlap. The order in which entries
+    /// are queued does not matter (the heap's order is total).
+    fn load(&mut self, tree: &Tree, weibull: &Weibull, ts: &[u32]) -> Result<()> {
+        self.cache.fit(tree.n_in_sample());
+        let start = |entry: usize| {
+            let t = ts[entry];
+            tree.prefetch(t);
+            Lane {
+                entry,
+                cur: t,
+                len: 0,
+                digits: 0,
+                path: [0; MAX_WALK],
+            }
+        };
+        let mut lanes: Vec<Lane> = (0..ts.len().min(LANES)).map(start).collect();
+        let mut next = lanes.len();
+        while !lanes.is_empty() {
+            let mut l = 0;
+            while l < lanes.len() {
+                let lane = &mut lanes[l];
+                let c = lane.cur;
+                let known = if c < self.initial {
+                    Some(self.root_key(c))
+                } else if lane.len == MAX_WALK {
+                    Some(self.key_of(tree, c))
+                } else if lane.len > 0 {
+                    // (the entry itself is a leaf: never an ancestor, never cached)
+                    self.cache.get(c)
+                } else {
+                    None
+                };
+                let Some(mut key) = known else {
+                    lane.path[lane.len] = c;
+                    lane.digits |= u64::from(tree.digit(c)) << lane.len;
+                    lane.len += 1;
+                    lane.cur = tree.parent(c);
+                    tree.prefetch(lane.cur);
+                    self.cache.prefetch(lane.cur);
+                    l += 1;
+                    continue;
+                };
+                for j in (0..lane.len).rev() {
+                    key = child_key(key, ((lane.digits >> j) & 1) as u8);
+                    if j > 0 {
+                        self.cache.put(lane.path[j], key);
+                    }
+                }
+                let t = ts[lane.entry];
+                if next < ts.len() {
+                    *lane = start(next);
+                    next += 1;
+                    l += 1;
+                } else {
+                    lanes.swap_remove(l);
+                }
+                // Below the loaded level it goes to the heap; if its C rose it moves up.
+                self.insert(tree, weibull, t, key)?;
+            }
         }
         Ok(())
     }
@@ -247,10 +426,7 @@ impl Quenched {
                 }
                 let bucket = self.buckets.remove(&b).unwrap_or_default();
                 self.loaded = self.loaded.max(b);
-                for (&t, &key) in bucket.t.iter().zip(&bucket.key) {
-                    // Below the loaded level it goes to the heap; if its C rose it moves up.
-                    self.insert(tree, weibull, t, key)?;
-                }
+                self.load(tree, weibull, &bucket)?;
             }
             let Some(&top) = self.heap.peek() else {
                 return Ok(None);
@@ -367,10 +543,11 @@ impl Quenched {
     /// Bytes held by the queue (capacity).
     pub fn heap_bytes(&self) -> usize {
         self.heap.capacity() * std::mem::size_of::<Entry>()
+            + self.cache.bytes()
             + self
                 .buckets
                 .values()
-                .map(|b| b.t.capacity() * 4 + b.key.capacity() * 8 + 64)
+                .map(|b| b.capacity() * 4 + 48)
                 .sum::<usize>()
     }
 
@@ -386,6 +563,7 @@ impl Quenched {
             initial: tree.initial_elements(),
             heap: BinaryHeap::new(),
             buckets: BTreeMap::new(),
+            cache: KeyCache::default(),
             loaded: i64::MIN,
             stress,
             synced: (0, 0),
@@ -419,6 +597,65 @@ pub fn batch_increment(
         if out.passes >= max_passes {
             out.hit_max_passes = true;
             return Ok(out);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every queued triangle once, and every key the heap holds equal to the key derived down
+    /// the triangle's string ([`Quenched::key_of`]).
+    fn check(q: &Quenched, tree: &Tree) {
+        let mut queued: Vec<u32> = q.heap.iter().map(|e| e.t).collect();
+        queued.extend(q.buckets.values().flatten());
+        queued.sort_unstable();
+        let leaves: Vec<u32> = (0..tree.len() as u32)
+            .filter(|&t| tree.flag(t) == IN_SAMPLE)
+            .collect();
+        assert_eq!(queued, leaves);
+        for e in q.heap.iter() {
+            assert_eq!(e.key, q.key_of(tree, e.t), "element {}", e.t);
+        }
+    }
+
+    #[test]
+    fn keys_derived_at_loading_are_the_triangles_keys() {
+        let weibull = Weibull::new(5.0, 4.0, 1.0).unwrap();
+        let mut sample = Sample::new(5, 5).unwrap();
+        let mut q = Quenched::new(sample.tree(), &weibull, 7).unwrap();
+        let mut sigma = 1.0;
+        while sample.tree().n_in_sample() < 40_000 {
+            q.advance(&mut sample, &weibull, sigma, u64::MAX).unwrap();
+            // (the loads fill the key cache; the heap holds what they loaded)
+            check(&q, sample.tree());
+            sigma *= 1.05;
+        }
+        assert!(q.cache.slots.iter().any(|s| s.element != u32::MAX));
+
+        // A chain of splits deeper than a lane holds (MAX_WALK): its deepest leaf loaded with
+        // the cache empty, then the chain's leaves with the cache holding its ancestors.
+        let mut t = sample.tree().len() as u32 - 1;
+        for _ in 0..MAX_WALK + 20 {
+            t = sample.split(t).unwrap().children.1;
+        }
+        q.sync(sample.tree(), &weibull).unwrap();
+        let tree = sample.tree();
+        let deep: Vec<u32> = (tree.len() as u32 - 2 * (MAX_WALK as u32 + 20)..tree.len() as u32)
+            .filter(|&t| tree.flag(t) == IN_SAMPLE)
+            .collect();
+        assert!(tree.depth(t) > tree.depth(0) + MAX_WALK as u32);
+        q.cache.clear();
+        for batch in [&[t][..], &deep, &deep] {
+            q.heap.clear();
+            q.buckets.clear();
+            q.loaded = i64::MAX;
+            q.load(tree, &weibull, batch).unwrap();
+            assert_eq!(q.heap.len(), batch.len());
+            for e in q.heap.iter() {
+                assert_eq!(e.key, q.key_of(tree, e.t), "element {}", e.t);
+            }
         }
     }
 }

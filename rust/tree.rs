@@ -125,6 +125,20 @@ impl Node {
     }
 }
 
+/// Ask the processor to bring the cache line holding `x` into cache (a hint: no effect on
+/// results, and nothing on targets without the instruction).
+#[inline]
+pub(crate) fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetching is a hint that never faults, and the pointer is valid.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
 /// A sample: the paper's arrays plus the stored co-ordination number of every in-sample leaf.
 #[derive(Debug, Clone)]
 pub struct Tree {
@@ -512,16 +526,9 @@ impl Tree {
     /// results, and nothing on targets without the instruction).
     #[inline]
     pub fn prefetch(&self, t: u32) {
-        #[cfg(target_arch = "x86_64")]
         if let Some(node) = self.nodes.get(t as usize) {
-            // SAFETY: prefetching is a hint that never faults, and the pointer is valid.
-            unsafe {
-                use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-                _mm_prefetch::<_MM_HINT_T0>((node as *const Node).cast::<i8>());
-            }
+            prefetch(node);
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = t;
     }
 
     /// Before the `x`-th of a batch of splits: the walk of a split starts with the triangle and
