@@ -21,7 +21,7 @@
 //! **Queue.** Triangles wait in buckets of width [`BUCKET_WIDTH`] in `ln σ_c`; only the lowest
 //! buckets are held in an exact binary heap. A rise of co-ordination is not chased: the
 //! triangle's entry keeps its old, lower position and is corrected when it is met (its `σ_c` is
-//! recomputed from its key and current `C`, and it moves up). Keys only rise, so every entry
+//! recomputed from its key and current `C`, and it moves up). `σ_c` only rises, so every entry
 //! sits at or below its true place, and the minimum of the heap, once verified, is the true
 //! weakest triangle.
 //!
@@ -32,7 +32,7 @@
 //! known and back down with [`child_key`] (so it is the same key, bit for bit, and the run the
 //! same run). Two things keep that cheap: a direct-mapped cache of the ancestors' keys met by
 //! recent walks (about 1 byte per triangle; consecutive buckets share ancestors, so at 10^7 a
-//! walk takes ~4 steps instead of ~25 to the initial triangle), and walks advanced 16 at a
+//! walk takes ~7 steps instead of ~25 to the initial triangle), and walks advanced 16 at a
 //! time with their next records prefetched, so that their cache misses overlap. Heap entries
 //! keep their key: there are few of them, and the children of a split know theirs.
 
@@ -133,8 +133,8 @@ const TRIANGLES_PER_SLOT: u64 = 16;
 /// last element hashed to it). An element's key never changes, so a hit is always right and
 /// eviction only costs a longer walk. Entries leave the buckets in increasing `σ_c`, and
 /// those of neighbouring buckets share ancestors, so a walk from a bucket entry up to the
-/// nearest cached ancestor is a few steps, not the ~25 to its initial triangle at 10^7
-/// triangles.
+/// nearest cached ancestor is ~7 steps, not the ~25 to its initial triangle at 10^7
+/// triangles (without the cache the loads take ~1.7× as long).
 #[derive(Debug, Clone, Default)]
 struct KeyCache {
     slots: Vec<Slot>,
