@@ -210,3 +210,34 @@ def test_a_vector_format_above_the_vector_limit_says_it_embeds_a_picture(
     err = capsys.readouterr().err
     assert "figure12.pdf shows" in err and "embedded picture" in err
     assert (out / "figure12.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_a_run_drawn_as_a_picture_releases_its_sample_before_drawing(tmp_path, monkeypatch):
+    """Above the vector limit Figure 12 is drawn from a `plot.Picture`, and the sample (its
+    arrays) is gone before matplotlib draws anything: the figures add no memory to the
+    sample's (benches/large_run.py measures the peak)."""
+    import gc
+    import weakref
+
+    from fractalcrush import cli, plot
+    from fractalcrush.sample import Sample as SampleClass
+
+    monkeypatch.setattr(plot, "VECTOR_LIMIT", 1000)
+    made = []
+    attach = SampleClass._attach
+    monkeypatch.setattr(
+        SampleClass, "_attach", lambda self, e: (made.append(weakref.ref(self)), attach(self, e))
+    )
+    seen = []
+    write = cli._write_figures
+
+    def checked(drawn, *args, **kw):
+        gc.collect()
+        seen.append((type(drawn).__name__, [r() is None for r in made]))
+        return write(drawn, *args, **kw)
+
+    monkeypatch.setattr(cli, "_write_figures", checked)
+    out = tmp_path / "out"
+    assert cli.main(["run", "--out", str(out), "--until-triangles", "3000", "--quiet"]) == 0
+    assert seen == [("Picture", [True] * len(made))] and made
+    assert (out / "figure12.png").stat().st_size > 0 and (out / "figure13.png").exists()

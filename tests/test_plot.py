@@ -235,7 +235,7 @@ def test_figure12_raster_has_its_colour_bar_labels_and_grid(scene, color_by):
     fig = plot.figure12(s, raster=True, color_by=color_by, pixels=300)
     ax = fig.axes[0]
     (image,) = ax.get_images()
-    assert image.get_array().shape == (300, 300)
+    assert image.get_array().shape == (300, 300, 4)  # coloured in bytes
     assert not ax.collections[0].get_facecolor().any()  # the grid's outline, no faces
     assert ax.collections[0].get_gid() == "initial-grid"
     assert len(ax.collections[0].get_paths()) == 50
@@ -253,14 +253,31 @@ def test_fracture_pattern_extent_zooms(scene):
     ax = plot.fracture_pattern(s, raster=True, extent=(0.2, 0.4, 0.1, 0.2), pixels=200)
     assert ax.get_xlim() == (0.2, 0.4) and ax.get_ylim() == (0.1, 0.2)
     (image,) = ax.get_images()
-    assert image.get_array().shape == (100, 200)  # the region's aspect
-    np.testing.assert_array_equal(
-        image.get_array().filled(-1), s.raster(pixels=(200, 100), extent=(0.2, 0.4, 0.1, 0.2))
-    )
+    assert image.get_array().shape == (100, 200, 4)  # the region's aspect
+    # each pixel has the colour of the raster's order on the colour bar's scale, none clear
+    values = s.raster(pixels=(200, 100), extent=(0.2, 0.4, 0.1, 0.2))
+    bar = ax.figure.axes[1]._colorbar.mappable
+    expected = bar.cmap(bar.norm(values), bytes=True)
+    expected[values < 0] = 0
+    np.testing.assert_array_equal(image.get_array(), expected)
+    assert np.all(values >= 0) and np.all(expected[..., 3] == 255)
     ax = plot.fracture_pattern(s, extent=(0.2, 0.4, 0.1, 0.2))  # vector: the same window
     assert ax.get_xlim() == (0.2, 0.4) and not ax.get_images()
     with pytest.raises(ValueError, match="extent"):
         plot.fracture_pattern(s, extent=(0.4, 0.2, 0.0, 1.0))
+
+
+def test_a_picture_draws_as_its_sample(scene):
+    """`Picture.of` takes all Figure 12 needs from the sample: drawn, it is the same figure."""
+    s, _ = scene
+    picture = plot.Picture.of(s, pixels=300)
+    a, b = plot.figure12(s, raster=True, pixels=300), plot.figure12(picture)
+    assert a.axes[0].get_title() == b.axes[0].get_title()
+    np.testing.assert_array_equal(rendered(a), rendered(b))
+    holes = Sample(voids=[3, 9])
+    expected = holes.vertices(holes.void_elements())
+    np.testing.assert_array_equal(plot.Picture.of(holes).voids, expected)
+    assert len(expected) == 2
 
 
 def test_figure12_chooses_the_raster_above_the_vector_limit(scene, monkeypatch):

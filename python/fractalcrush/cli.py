@@ -556,7 +556,9 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
         with _held_interrupt():
             _write_json(out / RUN_JSON, run)
             _save(sample, out)
-        return _drive(sample, run, out, session, quiet=args.quiet, figures=_figure_choice(args))
+        held = [sample]
+        del sample  # (held only by `held`, so that `_drive` can release it)
+        return _drive(held, run, out, session, quiet=args.quiet, figures=_figure_choice(args))
 
 
 def _resume(args: argparse.Namespace, session: _Session) -> int:
@@ -593,8 +595,10 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             run["stopping"] = target
             run["complete"] = False
         session.out = out
+        held = [sample]
+        del sample  # (held only by `held`, so that `_drive` can release it)
         return _drive(
-            sample,
+            held,
             run,
             out,
             session,
@@ -647,7 +651,7 @@ def _stopping_from(args: argparse.Namespace) -> dict:
 
 
 def _drive(
-    sample,
+    held: list,
     run: dict,
     out: Path,
     session: _Session,
@@ -656,8 +660,12 @@ def _drive(
     figures: dict,
     extended: bool = False,
 ) -> int:
-    """Compress to the run's stopping rule, checkpointing as asked; write every output. The
-    time of each stage goes into run.json (``timings``) and the summary."""
+    """Compress the sample (`held`, a list holding only it) to the run's stopping rule,
+    checkpointing as asked; write every output. The time of each stage goes into run.json
+    (``timings``) and the summary. A sample drawn as a picture is released (taken out of
+    `held`) once it is saved and its picture taken, before matplotlib is imported: the figures
+    then cost no memory on top of the sample's."""
+    sample = held.pop()
     stop = run["stopping"]
     timings = {"compression_s": 0.0}
     derived = run["derived"]
@@ -695,10 +703,13 @@ def _drive(
         _write_history(history, out, **derived)
     timings["history_s"] = time.perf_counter() - start
     start = time.perf_counter()
+    described = str(sample)
     if figures["names"]:
         # Drawing a large sample takes a while, so it stays interruptible; the outputs
         # already written and the record say the run is not complete until it is done.
-        _write_figures(sample, history, out, figures, **derived)
+        drawn = _figure12_source(sample, figures)
+        del sample  # a picture, or a small sample still referred to by `drawn`
+        _write_figures(drawn, history, out, figures, **derived)
     timings["figures_s"] = time.perf_counter() - start
     run["timings"] = timings
     run["complete"] = True
@@ -706,7 +717,7 @@ def _drive(
     with _held_interrupt():
         _write_json(out / RUN_JSON, run)
     if not quiet:
-        _print_summary(sample, run, out)
+        _print_summary(described, run, out)
     return 0
 
 
@@ -1111,7 +1122,7 @@ def _final_counts(sample, history) -> list[int]:
     return [int(v) for v in counts[:last]]
 
 
-def _print_summary(sample, run: dict, out: Path) -> None:
+def _print_summary(described: str, run: dict, out: Path) -> None:
     f = run["final"]
     stress = "-" if f["stress"] is None else f"{f['stress']:.4g}"
     end = f["void_ratio_below_zero"]
@@ -1126,7 +1137,7 @@ def _print_summary(sample, run: dict, out: Path) -> None:
         if k != "compression_s"
     )
     print(
-        f"{sample}\nstopped by {f['stopped_by']} at stress {stress}: "
+        f"{described}\nstopped by {f['stopped_by']} at stress {stress}: "
         f"{f['n_triangles']:,} triangles after {f['increments']:,} increments "
         f"({f['passes']:,} passes) in {run['wall_time_s']:.2f} s of compression\n"
         f"outputs written in {rest:.2f} s ({stages})\n"
@@ -1192,7 +1203,31 @@ def _fmt(v) -> str:
     return str(int(v))
 
 
-def _write_figures(sample, history, out: Path, figures: dict, k: float, e0: float) -> None:
+def _figure12_source(sample, figures: dict):
+    """What Figure 12 is drawn from: the sample itself up to `plot.VECTOR_LIMIT` triangles (a
+    drawing of every triangle), above it a `plot.Picture` of it (no arrays kept), or None
+    when Figure 12 is not asked for."""
+    from . import plot  # (numpy only: plot imports matplotlib inside its functions)
+
+    if "12" not in figures["names"] or not sample.n_increments:
+        return None
+    if sample.n_in_sample <= plot.VECTOR_LIMIT:
+        return sample
+    ext = figures["format"]
+    dpi = figures["dpi"] or DEFAULT_DPI["12"]
+    if ext != "png":
+        print(
+            f"fractalcrush: note: figure12.{ext} shows {sample.n_in_sample:,} "
+            f"triangles as an embedded picture ({dpi} dpi); it is drawn as vectors "
+            f"up to {plot.VECTOR_LIMIT:,} triangles",
+            file=sys.stderr,
+        )
+    # One picture pixel per printed pixel of the axes (about 5.6 inches wide).
+    return plot.Picture.of(sample, pixels=max(200, round(5.6 * dpi)))
+
+
+def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float) -> None:
+    """Figures 12 (of `drawn`: a small sample or a `plot.Picture`) and 13 (of the history)."""
     if not len(history):
         return
     import matplotlib
@@ -1206,16 +1241,7 @@ def _write_figures(sample, history, out: Path, figures: dict, k: float, e0: floa
     for name in figures["names"]:
         dpi = figures["dpi"] or DEFAULT_DPI[name]
         if name == "12":
-            raster = sample.n_in_sample > plot.VECTOR_LIMIT
-            if raster and ext != "png":
-                print(
-                    f"fractalcrush: note: figure12.{ext} shows {sample.n_in_sample:,} "
-                    f"triangles as an embedded picture ({dpi} dpi); it is drawn as vectors "
-                    f"up to {plot.VECTOR_LIMIT:,} triangles",
-                    file=sys.stderr,
-                )
-            # One picture pixel per printed pixel of the axes (about 5.6 inches wide).
-            fig = plot.figure12(sample, raster=raster, pixels=max(200, round(5.6 * dpi)))
+            fig = plot.figure12(drawn, raster=isinstance(drawn, plot.Picture))
         else:
             fig = plot.figure13(history, k=k, e0=e0)
         try:

@@ -19,6 +19,7 @@ side 1 and the initial triangles have equal sides ``d0 = 1 / sqrt(i j)``); the s
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -36,6 +37,7 @@ __all__ = [
     "GRID_EDGE_LIMIT",
     "RASTER_PIXELS",
     "VECTOR_LIMIT",
+    "Picture",
     "d10",
     "figure12",
     "figure13",
@@ -219,15 +221,14 @@ def _colour_bar(ax: Axes, mappable, color_by: str, label: str, lo: int, hi: int)
         cb.ax.yaxis.set_minor_locator(FixedLocator([]))
 
 
-def _initial_grid_edges(ax: Axes, sample: Sample, linewidth: float) -> None:
+def _initial_grid_edges(ax: Axes, vertices: np.ndarray, linewidth: float) -> None:
     from matplotlib.collections import PolyCollection
 
-    tri = sample.initial_triangles()
-    if len(tri) == 0 or len(tri) > GRID_EDGE_LIMIT:
+    if len(vertices) == 0:
         return
     ax.add_collection(
         PolyCollection(
-            sample.vertices(tri),
+            vertices,
             closed=True,
             facecolors="none",
             edgecolors="white",
@@ -240,7 +241,7 @@ def _initial_grid_edges(ax: Axes, sample: Sample, linewidth: float) -> None:
 
 
 def fracture_pattern(
-    sample: Sample,
+    sample: Sample | Picture,
     ax: Axes | None = None,
     *,
     color_by: str | None = None,
@@ -267,7 +268,9 @@ def fracture_pattern(
 
     Parameters
     ----------
-    sample : Sample
+    sample : Sample or Picture
+        A `Picture` (taken from a sample by `Picture.of`) is drawn as the raster drawing of
+        its sample; it brings its own region, pixels and colouring.
     ax : Axes, optional
     color_by : None, "size" or "coordination"
         None: white faces (the paper's figure; a raster drawing, which has no edges to show,
@@ -296,26 +299,34 @@ def fracture_pattern(
     **kwargs
         Passed to `PolyCollection` (vector) or `imshow` (raster).
     """
-    if color_by not in (None, "size", "coordination"):
-        raise ValueError(f"color_by must be None, 'size' or 'coordination', got {color_by!r}")
-    window = _check_extent(extent)
-    if raster is None:
-        raster = sample.n_in_sample > VECTOR_LIMIT
-    if raster and color_by is None:
-        color_by = "size"
-    ax = _new_axes(ax, figsize=(6.5, 6.0) if color_by else (6.0, 6.0))
-    i, j = sample.grid
-    x0, x1, y0, y1 = window or (0.0, i * sample.d0, 0.0, j * sample.d0)
-    if raster:
-        mappable, lo, hi = _raster_pattern(
-            sample, ax, color_by, cmap, (x0, x1, y0, y1), pixels, kwargs
-        )
-        _initial_grid_edges(ax, sample, 0.4 if linewidth is None else linewidth)
+    if isinstance(sample, Picture):
+        picture: Picture | None = sample
+        color_by = sample.color_by
     else:
+        if color_by not in (None, "size", "coordination"):
+            raise ValueError(f"color_by must be None, 'size' or 'coordination', got {color_by!r}")
+        if raster is None:
+            raster = sample.n_in_sample > VECTOR_LIMIT
+        picture = (
+            Picture.of(sample, color_by=color_by or "size", extent=extent, pixels=pixels)
+            if raster
+            else None
+        )
+        color_by = picture.color_by if picture is not None else color_by
+    ax = _new_axes(ax, figsize=(6.5, 6.0) if color_by else (6.0, 6.0))
+    if picture is not None:
+        x0, x1, y0, y1 = picture.window
+        mappable, lo, hi = _raster_pattern(picture, ax, cmap, kwargs)
+        _initial_grid_edges(ax, picture.grid_edges, 0.4 if linewidth is None else linewidth)
+        voids = picture.voids
+    else:
+        i, j = sample.grid
+        x0, x1, y0, y1 = _check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
         mappable, lo, hi = _vector_pattern(
             sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs
         )
-    _voids(sample, ax, void_color, edgecolor, linewidth)
+        voids = sample.vertices(sample.void_elements())
+    _voids(voids, ax, void_color, edgecolor, linewidth)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -355,42 +366,92 @@ def _vector_pattern(sample, ax, color_by, cmap, linewidth, edgecolor, facecolor,
     return coll, lo, hi
 
 
-def _raster_pattern(sample, ax, color_by, cmap, window, pixels, kwargs):
-    x0, x1, y0, y1 = window
-    if pixels is None:
-        pixels = RASTER_PIXELS
-    if isinstance(pixels, (int, np.integer)):
-        aspect = (x1 - x0) / (y1 - y0)
-        n = int(pixels)
-        size = (n, max(1, round(n / aspect))) if aspect >= 1 else (max(1, round(n * aspect)), n)
-    else:
-        size = tuple(int(v) for v in pixels)
-    values = sample.raster(color_by, pixels=size, extent=window)
+@dataclass(frozen=True, eq=False)
+class Picture:
+    """Figure 12 of a sample as a picture (`Sample.raster`), taken from the sample once by
+    `Picture.of`: all that the drawing needs, and none of the arrays. `figure12` and
+    `fracture_pattern` draw one as they draw the sample it was taken from, so a large run can
+    release its sample before matplotlib is imported and the figures are drawn."""
+
+    values: np.ndarray
+    """The raster: size order (or co-ordination) per pixel, row 0 at the base; -1 where no
+    triangle is."""
+    color_by: str
+    window: tuple[float, float, float, float]
+    """``(x0, x1, y0, y1)`` of the region drawn (unit: grid of unit area)."""
+    grid_edges: np.ndarray
+    """Vertices of the initial grid's triangles (none beyond `GRID_EDGE_LIMIT`)."""
+    voids: np.ndarray
+    """Vertices of the explicit voids."""
+    title: str
+    """What `figure12` says of the sample (grid, materials, seed, triangles, stress)."""
+
+    @classmethod
+    def of(
+        cls,
+        sample: Sample,
+        *,
+        color_by: str = "size",
+        extent: tuple[float, float, float, float] | None = None,
+        pixels: int | tuple[int, int] | None = None,
+    ) -> Picture:
+        """The picture of `sample` (arguments as `fracture_pattern`'s)."""
+        if color_by not in ("size", "coordination"):
+            raise ValueError(f"color_by must be 'size' or 'coordination', got {color_by!r}")
+        i, j = sample.grid
+        window = _check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
+        x0, x1, y0, y1 = window
+        if pixels is None:
+            pixels = RASTER_PIXELS
+        if isinstance(pixels, (int, np.integer)):
+            aspect = (x1 - x0) / (y1 - y0)
+            n = int(pixels)
+            size = (n, max(1, round(n / aspect))) if aspect >= 1 else (max(1, round(n * aspect)), n)
+        else:
+            size = tuple(int(v) for v in pixels)
+        tri = sample.initial_triangles()
+        edges = tri if len(tri) <= GRID_EDGE_LIMIT else tri[:0]
+        return cls(
+            values=sample.raster(color_by, pixels=size, extent=window),
+            color_by=color_by,
+            window=window,
+            grid_edges=sample.vertices(edges),
+            voids=sample.vertices(sample.void_elements()),
+            title=_figure12_title(sample, raster=True),
+        )
+
+
+def _raster_pattern(picture: Picture, ax, cmap, kwargs):
+    values = picture.values
     present = values[values >= 0]
     lo, hi = (int(present.min()), int(present.max())) if present.size else (0, 0)
-    cm, norm, _ = _colour_scale(color_by, cmap, lo, hi)
-    image = ax.imshow(
-        np.ma.masked_less(values, 0),
+    cm, norm, _ = _colour_scale(picture.color_by, cmap, lo, hi)
+    from matplotlib.cm import ScalarMappable
+
+    # Coloured here, one byte per channel, with no triangle transparent: drawing an image of
+    # values makes matplotlib resample it in floating point, twice the memory of these bytes
+    # (a large run draws this next to its sample).
+    rgba = cm(norm(values), bytes=True)
+    rgba[values < 0] = 0
+    ax.imshow(
+        rgba,
         origin="lower",
-        extent=(x0, x1, y0, y1),
-        cmap=cm,
-        norm=norm,
+        extent=picture.window,
         interpolation="nearest",
         **kwargs,
     )
-    return image, lo, hi
+    return ScalarMappable(norm=norm, cmap=cm), lo, hi
 
 
-def _voids(sample, ax, void_color, edgecolor, linewidth):
+def _voids(voids: np.ndarray, ax, void_color, edgecolor, linewidth):
     """The voids' own collection, over either drawing, so that colouring the grains never
     colours them (they are not in the sample, so a raster leaves them blank)."""
     from matplotlib.collections import PolyCollection
 
-    voids = sample.void_elements()
     if len(voids):
         ax.add_collection(
             PolyCollection(
-                sample.vertices(voids),
+                voids,
                 closed=True,
                 facecolors=void_color,
                 edgecolors=edgecolor,
@@ -401,19 +462,28 @@ def _voids(sample, ax, void_color, edgecolor, linewidth):
         )
 
 
-def figure12(sample: Sample, fig: Figure | None = None, **kw: Any) -> Figure:
+def figure12(sample: Sample | Picture, fig: Figure | None = None, **kw: Any) -> Figure:
     """The paper's Figure 12, "Pattern of fractured triangles at end of analysis", as a figure:
     `fracture_pattern` (``**kw`` go to it) titled with the number of triangles and the last
     stress (and, for a raster drawing, the pixel size in size orders: a pixel is the size of a
     triangle of the order given)."""
-    raster = kw.get("raster")
-    if raster is None:
-        raster = sample.n_in_sample > VECTOR_LIMIT
+    if isinstance(sample, Picture):
+        raster, title = True, sample.title
+    else:
+        raster = kw.get("raster")
+        if raster is None:
+            raster = sample.n_in_sample > VECTOR_LIMIT
+        title = _figure12_title(sample, raster)
     if fig is None:
         size = (7.5, 7.0) if kw.get("color_by") or raster else (7.0, 7.0)
         fig = _pyplot().figure(figsize=size, layout="constrained")
     ax = fig.add_subplot()
     fracture_pattern(sample, ax=ax, raster=raster, **{k: v for k, v in kw.items() if k != "raster"})
+    ax.set_title(title, fontsize="medium")
+    return fig
+
+
+def _figure12_title(sample: Sample, raster: bool) -> str:
     h = sample.history
     state = f"{sample.n_in_sample:,} triangles"
     if len(h):
@@ -425,8 +495,7 @@ def figure12(sample: Sample, fig: Figure | None = None, **kw: Any) -> Figure:
     )
     if raster:
         title += "\n(a picture: each pixel shows the finest size order under it)"
-    ax.set_title(title, fontsize="medium")
-    return fig
+    return title
 
 
 # -- Figure 13 ------------------------------------------------------------------------------
