@@ -375,3 +375,15 @@ def test_sweep_bench_small_runs_and_reports(tmp_path):
     for key in ("throughput_ratio", "overhead_serial", "overhead_pool", "dask_over_pool"):
         assert math.isfinite(res[key])
     assert "| throughput, workers=2 / workers=1 |" in r.stdout
+
+
+def test_a_material_map_beside_a_number_is_swept_as_json_text():
+    """A per-square map of m (a mélange) and a plain m in one sweep: the column is text, each
+    cell the JSON of the value given, and each run is the run of that value."""
+    checker = (np.indices((5, 5)).sum(axis=0) % 2).astype(bool)
+    melange = np.where(checker, 10.0, 5.0).tolist()
+    runs = sweep({"m": [5.0, melange]}, seeds=[0], workers=1, until_triangles=1500)
+    assert list(runs["m"]) == ["5.0", json.dumps(melange)]
+    for value, row in zip([5.0, melange], runs.itertuples(), strict=True):
+        h = Sample(m=np.asarray(value), seed=0).compress(until_triangles=1500)
+        assert row.n_triangles == h.n_triangles[-1] and row.stress == h.stress[-1]

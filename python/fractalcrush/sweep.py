@@ -218,25 +218,31 @@ def _cell(value):
     return value
 
 
+def _kind(definition: dict, name: str) -> str:
+    """The column type of parameter `name` over every point: "bool", "int", "float" or, for
+    any other mixture (texts, lists such as a per-triangle material map beside numbers),
+    "text", in which every cell is JSON."""
+    cells = [_cell(p.get(name)) for p in definition["points"]] + [
+        _cell(definition["fixed"][name]) if name in definition["fixed"] else None
+    ]
+    cells = [c for c in cells if c is not None]
+    if cells and all(isinstance(c, bool) for c in cells):
+        return "bool"
+    if cells and all(isinstance(c, int) and not isinstance(c, bool) for c in cells):
+        return "int"
+    if cells and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in cells):
+        return "float"
+    return "text"
+
+
 def _schema(definition: dict, curves: bool = False):
     import pyarrow as pa
 
     fields = [pa.field("point", pa.int64())]
     names = definition["swept"] + list(definition["fixed"])
+    types = {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64(), "text": pa.string()}
     for name in names:
-        cells = [_cell(p.get(name)) for p in definition["points"]] + [
-            _cell(definition["fixed"][name]) if name in definition["fixed"] else None
-        ]
-        cells = [c for c in cells if c is not None]
-        if cells and all(isinstance(c, bool) for c in cells):
-            t = pa.bool_()
-        elif cells and all(isinstance(c, int) and not isinstance(c, bool) for c in cells):
-            t = pa.int64()
-        elif cells and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in cells):
-            t = pa.float64()
-        else:
-            t = pa.string()
-        fields.append(pa.field(_column(name), t))
+        fields.append(pa.field(_column(name), types[_kind(definition, name)]))
     fields.append(pa.field("seed", pa.int64()))
     if curves:
         types = {"increment": pa.int64(), "n_triangles": pa.int64(), "passes": pa.int64()}
@@ -262,7 +268,10 @@ def _parameter_cells(definition: dict, point: int) -> dict:
     args = {**definition["points"][point], **definition["fixed"]}
     cells = {"point": point}
     for name in definition["swept"] + list(definition["fixed"]):
-        cells[_column(name)] = _cell(args.get(name))
+        cell = _cell(args.get(name))
+        if cell is not None and not isinstance(cell, str) and _kind(definition, name) == "text":
+            cell = json.dumps(cell)  # a number in a column of texts
+        cells[_column(name)] = cell
     return cells
 
 
