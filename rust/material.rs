@@ -1,4 +1,4 @@
-//! Materials: the discussion's second scene, "some of the original 50 triangles [with]
+//! Materials: the discussion's second scene, "some of the original 50 triangles \[with\]
 //! different properties, represented by different values of a and m in equation (1)" (mélange
 //! rocks, plate-collision debris). A scene gives each initial triangle its own `m`, `a` and
 //! `σ0`; its descendants inherit them. The distinct parameter sets are kept once, here, and

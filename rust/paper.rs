@@ -95,8 +95,8 @@ const NO_CODE: u8 = u8::MAX;
 const CODES: usize = NOT_LEAF as usize;
 
 /// One byte per element naming the (material, size order, co-ordination) class of each in-sample
-/// triangle in a table of up to 254 classes (the commonest; [`ESCAPE`] for the rest), or
-/// [`NOT_LEAF`]. A pass reads this byte per element and a table of 254 probabilities computed
+/// triangle in a table of up to 254 classes (the commonest; `ESCAPE` for the rest), or
+/// `NOT_LEAF`. A pass reads this byte per element and a table of 254 probabilities computed
 /// once per pass, instead of each triangle's 16-byte record: eq. (1) depends on nothing else.
 /// Being indexed by element, the codes stay in the paper's index order with no list to
 /// compact: a split marks its triangle, appends its children's codes, and re-codes the

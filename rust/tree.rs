@@ -363,7 +363,7 @@ impl Tree {
 
     /// Make the initial in-sample triangles at `positions` (in the order of [`Tree::leaves`]
     /// on the new grid; strictly increasing, each below `2 i j`) voids, flagged DISCARDED: the
-    /// discussion's third scene, "some of the initial triangles [that] explicitly represent
+    /// discussion's third scene, "some of the initial triangles \[that\] explicitly represent
     /// voids". A void is not in the sample: it never breaks, no search counts it (so it adds
     /// to no one's co-ordination), and it has none. It still takes its elements (`z` counts
     /// it), so `N(k)` stays right. Only on a grid not yet split.

@@ -8,7 +8,7 @@
 //! not by comparing coordinates: a search that leaves the sample through a side is mapped onto
 //! the triangles it re-enters on the opposite side. Along a side, every edge is a dyadic piece
 //! of one unit segment, held first by an initial triangle's leg, and splitting hands it on by
-//! the geometry of the split alone ([`step`]): a leg `RA` is the whole hypotenuse of child 1,
+//! the geometry of the split alone (`step`): a leg `RA` is the whole hypotenuse of child 1,
 //! a leg `RB` that of child 0, and the hypotenuse `AB` is halved, `MB` to child 0 and `MA` to
 //! child 1. So a triangle's edge on a side is the unit segment of its initial ancestor plus
 //! one bit (lower or upper half) per halving met on the way down its string, and the
