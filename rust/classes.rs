@@ -231,7 +231,10 @@ impl ClassBuckets {
                 _ => return Err(bad(format!("class ({r}, {c}) out of range"))),
             };
             if previous.is_some_and(|p| p >= key) {
-                return Err(bad(format!("class {key:?} out of order or repeated")));
+                return Err(bad(format!(
+                    "class {:?} (material, r, C) out of order or repeated",
+                    unpack(key)
+                )));
             }
             previous = Some(key);
             let list = &entries[offset..offset + size as usize];
@@ -252,7 +255,8 @@ impl ClassBuckets {
             }
             if count != live {
                 return Err(bad(format!(
-                    "class {key:?} says {live} live members, its list holds {count}"
+                    "class {:?} (material, r, C) says {live} live members, its list holds {count}",
+                    unpack(key)
                 )));
             }
             let mut kept = Vec::new();

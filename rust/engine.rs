@@ -88,10 +88,11 @@ pub struct Config {
     pub boundary: String,
     /// Positions (in the order of the new grid's leaves) of initial triangles that are voids.
     pub voids: Vec<i64>,
-    /// Per-triangle materials: `(m, a, σ0)` of each initial triangle, in the order of the new
-    /// grid's leaves (voids included, their values unused); empty for `m`, `a`, `sigma0`
-    /// above everywhere. When given, the scalars are not read.
+    /// Per-triangle materials: `(m, a, σ0)` sets, and the set of each initial triangle in
+    /// the order of the new grid's leaves (`material_map`, voids included); both empty for
+    /// `m`, `a`, `sigma0` above everywhere. When given, the scalars are not read.
     pub materials: Vec<[f64; 3]>,
+    pub material_map: Vec<u8>,
 }
 
 impl Default for Config {
@@ -114,6 +115,7 @@ impl Default for Config {
             boundary: "walls".into(),
             voids: Vec::new(),
             materials: Vec::new(),
+            material_map: Vec::new(),
         }
     }
 }
@@ -680,7 +682,7 @@ pub(crate) fn check_config(config: &Config) -> Result<(Materials, Vec<u8>, Stepp
         let weibull = Weibull::new(config.m, config.a, config.sigma0)?;
         (Materials::uniform(weibull), Vec::new())
     } else {
-        let (materials, map) = Materials::per_position(&config.materials)?;
+        let (materials, map) = Materials::from_sets(&config.materials, &config.material_map)?;
         // One material: the scalars' scene exactly, with nothing per triangle to keep.
         let map = if materials.is_uniform() {
             Vec::new()

@@ -27,39 +27,54 @@ impl Materials {
         }
     }
 
-    /// From one `(m, a, σ0)` per initial triangle (in the order of [`Tree::leaves`] on the new
-    /// grid): the distinct sets in order of first appearance, and each position's index among
-    /// them. A uniform sequence gives one material and indices all 0, so the run is the one a
-    /// scalar gives, bit for bit. Each value is checked as [`Weibull::new`] checks the
-    /// scalars, the position named.
-    pub fn per_position(values: &[[f64; 3]]) -> Result<(Materials, Vec<u8>)> {
+    /// From parameter sets and the set of each initial triangle (`map[p]` for position `p`,
+    /// in the order of [`Tree::leaves`] on the new grid): the distinct sets in order of first
+    /// appearance in the map, and each position's index among them. Sets that are equal, or
+    /// unused, are merged or left out, so a uniform map gives one material and indices all
+    /// 0, and the run is the one a scalar gives, bit for bit. Each set is checked as
+    /// [`Weibull::new`] checks the scalars, the first position using it named.
+    pub fn from_sets(sets: &[[f64; 3]], map: &[u8]) -> Result<(Materials, Vec<u8>)> {
+        if sets.is_empty() || sets.len() > MAX_MATERIALS {
+            return Err(Error::parameter(
+                "m, a, sigma0",
+                format!("1 to {MAX_MATERIALS} distinct (m, a, sigma0) sets"),
+                sets.len(),
+            ));
+        }
         let mut list: Vec<Weibull> = Vec::new();
-        let mut map = Vec::new();
-        crate::error::try_grow(&mut map, values.len())?;
-        for (k, &[m, a, sigma0]) in values.iter().enumerate() {
-            let w = Weibull::new(m, a, sigma0).map_err(|e| at_position(e, k))?;
-            // Compared by bits, so that a set is one material exactly when eq. (1) is the
-            // same function for both (`-0.0` and `0.0` of `a` give the same term).
-            let same = |x: &Weibull| {
-                x.m.to_bits() == w.m.to_bits()
-                    && (x.a == w.a)
-                    && x.sigma0.to_bits() == w.sigma0.to_bits()
+        // canonical index of each given set, once met
+        let mut canonical = [u8::MAX; MAX_MATERIALS];
+        let mut seen = [false; MAX_MATERIALS];
+        let mut out = Vec::new();
+        crate::error::try_grow(&mut out, map.len())?;
+        for (k, &given) in map.iter().enumerate() {
+            let g = usize::from(given);
+            let Some(&[m, a, sigma0]) = sets.get(g) else {
+                return Err(Error::parameter(
+                    "material_map",
+                    format!("indices of the {} sets", sets.len()),
+                    format!("{given} (initial triangle {k})"),
+                ));
             };
-            let index = match list.iter().position(same) {
-                Some(i) => i,
-                None if list.len() < MAX_MATERIALS => {
-                    list.push(w);
-                    list.len() - 1
-                }
-                None => {
-                    return Err(Error::parameter(
-                        "m, a, sigma0",
-                        format!("at most {MAX_MATERIALS} distinct (m, a, sigma0) sets"),
-                        format!("a {}th at initial triangle {k}", MAX_MATERIALS + 1),
-                    ))
-                }
-            };
-            map.push(index as u8);
+            if !seen[g] {
+                seen[g] = true;
+                let w = Weibull::new(m, a, sigma0).map_err(|e| at_position(e, k))?;
+                // Compared by bits, so that two sets are one material exactly when eq. (1)
+                // is the same function for both (`-0.0` and `0.0` of `a` give the same term).
+                let same = |x: &Weibull| {
+                    x.m.to_bits() == w.m.to_bits()
+                        && (x.a == w.a)
+                        && x.sigma0.to_bits() == w.sigma0.to_bits()
+                };
+                canonical[g] = match list.iter().position(same) {
+                    Some(i) => i as u8,
+                    None => {
+                        list.push(w);
+                        (list.len() - 1) as u8
+                    }
+                };
+            }
+            out.push(canonical[g]);
         }
         if list.is_empty() {
             return Err(Error::parameter(
@@ -68,7 +83,7 @@ impl Materials {
                 "none",
             ));
         }
-        Ok((Materials { list }, map))
+        Ok((Materials { list }, out))
     }
 
     /// Rebuild from saved sets (checked like new ones).
@@ -159,16 +174,19 @@ mod tests {
 
     #[test]
     fn uniform_sequences_are_one_material() {
-        let (m, map) = Materials::per_position(&[[5.0, 4.0, 1.0]; 50]).unwrap();
+        let (m, map) =
+            Materials::from_sets(&[[5.0, 4.0, 1.0], [5.0, 4.0, 1.0]], &[0, 1, 1, 0]).unwrap();
         assert_eq!(m, Materials::uniform(Weibull::new(5.0, 4.0, 1.0).unwrap()));
         assert!(map.iter().all(|&k| k == 0));
     }
 
     #[test]
     fn distinct_sets_in_order_of_first_appearance() {
-        let values = [[10.0, 1.0, 1.0], [5.0, 4.0, 1.0], [10.0, 1.0, 1.0]];
-        let (m, map) = Materials::per_position(&values).unwrap();
+        // sets given in another order, one unused: canonical order of first appearance
+        let sets = [[7.0, 1.0, 1.0], [5.0, 4.0, 1.0], [10.0, 1.0, 1.0]];
+        let (m, map) = Materials::from_sets(&sets, &[2, 1, 2]).unwrap();
         assert_eq!(map, vec![0, 1, 0]);
+        assert_eq!(m.len(), 2);
         assert_eq!(m.get(1).m, 5.0);
         assert!(m.keeps_coordination());
         // the weakest: σ0 (ln(1/0.98))^(1/m) is lower for m = 5 than for m = 10
@@ -180,7 +198,7 @@ mod tests {
 
     #[test]
     fn a_bad_value_names_its_position() {
-        let e = Materials::per_position(&[[5.0, 4.0, 1.0], [5.0, -1.0, 1.0]]).unwrap_err();
+        let e = Materials::from_sets(&[[5.0, 4.0, 1.0], [5.0, -1.0, 1.0]], &[0, 1]).unwrap_err();
         let text = e.to_string();
         assert!(text.contains("a must be") || text.contains("a:"), "{text}");
         assert!(text.contains("initial triangle 1"), "{text}");
@@ -188,8 +206,16 @@ mod tests {
 
     #[test]
     fn at_most_256_materials() {
-        let values: Vec<[f64; 3]> = (0..257).map(|k| [5.0, 4.0, 1.0 + k as f64]).collect();
-        assert!(Materials::per_position(&values[..256]).is_ok());
-        assert!(Materials::per_position(&values).is_err());
+        let sets: Vec<[f64; 3]> = (0..257).map(|k| [5.0, 4.0, 1.0 + k as f64]).collect();
+        let map: Vec<u8> = (0..=255).collect();
+        assert_eq!(
+            Materials::from_sets(&sets[..256], &map).unwrap().0.len(),
+            256
+        );
+        assert!(Materials::from_sets(&sets, &map).is_err());
+        assert!(
+            Materials::from_sets(&sets[..2], &[0, 2]).is_err(),
+            "an index of no set"
+        );
     }
 }

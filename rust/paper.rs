@@ -40,44 +40,44 @@ pub fn uniform_fine(rng: &mut ChaCha8Rng) -> f64 {
     }
 }
 
-/// Fracture probabilities of the (material, size order, co-ordination) classes met in a pass,
-/// each evaluated once: eq. (1) depends on nothing else.
-struct ClassTable<'w> {
+/// Fracture probabilities of the escaped triangles' classes (those without a code), each
+/// evaluated once per pass: one table of (size order, co-ordination) per material, made when
+/// a triangle of that material is first met, so that a pass pays only for the materials its
+/// escapes have.
+struct EscapeTable<'w> {
     materials: &'w Materials,
     sigma: f64,
     rows: usize,
     stride: usize,
-    q: Vec<f64>,
+    planes: Vec<Vec<f64>>,
 }
 
-impl<'w> ClassTable<'w> {
-    fn new(tree: &Tree, materials: &'w Materials, sigma: f64) -> Result<ClassTable<'w>> {
-        let rows = tree.max_size_order().max(0) as usize + 1;
-        let stride = tree.max_coordination() as usize + 1;
-        let cells = materials.len() * rows * stride;
-        let mut q = Vec::new();
-        try_grow(&mut q, cells)?;
-        q.resize(cells, f64::NAN);
-        Ok(ClassTable {
+impl<'w> EscapeTable<'w> {
+    fn new(tree: &Tree, materials: &'w Materials, sigma: f64) -> EscapeTable<'w> {
+        EscapeTable {
             materials,
             sigma,
-            rows,
-            stride,
-            q,
-        })
+            rows: tree.max_size_order().max(0) as usize + 1,
+            stride: tree.max_coordination() as usize + 1,
+            planes: vec![Vec::new(); materials.len()],
+        }
     }
 
     #[inline]
-    fn get(&mut self, (k, r, c): Class) -> f64 {
-        let at = (k as usize * self.rows + r as usize) * self.stride + c as usize;
-        let slot = &mut self.q[at];
+    fn get(&mut self, (k, r, c): Class) -> Result<f64> {
+        let plane = &mut self.planes[k as usize];
+        if plane.is_empty() {
+            try_grow(plane, self.rows * self.stride)?;
+            plane.resize(self.rows * self.stride, f64::NAN);
+        }
+        let slot = &mut plane[r as usize * self.stride + c as usize];
         if slot.is_nan() {
             *slot = self
                 .materials
                 .get(k)
                 .fracture_probability(i64::from(r), c, self.sigma);
         }
-        *slot
+        Ok(*slot)
     }
 }
 
@@ -117,6 +117,9 @@ pub struct LeafList {
     materials: usize,
     /// In-sample triangles coded [`ESCAPE`].
     escapes: u64,
+    /// `escapes` just after the last recode: with more classes than codes (many materials)
+    /// the escapes stay many after a recode, and recoding again would not lower them.
+    escapes_at_recode: u64,
     synced: (usize, u64),
 }
 
@@ -165,6 +168,7 @@ impl LeafList {
             self.escapes += u64::from(code == ESCAPE);
             self.class.push(code);
         }
+        self.escapes_at_recode = self.escapes;
         Ok(())
     }
 
@@ -219,7 +223,7 @@ impl LeafList {
 
     /// Bytes held (capacity).
     pub fn heap_bytes(&self) -> usize {
-        self.class.capacity() + self.code_of.capacity() + self.codes.capacity() * 8
+        self.class.capacity() + self.code_of.capacity() + self.codes.capacity() * 12
     }
 }
 
@@ -246,12 +250,25 @@ pub fn paper_pass(
 ) -> Result<PassOutcome> {
     let tree = sample.tree();
     leaves.sync(tree, materials)?;
-    if leaves.escapes > tree.n_in_sample() / 64 {
+    // Recode when the escapes pass 1/64 of the sample, and, if a recode left many (more
+    // classes than codes: many materials), only once they have doubled since: each recode
+    // reads every record, and one that cannot lower them would be repeated every pass.
+    let n = tree.n_in_sample();
+    if leaves.escapes > (n / 64).max(2 * leaves.escapes_at_recode) {
         leaves.recode(tree)?;
     }
-    let mut table = ClassTable::new(tree, materials, sigma)?;
-    // 1 − Ps of each coded class, once per pass (the same values as `table` gives).
-    let coded: Vec<f64> = leaves.codes.iter().map(|&class| table.get(class)).collect();
+    // 1 − Ps of each coded class, once per pass; the escapes' from their own table (the same
+    // function of the same (material, r, C), so the same values).
+    let coded: Vec<f64> = leaves
+        .codes
+        .iter()
+        .map(|&(k, r, c)| {
+            materials
+                .get(k)
+                .fracture_probability(i64::from(r), c, sigma)
+        })
+        .collect();
+    let mut escaped = EscapeTable::new(tree, materials, sigma);
     let mut selected = Vec::new();
     let mut outcome = PassOutcome {
         candidates: tree.n_in_sample(),
@@ -260,7 +277,7 @@ pub fn paper_pass(
     for (t, &code) in leaves.class.iter().enumerate() {
         let q = match code {
             NOT_LEAF => continue,
-            ESCAPE => table.get(class_of(tree, t as u32)),
+            ESCAPE => escaped.get(class_of(tree, t as u32))?,
             _ => coded[code as usize],
         };
         // Selected if u > Ps, written as v < 1 − Ps with v = 1 − u, so that it is exact for

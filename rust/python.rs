@@ -13,7 +13,7 @@ use pyo3::exceptions::{
     PyIndexError, PyMemoryError, PyOverflowError, PyRuntimeError, PyValueError,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
+use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
 
 use crate::engine::{Engine as Core, Stop};
 use crate::error::Error;
@@ -152,16 +152,25 @@ enum Held<'py> {
 impl Engine {
     /// A new sample from its parameters, by the names of `state_scalars` (grid_i, grid_j, m,
     /// a, sigma0, seed, initial_survival, factor, tolerance, max_passes, snapshot_every,
-    /// sampler, strength, stepping, boundary), `voids`, a list of positions, and `materials`,
-    /// a list of (m, a, sigma0) per initial triangle (or empty).
+    /// sampler, strength, stepping, boundary), `voids`, a list of positions, `materials`, a
+    /// list of (m, a, sigma0) sets, and `material_map`, bytes: the set of each initial
+    /// triangle (both absent for the scalars).
     #[new]
     fn new(py: Python<'_>, params: &Bound<'_, PyDict>) -> R<Self> {
         let params = params.copy()?;
         let voids: Vec<i64> = take(&params, "voids")?;
         let materials: Vec<(f64, f64, f64)> = take(&params, "materials")?;
+        let map = match params.get_item("material_map")? {
+            Some(v) => {
+                params.del_item("material_map")?;
+                v.downcast::<PyBytes>()?.as_bytes().to_vec()
+            }
+            None => Vec::new(),
+        };
         let mut config = config_from(&scalars_from(&params)?).map_err(to_py)?;
         config.voids = voids;
         config.materials = materials.into_iter().map(|(m, a, s)| [m, a, s]).collect();
+        config.material_map = map;
         let core = py.allow_threads(|| Core::new(&config)).map_err(to_py)?;
         Ok(Engine {
             core: Mutex::new(core),

@@ -274,7 +274,7 @@ impl Engine {
         arrays: &BTreeMap<&str, ArrayIn<'_>>,
     ) -> Result<Engine> {
         let mut config = config_from(scalars).map_err(as_state)?;
-        config.materials = saved_materials(
+        (config.materials, config.material_map) = saved_materials(
             array_f64(arrays, "materials")?,
             array_u8(arrays, "material_map")?,
         )?;
@@ -309,6 +309,16 @@ impl Engine {
         small("grid_j", 1, 4096)?;
         let (materials, map, stepping, seed) = check_config(&config).map_err(as_state)?;
         let (i, j) = (config.grid.0 as u32, config.grid.1 as u32);
+        let positions = 2 * u64::from(i) * u64::from(j);
+        if !config.material_map.is_empty() && config.material_map.len() as u64 != positions {
+            return Err(Error::state(
+                "material_map",
+                format!(
+                    "{} entries for the {positions} initial triangles of a {i} x {j} grid",
+                    config.material_map.len()
+                ),
+            ));
+        }
         let grid_flags = array_u8(arrays, "grid_flags")?;
         let minimum = Tree::min_initial_elements(i, j);
         if (grid_flags.len() as u64) < minimum {
@@ -479,15 +489,16 @@ pub fn config_from(scalars: &BTreeMap<String, Scalar>) -> Result<Config> {
         // (arrays of the state, not scalars: read by `Engine::from_state`)
         voids: Vec::new(),
         materials: Vec::new(),
+        material_map: Vec::new(),
     })
 }
 
-/// The per-position `(m, a, σ0)` of a saved state's materials (empty for one material):
-/// `materials` holds 3 values per material, `material_map` one index per initial triangle.
-/// The sets are checked by [`check_config`] like new ones; the map's length by the grid.
-fn saved_materials(materials: &[f64], map: &[u8]) -> Result<Vec<[f64; 3]>> {
+/// The sets and the map of a saved state's materials (both empty for one material):
+/// `materials` holds 3 values per material, `material_map` one index per initial triangle. The
+/// sets are checked by [`check_config`] like new ones; the map's length against the grid.
+fn saved_materials(materials: &[f64], map: &[u8]) -> Result<(Vec<[f64; 3]>, Vec<u8>)> {
     if materials.is_empty() && map.is_empty() {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), Vec::new()));
     }
     if materials.is_empty() || map.is_empty() {
         return Err(Error::state(
@@ -496,7 +507,7 @@ fn saved_materials(materials: &[f64], map: &[u8]) -> Result<Vec<[f64; 3]>> {
         ));
     }
     let n = materials.len() / 3;
-    if materials.len() % 3 != 0 || n == 0 || n > crate::material::MAX_MATERIALS {
+    if materials.len() % 3 != 0 || n > crate::material::MAX_MATERIALS {
         return Err(Error::state(
             "materials",
             format!(
@@ -509,13 +520,13 @@ fn saved_materials(materials: &[f64], map: &[u8]) -> Result<Vec<[f64; 3]>> {
     if let Some(k) = map.iter().find(|&&k| usize::from(k) >= n) {
         return Err(Error::state("material_map", format!("material {k} of {n}")));
     }
+    let mut sets = Vec::new();
+    try_grow(&mut sets, n)?;
+    sets.extend(materials.chunks_exact(3).map(|m| [m[0], m[1], m[2]]));
     let mut out = Vec::new();
     try_grow(&mut out, map.len())?;
-    out.extend(map.iter().map(|&k| {
-        let m = &materials[3 * usize::from(k)..3 * usize::from(k) + 3];
-        [m[0], m[1], m[2]]
-    }));
-    Ok(out)
+    out.extend_from_slice(map);
+    Ok((sets, out))
 }
 
 /// A parameter out of range in a saved state is a fault of the state, named by the parameter.

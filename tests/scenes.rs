@@ -426,27 +426,13 @@ fn a_zero_keeps_no_coordination_but_computes_it_when_asked() {
 /// Per-triangle materials: co-ordination is kept exactly when some material has a ≠ 0.
 #[test]
 fn materials_keep_coordination_when_some_a_is_not_zero() {
-    let per = |a_odd: f64| -> Vec<[f64; 3]> {
-        (0..50)
-            .map(|p| {
-                [
-                    5.0 + 5.0 * f64::from(p % 2),
-                    if p % 2 == 1 { a_odd } else { 0.0 },
-                    1.0,
-                ]
-            })
-            .collect()
+    let per = |a_odd: f64| Config {
+        materials: vec![[5.0, 0.0, 1.0], [10.0, a_odd, 1.0]],
+        material_map: (0..50).map(|p| (p % 2) as u8).collect(),
+        ..Config::default()
     };
-    let none = Engine::new(&Config {
-        materials: per(0.0),
-        ..Config::default()
-    })
-    .unwrap();
+    let none = Engine::new(&per(0.0)).unwrap();
     assert!(!none.sample().tracking() && none.materials().len() == 2);
-    let mixed = Engine::new(&Config {
-        materials: per(4.0),
-        ..Config::default()
-    })
-    .unwrap();
+    let mixed = Engine::new(&per(4.0)).unwrap();
     assert!(mixed.sample().tracking());
 }

@@ -176,6 +176,8 @@ def test_a_zero_everywhere_skips_coordination_and_changes_no_draw():
         ({"m": "5"}, TypeError, "m must be a real number"),
         ({"sigma0": [[1, 2], [3]]}, ValueError, "sigma0"),
         ({"m": np.array([True] * 50)}, TypeError, "m must hold real numbers"),
+        ({"m": [5.0] * 49 + [True]}, TypeError, "m must hold real numbers, not bools"),
+        ({"grid": (0, 5), "m": [5.0] * 50}, ValueError, "grid columns i"),
     ],
 )
 def test_bad_materials_name_the_parameter(kwargs, error, match):
@@ -257,7 +259,12 @@ def test_a_scene_file_map_is_drawn_top_row_first(tmp_path):
         ('material_map = ["AA", "AB"]\n[materials.A]\nm = 5\n', "must be 2 strings"),
         ('material_map = ["AAC", "ABB"]\n[materials.A]\n[materials.B]\n', "uses 'C'"),
         ('material_map = ["AAA", "AAA"]\n[materials.A]\nq = 1\n', "sets q; allowed"),
-        ('material_map = ["AAA", "AAA"]\n[materials.A]\nm = "x"\n', "m must be a number"),
+        ('material_map = ["AAA", "AAA"]\n[materials.A]\nm = "x"\n', "m must be a finite number"),
+        (
+            'material_map = ["AAA", "AAA"]\n[materials.A]\nm = nan\n',
+            "material A: m must be a finite",
+        ),
+        ('[materials.A]\nm = 5\nmaterial_map = ["AAA", "AAA"]\n', "put it above the"),
     ],
 )
 def test_bad_scene_materials_are_one_line(tmp_path, text, match):
@@ -281,9 +288,43 @@ def test_figures_of_a_melange_name_its_materials():
     h = s.compress(until_triangles=3000)
     fig = plot.figure12(s)
     title = fig.axes[0].get_title()
-    assert "2 materials: m = 5, a = 4; m = 10, a = 1" in title
+    assert "2 materials: m = 5, a = 4, σ0 = 1; m = 10, a = 1, σ0 = 2" in title
     # the stress unit of the figures is the least sigma0
     assert f"{h.stress[-1] / 1.0:.3g}" in title
     fig13 = plot.figure13(h)
     summary = " ".join(t.get_text() for ax in fig13.axes for t in ax.texts)
-    assert "5 × 5 grid, 2 materials: m = 5, a = 4; m = 10, a = 1, seed 1" in summary
+    assert "5 × 5 grid, 2 materials: m = 5, a = 4, σ0 = 1; m = 10, a = 1, σ0 = 2, seed 1" in summary
+
+
+def test_titles_name_each_set_and_leave_out_the_voids():
+    from fractalcrush import plot
+
+    s = Sample(grid=(2, 2), sigma0=[1e-6] + [1.0] * 3 + [2.0] * 4, voids=[0], seed=1)
+    h = s.compress(until_triangles=500)
+    title = plot.figure12(s).axes[0].get_title()
+    # the void's σ0 enters neither the list of materials nor the stress unit
+    assert "2 materials: m = 5, a = 4, σ0 = 1; m = 5, a = 4, σ0 = 2" in title
+    assert f"{h.stress[-1] / 1.0:.3g}" in title
+    one = Sample(grid=(2, 2), sigma0=[1e-6] + [1.0] * 7, voids=[0])
+    one.compress(until_triangles=200)
+    assert "1 material: m = 5, a = 4," in plot.figure12(one).axes[0].get_title()
+
+
+def test_a_picture_refuses_arguments_it_cannot_honour():
+    from fractalcrush import plot
+
+    s = Sample(**MELANGE)
+    s.compress(until_triangles=1000)
+    with pytest.raises(ValueError, match="extent: a Picture brings its own"):
+        plot.fracture_pattern(plot.Picture.of(s, pixels=50), extent=(0, 0.5, 0, 0.5))
+
+
+def test_a_saved_map_of_the_wrong_length_is_named():
+    s = Sample(**MELANGE)
+    state = _store.state_of(s._engine)
+    short = {
+        **state,
+        "arrays": {**state["arrays"], "material_map": state["arrays"]["material_map"][:-1]},
+    }
+    with pytest.raises(fc.SampleFileError, match="material_map: 49 entries for the 50"):
+        _store.engine_from(short)

@@ -158,6 +158,14 @@ def _scene_materials(path: Path, table: dict, args: argparse.Namespace) -> dict:
     where = f"the scene {path}"
     if not isinstance(materials, dict) or not materials:
         raise CliError(f"{where}: [materials] must name at least one material, e.g. [materials.A]")
+    misplaced = [
+        n for n, spec in materials.items() if isinstance(spec, dict) and "material_map" in spec
+    ]
+    if misplaced:
+        raise CliError(
+            f"{where}: material_map is read as a key of [materials.{misplaced[0]}]: put it above "
+            "the [materials] tables (in TOML a key after a table's header belongs to the table)"
+        )
     if rows is None:
         raise CliError(f"{where}: [materials] needs a material_map (one string per row)")
     defaults = {"m": args.m, "a": args.a, "sigma0": args.sigma0}
@@ -172,8 +180,8 @@ def _scene_materials(path: Path, table: dict, args: argparse.Namespace) -> dict:
         if bad:
             raise CliError(f"{where}: material {name} sets {', '.join(bad)}; allowed: m, a, sigma0")
         for k, v in spec.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise CliError(f"{where}: material {name}: {k} must be a number, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise CliError(f"{where}: material {name}: {k} must be a finite number, got {v!r}")
         params[name] = {**defaults, **{k: float(v) for k, v in spec.items()}}
     i, j = args.grid
     if (
@@ -263,8 +271,9 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="a TOML file of the scene: grid (e.g. [5, 5]), boundary, voids, materials "
         '([materials.A] m = 5, a = 4 ... and material_map = ["ABABA", ...], one string '
-        "per row of squares, the top row first) and any option below by its name "
-        "(until_triangles = 20000, m = 5, ...); options given on the command line win",
+        "per row of squares, the top row first; a material's own m, a, sigma0 win over "
+        "--m, --a, --sigma0) and any option below by its name (until_triangles = 20000, "
+        "m = 5, ...); other options given on the command line win",
     )
     g = run.add_argument_group("model (eq. (1): Ps = exp(-(d/d0)^2 (s/s0)^m / (C-2)^a))")
     g.add_argument(

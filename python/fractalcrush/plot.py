@@ -81,19 +81,29 @@ def _require_increments(history: History) -> None:
 
 
 def _sigma0(history: History) -> float:
-    """The stress unit of the axes: σ0, or with several materials the least of their σ0."""
-    s0 = history.parameters.get("sigma0", 1.0)
-    return float(min(s0)) if isinstance(s0, list) else float(s0)
+    """The stress unit of the axes: σ0, or with several materials the least σ0 among the
+    initial triangles that are not voids."""
+    p = history.parameters
+    s0 = p.get("sigma0", 1.0)
+    if isinstance(s0, list):
+        voids = set(p.get("voids", ()))
+        return float(min(v for k, v in enumerate(s0) if k not in voids))
+    return float(s0)
 
 
-def _model_text(m, a) -> str:
-    """``m = 5, a = 4``, or for several materials each distinct pair (per-triangle lists)."""
-    if not isinstance(m, (list, tuple, np.ndarray)):
+def _model_text(p: dict) -> str:
+    """``m = 5, a = 4`` from `Sample.parameters`, or for several materials each distinct set
+    of the initial triangles that are not voids (with σ0 where it differs between them)."""
+    m, a, s0 = p.get("m", float("nan")), p.get("a", float("nan")), p.get("sigma0", 1.0)
+    if not isinstance(m, list):
         return f"m = {m:g}, a = {a:g}"
-    pairs = sorted(
-        set(zip(np.asarray(m, float).tolist(), np.asarray(a, float).tolist(), strict=True))
+    voids = set(p.get("voids", ()))
+    sets = sorted({(m[k], a[k], s0[k]) for k in range(len(m)) if k not in voids})
+    sigma = len({x[2] for x in sets}) > 1
+    text = "; ".join(
+        f"m = {x:g}, a = {y:g}" + (f", σ0 = {z:g}" if sigma else "") for x, y, z in sets
     )
-    return f"{len(pairs)} materials: " + "; ".join(f"m = {x:g}, a = {y:g}" for x, y in pairs)
+    return f"{len(sets)} material{'' if len(sets) == 1 else 's'}: {text}"
 
 
 def _snapshot_colors(n: int) -> np.ndarray:
@@ -300,6 +310,12 @@ def fracture_pattern(
         Passed to `PolyCollection` (vector) or `imshow` (raster).
     """
     if isinstance(sample, Picture):
+        given = {"color_by": color_by, "extent": extent, "pixels": pixels}
+        if any(v is not None for v in given.values()):
+            raise ValueError(
+                f"{', '.join(k for k, v in given.items() if v is not None)}: a Picture brings "
+                "its own colouring, region and pixels; take another with Picture.of(sample, ...)"
+            )
         picture: Picture | None = sample
         color_by = sample.color_by
     else:
@@ -491,7 +507,7 @@ def _figure12_title(sample: Sample, raster: bool) -> str:
     i, j = sample.grid
     title = (
         f"Pattern of fractured triangles at end of analysis\n{i} × {j} grid, "
-        f"{_model_text(sample.m, sample.a)}, seed {sample.seed}: {state}"
+        f"{_model_text(sample.parameters())}, seed {sample.seed}: {state}"
     )
     if raster:
         title += "\n(a picture: each pixel shows the finest size order under it)"
@@ -705,11 +721,7 @@ def _summary(history: History, k: float, e0: float) -> str:
     lines = []
     if p:
         grid = p.get("grid", ("?", "?"))
-        lines.append(
-            f"{grid[0]} × {grid[1]} grid, "
-            f"{_model_text(p.get('m', float('nan')), p.get('a', float('nan')))}, "
-            f"seed {p.get('seed', '?')}"
-        )
+        lines.append(f"{grid[0]} × {grid[1]} grid, {_model_text(p)}, seed {p.get('seed', '?')}")
     s0 = _sigma0(history)
     lines += [
         f"{len(history)} increments, σ/σ0 = {history.stress[0] / s0:.3g} to "

@@ -65,6 +65,10 @@ def _material_values(name: str, value: object) -> float | np.ndarray:
             f"{name} must be a real number, or a sequence with one per initial triangle, or an "
             f"i x j array with one per square, got {type(value).__name__} {value!r}"
         )
+    if not isinstance(value, np.ndarray) and any(
+        isinstance(x, (bool, np.bool_)) for x in np.asarray(value, dtype=object).ravel()
+    ):
+        raise TypeError(f"{name} must hold real numbers, not bools")
     try:
         arr = np.asarray(value)
     except ValueError:
@@ -116,18 +120,20 @@ _PROBE = {
 }
 
 
-def _materials(grid: tuple[int, int], **values: float | np.ndarray) -> list[tuple] | None:
-    """``(m, a, sigma0)`` of each initial triangle when any of them is not a single number,
-    else None (the scalars): a 2-d map gives both triangles of a square its value."""
+def _materials(grid: tuple[int, int], **values: float | np.ndarray) -> dict:
+    """When any of `values` is not a single number: the distinct ``(m, a, sigma0)`` sets
+    (``materials``) and the set of each initial triangle (``material_map``, one byte each), as
+    the engine takes them; else nothing (the scalars). A 2-d map gives both triangles of a
+    square its value. The engine checks each set and orders them by first appearance."""
     if all(isinstance(v, float) for v in values.values()):
-        return None
+        return {}
     i, j = grid
     n = 2 * i * j
     squares = None
     columns = []
     for name, v in values.items():
         if isinstance(v, float):
-            columns.append(np.full(n, v))
+            columns.append(v)  # the same for every triangle
         elif v.ndim == 1:
             if len(v) != n:
                 raise ValueError(
@@ -144,7 +150,25 @@ def _materials(grid: tuple[int, int], **values: float | np.ndarray) -> list[tupl
             if squares is None:
                 squares = _squares(i, j)
             columns.append(v[squares[:, 0], squares[:, 1]])
-    return [tuple(float(x) for x in row) for row in np.column_stack(columns)]
+    # Distinct sets by one integer per triangle (each column's rank), which sorts far faster
+    # than rows of three floats.
+    code = np.zeros(n, dtype=np.int64)
+    for column in columns:
+        if not isinstance(column, float):
+            values_k, rank = np.unique(column, return_inverse=True)
+            code = code * len(values_k) + rank.reshape(-1)
+    _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+    sets = np.column_stack(
+        [np.full(len(first), c) if isinstance(c, float) else c[first] for c in columns]
+    )
+    if len(sets) > 256:
+        raise ValueError(
+            f"m, a, sigma0 must have at most 256 distinct (m, a, sigma0) sets, got {len(sets)}"
+        )
+    return {
+        "materials": [tuple(float(x) for x in row) for row in sets],
+        "material_map": inverse.reshape(-1).astype(np.uint8).tobytes(),
+    }
 
 
 def _optional(check, name: str, value: object):
@@ -352,10 +376,13 @@ class Sample:
             raise TypeError(f"grid must be a pair of integers (i, j), got {grid!r}") from None
         i, j = _integer("grid columns i", i), _integer("grid rows j", j)
         values = {k: _material_values(k, v) for k, v in (("m", m), ("a", a), ("sigma0", sigma0))}
-        materials = None
+        materials = {}
         if 1 <= i <= 4096 and 1 <= j <= 4096:  # (the engine names a bad grid)
             materials = _materials((i, j), **values)
-        first = {k: v if isinstance(v, float) else 0.0 for k, v in values.items()}
+        # (with per-triangle values the engine reads those, not the scalars; the paper's stand
+        # in, so that a bad grid is named as such)
+        paper = {"m": 5.0, "a": 4.0, "sigma0": 1.0}
+        first = {k: v if isinstance(v, float) else paper[k] for k, v in values.items()}
         engine = _core.Engine(
             {
                 "grid_i": i,
@@ -372,7 +399,7 @@ class Sample:
                 "stepping": _optional(_text, "stepping", stepping),
                 "boundary": _text("boundary", boundary),
                 "voids": _positions("voids", voids),
-                "materials": materials or [],
+                **materials,
             }
         )
         self._attach(engine)
@@ -420,7 +447,8 @@ class Sample:
     @property
     def m(self) -> float | np.ndarray:
         """Weibull modulus of eq. (1): a number, or with several materials one per initial
-        triangle (by position, as given)."""
+        triangle by position (the order of `leaves` on a new sample; a map given per square
+        comes back in this form)."""
         return self._per_position(0)
 
     @property

@@ -209,10 +209,10 @@ def _column(name: str) -> str:
     return f"{name}_arg" if name in RESULT_COLUMNS else name
 
 
-def _cell(value):
-    """A parameter as a table cell: a grid ``[i, j]`` as ``"ixj"``, other lists as JSON."""
+def _cell(value, name: str = ""):
+    """A parameter as a table cell: the grid ``[i, j]`` as ``"ixj"``, other lists as JSON."""
     if isinstance(value, list):
-        if len(value) == 2 and all(isinstance(v, int) for v in value):
+        if name == "grid" and len(value) == 2 and all(isinstance(v, int) for v in value):
             return f"{value[0]}x{value[1]}"
         return json.dumps(value)
     return value
@@ -222,8 +222,8 @@ def _kind(definition: dict, name: str) -> str:
     """The column type of parameter `name` over every point: "bool", "int", "float" or, for
     any other mixture (texts, lists such as a per-triangle material map beside numbers),
     "text", in which every cell is JSON."""
-    cells = [_cell(p.get(name)) for p in definition["points"]] + [
-        _cell(definition["fixed"][name]) if name in definition["fixed"] else None
+    cells = [_cell(p.get(name), name) for p in definition["points"]] + [
+        _cell(definition["fixed"][name], name) if name in definition["fixed"] else None
     ]
     cells = [c for c in cells if c is not None]
     if cells and all(isinstance(c, bool) for c in cells):
@@ -268,7 +268,7 @@ def _parameter_cells(definition: dict, point: int) -> dict:
     args = {**definition["points"][point], **definition["fixed"]}
     cells = {"point": point}
     for name in definition["swept"] + list(definition["fixed"]):
-        cell = _cell(args.get(name))
+        cell = _cell(args.get(name), name)
         if cell is not None and not isinstance(cell, str) and _kind(definition, name) == "text":
             cell = json.dumps(cell)  # a number in a column of texts
         cells[_column(name)] = cell
