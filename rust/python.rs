@@ -1,9 +1,16 @@
 //! The Python binding: converts types and errors, nothing else. Users import
 //! `fractalcrush.Sample`, which wraps the `Engine` class defined here around
-//! [`crate::engine::Engine`]. The engine sits behind a mutex, so a second thread that uses a
-//! sample while a compression runs (without the GIL) gets `SampleBusyError`, never a crash.
+//! [`crate::engine::Engine`].
+//!
+//! Threads. The engine sits behind a mutex taken by each call, and a thread can *hold* the
+//! sample for a sequence of calls (`hold`/`release`: a compression, a save, a pickle). While
+//! one thread holds it every other thread's call is refused with `SampleBusyError` at once,
+//! and the holder's own calls never are: a call of another thread that was already running
+//! when the hold was taken is waited for, without the GIL. Outside a hold, two threads' calls
+//! take turns (each waits, without the GIL, for the one in progress).
 
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use numpy::ndarray::{Array2, Array3};
@@ -64,20 +71,80 @@ fn to_py(e: Error) -> PyErr {
 
 type R<T> = PyResult<T>;
 
+/// (a record started, its rows, what stopped the last compression, triangles in the sample).
+type RecordKey = (bool, usize, String, u64);
+/// [`Engine::record_columns`]'s answer.
+type RecordColumns<'py> = (
+    RecordKey,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<u64>>,
+    Bound<'py, PyArray1<u64>>,
+    Bound<'py, PyArray2<u64>>,
+    Bound<'py, PyArray1<u8>>,
+    Bound<'py, PyArray1<u64>>,
+);
+
 #[pyclass(module = "fractalcrush._core", frozen)]
 pub struct Engine {
     core: Mutex<Core>,
+    /// (the thread holding the sample, how many holds it has taken): 0 holds is free. Taken
+    /// only for a moment, never across a call of the engine.
+    holder: Mutex<(u64, u32)>,
+}
+
+/// Numbers for threads, 1, 2, ... in the order they first call an engine (0 is no thread).
+static THREADS: AtomicU64 = AtomicU64::new(1);
+thread_local! {
+    static THREAD: u64 = THREADS.fetch_add(1, Ordering::Relaxed);
+}
+
+fn busy() -> PyErr {
+    SampleBusyError::new_err(
+        "sample is busy: another thread is compressing, saving or pickling it; wait for it, \
+         or give each thread its own Sample",
+    )
 }
 
 impl Engine {
-    fn lock(&self) -> R<MutexGuard<'_, Core>> {
-        self.core.try_lock().map_err(|e| match e {
-            TryLockError::WouldBlock => SampleBusyError::new_err(
-                "sample is busy: another thread is using it (a compression is running); wait \
-                 for it, or give each thread its own Sample",
-            ),
-            TryLockError::Poisoned(_) => PyRuntimeError::new_err("the sample failed part-way"),
-        })
+    fn wrap(core: Core) -> Engine {
+        Engine {
+            core: Mutex::new(core),
+            holder: Mutex::new((0, 0)),
+        }
+    }
+
+    fn holder(&self) -> MutexGuard<'_, (u64, u32)> {
+        // (a plain pair: a panic elsewhere cannot leave it half-written)
+        self.holder.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Refused if another thread holds the sample.
+    fn refuse_if_held_elsewhere(&self) -> R<()> {
+        let me = THREAD.with(|t| *t);
+        match *self.holder() {
+            (thread, holds) if holds > 0 && thread != me => Err(busy()),
+            _ => Ok(()),
+        }
+    }
+
+    /// The engine for one call: refused if another thread holds the sample, else taken as
+    /// soon as a call in progress in another thread ends (waited for without the GIL, which
+    /// that call may need to finish).
+    fn lock(&self, py: Python<'_>) -> R<MutexGuard<'_, Core>> {
+        loop {
+            self.refuse_if_held_elsewhere()?;
+            match self.core.try_lock() {
+                Ok(guard) => {
+                    // (a hold taken by another thread while this one waited)
+                    self.refuse_if_held_elsewhere()?;
+                    return Ok(guard);
+                }
+                Err(TryLockError::WouldBlock) => py.allow_threads(|| drop(self.core.lock())),
+                Err(TryLockError::Poisoned(_)) => {
+                    return Err(PyRuntimeError::new_err("the sample failed part-way"))
+                }
+            }
+        }
     }
 }
 
@@ -172,15 +239,87 @@ impl Engine {
         config.materials = materials.into_iter().map(|(m, a, s)| [m, a, s]).collect();
         config.material_map = map;
         let core = py.allow_threads(|| Core::new(&config)).map_err(to_py)?;
-        Ok(Engine {
-            core: Mutex::new(core),
-        })
+        Ok(Engine::wrap(core))
+    }
+
+    /// Hold the sample for this thread until `release` (holds nest): every other thread's
+    /// call is refused meanwhile. Refused if another thread holds it.
+    fn hold(&self) -> R<()> {
+        let me = THREAD.with(|t| *t);
+        let mut h = self.holder();
+        if h.1 > 0 && h.0 != me {
+            return Err(busy());
+        }
+        *h = (me, h.1 + 1);
+        Ok(())
+    }
+    /// Give back one hold of `hold`.
+    fn release(&self) -> R<()> {
+        let me = THREAD.with(|t| *t);
+        let mut h = self.holder();
+        if h.1 == 0 || h.0 != me {
+            return Err(PyRuntimeError::new_err(
+                "release of a sample this thread does not hold",
+            ));
+        }
+        h.1 -= 1;
+        Ok(())
+    }
+
+    /// The record in one call, so that it is one state: ((started, rows, stopped_by,
+    /// triangles in the sample), stress, n_triangles, passes, splits (rows × width),
+    /// hit_max_passes, initial counts per size order), or None if its first part equals
+    /// `unless` (nothing changed since the caller's copy). Before any compression: no rows,
+    /// and the sample's counts per size order.
+    #[pyo3(signature = (unless=None))]
+    fn record_columns<'py>(
+        &self,
+        py: Python<'py>,
+        unless: Option<RecordKey>,
+    ) -> R<Option<RecordColumns<'py>>> {
+        let c = self.lock(py)?;
+        let r = c.record();
+        let key = (
+            r.is_some(),
+            r.map_or(0, |r| r.len()),
+            r.and_then(|r| r.stopped_by)
+                .map_or("", StopReason::name)
+                .to_string(),
+            c.tree().n_in_sample(),
+        );
+        if unless.as_ref() == Some(&key) {
+            return Ok(None);
+        }
+        let Some(r) = r else {
+            return Ok(Some((
+                key,
+                Vec::<f64>::new().into_pyarray(py),
+                Vec::<u64>::new().into_pyarray(py),
+                Vec::<u64>::new().into_pyarray(py),
+                Array2::<u64>::zeros((0, 0)).into_pyarray(py),
+                Vec::<u8>::new().into_pyarray(py),
+                c.tree().counts_by_order().into_pyarray(py),
+            )));
+        };
+        let (rows, width) = (r.len(), r.width());
+        let table = r.splits_range(width, 0, rows * width).map_err(to_py)?;
+        let splits = Array2::from_shape_vec((rows, width), table)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(Some((
+            key,
+            r.stress.clone().into_pyarray(py),
+            r.n_triangles.clone().into_pyarray(py),
+            r.passes.clone().into_pyarray(py),
+            splits.into_pyarray(py),
+            r.hit_max_passes.clone().into_pyarray(py),
+            r.initial_counts.clone().into_pyarray(py),
+        )))
     }
 
     /// Scalars of the state (parameters, generator, record), as a dict.
     fn state_scalars<'py>(&self, py: Python<'py>) -> R<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
-        for (k, v) in self.lock()?.state_scalars() {
+        for (k, v) in self.lock(py)?.state_scalars() {
             match v {
                 Scalar::Int(v) => d.set_item(k, v)?,
                 Scalar::Float(v) => d.set_item(k, v)?,
@@ -191,13 +330,15 @@ impl Engine {
         }
         Ok(d)
     }
-    fn state_len(&self, name: &str) -> R<usize> {
-        self.lock()?.state_len(name).map_err(to_py)
+    fn state_len(&self, py: Python<'_>, name: &str) -> R<usize> {
+        self.lock(py)?.state_len(name).map_err(to_py)
     }
     fn state_chunk(&self, py: Python<'_>, name: &str, start: usize, stop: usize) -> R<PyObject> {
         Ok(array(
             py,
-            self.lock()?.state_chunk(name, start, stop).map_err(to_py)?,
+            self.lock(py)?
+                .state_chunk(name, start, stop)
+                .map_err(to_py)?,
         ))
     }
     #[staticmethod]
@@ -242,14 +383,12 @@ impl Engine {
         let core = py
             .allow_threads(|| Core::from_state(&scalars, &views))
             .map_err(to_py)?;
-        Ok(Engine {
-            core: Mutex::new(core),
-        })
+        Ok(Engine::wrap(core))
     }
 
     /// (n, z, master height h, d0) of the grid.
-    fn grid_geometry(&self) -> R<(u32, u32, f64, f64)> {
-        let c = self.lock()?;
+    fn grid_geometry(&self, py: Python<'_>) -> R<(u32, u32, f64, f64)> {
+        let c = self.lock(py)?;
         Ok((
             c.tree().n(),
             c.tree().outside(),
@@ -258,8 +397,8 @@ impl Engine {
         ))
     }
     /// (triangles in the sample, elements, bytes held by arrays and sampler, by the sampler).
-    fn sizes(&self) -> R<(u64, usize, usize, usize)> {
-        let c = self.lock()?;
+    fn sizes(&self, py: Python<'_>) -> R<(u64, usize, usize, usize)> {
+        let c = self.lock(py)?;
         Ok((
             c.tree().n_in_sample(),
             c.tree().len(),
@@ -268,8 +407,8 @@ impl Engine {
         ))
     }
     /// (stress of the next increment, the events' stress or None, increments recorded).
-    fn progress(&self) -> R<(f64, Option<f64>, usize)> {
-        let c = self.lock()?;
+    fn progress(&self, py: Python<'_>) -> R<(f64, Option<f64>, usize)> {
+        let c = self.lock(py)?;
         Ok((
             c.next_stress().map_err(to_py)?,
             c.event_stress(),
@@ -279,7 +418,7 @@ impl Engine {
     /// A per-element array (parents, children0, children1, digits, flags, coordination,
     /// size_orders), or leaves, initial_triangles, or counts_by_order.
     fn array(&self, py: Python<'_>, name: &str) -> R<PyObject> {
-        let c = self.lock()?;
+        let c = self.lock(py)?;
         let t = c.tree();
         let b = match name {
             "parents" => t.parents().map(ArrayBuf::U32),
@@ -307,18 +446,18 @@ impl Engine {
         Ok(array(py, b.map_err(to_py)?))
     }
 
-    fn split(&self, t: i64) -> R<(u32, u32)> {
-        let mut c = self.lock()?;
+    fn split(&self, py: Python<'_>, t: i64) -> R<(u32, u32)> {
+        let mut c = self.lock(py)?;
         let t = idx(&c, t)?;
         c.split(t).map(|s| s.children).map_err(to_py)
     }
-    fn neighbours(&self, t: i64) -> R<(Vec<u32>, bool)> {
-        let mut c = self.lock()?;
+    fn neighbours(&self, py: Python<'_>, t: i64) -> R<(Vec<u32>, bool)> {
+        let mut c = self.lock(py)?;
         let t = idx(&c, t)?;
         c.neighbours(t).map_err(to_py)
     }
-    fn affected_triangle(&self, t: i64) -> R<Option<u32>> {
-        let mut c = self.lock()?;
+    fn affected_triangle(&self, py: Python<'_>, t: i64) -> R<Option<u32>> {
+        let mut c = self.lock(py)?;
         let t = idx(&c, t)?;
         c.affected_triangle(t).map_err(to_py)
     }
@@ -328,7 +467,7 @@ impl Engine {
         py: Python<'py>,
         indices: PyReadonlyArray1<'py, i64>,
     ) -> R<Bound<'py, PyArray1<u32>>> {
-        let mut c = self.lock()?;
+        let mut c = self.lock(py)?;
         let idx: Vec<u32> = indices
             .as_slice()?
             .iter()
@@ -343,8 +482,8 @@ impl Engine {
         Ok(out.map_err(to_py)?.into_pyarray(py))
     }
     /// (binary string, size order r, size d, orientation) of element t.
-    fn element(&self, t: i64) -> R<(String, i64, f64, u8)> {
-        let c = self.lock()?;
+    fn element(&self, py: Python<'_>, t: i64) -> R<(String, i64, f64, u8)> {
+        let c = self.lock(py)?;
         let (t, tree) = (idx(&c, t)?, c.tree());
         let s = tree
             .binary_string(t)
@@ -364,7 +503,7 @@ impl Engine {
         py: Python<'py>,
         indices: PyReadonlyArray1<'py, i64>,
     ) -> R<Bound<'py, PyArray3<f64>>> {
-        let c = self.lock()?;
+        let c = self.lock(py)?;
         let checked: Vec<u32> = indices
             .as_slice()?
             .iter()
@@ -401,7 +540,7 @@ impl Engine {
                 return Err(to_py(e));
             }
         };
-        let c = self.lock()?;
+        let c = self.lock(py)?;
         let tree = c.tree();
         let window = extent.map_or_else(
             || Window::sample(tree),
@@ -415,24 +554,24 @@ impl Engine {
         Ok((arr.into_pyarray(py), r.leaves))
     }
     /// (threshold x*, critical stress σ_c or None for a triangle not in the sample): quenched.
-    fn strength_of(&self, t: i64) -> R<(f64, Option<f64>)> {
-        let c = self.lock()?;
+    fn strength_of(&self, py: Python<'_>, t: i64) -> R<(f64, Option<f64>)> {
+        let c = self.lock(py)?;
         let t = idx(&c, t)?;
         let sigma = (c.tree().flag(t) == IN_SAMPLE)
             .then(|| c.critical_stress(t))
             .transpose();
         Ok((c.threshold(t).map_err(to_py)?, sigma.map_err(to_py)?))
     }
-    fn next_critical_stress(&self) -> R<f64> {
-        self.lock()?.next_critical_stress().map_err(to_py)
+    fn next_critical_stress(&self, py: Python<'_>) -> R<f64> {
+        self.lock(py)?.next_critical_stress().map_err(to_py)
     }
     /// (ln Ps, 1 − Ps) of eq. (1) for size order r, co-ordination c and stress σ, in
     /// material k.
-    fn survival(&self, r: i64, c: i64, sigma: f64, k: usize) -> R<(f64, f64)> {
+    fn survival(&self, py: Python<'_>, r: i64, c: i64, sigma: f64, k: usize) -> R<(f64, f64)> {
         crate::weibull::check_stress("stress", sigma).map_err(to_py)?;
         let bad = || to_py(Error::parameter("c", "an integer in [3, 2^32 - 1]", c));
         let c = u32::try_from(c).ok().filter(|&c| c >= 3).ok_or_else(bad)?;
-        let engine = self.lock()?;
+        let engine = self.lock(py)?;
         let list = engine.materials().list();
         let allowed = format!("a material index in [0, {})", list.len());
         let w = *list
@@ -443,14 +582,14 @@ impl Engine {
             w.fracture_probability(r, c, sigma),
         ))
     }
-    fn initial_stress(&self) -> R<f64> {
-        self.lock()?.initial_stress().map_err(to_py)
+    fn initial_stress(&self, py: Python<'_>) -> R<f64> {
+        self.lock(py)?.initial_stress().map_err(to_py)
     }
-    fn elements_for(&self, k: i64) -> R<u64> {
-        self.lock()?.elements_for(k).map_err(to_py)
+    fn elements_for(&self, py: Python<'_>, k: i64) -> R<u64> {
+        self.lock(py)?.elements_for(k).map_err(to_py)
     }
     fn reserve_for(&self, py: Python<'_>, k: i64) -> R<()> {
-        let mut c = self.lock()?;
+        let mut c = self.lock(py)?;
         let core = &mut *c;
         py.allow_threads(|| core.reserve_for(k)).map_err(to_py)
     }
@@ -461,7 +600,7 @@ impl Engine {
         sigma: f64,
         max_triangles: i64,
     ) -> R<(u64, Bound<'py, PyArray1<u64>>, u64, bool)> {
-        let mut c = self.lock()?;
+        let mut c = self.lock(py)?;
         let core = &mut *c;
         let out = py
             .allow_threads(|| core.pass(sigma, max_triangles))
@@ -486,16 +625,16 @@ impl Engine {
     ) -> R<(u64, Option<&'static str>)> {
         let stop =
             Stop::new(until_triangles, until_stress, increments, max_triangles).map_err(to_py)?;
-        let mut c = self.lock()?;
+        let mut c = self.lock(py)?;
         let core = &mut *c;
         let out = py
             .allow_threads(|| core.compress_until(&stop, budget))
             .map_err(to_py)?;
         Ok((out.increments, out.stopped_by.map(StopReason::name)))
     }
-    fn set_stopped_by(&self, name: &str) -> R<()> {
+    fn set_stopped_by(&self, py: Python<'_>, name: &str) -> R<()> {
         let reason = StopReason::parse(name).map_err(to_py)?;
-        self.lock()?.set_stopped_by(reason);
+        self.lock(py)?.set_stopped_by(reason);
         Ok(())
     }
 }

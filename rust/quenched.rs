@@ -253,10 +253,62 @@ fn bucket_of(log_sigma: f64) -> i64 {
 impl Quenched {
     /// Thresholds for `tree`'s triangles from `seed`, and a queue holding them all.
     pub fn new(tree: &Tree, materials: &Materials, seed: u64) -> Result<Quenched> {
-        // The strengths have a generator stream of their own (stream 1; passes use stream 0).
+        Quenched::restore(tree, materials, Quenched::seed_key_for(seed), 0.0)
+    }
+
+    /// The seed key of the strengths of `seed`: the first word of stream 1 of its generator
+    /// (the strengths have a stream of their own; passes use stream 0).
+    pub fn seed_key_for(seed: u64) -> u64 {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(1);
-        Quenched::restore(tree, materials, rng.next_u64(), 0.0)
+        rng.next_u64()
+    }
+
+    /// `(t, ln σ_c)` of the weakest in-sample triangle, verified at its current
+    /// co-ordination (None for an empty sample): the next event.
+    pub fn weakest(&mut self, tree: &Tree, materials: &Materials) -> Result<Option<(u32, f64)>> {
+        self.sync(tree, materials)?;
+        Ok(self.peek(tree, materials)?.map(|e| (e.t, e.log_sigma)))
+    }
+
+    /// For the checks of a load: `f(s, t, lower)` for every element `t` split since the
+    /// initial grid, `s` its place in the split sequence and `lower` a lower bound of the
+    /// `ln σ_c` it had when it split (its σ_c at the least co-ordination, 3: a split never
+    /// lowers a co-ordination, so it had at least that). A triangle splits only once the
+    /// stress reaches its σ_c, so `lower` is at most the stress its increment stepped to.
+    /// One step per element: the keys are carried down the tree, as [`Quenched::rebuild`]
+    /// does.
+    pub fn split_strengths(
+        &self,
+        tree: &Tree,
+        materials: &Materials,
+        mut f: impl FnMut(usize, u32, f64) -> Result<()>,
+    ) -> Result<()> {
+        let mut stack: Vec<(u32, u64)> = Vec::new();
+        for root in 0..self.initial.min(tree.len() as u32) {
+            let c0 = tree.child0(root);
+            if c0 < self.initial {
+                continue; // a leaf of the grid never split, or an ancestor of the grid
+            }
+            stack.push((root, self.root_key(root)));
+            while let Some((t, key)) = stack.pop() {
+                if tree.flag(t) == IN_SAMPLE {
+                    continue;
+                }
+                let c0 = tree.child0(t);
+                let s = ((c0 - self.initial) / 2) as usize;
+                let lower = log_critical_stress(
+                    materials.of(tree, t),
+                    tree.size_order(t),
+                    3,
+                    threshold(key),
+                );
+                f(s, t, lower)?;
+                push_grow(&mut stack, (c0 + 1, child_key(key, 1)), 64)?;
+                push_grow(&mut stack, (c0, child_key(key, 0)), 64)?;
+            }
+        }
+        Ok(())
     }
 
     /// Key of any element: drawn for the initial grid's elements, derived below them.

@@ -296,6 +296,93 @@ impl Record {
     }
 }
 
+/// How a formulation counts the passes of an increment, for [`Record::check_passes`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PassCounting {
+    /// The paper's strengths: every pass counts, the last (which ends the increment) perhaps
+    /// splitting nothing, every other splitting at least one triangle.
+    EveryPass,
+    /// Quenched strengths in passes: only the passes that split something count.
+    SplittingPasses,
+    /// Event-driven: no passes.
+    NoPasses,
+}
+
+impl Record {
+    /// Splits per size order of row `k` (as long as the row was when recorded).
+    pub fn row(&self, k: usize) -> &[u64] {
+        let from = if k == 0 { 0 } else { self.ends[k - 1] as usize };
+        &self.splits[from..self.ends[k] as usize]
+    }
+
+    /// The stress each row's increment stepped to: its grid stress `σ_1 · factor^j` (a row
+    /// stopped by the memory cap may hold a lower one, the last event's).
+    pub fn stepped_to(&self) -> Result<Vec<f64>> {
+        let mut out = Vec::new();
+        try_grow(&mut out, self.len())?;
+        let mut grid = self.first_stress;
+        for &complete in &self.complete {
+            out.push(grid);
+            if complete == 1 {
+                grid *= self.factor;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Check every row's passes as the formulation makes them: at most `max_passes`, the cap
+    /// flagged only where it was reached (and never on a row the memory cap stopped), and as
+    /// many as the splits allow (`counting`). A saved record that breaks one is refused.
+    pub fn check_passes(&self, max_passes: u32, counting: PassCounting) -> Result<()> {
+        let bad = |field: &'static str, why: String| Err(Error::state(field, why));
+        for k in 0..self.len() {
+            let (passes, hit) = (self.passes[k], self.hit_max_passes[k] == 1);
+            let splits = self.row(k).iter().fold(0u64, |a, &b| a.saturating_add(b));
+            let complete = self.complete[k] == 1;
+            if passes > u64::from(max_passes) {
+                return bad(
+                    "history_passes",
+                    format!("row {k} made {passes} passes, more than max_passes = {max_passes}"),
+                );
+            }
+            if hit && (passes != u64::from(max_passes) || !complete) {
+                return bad(
+                    "history_hit_max_passes",
+                    format!(
+                        "row {k} is flagged as stopped by max_passes = {max_passes} after \
+                         {passes} passes{}",
+                        if complete {
+                            ""
+                        } else {
+                            " and by the memory cap"
+                        }
+                    ),
+                );
+            }
+            let allowed = match counting {
+                // (every pass but the increment's last splits something, and one stopped
+                // by a cap was not its last)
+                PassCounting::EveryPass if complete && !hit => 1..=splits.saturating_add(1),
+                PassCounting::EveryPass => 1..=splits,
+                PassCounting::SplittingPasses => u64::from(splits > 0)..=splits,
+                PassCounting::NoPasses => 0..=0,
+            };
+            if !allowed.contains(&passes) || (hit && counting == PassCounting::NoPasses) {
+                return bad(
+                    "history_passes",
+                    format!(
+                        "row {k} made {passes} passes for {splits} splits, which this \
+                         formulation cannot ({}..={} passes)",
+                        allowed.start(),
+                        allowed.end()
+                    ),
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The saved per-row arrays of a record.
 pub struct RowsIn<'a> {
     pub stress: &'a [f64],

@@ -21,7 +21,7 @@ use crate::engine::{check_config, Config, Engine, Mode};
 use crate::error::{try_grow, Error, Result};
 use crate::paper::LeafList;
 use crate::quenched::Quenched;
-use crate::record::{Record, RowsIn, StopReason};
+use crate::record::{PassCounting, Record, RowsIn, StopReason};
 use crate::split::Sample;
 use crate::tree::{Tree, IN_SAMPLE, SPLIT};
 use crate::wrap::Boundary;
@@ -421,8 +421,200 @@ impl Engine {
             }
         };
         engine.record = record;
+        check_parts_agree(&mut engine, splits)?;
         Ok(engine)
     }
+}
+
+/// The checks that tie a restored engine's parts to one another, each a state no run could
+/// have left refused by the field it names: the generator is its seed's, the record's passes
+/// are the formulation's and its rows' splits are the split sequence's, and quenched
+/// strengths agree with the record (see [`check_quenched`]).
+fn check_parts_agree(engine: &mut Engine, splits: &[u32]) -> Result<()> {
+    let fresh = ChaCha8Rng::seed_from_u64(engine.seed);
+    if engine.rng.get_seed() != fresh.get_seed() {
+        return Err(Error::state(
+            "rng_seed",
+            format!("not the generator of seed {}", engine.seed),
+        ));
+    }
+    if engine.rng.get_stream() != 0 {
+        return Err(Error::state(
+            "rng_stream",
+            format!("{}: the passes draw from stream 0", engine.rng.get_stream()),
+        ));
+    }
+    let counting = match &engine.mode {
+        Mode::Paper(_) | Mode::Classes(_) => PassCounting::EveryPass,
+        Mode::Batches(_) => PassCounting::SplittingPasses,
+        Mode::Events(_) => PassCounting::NoPasses,
+    };
+    if let Some(q) = engine.mode_quenched() {
+        if engine.rng.get_word_pos() != 0 {
+            return Err(Error::state(
+                "rng_word_pos",
+                format!(
+                    "{}: quenched strengths draw nothing from the generator of the passes",
+                    engine.rng.get_word_pos()
+                ),
+            ));
+        }
+        if q.seed_key() != Quenched::seed_key_for(engine.seed) {
+            return Err(Error::state(
+                "quenched_seed_key",
+                format!("not the key of the strengths of seed {}", engine.seed),
+            ));
+        }
+    }
+    let Some(record) = engine.record.as_ref() else {
+        return Ok(());
+    };
+    record.check_passes(engine.stepping.max_passes, counting)?;
+    let rows = check_split_rows(record, engine.sample.tree(), splits)?;
+    let Engine {
+        sample,
+        materials,
+        mode,
+        ..
+    } = engine;
+    match mode {
+        Mode::Events(q) => check_quenched(q, sample.tree(), materials, record, &rows, true),
+        Mode::Batches(q) => check_quenched(q, sample.tree(), materials, record, &rows, false),
+        _ => Ok(()),
+    }
+}
+
+/// Each row's splits per size order must be those of its stretch of the split sequence (the
+/// record's splits are the sequence's last ones, in order; those before it were made by hand
+/// before the compression). Returns where the record's splits start in the sequence, and
+/// where each row's stretch ends.
+fn check_split_rows(record: &Record, tree: &Tree, splits: &[u32]) -> Result<(usize, Vec<usize>)> {
+    let bad = |why: String| Err(Error::state("history_splits", why));
+    let width = record.width();
+    let mut ends = Vec::new();
+    try_grow(&mut ends, record.len())?;
+    let mut total = 0usize;
+    for k in 0..record.len() {
+        let n = record.row(k).iter().try_fold(0usize, |a, &b| {
+            usize::try_from(b).ok().and_then(|b| a.checked_add(b))
+        });
+        match n.and_then(|n| total.checked_add(n)) {
+            Some(t) if t <= splits.len() => total = t,
+            _ => {
+                return bad(format!(
+                    "the rows split more than the {} splits",
+                    splits.len()
+                ))
+            }
+        }
+        ends.push(total);
+    }
+    let before = splits.len() - total;
+    let mut counts: Vec<u64> = Vec::new();
+    try_grow(&mut counts, width)?;
+    counts.resize(width, 0);
+    let mut from = before;
+    for (k, end) in ends.iter_mut().enumerate() {
+        *end += before;
+        counts.fill(0);
+        for &t in &splits[from..*end] {
+            let r = tree.size_order(t);
+            match usize::try_from(r).ok().filter(|&r| r < width) {
+                Some(r) => counts[r] += 1,
+                None => return bad(format!("row {k} splits a triangle of size order {r}")),
+            }
+        }
+        let row = record.row(k);
+        if counts[..row.len()] != *row || counts[row.len()..].iter().any(|&c| c != 0) {
+            return bad(format!(
+                "row {k}'s splits per size order are not those of its increment in the \
+                 split sequence (splits {from}..{end})"
+            ));
+        }
+        from = *end;
+    }
+    Ok((before, ends))
+}
+
+/// Quenched strengths against the record: the stress reached by the events lies within the
+/// last increment that split (the increments' formulation: exactly its stress); after an
+/// increment that ran to its end every in-sample triangle breaks above its stress (or it
+/// would have broken in it); and every triangle split in an increment had a σ_c the stress
+/// reached (its σ_c at C = 3 at most the increment's stress). A file of another material, key
+/// or event stress, which would continue below its own last stress, fails one of these.
+fn check_quenched(
+    q: &mut Quenched,
+    tree: &Tree,
+    materials: &crate::material::Materials,
+    record: &Record,
+    (before, ends): &(usize, Vec<usize>),
+    continuous: bool,
+) -> Result<()> {
+    let stepped = record.stepped_to()?;
+    let n = record.len();
+    let split_in = |k: usize| ends[k] > if k == 0 { *before } else { ends[k - 1] };
+    let last_split = (0..n).rev().find(|&k| split_in(k));
+    if let Some(k) = last_split {
+        let complete = |j: usize| record.complete[j] == 1;
+        let (low, high) = if !continuous {
+            // a pass that split something raised the event stress to its increment's
+            (record.stress[k], record.stress[k])
+        } else if !complete(k) {
+            // a row stopped by the memory cap is recorded at its last event
+            (record.stress[k], record.stress[k])
+        } else if k == 0 {
+            (0.0, stepped[k])
+        } else if complete(k - 1) {
+            // everything at or below the increment before broke in it
+            (stepped[k - 1], stepped[k])
+        } else {
+            (record.stress[k - 1], stepped[k])
+        };
+        if !(low..=high).contains(&q.stress) {
+            return Err(Error::state(
+                "quenched_stress",
+                format!(
+                    "{:e}, outside [{low:e}, {high:e}] where increment {k}, the last that split, \
+                     leaves it",
+                    q.stress
+                ),
+            ));
+        }
+    }
+    let bad = |why: String| Err(Error::state("critical stresses", why));
+    if let Some(k) = n.checked_sub(1) {
+        let ran_to_its_end = record.complete[k] == 1 && record.hit_max_passes[k] == 0;
+        if ran_to_its_end {
+            let limit = libm::log(stepped[k]);
+            if let Some((t, log_sigma)) = q.weakest(tree, materials)? {
+                if log_sigma <= limit {
+                    return bad(format!(
+                        "in-sample triangle {t} breaks at σ_c = {:e}, at or below the stress \
+                         {:e} of the last increment, which it survived: the materials (m, a, \
+                         sigma0), the strengths or the record are not this sample's",
+                        libm::exp(log_sigma),
+                        stepped[k]
+                    ));
+                }
+            }
+        }
+    }
+    q.split_strengths(tree, materials, |s, t, lower| {
+        if s < *before {
+            return Ok(()); // split by hand, before the record
+        }
+        let k = ends.partition_point(|&e| e <= s);
+        if lower > libm::log(stepped[k]) {
+            return bad(format!(
+                "triangle {t}, split in increment {k} at a stress of {:e}, could not break \
+                 below {:e}: the materials (m, a, sigma0), the strengths or the record are \
+                 not this sample's",
+                stepped[k],
+                libm::exp(lower)
+            ));
+        }
+        Ok(())
+    })
 }
 
 impl ArrayIn<'_> {

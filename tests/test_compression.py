@@ -327,3 +327,82 @@ def test_saturated_breakage_stops_at_the_memory_cap():
             assert s.n_in_sample == 40_000
         assert h.counts(-1).sum() == s.n_in_sample == h.n_triangles[-1]
         assert np.all(np.diff(h.stress) >= 0)
+
+
+# -- the arguments of compress, and its callback -----------------------------------------------
+@pytest.mark.parametrize(
+    "kwargs, said",
+    [
+        ({"until_void_ratio": float("nan")}, "until_void_ratio must be a finite number"),
+        ({"until_void_ratio": -math.inf}, "until_void_ratio must be a finite number"),
+        ({"until_void_ratio": math.inf}, "until_void_ratio must be a finite number"),
+        ({"until_void_ratio": 0.0, "k": 0.0}, r"k \(K of eq. \(10\)\) must be a finite number > 0"),
+        ({"increments": 1, "k": float("nan")}, r"k \(K of eq. \(10\)\) must be"),
+        ({"until_void_ratio": 0.0, "k": -1e-3}, r"k \(K of eq. \(10\)\) must be"),
+        ({"until_void_ratio": 0.0, "k": math.inf}, r"k \(K of eq. \(10\)\) must be"),
+        ({"until_void_ratio": 0.0, "e0": float("nan")}, "e0 must be a finite number"),
+        ({"increments": 1, "e0": -math.inf}, "e0 must be a finite number"),
+        ({"until_stress": float("nan")}, r"until_stress must be a finite number in \[1e-300"),
+        ({"until_stress": math.inf}, r"until_stress must be a finite number in \[1e-300"),
+        ({"until_stress": -1.0}, r"until_stress must be a finite number in \[1e-300"),
+        ({"until_triangles": -5}, r"until_triangles must be an integer in \[1, "),
+        ({"until_triangles": 0}, r"until_triangles must be an integer in \[1, "),
+        ({"increments": -1}, r"increments must be an integer in \[0, "),
+        ({"increments": 1, "max_triangles": -1}, r"max_triangles must be an integer in \[1, "),
+        ({"increments": 1, "max_triangles": 0}, r"max_triangles must be an integer in \[1, "),
+    ],
+)
+def test_compress_arguments_out_of_range_are_refused_before_anything_runs(kwargs, said):
+    """The issue's `until_void_ratio=nan`, `-inf` and `k=0` ran to the memory cap. Every float
+    argument NaN or infinite, and every count negative, is a ValueError naming the parameter
+    and its range, raised before the record starts or any random number is drawn."""
+    s = Sample(seed=1)
+    before = s._engine.state_scalars()
+    with pytest.raises(ValueError, match=said):
+        s.compress(**kwargs)
+    assert s._engine.state_scalars() == before and s.n_increments == 0
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"until_triangles": True}, "until_triangles"),
+        ({"increments": np.bool_(True)}, "increments"),
+        ({"increments": 1, "max_triangles": False}, "max_triangles"),
+        ({"increments": 1.0}, "increments"),
+        ({"until_void_ratio": True}, "until_void_ratio"),
+        ({"increments": 1, "k": True}, "k"),
+        ({"increments": 1, "progress": "no"}, "progress"),
+        ({"increments": 1, "callback": 5}, "callback"),
+    ],
+)
+def test_compress_arguments_of_the_wrong_type_are_type_errors(kwargs, name):
+    """A bool is not a count, nor a string a flag: TypeErrors naming the parameter (as every
+    parameter of the package), before anything runs."""
+    s = Sample(seed=1)
+    with pytest.raises(TypeError, match=name):
+        s.compress(**kwargs)
+    assert s._engine.state_scalars()["record"] is False
+
+
+@pytest.mark.parametrize(
+    "rule",
+    [
+        {"increments": 7},
+        {"until_triangles": 400},
+        {"until_stress": 0.5},
+        {"until_void_ratio": 0.69},
+    ],
+)
+def test_the_callback_is_called_after_every_increment_the_last_included(rule):
+    """The issue: the callback was not called after the increment that ended the call."""
+    s = Sample(seed=3)
+    seen = []
+    h = s.compress(**rule, callback=lambda sample: seen.append(sample.n_increments))
+    assert len(h) > 1
+    assert seen == list(range(1, len(h) + 1))
+    assert h.stopped_by == next(iter(rule))
+    # and a second call's callbacks continue the count
+    s.compress(increments=2, callback=lambda sample: seen.append(sample.n_increments))
+    assert seen[-2:] == [len(h) + 1, len(h) + 2]
+

@@ -3,6 +3,9 @@ allocations that fail are `CapacityError` (a MemoryError), runs that cannot prog
 ValueErrors, a sample used from two threads at once says it is busy, and parameters of the
 wrong type are TypeErrors naming the parameter."""
 
+import json
+import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -175,3 +178,63 @@ def test_the_version_is_the_crates():
     from importlib.metadata import version
 
     assert version("fractalcrush") == fc.__version__
+
+
+# -- signals -----------------------------------------------------------------------------------
+class _SignalDuring:
+    """An engine whose `at`-th increment receives signal `sig` while it is being made (the
+    signal sent to this process just as the engine is asked for the increment)."""
+
+    def __init__(self, engine, sig: int, at: int) -> None:
+        self._engine, self._sig, self._at, self.increments = engine, sig, at, 0
+
+    def __getattr__(self, name: str):
+        return getattr(self._engine, name)
+
+    def compress(self, *args):
+        if args[-1] == 1:  # (a budget of one increment; 0 only checks the rules)
+            self.increments += 1
+            if self.increments == self._at:
+                os.kill(os.getpid(), self._sig)
+        return self._engine.compress(*args)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("at", [1, 2, 3])
+def test_a_signal_in_any_increment_ends_the_call_after_it(sig, at):
+    """The issue: a SIGINT or SIGTERM in the last increment was dropped (compress returned
+    normally). Now a signal in any increment, the last included, ends the call after that
+    increment, with its record (and its callback), by KeyboardInterrupt."""
+    s = Sample(seed=2)
+    s._engine = _SignalDuring(s._engine, sig, at)
+    called = []
+    with pytest.raises(KeyboardInterrupt):
+        s.compress(increments=3, callback=lambda sample: called.append(sample.n_increments))
+    assert s.n_increments == at and called == list(range(1, at + 1))
+    h = s.history
+    assert h.stopped_by == "interrupted" and len(h) == at
+    assert h.n_triangles[-1] == s.n_in_sample
+    # the handlers are given back, and the sample goes on from where it stopped
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert len(s.compress(increments=1)) == at + 1
+
+
+def test_a_signal_in_the_last_increment_of_a_cli_run_saves_and_exits_130(tmp_path, monkeypatch):
+    """`fractalcrush run`: a SIGTERM in the run's last increment is an interrupted run (the
+    checkpoint written, exit 130), and `resume` then finishes it without compressing again."""
+    from fractalcrush import cli
+
+    attach = Sample._attach
+    monkeypatch.setattr(
+        Sample, "_attach", lambda self, e: attach(self, _SignalDuring(e, signal.SIGTERM, 3))
+    )
+    out = tmp_path / "run"
+    args = ["run", "--out", str(out), "--increments", "3", "--no-figures", "--quiet"]
+    assert cli.main(args) == 130
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["complete"] is False and meta["final"]["stopped_by"] == "interrupted"
+    assert Sample.load(out / "checkpoint.fcs").n_increments == 3
+    monkeypatch.setattr(Sample, "_attach", attach)
+    assert cli.main(["resume", str(out), "--quiet", "--no-figures"]) == 0
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["complete"] is True and meta["final"]["increments"] == 3

@@ -38,6 +38,8 @@ VERSION = _core.STATE_VERSION
 #: Versions this reads: 3 is 4 without per-triangle materials (arrays `materials` and
 #: `material_map`, absent there, mean one material, the scalars m, a, sigma0).
 READABLE = (3, VERSION)
+#: Arrays that a version cannot hold (an empty one says nothing, and is allowed).
+_NOT_IN_VERSION = {3: ("materials", "material_map")}
 FORMAT = "fractalcrush.sample"
 _FIXED = len(MAGIC) + 12
 _DIGEST = 32
@@ -196,7 +198,18 @@ def _parse(data: mmap.mmap, where: str) -> tuple[dict, dict[str, np.ndarray]]:
             )
         view = np.frombuffer(data, dtype=np.dtype(dtype), count=n, offset=start + offset)
         arrays[name] = view.astype(view.dtype.newbyteorder("="), copy=False)
+    _check_version_fields(version, arrays, where)
     return scalars, arrays
+
+
+def _check_version_fields(version: int, arrays: dict, where: str) -> None:
+    """Refuse arrays the file's version cannot hold: such a file was written by no version."""
+    for name in _NOT_IN_VERSION.get(version, ()):
+        if len(arrays.get(name, ())):
+            raise SampleFileError(
+                f"{where}: {name}: version {version} files hold no {name} (one material, the "
+                "scalars m, a, sigma0)"
+            )
 
 
 def state_of(engine: _core.Engine) -> dict:
@@ -219,4 +232,5 @@ def engine_from(state: dict) -> _core.Engine:
         for name, a in state.get("arrays", {}).items()
         if name in _SCHEMA
     }
+    _check_version_fields(state["version"], arrays, "a pickled sample")
     return _core.Engine.from_state(state.get("scalars", {}), arrays)

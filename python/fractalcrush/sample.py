@@ -419,10 +419,30 @@ class Sample:
         self._material_map = _read_only(
             engine.state_chunk("material_map", 0, engine.state_len("material_map"))
         )
-        #: Held by `compress` and `save` for their whole call, so that two threads cannot
-        #: interleave them; single calls are guarded by the engine's own lock.
-        self._busy = threading.RLock()
+        #: The thread running `compress` (its ident), None when none is: what the callback
+        #: may not do (re-enter `compress`, change the sample) is refused by it.
+        self._compressing: int | None = None
         self._history_cache: tuple[tuple, History] | None = None
+
+    @contextlib.contextmanager
+    def _held(self) -> Iterator[None]:
+        """Hold the sample for this thread for the whole block (a compression, a save, a
+        pickle): every other thread's use of it meanwhile raises `SampleBusyError`, and this
+        thread's calls are never refused. `SampleBusyError` if another thread holds it."""
+        self._engine.hold()
+        try:
+            yield
+        finally:
+            self._engine.release()
+
+    def _refuse_in_callback(self, verb: str) -> None:
+        """A compression's callback may read the sample and save it, not change it: the
+        compression is between two of its increments."""
+        if self._compressing is not None and self._compressing == threading.get_ident():
+            raise RuntimeError(
+                f"{verb} called from its own callback while compress() runs: the callback may "
+                "read and save the sample, not change it; call it after compress() returns"
+            )
 
     @classmethod
     def _wrap(cls, engine: _core.Engine) -> Sample:
@@ -665,6 +685,7 @@ class Sample:
 
     def reserve(self, k: int) -> None:
         """Allocate the arrays for ``k`` triangles in the sample at once (``N(k)`` elements)."""
+        self._refuse_in_callback("reserve()")
         self._engine.reserve_for(_integer("k", k))
 
     def leaves(self) -> np.ndarray:
@@ -680,6 +701,7 @@ class Sample:
 
         Only before the first `compress`: the history records every split from then on, and
         a split outside the stress stepping would make it disagree with the sample."""
+        self._refuse_in_callback("split()")
         return self._engine.split(_index("i", i))
 
     def neighbours(self, i: int) -> list[int]:
@@ -814,6 +836,7 @@ class Sample:
         splitting at the end of the pass. If they would bring the sample above
         `max_triangles`, nothing splits and ``capped`` is true. Only before the first
         `compress`, and with ``strength="paper"``."""
+        self._refuse_in_callback("fracture_pass()")
         cand, splits, fractured, capped = self._engine.fracture_pass(
             _real("stress", stress), _integer("max_triangles", max_triangles)
         )
@@ -831,40 +854,31 @@ class Sample:
         Built from the engine's record when it changed, and kept: reading it again costs
         nothing. While another thread compresses this sample, the last history built is
         returned (consistent, possibly a few increments behind)."""
-        if not self._busy.acquire(blocking=False):
-            if self._history_cache is not None:
-                return self._history_cache[1]
-            raise SampleBusyError("sample is busy: a compression is running in another thread")
         try:
             return self._history()
-        finally:
-            self._busy.release()
+        except SampleBusyError:
+            if self._history_cache is not None:
+                return self._history_cache[1]
+            raise
 
     def _history(self) -> History:
-        e = self._engine
-        sc = e.state_scalars()
-        key = (sc["record"], e.state_len("history_stress"), sc["stopped_by"], self.n_in_sample)
-        if self._history_cache is not None and self._history_cache[0] == key:
-            return self._history_cache[1]
-
-        def column(name: str) -> np.ndarray:
-            return e.state_chunk(name, 0, e.state_len(name))
-
-        n, width = key[1], sc["record_width"]
-        if sc["record"]:
-            initial = column("history_initial_counts")
-        else:
-            initial = self.counts_by_order()
+        cached = self._history_cache
+        # One call of the engine: the record as one state, or None if it did not change.
+        got = self._engine.record_columns(None if cached is None else cached[0])
+        if got is None:
+            assert cached is not None
+            return cached[1]
+        key, stress, n_triangles, passes, splits, hit_max_passes, initial = got
         h = History(
-            stress=column("history_stress"),
-            n_triangles=column("history_n_triangles").astype(np.int64),
-            passes=column("history_passes").astype(np.int64),
-            splits=column("history_splits").astype(np.int64).reshape(n, width if n else 0),
-            hit_max_passes=column("history_hit_max_passes").astype(bool),
+            stress=stress,
+            n_triangles=n_triangles.astype(np.int64),
+            passes=passes.astype(np.int64),
+            splits=splits.astype(np.int64),
+            hit_max_passes=hit_max_passes.astype(bool),
             initial_counts=initial.astype(np.int64),
             d0=self.d0,
             snapshot_every=self.snapshot_every,
-            stopped_by=sc["stopped_by"],
+            stopped_by=key[2],
             parameters=self.parameters(),
             void_area=self.void_area,
         )
@@ -924,11 +938,13 @@ class Sample:
         increments : int, optional
             Apply this many increments (counted from this call).
         until_void_ratio : float, optional
-            Stop after the increment at which the void ratio of eq. (10),
-            ``e = e0 − Σ (K / σ) Σ_r B_r (d_r / d0)``, falls to this value or below (with
-            `k` and `e0`; e.g. 0 to stop where the work equation leaves its range).
+            Stop after the increment at which the void ratio of eq. (10) as
+            `History.void_ratio` computes it, ``e = e0 − Σ (K / σ) Σ_r B_r (d_r / d0) / V_s``,
+            falls to this value or below (with `k` and `e0`; e.g. 0 to stop where the work
+            equation leaves its range). A finite number.
         k, e0 : float
-            ``K`` (stress unit) and ``e0`` of eq. (10), for `until_void_ratio` only.
+            ``K`` (stress unit, finite and > 0) and ``e0`` (finite) of eq. (10), for
+            `until_void_ratio` only.
         max_triangles : int, optional
             Memory cap: a pass whose fractures would bring the sample above it is not applied;
             the sample stays intact and ``history.stopped_by == "max_triangles"``. Defaults to
@@ -936,27 +952,38 @@ class Sample:
         progress : bool
             Show a progress bar (tqdm) with stress, triangles and rate.
         callback : callable, optional
-            Called with the sample after every increment, once it is recorded (for
-            checkpoints or progress of one's own). Ctrl-C is held while it runs.
+            Called with the sample after every increment, the last included, once it is
+            recorded (for checkpoints or progress of one's own). Ctrl-C is held while it runs.
+            It may read and save the sample; calling `compress` (or `split`, `reserve`,
+            `fracture_pass`) from it is a RuntimeError.
 
         Returns
         -------
         History
             The whole record so far (all calls), with ``stopped_by`` saying which rule ended
-            this call. A Ctrl-C ends the call after the increment in progress, with
-            ``stopped_by == "interrupted"`` and the record consistent, then re-raises.
+            this call. A Ctrl-C or a SIGTERM (in the main thread) at any moment of the call,
+            in its last increment too, ends it after the increment in progress (and its
+            callback), with ``stopped_by == "interrupted"`` and the record consistent, by
+            KeyboardInterrupt.
 
         Raises
         ------
         ValueError
-            A stopping rule out of range, or a run that cannot progress (a `factor` so close to
-            1 that the target stress or the next event is more than 10^7 increments away).
+            An argument out of range (named, with its range, before anything is done), or a
+            run that cannot progress (a `factor` so close to 1 that the target stress or the
+            next event is more than 10^7 increments away).
+        TypeError
+            An argument of the wrong type (a bool or a float as a count, say).
         OverflowError
             The run would need a stress beyond 1e300.
         CapacityError
             The memory (or the 32-bit indices) cannot hold the sample.
         SampleBusyError
-            Another thread is compressing or saving this sample.
+            Another thread is compressing, saving or pickling this sample. While this call
+            runs it holds the sample: other threads' calls raise `SampleBusyError` (their
+            `history` returns the last one built), and this thread's never do.
+        RuntimeError
+            Called from its own callback.
         """
         rules = (
             _optional(_integer, "until_triangles", until_triangles),
@@ -965,18 +992,27 @@ class Sample:
         )
         cap = _optional(_integer, "max_triangles", max_triangles)
         void_rule = _optional(_real, "until_void_ratio", until_void_ratio)
-        if void_rule is not None:
-            k, e0 = _real("k", k), _real("e0", e0)
-            if not (math.isfinite(k) and k >= 0 and math.isfinite(e0)):
-                raise ValueError(f"k must be finite and >= 0 and e0 finite, got {k!r}, {e0!r}")
-        elif all(r is None for r in rules):
+        k, e0 = _real("k", k), _real("e0", e0)
+        # (the engine checks the other rules' ranges, before it does anything)
+        if void_rule is not None and not math.isfinite(void_rule):
+            raise ValueError(f"until_void_ratio must be a finite number, got {void_rule!r}")
+        if not (math.isfinite(k) and k > 0):
+            raise ValueError(f"k (K of eq. (10)) must be a finite number > 0, got {k!r}")
+        if not math.isfinite(e0):
+            raise ValueError(f"e0 must be a finite number, got {e0!r}")
+        if not isinstance(progress, (bool, np.bool_)):
+            raise TypeError(f"progress must be True or False, got {progress!r}")
+        if callback is not None and not callable(callback):
+            raise TypeError(f"callback must be callable or None, got {callback!r}")
+        if void_rule is None and all(r is None for r in rules):
             rules = (None, None, None)  # the engine names the missing rule
-        if not self._busy.acquire(blocking=False):
-            raise SampleBusyError("sample is busy: a compression is running in another thread")
-        try:
-            return self._compress(rules, cap, void_rule, k, e0, progress, callback)
-        finally:
-            self._busy.release()
+        with self._held():
+            self._refuse_in_callback("compress()")
+            self._compressing = threading.get_ident()
+            try:
+                return self._compress(rules, cap, void_rule, k, e0, bool(progress), callback)
+            finally:
+                self._compressing = None
 
     def _compress(self, rules, cap, void_rule, k, e0, progress, callback) -> History:
         engine = self._engine
@@ -984,19 +1020,18 @@ class Sample:
         if void_rule is not None and all(r is None for r in rules):
             # The void-ratio rule is the caller's: the engine steps without a limit of its own.
             increments = 2**62
-        # A call with no budget checks the rules, starts the record and reserves the arrays.
-        done, stopped = engine.compress(until_triangles, until_stress, increments, cap, 0)
-        if void_rule is not None and self._void_ratio_now(k, e0) <= void_rule:
-            stopped = StopReason.UNTIL_VOID_RATIO
-            engine.set_stopped_by(stopped)
-        bar = _progress_bar(progress, until_triangles, increments)
-        try:
-            with _deferred_interrupt() as interrupted:
-                while stopped is None:
-                    if interrupted():
-                        stopped = StopReason.INTERRUPTED
-                        engine.set_stopped_by(stopped)
-                        break
+        bar = None
+        # A SIGINT or SIGTERM at any moment of the call, the last increment's included, ends
+        # it after the increment in progress (and its callback) with KeyboardInterrupt.
+        with _deferred_interrupt() as interrupted:
+            # A call with no budget checks the rules, starts the record, reserves the arrays.
+            done, stopped = engine.compress(until_triangles, until_stress, increments, cap, 0)
+            if void_rule is not None and self._void_ratio_now(k, e0) <= void_rule:
+                stopped = StopReason.UNTIL_VOID_RATIO
+                engine.set_stopped_by(stopped)
+            bar = _progress_bar(progress, until_triangles, increments)
+            try:
+                while stopped is None and not interrupted():
                     left = None if increments is None else increments - done
                     made, stopped = engine.compress(until_triangles, until_stress, left, cap, 1)
                     done += made
@@ -1004,17 +1039,18 @@ class Sample:
                         if self._void_ratio_now(k, e0) <= void_rule:
                             stopped = StopReason.UNTIL_VOID_RATIO
                             engine.set_stopped_by(stopped)
-                    if stopped is not None:
-                        break
-                    if callback is not None:
-                        callback(self)
+                    if made and callback is not None:
+                        callback(self)  # after every increment, the last included
                     if bar is not None:
                         n = self.n_in_sample
                         bar.update(n - bar.n if until_triangles is not None else made)
                         bar.set_postfix(stress=f"{self.next_stress:.4g}", triangles=n)
-        finally:
-            if bar is not None:
-                bar.close()
+            finally:
+                if bar is not None:
+                    bar.close()
+            if interrupted():
+                stopped = StopReason.INTERRUPTED
+                engine.set_stopped_by(stopped)
         if stopped == StopReason.MAX_TRIANGLES:
             warnings.warn(
                 CapacityWarning(
@@ -1043,12 +1079,8 @@ class Sample:
         to a temporary file and renamed, so a crash during a save leaves any previous file
         intact and no second copy of the sample is made. `Sample.load` restores it and a
         compression continued from it is bit-identical to one never interrupted."""
-        if not self._busy.acquire(blocking=False):
-            raise SampleBusyError("sample is busy: a compression is running in another thread")
-        try:
+        with self._held():
             _store.save(path, self._engine)
-        finally:
-            self._busy.release()
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Sample:
@@ -1058,10 +1090,19 @@ class Sample:
         return cls._wrap(_store.load(path))
 
     def __getstate__(self) -> dict:
-        return _store.state_of(self._engine)
+        """The whole state, taken while this thread holds the sample, so that it is one state
+        (`SampleBusyError` while another thread compresses, saves or pickles it)."""
+        with self._held():
+            return _store.state_of(self._engine)
 
     def __setstate__(self, state: dict) -> None:
-        self._attach(_store.engine_from(state))
+        engine = _store.engine_from(state)
+        if getattr(self, "_engine", None) is None:  # (unpickling: a new object)
+            self._attach(engine)
+            return
+        self._refuse_in_callback("__setstate__()")
+        with self._held():  # (refused while another thread uses the sample)
+            self._attach(engine)
 
     def __repr__(self) -> str:
         i, j = self.grid
