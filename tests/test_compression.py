@@ -406,3 +406,75 @@ def test_the_callback_is_called_after_every_increment_the_last_included(rule):
     s.compress(increments=2, callback=lambda sample: seen.append(sample.n_increments))
     assert seen[-2:] == [len(h) + 1, len(h) + 2]
 
+
+
+# -- the void ratio is intensive ---------------------------------------------------------------
+def _per_grid_area(h: History, k: float = 5e-4, e0: float = 0.7) -> np.ndarray:
+    """Eq. (10) as it was: new surface per unit area of the grid, whatever the grains in it."""
+    return e0 - np.cumsum(k * (h.splits @ (h.sizes / h.d0)) / h.stress)
+
+
+def test_the_void_ratio_of_the_papers_scene_is_eq10_exactly():
+    """The paper's scene (5 × 5, unit area, so its volume of solids is 1 in eq. (8)): the
+    void ratio is eq. (10) itself, to the bit, for any K."""
+    h = Sample(seed=7).compress(until_triangles=5000)
+    assert h.solid_volume == 1.0
+    for k in (5e-4, 2e-3):
+        np.testing.assert_array_equal(h._void_ratio(k, 0.7), _per_grid_area(h, k))
+
+
+@pytest.mark.parametrize("voids", [0, 2])
+def test_boxes_of_the_same_crushing_per_grain_have_the_same_void_ratio(voids):
+    """Eq. (8) counts new surface per volume of solids: a record whose every increment splits
+    as many triangles per initial square, at the same stresses, gives the same void ratio in
+    a box of any size and shape (here the splits of a real 5 × 5 run, once for every 5
+    squares of each box), and with voids the same fraction of void gives the same explicit
+    part. Exact but for rounding. (Per unit area of the grid, a 20 × 20 box fell 16 times as
+    far as a 5 × 5 one.)"""
+    base = Sample(seed=0).compress(until_triangles=2000)
+    curves = {}
+    for i, j in ((5, 5), (10, 10), (20, 20), (6, 10)):
+        f = voids / 50  # (of a 5 × 5 grid's 50 triangles: the same fraction in every box)
+        h = History(
+            stress=base.stress,
+            n_triangles=base.n_triangles,
+            passes=base.passes,
+            splits=base.splits * (i * j // 5),
+            hit_max_passes=base.hit_max_passes,
+            initial_counts=base.initial_counts * i * j,
+            d0=1 / math.sqrt(i * j),
+            void_area=f,
+        )
+        assert h.solid_volume == pytest.approx(i * j * (1 - f) / 25, rel=1e-15)
+        curves[i, j] = h.void_ratio(k=1e-4, initial=True)
+        assert curves[i, j][0] == pytest.approx(0.7 + f / (1 - f), rel=1e-15)
+    for box, e in curves.items():
+        np.testing.assert_allclose(e, curves[5, 5], rtol=1e-12, atol=1e-14, err_msg=str(box))
+    assert curves[5, 5][-1] < 0.6  # (a curve that falls: there is something to compare)
+
+
+def test_the_same_grains_give_the_same_void_ratio_in_any_box():
+    """The issue: the same grains in a 10 × 10 box ended at e = −1.018 where a 5 × 5 box ended
+    at 0.280. Now real runs of 5 × 5, 10 × 10, 20 × 20 and 6 × 10 boxes, the paper's grains
+    (m = 5, a = 4) to the same stress σ = 2 σ0 (149 increments; 6,000 to 90,000 triangles),
+    seeds 0-3, give the same e(σ): each box's mean curve lies within 0.02 of the 20 × 20
+    box's at every increment (measured: 0.006), the 5 × 5 box's within 0.035 (measured:
+    0.022). The 5 × 5 box is no noise: its walls crush it 12 % more per grain at the same
+    stress (126 fragments per initial triangle against 112), an effect of the walls on a
+    box that small, not of eq. (10); the seeds' spread of the mean is 0.004 there and 0.003
+    or less elsewhere. Per unit area of the grid the curves ended 0.37 to 3.7 apart."""
+    curves, old = {}, {}
+    boxes = ((5, 5), (10, 10), (20, 20), (6, 10))
+    for box in boxes:
+        samples = [Sample(grid=box, seed=s, sampler="classes") for s in range(4)]
+        hs = [s.compress(until_stress=2.0) for s in samples]
+        assert {len(h) for h in hs} == {149}  # the same stress grid in every box
+        curves[box] = np.mean([h.void_ratio() for h in hs], axis=0)
+        old[box] = np.mean([_per_grid_area(h) for h in hs], axis=0)
+    ref = curves[20, 20]
+    for box in ((10, 10), (6, 10)):
+        assert np.abs(curves[box] - ref).max() < 0.02, box
+    assert np.abs(curves[5, 5] - ref).max() < 0.035
+    # the tolerance tells the two counts apart by far
+    for box in ((5, 5), (10, 10), (6, 10)):
+        assert np.abs(old[box] - old[20, 20]).max() > 0.3, box

@@ -17,6 +17,7 @@ import numpy as np
 __all__ = [
     "DEFAULT_K",
     "DEFAULT_E0",
+    "PAPER_SOLID_VOLUME",
     "FRACTAL_MAX_DIMENSION",
     "FRACTAL_MIN_ORDERS",
     "FRACTAL_MIN_R2",
@@ -31,6 +32,12 @@ DEFAULT_E0 = 0.7
 #: a = 4, to about 130,000 triangles) ends at a void ratio of about 0.3, near the bottom of the
 #: range of crushed sands; see ``docs/model.md``.
 DEFAULT_K = 5e-4
+#: The volume of solids ``V_s`` of eq. (8) that eq. (10) counts new surface against, in units
+#: of ``d0²``: that of the paper's sample, 5 × 5 squares of side ``d0``. A sample's own
+#: ``V_s`` is counted in units of it (`History.solid_volume`), so that the same grains give
+#: the same void ratio in every box, and `K` keeps the value and the meaning it has for the
+#: paper's scene (docs/model.md).
+PAPER_SOLID_VOLUME = 25
 
 #: A fit is a fractal dimension only if ``0 < D <= FRACTAL_MAX_DIMENSION``: the particles of a
 #: planar sample fill at most its area, so a power law ``N(≥ d) ∝ d^−D`` steeper than ``d^−2``
@@ -289,18 +296,21 @@ class History:
     def void_ratio(
         self, k: float = DEFAULT_K, e0: float = DEFAULT_E0, *, initial: bool = False
     ) -> np.ndarray:
-        """Void ratio after every increment by the work equation, eq. (10):
-        ``e ← e − (K / σ) Σ_r B_r (d_r / d0)`` per increment, from ``e0``. ``K`` has the unit of
-        stress; sizes are relative to ``d0``. The model predicts changes only: ``e0`` is
+        """Void ratio after every increment by the work equation, eqs. (8)–(10):
+        ``e ← e − (K / σ) Σ_r B_r (d_r / d0) / V_s`` per increment, from ``e0``. ``K`` has the
+        unit of stress; sizes are relative to ``d0``, and so is the volume of solids ``V_s``
+        of eq. (8) (`solid_volume`: the solids' area in units of the paper's sample, 5 × 5
+        squares of side ``d0``; 1 for the paper's scene, which eq. (10) gives exactly). The
+        new surface of eq. (8) is per volume of solids, so the same grains give the same
+        void ratio in a box of any size. The model predicts changes only: ``e0`` is
         arbitrary (paper: 0.7). ``initial=True`` puts ``e0``, the initial state, first
         (``n + 1`` values, aligned with the rows of `counts`).
 
         With explicit voids (a fraction ``f`` of the grid's area, `void_area`) the void ratio
-        is the implicit voids of eq. (10) plus the explicit ones, both per unit area of solids
-        ``A_s = 1 − f`` (eq. (8) divides by the volume of solids, which is 1 for the paper's
-        full grid of unit area): ``e = e0 + f / A_s − Σ (K / σ) Σ_r B_r (d_r / d0) / A_s``. No
+        is the implicit voids of eq. (10) plus the explicit ones, ``f / (1 − f)``, both per
+        volume of solids: ``e = e0 + f / (1 − f) − Σ (K / σ) Σ_r B_r (d_r / d0) / V_s``. No
         sub-triangle falls into a void (the paper's algorithms cannot move grains), so the
-        explicit part stays ``f / A_s``; with no voids this is eq. (10) exactly.
+        explicit part stays ``f / (1 − f)``.
 
         Eq. (10) knows no end: crushed far enough (or with a large ``K``) it drives ``e`` below
         0, where a void ratio means nothing. The values are still returned, with a
@@ -333,10 +343,16 @@ class History:
         if not math.isfinite(e0):
             raise ValueError(f"e0 must be finite, got {e0!r}")
         surface = self.splits @ (self.sizes / self.d0)
-        if self.void_area == 0.0:
-            return e0 - np.cumsum(k * surface / self.stress)
-        solid = 1.0 - self.void_area
-        return self._void_start(e0) - np.cumsum(k * surface / self.stress) / solid
+        return self._void_start(e0) - np.cumsum(k * surface / self.stress) / self.solid_volume
+
+    @property
+    def solid_volume(self) -> float:
+        """``V_s`` of eq. (8), the volume (in the plane, the area) of the solids, in units of
+        that of the paper's sample, `PAPER_SOLID_VOLUME` = 25 ``d0²``: ``i j (1 − f) / 25``
+        for an ``i × j`` grid with a fraction ``f`` of it void (the grid has unit area, so it
+        holds ``1 / d0² = i j`` squares of side ``d0``). Exactly 1 for the paper's scene."""
+        squares = round(self.d0**-2)
+        return squares / PAPER_SOLID_VOLUME * (1.0 - self.void_area)
 
     def _void_start(self, e0: float) -> float:
         """The void ratio before any crushing: ``e0`` plus the explicit voids per solid area."""
