@@ -385,3 +385,95 @@ def test_the_memory_cap_is_one_line(tmp_path):
     assert r.returncode == 0
     assert "memory cap" in one_line(r.stderr, "fractalcrush: warning: stopped at the memory cap")
     assert json.loads((out / "run.json").read_text())["final"]["stopped_by"] == "max_triangles"
+
+
+# -- run.json on resume: ranges checked before anything is compressed or written (issue 19) ----
+@pytest.mark.parametrize(
+    "edit,complete,said",
+    [
+        # resumed as "finished after 50 increments"
+        (
+            lambda m: m["stopping"].update(until_triangles=-5),
+            False,
+            "stopping.until_triangles must be [1,",
+        ),
+        (
+            lambda m: m["stopping"].update(increments=0),
+            False,
+            "stopping.increments must be at least 1",
+        ),
+        (lambda m: m["stopping"].update(max_triangles=-1), False, "stopping.max_triangles must be"),
+        (
+            lambda m: m["stopping"].update(until_stress=-1.0),
+            False,
+            "stopping.until_stress must be a finite",
+        ),
+        (
+            lambda m: m.update(final=5),
+            True,
+            "final must be a mapping or null, got 5",
+        ),  # a traceback
+        # failed only after compressing
+        (lambda m: m.update(wall_time_s="soon"), False, "wall_time_s must be a finite number"),
+        (lambda m: m.update(wall_time_s=-1.0), False, "wall_time_s must be a finite number"),
+        (
+            lambda m: m.update(checkpoint_every=-3),
+            False,
+            "checkpoint_every must be an integer >= 0",
+        ),
+        (lambda m: m.update(complete="yes"), True, "complete must be true or false"),
+        (
+            lambda m: m["stopping"].update(until_triangles=None),
+            False,
+            "stopping names no rule",
+        ),
+    ],
+)
+def test_a_run_json_out_of_range_is_refused_before_resuming(
+    tmp_path, finished, edit, complete, said
+):
+    out = copy_run(finished, tmp_path / "out")
+    meta = json.loads((out / "run.json").read_text())
+    edit(meta)
+    if not complete:
+        meta["complete"] = False
+    (out / "run.json").write_text(json.dumps(meta))
+    before = snapshot(out)
+    r = run("resume", str(out))
+    assert r.returncode == 2 and said in one_line(r.stderr), r.stderr
+    assert snapshot(out) == before
+
+
+def test_an_extension_killed_part_way_resumes_to_its_target(tmp_path):
+    """The issue: SIGKILL during `resume DIR --until-triangles N`, and the next `resume` said
+    "finished" while the checkpoint held part of the extension. The new target is in run.json
+    before the compression starts; the resumed extension equals a run made to it in one go."""
+    a, b = tmp_path / "pieces", tmp_path / "whole"
+    common = ["--seed", "6", "--quiet", "--no-figures", "--checkpoint-every", "5"]
+    assert run("run", "--out", str(a), "--until-triangles", "4000", *common).returncode == 0
+    first = (a / "checkpoint.fcs").stat().st_ino
+    ext = subprocess.Popen(
+        [*CMD, "resume", str(a), "--until-triangles", "400000", "--quiet", "--no-figures"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    # kill it once part of the extension is in the checkpoint (saved every 5 increments)
+    t0 = time.time()
+    while (a / "checkpoint.fcs").stat().st_ino == first:
+        assert ext.poll() is None, ext.communicate()
+        assert time.time() - t0 < 120  # a guard against a hang, not a timing test
+        time.sleep(0.002)
+    ext.kill()
+    ext.communicate()
+    assert ext.returncode == -signal.SIGKILL, "the extension ended before it could be killed"
+    meta = json.loads((a / "run.json").read_text())
+    assert meta["stopping"]["until_triangles"] == 400000 and meta["complete"] is False
+    r = run("resume", str(a), "--quiet", "--no-figures")
+    assert r.returncode == 0, r.stderr
+    assert "is finished" not in r.stderr
+    assert run("run", "--out", str(b), "--until-triangles", "400000", *common).returncode == 0
+    same_history(a, b)
+    ma, mb = (json.loads((p / "run.json").read_text()) for p in (a, b))
+    for key in ("stopping", "final", "parameters", "complete"):
+        assert ma[key] == mb[key], key

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import errno
 import json
 import math
 import os
@@ -36,11 +35,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ._files import FolderLock, tmp_name
+
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 CHECKPOINT = "checkpoint.fcs"
 RUN_JSON = "run.json"
-LOCK = ".fractalcrush.lock"
+LOCK = FolderLock.NAME
 #: The files a run writes (``--force`` removes these, and only these).
 #: Formats of the figures (``--format``).
 FORMATS = ("png", "pdf", "svg")
@@ -101,21 +102,40 @@ def _positions(text: str) -> list[int]:
 _NOT_IN_SCENES = {"command", "scene", "out", "force", "quiet", "no_figures"}
 
 
-def _apply_scene(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict:
+def _given(argv: list[str] | None) -> set[str]:
+    """The `run` options given on the command line, by their `dest`: parsed again with every
+    default suppressed, so that a value equal to its default counts as given (and wins over the
+    scene) as much as any other."""
+    p = _parser()
+    for action in p.run_parser._actions:  # type: ignore[attr-defined]
+        action.default = argparse.SUPPRESS
+    return set(vars(p.parse_args(argv))) - {"command"}
+
+
+def _apply_scene(
+    args: argparse.Namespace, parser: argparse.ArgumentParser, given: set[str]
+) -> dict:
     """Read `args.scene` (TOML) into `args`: each key is a `run` option by its name (dashes or
-    underscores), its value of that option's type; an option given on the command line (a
-    value other than its default) wins. Returns the table as read, for run.json."""
+    underscores), its value a TOML value of that option's type, checked as the option would be
+    (integers for counts, [20, 2400] for dpi, one of the choices); an option given on the
+    command line (`given`, see `_given`) wins. Everything is checked here, before anything is
+    written. Returns the table as read, for run.json."""
     import tomllib
+
+    from ._files import read_text
 
     path: Path = args.scene
     try:
-        table = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise CliError(f"cannot read the scene {path}: {e.strerror or e}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        table = tomllib.loads(read_text(path, "the scene"))
+    except tomllib.TOMLDecodeError as e:
         raise CliError(f"the scene {path} is not TOML: {e}") from None
+    except RecursionError:
+        raise CliError(f"the scene {path} is not a scene: its arrays nest too deeply") from None
     run = parser.run_parser  # type: ignore[attr-defined]
-    actions = {a.dest: a for a in run._actions if a.dest not in _NOT_IN_SCENES}
+    actions: dict[str, argparse.Action] = {}
+    for a in run._actions:  # the first action of a dest (--figures, not --no-figures)
+        if a.dest not in _NOT_IN_SCENES:
+            actions.setdefault(a.dest, a)
     unknown = sorted(
         k for k in table if k.replace("-", "_") not in actions and k not in _SCENE_ONLY
     )
@@ -124,22 +144,82 @@ def _apply_scene(args: argparse.Namespace, parser: argparse.ArgumentParser) -> d
             f"the scene {path} sets {', '.join(unknown)}, which are not options of run "
             f"(known: {', '.join(sorted(actions))})"
         )
+    applied = set()
     for key, value in table.items():
         if key in _SCENE_ONLY:
             continue
         action = actions[key.replace("-", "_")]
-        if getattr(args, action.dest) != action.default:
+        if action.dest in given:
             continue  # given on the command line
-        if action.dest == "grid":
-            value = _scene_grid(path, value)
-        elif isinstance(value, str) and action.type is not None and action.dest != "boundary":
-            value = action.type(value)
-        if action.choices is not None and value not in action.choices:
-            raise CliError(
-                f"the scene {path}: {key} must be one of {sorted(action.choices)}, got {value!r}"
-            )
+        try:
+            value = _scene_value(action, value)
+        except (argparse.ArgumentTypeError, ValueError) as e:
+            raise CliError(f"the scene {path}: {key} {e}") from None
         setattr(args, action.dest, value)
+        applied.add(action.dest)
+    args.scene_keys = applied
     return table
+
+
+def _scene_value(action: argparse.Action, value):
+    """A scene's `value` for `action`, as the command line would have made it; raises
+    `argparse.ArgumentTypeError` or `ValueError` with what is wrong (after the key's name)."""
+    if action.dest == "grid":
+        if isinstance(value, str):
+            return _grid(value)
+        if (
+            isinstance(value, list)
+            and len(value) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+        ):
+            return (value[0], value[1])
+        raise ValueError(f'must be [i, j] or "IxJ", got {value!r}')
+    if action.choices is not None:
+        if not isinstance(value, str) or value not in action.choices:
+            raise ValueError(f"must be one of {sorted(action.choices)}, got {value!r}")
+        return value
+    if action.type is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)  # 5e5
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"must be an integer, got {value!r}")
+        return value
+    if action.type is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"must be a number, got {value!r}")
+        return float(value)
+    if action.type is _positions:
+        if isinstance(value, list) and all(
+            isinstance(v, int) and not isinstance(v, bool) for v in value
+        ):
+            return value
+        if isinstance(value, str):
+            return _positions(value)
+        raise ValueError(f"must be a list of integers, e.g. [0, 7, 19], got {value!r}")
+    if action.type is _figure_list:
+        if isinstance(value, list) and all(
+            isinstance(v, (int, str)) and not isinstance(v, bool) for v in value
+        ):
+            return _figure_list(",".join(str(v) for v in value)) if value else ()
+        if isinstance(value, (int, str)) and not isinstance(value, bool):
+            return _figure_list(str(value))
+        raise ValueError(f'must be a list such as [12, 13], or "none", got {value!r}')
+    if action.type is _dpi:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"must be an integer in [20, 2400] dots per inch, got {value!r}")
+        return _dpi(str(value))
+    raise ValueError(f"cannot be set by a scene, got {value!r}")  # (no such option today)
+
+
+def _in_scene(args: argparse.Namespace, error: Exception) -> CliError:
+    """`error` (a check of the run's arguments) as one line, naming the scene file and its key
+    when the argument at fault came from the scene."""
+    text = " ".join(str(error).split())
+    keys = getattr(args, "scene_keys", set())
+    named = sorted(k for k in keys if k in text or k.replace("_", "-") in text)
+    if args.scene is None or not named:
+        return error if isinstance(error, CliError) else CliError(text)
+    return CliError(f"the scene {args.scene}, key {', '.join(named)}: {text}")
 
 
 #: Keys of a scene file that are not options of `run`: the materials and where they are.
@@ -203,18 +283,6 @@ def _scene_materials(path: Path, table: dict, args: argparse.Namespace) -> dict:
     return {
         k: [[params[rows[j - 1 - y][x]][k] for y in range(j)] for x in range(i)] for k in defaults
     }
-
-
-def _scene_grid(path: Path, value) -> tuple[int, int]:
-    if isinstance(value, str):
-        return _grid(value)
-    if (
-        isinstance(value, list)
-        and len(value) == 2
-        and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
-    ):
-        return (value[0], value[1])
-    raise CliError(f'the scene {path}: grid must be [i, j] or "IxJ", got {value!r}')
 
 
 def _stopping_options(g, *, resume: bool) -> None:
@@ -475,7 +543,9 @@ def main(argv: list[str] | None = None) -> int:
             warnings.simplefilter("always", UserWarning)
             warnings.showwarning = session.show
             if args.command == "run":
-                scene = _apply_scene(args, parser) if args.scene is not None else None
+                scene = None
+                if args.scene is not None:
+                    scene = _apply_scene(args, parser, _given(argv))
                 return _run(args, session, scene)
             if args.command == "sweep":
                 from .sweep import _main as sweep_main
@@ -525,25 +595,32 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
     model = {"m": args.m, "a": args.a, "sigma0": args.sigma0}
     if scene is not None:
         model.update(_scene_materials(args.scene, scene, args))
-    sample = Sample(
-        grid=args.grid,
-        seed=args.seed,
-        **model,
-        max_passes=args.max_passes,
-        snapshot_every=args.snapshot_every,
-        boundary=args.boundary,
-        voids=args.voids,
-        **settings,
-    )
     derived = {
         "k": DEFAULT_K if args.k is None else args.k,
         "e0": DEFAULT_E0 if args.e0 is None else args.e0,
     }
-    _check_derived(derived)
-    _check_stopping(sample, stop, derived)
+    try:
+        sample = Sample(
+            grid=args.grid,
+            seed=args.seed,
+            **model,
+            max_passes=args.max_passes,
+            snapshot_every=args.snapshot_every,
+            boundary=args.boundary,
+            voids=args.voids,
+            **settings,
+        )
+        # The engine's own check of the first increment's stress (within [1e-300, 1e300]
+        # for the scene's sigma0, m and initial_survival), asked now rather than met after
+        # run.json and the checkpoint are written.
+        sample.next_stress  # noqa: B018
+        _check_derived(derived)
+        _check_stopping(sample, stop, derived)
+    except (CliError, ValueError, TypeError, OverflowError) as e:
+        raise _in_scene(args, e) from None
     out: Path = args.out
     _make_folder(out)
-    with _Lock(out):
+    with FolderLock(out, "run"):
         _claim(out, force=args.force)
         _remove_stale(out)
         run = {
@@ -576,7 +653,7 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
         raise CliError(f"{out}: no such folder")
     if not out.is_dir():
         raise CliError(f"{out} is a file, not the folder of a run")
-    with _Lock(out):
+    with FolderLock(out, "run"):
         run = _read_run(out)
         target = _stopping_from(args)
         extend = any(target[k] is not None for k in STOPPING if k != "max_triangles")
@@ -597,12 +674,18 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             return 0
         _remove_stale(out)
         sample = _load(out, run)
+        session.out = out
         if extend:
             if target["max_triangles"] is None:
                 target["max_triangles"] = run["stopping"]["max_triangles"]
             _check_stopping(sample, target, run["derived"])
             run["stopping"] = target
             run["complete"] = False
+            # The new target goes into the record before the compression starts: a resume of
+            # an extension killed part-way continues to it (the record would otherwise still
+            # say the run is finished, while its checkpoint holds part of the extension).
+            with _held_interrupt():
+                _write_json(out / RUN_JSON, run)
         session.out = out
         held = [sample]
         del sample  # (held only by `held`, so that `_drive` can release it)
@@ -924,80 +1007,6 @@ def _remove_stale(out: Path) -> None:
                 path.unlink()
 
 
-class _Lock:
-    """``DIR/.fractalcrush.lock``: an advisory lock (``flock``) on a file that holds the owning
-    process id. The kernel releases it when the owner dies, even by ``kill -9``, so a stale
-    lock file is taken over rather than refused; a live owner is named in the refusal."""
-
-    def __init__(self, folder: Path) -> None:
-        self.folder = folder
-        self.path = folder / LOCK
-        self.fd: int | None = None
-
-    def __enter__(self) -> _Lock:
-        try:
-            import fcntl
-        except ImportError:  # no flock (Windows): a file created exclusively, never taken over
-            return self._exclusive()
-        for _ in range(10):
-            try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-            except OSError as e:
-                raise CliError(f"cannot write {self.path}: {e.strerror or e}") from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as e:
-                os.close(fd)
-                if e.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-                    raise CliError(f"cannot lock {self.path}: {e.strerror or e}") from None
-                raise CliError(
-                    f"{self.folder} is in use by a live run (process {_lock_owner(self.path)}, "
-                    f"lock file {self.path}): wait for it to end, or stop it"
-                ) from None
-            # The file may have been removed (by an owner leaving) between open and lock; the
-            # lock is ours only if the path still names the file we locked.
-            try:
-                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
-            except FileNotFoundError:
-                same = False
-            if not same:
-                os.close(fd)
-                continue
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-            self.fd = fd
-            return self
-        raise CliError(f"cannot lock {self.path}: it keeps being replaced")
-
-    def _exclusive(self) -> _Lock:
-        try:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
-        except FileExistsError:
-            raise CliError(
-                f"{self.folder} is in use by process {_lock_owner(self.path)} (lock file "
-                f"{self.path}); if that run is gone, remove the lock file"
-            ) from None
-        except OSError as e:
-            raise CliError(f"cannot write {self.path}: {e.strerror or e}") from None
-        os.write(fd, f"{os.getpid()}\n".encode())
-        self.fd = fd
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self.fd is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(self.path)
-            os.close(self.fd)
-            self.fd = None
-
-
-def _lock_owner(path: Path) -> str:
-    try:
-        return path.read_text().strip() or "unknown"
-    except OSError:
-        return "unknown"
-
-
 @contextlib.contextmanager
 def _held_interrupt():
     """Hold Ctrl-C while files that belong together are written (the checkpoint and run.json,
@@ -1028,7 +1037,7 @@ def _writing(path: Path):
 def _atomic(path: Path):
     """Write `path` through a temporary file in its folder, flushed to disk and renamed over
     it, so that an interrupted or failed write leaves the previous file whole."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = tmp_name(path)
     with _writing(path):
         try:
             with open(tmp, "wb") as fh:
@@ -1079,10 +1088,51 @@ def _read_run(out: Path) -> dict:
         )
         if not ok:
             raise CliError(f"{path}: stopping.{k} must be a number or null, got {v!r}")
-    if isinstance(run["checkpoint_every"], bool) or not isinstance(run["checkpoint_every"], int):
-        raise CliError(f"{path}: checkpoint_every must be an integer")
+    _check_recorded_ranges(path, run)
     _check_derived(derived)
     return run
+
+
+def _check_recorded_ranges(path: Path, run: dict) -> None:
+    """The ranges of what `resume` acts on, checked before it compresses or writes anything:
+    the stopping rules (as `_check_stopping` bounds them on the command line), the checkpoint
+    interval, the wall time it adds to, and the record of the end it reports."""
+    from .sample import MAX_TRIANGLES
+
+    stop = run["stopping"]
+    for k in ("until_triangles", "max_triangles", "increments"):
+        v = stop[k]
+        top = MAX_TRIANGLES if k != "increments" else None
+        if v is not None and (v < 1 or (top is not None and v > top)):
+            allowed = f"[1, {top}]" if top is not None else "at least 1"
+            raise CliError(f"{path}: stopping.{k} must be {allowed} or null, got {v}")
+    us, uv = stop["until_stress"], stop["until_void_ratio"]
+    if us is not None and not (math.isfinite(us) and us > 0):
+        raise CliError(f"{path}: stopping.until_stress must be a finite stress > 0, got {us}")
+    if uv is not None and not math.isfinite(uv):
+        raise CliError(f"{path}: stopping.until_void_ratio must be finite, got {uv}")
+    if all(stop[k] is None for k in STOPPING if k != "max_triangles"):
+        raise CliError(
+            f"{path}: stopping names no rule (until_triangles, until_stress, increments or "
+            "until_void_ratio)"
+        )
+    every = run["checkpoint_every"]
+    if isinstance(every, bool) or not isinstance(every, int) or every < 0:
+        raise CliError(f"{path}: checkpoint_every must be an integer >= 0, got {every!r}")
+    wall = run.get("wall_time_s", 0.0)
+    if (
+        isinstance(wall, bool)
+        or not isinstance(wall, (int, float))
+        or not (math.isfinite(wall) and wall >= 0)
+    ):
+        raise CliError(f"{path}: wall_time_s must be a finite number of seconds >= 0, got {wall!r}")
+    for key, kinds, said in (
+        ("final", (dict, type(None)), "a mapping or null"),
+        ("complete", (bool,), "true or false"),
+        ("parameters", (dict,), "a mapping"),
+    ):
+        if key in run and not isinstance(run[key], kinds):
+            raise CliError(f"{path}: {key} must be {said}, got {run[key]!r}")
 
 
 # -- the outputs -----------------------------------------------------------------------------

@@ -29,6 +29,8 @@ too, while ``from fractalcrush.sweep import t_quantile`` reaches this module.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import inspect
 import itertools
 import json
@@ -42,7 +44,9 @@ import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-__all__ = ["SweepDefinitionError", "read_sweep", "summarize_sweep", "sweep"]
+from ._files import FolderLock, tmp_name
+
+__all__ = ["SweepDefinitionError", "SweepStoreWarning", "read_sweep", "summarize_sweep", "sweep"]
 
 #: Columns every run has, after the point index, the parameters and the seed. The swept and fixed
 #: arguments come before them; an argument whose name is one of these (``increments``) is stored
@@ -96,12 +100,21 @@ ERROR = "error"
 _STOPPING = ("until_triangles", "until_stress", "increments")
 #: `compress` arguments that make no sense in a sweep (a bar or a callback per run).
 _REFUSED = ("progress", "callback")
+#: Runs a sweep makes at most (points x seeds): a study beyond this is a mistake more often
+#: than a plan (10^6 runs of the paper's scene take 10^6 core-seconds and more), and its
+#: definition alone would be a sweep.json of hundreds of megabytes.
+MAX_RUNS = 10**6
 _FORMAT = "fractalcrush.sweep"
 _DEFINITION = "sweep.json"
 
 
 class SweepDefinitionError(ValueError):
     """A sweep asked to write into a folder holding another sweep's store."""
+
+
+class SweepStoreWarning(UserWarning):
+    """A batch of a sweep store is damaged or another sweep's: skipped, and its runs run again
+    by the next `sweep` into the store."""
 
 
 # -- the definition ---------------------------------------------------------------------------
@@ -136,17 +149,53 @@ def _argument_names() -> tuple[set[str], set[str]]:
     return names(Sample.__init__), names(Sample.compress) - set(_REFUSED)
 
 
+def _count(values, where: str) -> int | None:
+    """How many values an iterable holds, if it says so without being listed (a list, a range),
+    refused above `MAX_RUNS` (a single list that long is already too many runs)."""
+    try:
+        n = len(values)
+    except TypeError:
+        return None
+    if n > MAX_RUNS:
+        raise ValueError(f"{where} has {n:,} values: a sweep makes at most {MAX_RUNS:,} runs")
+    return n
+
+
+def _too_many(points: int, seeds: int) -> None:
+    if points * seeds > MAX_RUNS:
+        raise ValueError(
+            f"the sweep would make {points:,} points x {seeds:,} seeds = {points * seeds:,} "
+            f"runs, more than {MAX_RUNS:,}: split it into several sweeps (each with its own "
+            "out=), or sweep fewer values"
+        )
+
+
 def _definition(parameters, seeds, fixed: dict, curves: bool) -> dict:
+    if isinstance(seeds, (str, bytes)) or not isinstance(seeds, Iterable):
+        raise TypeError(f"seeds must be an iterable of integers, got {seeds!r}")
+    n_seeds = _count(seeds, "seeds")
     if isinstance(parameters, Mapping):
         names = list(parameters)
-        values = []
         for k in names:
             v = parameters[k]
             if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
                 raise TypeError(f"parameters[{k!r}] must be a list of values, got {v!r}")
-            values.append(_plain(list(v), f"parameters[{k!r}]"))
+        # The size of the product, from the lengths alone, before any list is built.
+        values = []
+        for k in names:
+            n = _count(parameters[k], f"parameters[{k!r}]")
+            v = (
+                list(parameters[k])
+                if n is not None
+                else list(itertools.islice(parameters[k], MAX_RUNS + 1))
+            )
+            _count(v, f"parameters[{k!r}]")
+            values.append(v)
+        _too_many(math.prod(len(v) for v in values), max(n_seeds or 1, 1))
+        values = [_plain(v, f"parameters[{k!r}]") for k, v in zip(names, values, strict=True)]
         points = [dict(zip(names, combo, strict=False)) for combo in itertools.product(*values)]
     elif isinstance(parameters, Sequence) and not isinstance(parameters, (str, bytes)):
+        _too_many(len(parameters), max(n_seeds or 1, 1))
         points = []
         for i, p in enumerate(parameters):
             if not isinstance(p, Mapping):
@@ -158,9 +207,8 @@ def _definition(parameters, seeds, fixed: dict, curves: bool) -> dict:
         )
     if not points:
         raise ValueError("the sweep has no point: every parameter needs at least one value")
-    if isinstance(seeds, (str, bytes)) or not isinstance(seeds, Iterable):
-        raise TypeError(f"seeds must be an iterable of integers, got {seeds!r}")
-    seeds = list(seeds)
+    seeds = list(seeds) if n_seeds is not None else list(itertools.islice(seeds, MAX_RUNS + 1))
+    _too_many(len(points), len(seeds))
     for s in seeds:
         if isinstance(s, bool) or not isinstance(_plain(s, "seeds"), int):
             raise TypeError(f"seeds must be integers, got {s!r}")
@@ -358,20 +406,35 @@ def _run_task(task: tuple) -> dict:
 
 # -- the store --------------------------------------------------------------------------------
 class _Store:
-    """A folder of Parquet files, each one batch, written atomically (temp file, rename)."""
+    """A folder of Parquet files, each one batch, written atomically (temp file, rename) by the
+    one sweep that holds the folder's lock (`_files.FolderLock`). Each batch carries, in its
+    key-value metadata, the SHA-256 of its content and the identity of the sweep it belongs to;
+    a batch that fails either check (a bit flipped on disk, a truncated copy, a batch of another
+    sweep) is reported by a `SweepStoreWarning` naming it, and its runs count as not done."""
 
-    def __init__(self, out: os.PathLike | str, definition: dict):
+    def __init__(self, out: os.PathLike | str, definition: dict, *, writer: bool = True):
         self.dir = Path(out)
         self.definition = definition
-        self.dir.mkdir(parents=True, exist_ok=True)
+        self.identity = _identity(definition)
+        #: A writer moves a damaged batch aside (so that its runs are run again, once, and the
+        #: file kept for a look); a reader only warns.
+        self.writer = writer
+
+    def open(self) -> None:
+        """Check the folder's definition against this sweep's (or write it), and remove the
+        temporary files of a writer killed mid-write. Called with the folder's lock held."""
+        definition = self.definition
         path = self.dir / _DEFINITION
         if path.exists():
             try:
                 stored = json.loads(path.read_text())
-            except json.JSONDecodeError as e:
+            except (json.JSONDecodeError, UnicodeDecodeError) as e:
                 raise SweepDefinitionError(f"{path} is not valid JSON: {e}") from None
-            if stored != definition:
-                diff = [k for k in definition if stored.get(k) != definition[k]]
+            if not isinstance(stored, dict) or _canonical(stored) != _canonical(definition):
+                stored = stored if isinstance(stored, dict) else {}
+                diff = [
+                    k for k in definition if _canonical(stored.get(k)) != _canonical(definition[k])
+                ]
                 raise SweepDefinitionError(
                     f"{self.dir} holds another sweep (its {', '.join(diff) or 'format'} "
                     "differ): use another folder, or delete this one to start afresh"
@@ -385,21 +448,57 @@ class _Store:
             for tmp in (self.dir / sub).glob(".*.tmp"):
                 tmp.unlink()  # a batch killed mid-write: its runs were never counted as done
 
-    @classmethod
-    def reader(cls, out: os.PathLike | str, definition: dict) -> _Store:
-        """The store for reading only: no check, no clean-up of a running sweep's files."""
-        store = cls.__new__(cls)
-        store.dir, store.definition = Path(out), definition
-        return store
+    def _batch(self, path: Path, schema):
+        """The table of one batch file, or None (after a warning naming it) if it is damaged
+        or not this sweep's."""
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(path)
+        except Exception as e:  # noqa: BLE001 (ArrowInvalid, OSError, ...: all mean unreadable)
+            return self._damaged(path, f"unreadable ({' '.join(str(e).split())[:200]})")
+        meta = table.schema.metadata or {}
+        if meta.get(_SWEEP_KEY) != self.identity.encode():
+            return self._damaged(path, "not a batch of this sweep (another sweep's, or unsigned)")
+        table = table.replace_schema_metadata(None)
+        if not table.schema.equals(schema):
+            return self._damaged(path, "its columns are not this sweep's")
+        if meta.get(_CHECKSUM_KEY) != _digest(table).encode():
+            return self._damaged(path, "its content does not match its SHA-256 (damaged)")
+        return table
+
+    def _damaged(self, path: Path, reason: str) -> None:
+        if self.writer:
+            aside = path.with_name(f".{path.name}.damaged")
+            with contextlib.suppress(OSError):
+                os.replace(path, aside)
+            then = f"its runs are run again (the file is kept as {aside.name})"
+        else:
+            then = "skipped; the next sweep into this folder runs its runs again"
+        warnings.warn(f"{path}: {reason}: {then}", SweepStoreWarning, stacklevel=4)
+        return None
 
     def read(self, kind: str = "runs"):
         import pyarrow as pa
-        import pyarrow.parquet as pq
 
         schema = _schema(self.definition, curves=kind == "curves")
         files = sorted((self.dir / kind).glob("*.parquet"))
-        tables = [pq.read_table(f, schema=schema) for f in files]
+        tables = [t for t in (self._batch(f, schema) for f in files) if t is not None]
         return pa.concat_tables(tables) if tables else schema.empty_table()
+
+    def done(self) -> set:
+        """The (point, seed) of every stored run: its row, and with curves its curve too (a
+        curve lost to a damaged batch makes its run count as not done)."""
+        rows = self.read("runs")
+        keys = zip(rows.column("point").to_pylist(), rows.column("seed").to_pylist(), strict=True)
+        if not self.definition["curves"]:
+            return set(keys)
+        curves = self.read("curves")
+        drawn = set(
+            zip(curves.column("point").to_pylist(), curves.column("seed").to_pylist(), strict=True)
+        )
+        made = rows.column("increments").to_pylist()
+        return {k for k, n in zip(keys, made, strict=True) if not n or k in drawn}
 
     def append(self, results: list[dict]) -> None:
         import pyarrow as pa
@@ -410,8 +509,12 @@ class _Store:
             if curves:
                 # Curves before rows: a run counts as done once its row is stored, and its curve
                 # is already there (a curve without a row, after a kill, is written again).
-                _write_parquet(pa.concat_tables(curves), self.dir / "curves" / name)
-        _write_parquet(_rows_table(self.definition, results), self.dir / "runs" / name)
+                self._write(pa.concat_tables(curves), self.dir / "curves" / name)
+        self._write(_rows_table(self.definition, results), self.dir / "runs" / name)
+
+    def _write(self, table, path: Path) -> None:
+        meta = {_CHECKSUM_KEY: _digest(table).encode(), _SWEEP_KEY: self.identity.encode()}
+        _write_parquet(table.replace_schema_metadata(meta), path)
 
     def compact(self, kind: str) -> None:
         """Merge the batches into one file (then delete them: if killed in between, the
@@ -420,23 +523,69 @@ class _Store:
         if len(files) <= 1:
             return
         table = _dedupe(self.read(kind), kind)
-        _write_parquet(table, self.dir / kind / f"{time.time_ns():020d}-all.parquet")
+        self._write(table, self.dir / kind / f"{time.time_ns():020d}-all.parquet")
         for f in files:
-            f.unlink()
+            with contextlib.suppress(FileNotFoundError):  # (a damaged one, moved aside)
+                f.unlink()
+
+
+#: Key-value metadata of every batch: the SHA-256 of its content (`_digest`), and the identity
+#: of the sweep it belongs to (`_identity`).
+_CHECKSUM_KEY = b"fractalcrush.sha256"
+_SWEEP_KEY = b"fractalcrush.sweep"
+
+
+def _canonical(value) -> str:
+    """`value` as JSON text with sorted keys: two definitions are the same sweep when their texts
+    are equal, so that a NaN parameter (never equal to itself as a float) is the same point."""
+    return json.dumps(value, sort_keys=True)
+
+
+def _identity(definition: dict) -> str:
+    """The SHA-256 of the definition's canonical JSON: what a batch says it belongs to."""
+    return hashlib.sha256(_canonical(definition).encode()).hexdigest()
+
+
+def _digest(table) -> str:
+    """SHA-256 of a table's content, whatever its chunking: per column its name, type, null
+    mask and values (numbers and booleans as their bytes, NaN payloads included; texts as
+    JSON), so that any changed cell, a lost row or a renamed column changes it."""
+    import numpy as np
+    import pyarrow as pa
+
+    h = hashlib.sha256(f"{table.num_rows}".encode())
+    for field, column in zip(table.schema, table.columns, strict=True):
+        h.update(f"\0{field.name}\0{field.type}\0".encode())
+        col = column.combine_chunks()
+        h.update(np.packbits(col.is_null().to_numpy(zero_copy_only=False)).tobytes())
+        if pa.types.is_string(field.type):
+            h.update(json.dumps(col.to_pylist()).encode())
+        else:
+            filled = col.fill_null(False if pa.types.is_boolean(field.type) else 0)
+            h.update(np.ascontiguousarray(filled.to_numpy(zero_copy_only=False)).tobytes())
+    return h.hexdigest()
 
 
 def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    tmp = tmp_name(path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
 
 
 def _write_parquet(table, path: Path) -> None:
     import pyarrow.parquet as pq
 
-    tmp = path.with_name(f".{path.name}.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    tmp = tmp_name(path)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
 
 
 def _rows_table(definition: dict, results: list[dict]):
@@ -485,7 +634,7 @@ def read_sweep(out: os.PathLike | str, curves: bool = False):
     path = Path(out) / _DEFINITION
     if not path.exists():
         raise FileNotFoundError(f"{out} holds no {_DEFINITION}: not the store of a sweep")
-    store = _Store.reader(out, json.loads(path.read_text()))
+    store = _Store(out, json.loads(path.read_text()), writer=False)
     runs = _to_pandas(_dedupe(store.read("runs"), "runs"))
     if not curves:
         return runs
@@ -579,18 +728,98 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="fractalcrush-watch-parent").start()
 
 
-def _pool(workers: int):
-    """A process pool for sweeps: spawned workers (not forked: the caller may hold threads, a
-    progress bar or a Dask client, and a forked child of a threaded process can deadlock) that
-    exit when the sweep's process dies."""
+def _pool(workers: int, method: str):
+    """A process pool for sweeps, its workers started by `method` (`_start_method`), that exit
+    when the sweep's process dies."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(
+    pool = ProcessPoolExecutor(
         workers,
-        mp_context=multiprocessing.get_context("spawn"),
+        mp_context=multiprocessing.get_context(method),
         initializer=_watch_parent,
         initargs=(os.getpid(),),
+    )
+    if method == "fork":
+        # A forking pool starts every worker at its first task: do it now, while this process
+        # has no other thread (the progress bar starts one).
+        pool.submit(int).result()
+    return pool
+
+
+def _guarded_call(script: str, line: int) -> bool | None:
+    """Whether `line` of `script` lies in the body of a top-level ``if __name__ == "__main__":``
+    (None if the source cannot be read)."""
+    import ast
+
+    try:
+        tree = ast.parse(Path(script).read_text(), script)
+    except (OSError, SyntaxError, ValueError, UnicodeDecodeError):
+        return None
+
+    def is_main_test(test) -> bool:
+        if not (isinstance(test, ast.Compare) and len(test.ops) == 1):
+            return False
+        sides = [test.left, test.comparators[0]]
+        return isinstance(test.ops[0], ast.Eq) and {ast.dump(v) for v in sides} == {
+            ast.dump(ast.Name("__name__", ast.Load())),
+            ast.dump(ast.Constant("__main__")),
+        }
+
+    for stmt in tree.body:
+        if stmt.lineno <= line <= (stmt.end_lineno or stmt.lineno):
+            if isinstance(stmt, ast.If) and is_main_test(stmt.test) and stmt.body:
+                return stmt.body[0].lineno <= line <= (stmt.body[-1].end_lineno or line)
+            return False
+    return False
+
+
+def _unguarded_script() -> str | None:
+    """The script that calls this sweep from its top level outside ``if __name__ ==
+    "__main__":``, or None. A spawned worker imports the caller's main script before it runs
+    anything (that is how multiprocessing finds the functions it is sent), so such a script
+    would start the sweep again in each worker. Interactive sessions, ``python -c`` and
+    notebooks have no script to import."""
+    main = sys.modules.get("__main__")
+    script = getattr(main, "__file__", None)
+    if main is None or not script:
+        return None
+    frame = sys._getframe(1)
+    while frame is not None and not (
+        frame.f_globals is main.__dict__ and frame.f_code.co_name == "<module>"
+    ):
+        frame = frame.f_back
+    if frame is None:  # not called from the script's top level (a thread, say): as before
+        return None
+    return None if _guarded_call(script, frame.f_lineno) in (True, None) else script
+
+
+def _start_method() -> str:
+    """How the default pool starts its workers: spawned (a fresh interpreter: safe whatever
+    threads this process holds, a Dask client or a progress bar), unless the caller is a script
+    that calls the sweep outside ``if __name__ == "__main__":``, which each spawned worker would
+    run again (the ``RuntimeError: An attempt has been made to start a new process`` and
+    ``BrokenProcessPool`` of multiprocessing). Such a script gets forked workers (a copy of
+    this process, which runs nothing again) where forking is safe: on Linux, with no other
+    thread running (a thread holding a lock at the fork leaves it held for ever in the child).
+    Anywhere else the sweep is refused in one line naming the fix, before anything is
+    written."""
+    import threading
+
+    script = _unguarded_script()
+    if script is None:
+        return "spawn"
+    if sys.platform.startswith("linux") and threading.active_count() == 1:
+        return "fork"
+    why = (
+        f"{threading.active_count() - 1} other threads are running"
+        if sys.platform.startswith("linux")
+        else f"forking is not safe on {sys.platform}"
+    )
+    raise RuntimeError(
+        f'sweep: {script} calls the sweep outside `if __name__ == "__main__":`, so each '
+        f"worker process would run the script again, and the workers cannot be forked instead "
+        f'({why}): put the sweep under `if __name__ == "__main__":`, or pass workers=1'
     )
 
 
@@ -663,14 +892,26 @@ def sweep(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    store = _Store(out, definition) if out is not None else None
     runs = [(p, s) for p in range(len(definition["points"])) for s in definition["seeds"]]
-    stored = store.read("runs") if store is not None else None
-    done: set = set()
-    if stored is not None and stored.num_rows:
-        done = set(
-            zip(stored.column("point").to_pylist(), stored.column("seed").to_pylist(), strict=False)
-        )
+    # The pool's start method is settled before the store is made: a sweep that cannot start
+    # its workers says so before it writes anything.
+    pooled = executor is None and (workers or os.cpu_count() or 1) > 1 and len(runs) > 1
+    method = _start_method() if pooled else None
+    with contextlib.ExitStack() as held:
+        store = None
+        if out is not None:
+            store = _Store(out, definition)
+            store.dir.mkdir(parents=True, exist_ok=True)
+            # One sweep at a time: a second one into the folder is refused, never interleaved.
+            held.enter_context(FolderLock(store.dir, "sweep"))
+            store.open()
+        table = _sweep(definition, runs, store, executor, workers, method, progress)
+    return table
+
+
+def _sweep(definition: dict, runs: list, store, executor, workers, method, progress):
+    """The body of `sweep`, once the store (if any) is held and open."""
+    done = store.done() if store is not None else set()
     todo = [
         ({**definition["points"][p], **definition["fixed"]}, p, s, definition["curves"])
         for p, s in runs
@@ -679,10 +920,6 @@ def sweep(
     results: list[dict] = []
     show = sys.stderr.isatty() if progress is None else bool(progress)
     bar = None
-    if show and todo:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", desc="sweep")
 
     def on_done(batch: list[dict]) -> None:
         if store is not None:
@@ -697,9 +934,14 @@ def sweep(
 
     own = None
     try:
-        if executor is None and (workers or os.cpu_count() or 1) > 1 and len(todo) > 1:
-            own = _pool(min(workers or os.cpu_count() or 1, len(todo)))
+        if method is not None and len(todo) > 1:
+            own = _pool(min(workers or os.cpu_count() or 1, len(todo)), method)
             executor = own
+        if show and todo:
+            from tqdm.auto import tqdm
+
+            # (after the pool's workers are forked: the bar starts a monitor thread)
+            bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", desc="sweep")
         if executor is None:
             for task in todo:
                 on_done([_run_task(task)])
@@ -793,20 +1035,32 @@ def summarize_sweep(runs, parameters: Sequence[str] | None = None, level: float 
 
 # -- the command line -------------------------------------------------------------------------
 def _load_study(path: Path) -> dict:
+    """A study file's table, checked: `parameters` and `seeds` present, `seeds` a list or a
+    count (refused above `MAX_RUNS` before any list is made), `curves` a boolean."""
     import tomllib
 
+    from ._files import read_text
+
     try:
-        with open(path, "rb") as fh:
-            study = tomllib.load(fh)
+        study = tomllib.loads(read_text(path, "the study"))
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{path} is not valid TOML: {e}") from None
+    except RecursionError:
+        raise ValueError(f"{path} is not a study: its arrays or tables nest too deeply") from None
     for key in ("parameters", "seeds"):
         if key not in study:
             raise ValueError(f"{path} names no {key!r}")
     seeds = study.pop("seeds")
     if isinstance(seeds, int) and not isinstance(seeds, bool):
+        if not 1 <= seeds <= MAX_RUNS:
+            raise ValueError(f"{path}: seeds = N must be in [1, {MAX_RUNS:,}], got {seeds:,}")
         seeds = list(range(seeds))  # `seeds = 20`: seeds 0..19
+    elif not isinstance(seeds, list):
+        raise ValueError(f"{path}: seeds must be a list of integers or a count N, got {seeds!r}")
     study["seeds"] = seeds
+    curves = study.get("curves", False)
+    if not isinstance(curves, bool):
+        raise ValueError(f"{path}: curves must be true or false, got {curves!r}")
     return study
 
 
@@ -838,7 +1092,7 @@ def _main(args) -> int:
     """``fractalcrush sweep``: run the study, write summary.csv and figure_sweep.png."""
     study = _load_study(args.study)
     parameters, seeds = study.pop("parameters"), study.pop("seeds")
-    curves = bool(study.pop("curves", False))
+    curves = study.pop("curves", False)
     client = None
     if args.scheduler:
         try:
@@ -874,10 +1128,18 @@ def _main(args) -> int:
         fig = plot.figure_sweep(summary, swept)
         fig.savefig(args.out / "figure_sweep.png", dpi=120)
         plt.close(fig)
+    failed = int((runs["stopped_by"] == ERROR).sum())
     if not args.quiet:
-        failed = int((runs["stopped_by"] == ERROR).sum())
         print(
             f"{len(runs)} runs ({len(summary)} points x {len(seeds)} seeds), {failed} failed, "
             f"{runs['wall_time_s'].sum():.1f} s of compression; results in {args.out}/"
         )
+    if failed == len(runs):
+        # Nothing was measured: a script or a scheduler must not take this for a result.
+        print(
+            f"fractalcrush: error: every run of {args.study} failed (the first: "
+            f"{runs['error'].iloc[0]}); the rows are in {args.out}/runs",
+            file=sys.stderr,
+        )
+        return 1
     return 0
