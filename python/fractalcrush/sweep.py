@@ -728,7 +728,7 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="fractalcrush-watch-parent").start()
 
 
-def _pool(workers: int, method: str):
+def _pool(workers: int, method: str = "spawn"):
     """A process pool for sweeps, its workers started by `method` (`_start_method`), that exit
     when the sweep's process dies."""
     import multiprocessing
@@ -784,6 +784,8 @@ def _unguarded_script() -> str | None:
     script = getattr(main, "__file__", None)
     if main is None or not script:
         return None
+    if getattr(getattr(main, "__spec__", None), "name", "").endswith(".__main__"):
+        return None  # `python -m package`: multiprocessing never runs a package's __main__ again
     frame = sys._getframe(1)
     while frame is not None and not (
         frame.f_globals is main.__dict__ and frame.f_code.co_name == "<module>"
@@ -1117,6 +1119,16 @@ def _main(args) -> int:
     swept = [_column(k) for k in _definition(parameters, seeds, study, curves)["swept"]]
     summary = summarize_sweep(runs, swept)
     summary.to_csv(args.out / "summary.csv", index=False)
+    failed = int((runs["stopped_by"] == ERROR).sum())
+    if failed == len(runs):
+        # Nothing was measured (and there is nothing to draw): a script or a scheduler must
+        # not take this for a result.
+        print(
+            f"fractalcrush: error: every run of {args.study} failed (the first: "
+            f"{runs['error'].iloc[0]}); the rows are in {args.out}/runs",
+            file=sys.stderr,
+        )
+        return 1
     if not args.no_figure:
         import matplotlib
 
@@ -1128,18 +1140,9 @@ def _main(args) -> int:
         fig = plot.figure_sweep(summary, swept)
         fig.savefig(args.out / "figure_sweep.png", dpi=120)
         plt.close(fig)
-    failed = int((runs["stopped_by"] == ERROR).sum())
     if not args.quiet:
         print(
             f"{len(runs)} runs ({len(summary)} points x {len(seeds)} seeds), {failed} failed, "
             f"{runs['wall_time_s'].sum():.1f} s of compression; results in {args.out}/"
         )
-    if failed == len(runs):
-        # Nothing was measured: a script or a scheduler must not take this for a result.
-        print(
-            f"fractalcrush: error: every run of {args.study} failed (the first: "
-            f"{runs['error'].iloc[0]}); the rows are in {args.out}/runs",
-            file=sys.stderr,
-        )
-        return 1
     return 0
