@@ -241,3 +241,171 @@ def test_a_run_drawn_as_a_picture_releases_its_sample_before_drawing(tmp_path, m
     assert cli.main(["run", "--out", str(out), "--until-triangles", "3000", "--quiet"]) == 0
     assert seen == [("Picture", [True] * len(made))] and made
     assert (out / "figure12.png").stat().st_size > 0 and (out / "figure13.png").exists()
+
+
+# -- plot: a run's figures again, without re-running ---------------------------------------
+def made_run(factory, name, *args):
+    """A finished run of 3000 triangles in a new folder of the module's (`tmp_path_factory`)."""
+    out = factory.mktemp(name) / "out"
+    r = run("run", "--out", str(out), "--until-triangles", "3000", "--quiet", *args)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    return made_run(tmp_path_factory, "finished", "--seed", "5")
+
+
+def copy_of(folder, into):
+    import shutil
+
+    shutil.copytree(folder, into)
+    return into
+
+
+def test_plot_redraws_a_runs_figures_as_the_run_drew_them(tmp_path, finished_run):
+    out = copy_of(finished_run, tmp_path / "run")
+    for name in ("figure12.png", "figure13.png"):
+        (out / name).unlink()
+    record = (out / "run.json").read_bytes()
+    r = run("plot", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "drew figure12.png, figure13.png" in r.stdout
+    # the same figures as the run's, to the byte: Figure 12 from checkpoint.fcs, Figure 13
+    # from history.npz with run.json's K and e0
+    for name in ("figure12.png", "figure13.png"):
+        assert (out / name).read_bytes() == (finished_run / name).read_bytes(), name
+    assert (out / "run.json").read_bytes() == record  # nothing else is touched
+    assert not (out / ".fractalcrush.lock").exists()
+
+
+def test_plot_format_dpi_figures_and_another_folder(tmp_path, finished_run):
+    from PIL import Image
+
+    out = copy_of(finished_run, tmp_path / "run")
+    other = tmp_path / "elsewhere"
+    r = run("plot", str(out), "--figures", "13", "--format", "pdf", "--out", str(other))
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in other.iterdir()) == ["figure13.pdf"]
+    assert (other / "figure13.pdf").read_bytes()[:5] == b"%PDF-"
+    assert "figure13.pdf" not in {p.name for p in out.iterdir()}
+    r = run("plot", str(out), "--figures", "12", "--dpi", "40", "--out", str(other), "--quiet")
+    assert r.returncode == 0 and r.stdout == ""
+    with Image.open(other / "figure12.png") as im:
+        assert im.size == (280, 280)  # 7 inches at 40 dpi
+
+
+@pytest.mark.parametrize(
+    "case,said",
+    [
+        ("missing", "no such folder"),
+        ("file", "is a file, not the folder of a run"),
+        ("empty", "holds no run.json: not the output folder of a run"),
+        ("no-history", "holds no history.npz, from which Figure 13 is drawn"),
+        ("no-checkpoint", "holds no checkpoint.fcs, from which Figure 12 is drawn"),
+        ("bad-history", "cannot draw Figure 13"),
+        ("none", "--figures none draws nothing"),
+    ],
+)
+def test_plot_of_what_is_not_a_run_is_one_line(tmp_path, finished_run, case, said):
+    target = tmp_path / "target"
+    extra = []
+    if case == "file":
+        target.write_text("x")
+    elif case == "empty":
+        target.mkdir()
+    elif case != "missing":
+        copy_of(finished_run, target)
+        if case == "no-history":
+            (target / "history.npz").unlink()
+        elif case == "no-checkpoint":
+            (target / "checkpoint.fcs").unlink()
+        elif case == "bad-history":
+            np.savez(target / "history.npz", x=np.arange(2))
+        else:
+            extra = ["--figures", "none"]
+    r = run("plot", str(target), *extra)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fractalcrush"), r.stderr
+    assert said in lines[0] and "Traceback" not in r.stderr
+
+
+def test_resume_of_a_finished_run_redraws_the_figures_asked_for(tmp_path, finished_run):
+    out = copy_of(finished_run, tmp_path / "run")
+    record = (out / "run.json").read_bytes()
+    r = run("resume", str(out), "--figures", "13", "--format", "pdf")
+    assert r.returncode == 0, r.stderr
+    assert "is finished" in r.stderr and "redrew figure13.pdf" in r.stderr
+    assert (out / "figure13.pdf").read_bytes()[:5] == b"%PDF-"
+    assert (out / "run.json").read_bytes() == record
+    # with no figure option it changes nothing, and says how to redraw
+    r = run("resume", str(out))
+    assert r.returncode == 0
+    assert "nothing changed" in r.stderr and f"fractalcrush plot {out}" in r.stderr
+
+
+def test_running_again_on_a_finished_run_advises_force_not_resume(tmp_path, finished_run):
+    out = copy_of(finished_run, tmp_path / "run")
+    r = run("run", "--out", str(out), "--until-triangles", "3000", "--seed", "5")
+    assert r.returncode == 2
+    line = r.stderr.strip()
+    assert "holds a finished run" in line and "--force" in line
+    assert f"fractalcrush resume {out} --until-triangles N" in line
+    assert "continue it with" not in line
+    # an unfinished run is still advised to resume
+    meta = json.loads((out / "run.json").read_text())
+    meta["complete"] = False
+    (out / "run.json").write_text(json.dumps(meta))
+    r = run("run", "--out", str(out), "--until-triangles", "3000", "--seed", "5")
+    assert r.returncode == 2 and f"continue it with `fractalcrush resume {out}`" in r.stderr
+
+
+# -- the small ones ------------------------------------------------------------------------
+def test_until_triangles_takes_integer_valued_floats(tmp_path):
+    out = tmp_path / "out"
+    r = run("run", "--out", str(out), "--until-triangles", "3e3", "--no-figures", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "run.json").read_text())["stopping"]["until_triangles"] == 3000
+    for bad, said in [("5.5e0", "not a whole number"), ("lots", "expected an integer")]:
+        r = run("run", "--out", str(tmp_path / "o2"), "--until-triangles", bad)
+        assert r.returncode == 2
+        line = r.stderr.strip()
+        assert "--until-triangles" in line and said in line and len(line.splitlines()) == 1
+
+
+def test_resume_help_names_no_option_resume_does_not_take():
+    r = run("resume", "--help")
+    assert r.returncode == 0
+    assert "--k" not in r.stdout and "--e0" not in r.stdout
+    assert "the run's K and e0" in " ".join(r.stdout.split())
+    r = run("run", "--help")
+    text = " ".join(r.stdout.split())
+    assert "counted from its start" in text and "(--k, --e0)" in text
+
+
+def test_the_main_job_imports_matplotlib_only_for_what_it_draws(tmp_path):
+    code = (
+        "import sys\n"
+        "from fractalcrush.cli import main\n"
+        "figures = sys.argv[2]\n"
+        "rc = main(['run', '--out', sys.argv[1], '--until-triangles', '800', '--quiet',\n"
+        "           '--figures', figures])\n"
+        "assert rc == 0\n"
+        "mpl = sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib')\n"
+        "print(len(mpl), 'matplotlib.pyplot' in mpl, 'matplotlib._mathtext' in mpl)\n"
+    )
+    out = {}
+    for figures in ("none", "12,13"):
+        r = subprocess.run(
+            [sys.executable, "-c", code, str(tmp_path / figures), figures],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert r.returncode == 0, r.stderr
+        out[figures] = r.stdout.split()
+    assert out["none"] == ["0", "False", "False"]  # no matplotlib at all
+    count, pyplot, _ = out["12,13"]
+    assert int(count) > 0 and pyplot == "False"  # the figures need no pyplot

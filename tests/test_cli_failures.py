@@ -242,7 +242,7 @@ def test_a_folder_holding_a_run_is_refused_unless_forced(tmp_path, finished):
     before = snapshot(out)
     r = run("run", "--out", str(out), *SMALL, "--seed", "9")
     assert r.returncode == 2
-    assert "holds another run (figure12.png" in one_line(r.stderr)
+    assert "holds a finished run (figure12.png" in one_line(r.stderr)
     assert snapshot(out) == before
     r = run("run", "--out", str(out), *SMALL, "--seed", "9", "--no-figures", "--force")
     assert r.returncode == 0, r.stderr

@@ -305,7 +305,7 @@ def test_percent_larger_by_number_one_curve_per_snapshot(scene):
         assert ln.get_ydata()[-1] == pytest.approx(100.0)
     assert ax.get_xscale() == "log"
     texts = legend_texts(ax)
-    assert texts == [f"$\\bar\\sigma/\\sigma_0$ = {h.stress[i]:.3g}" for i in snaps]
+    assert texts == [f"σ/σ₀ = {h.stress[i]:.3g}" for i in snaps]
     # later snapshots reach smaller sizes
     assert [len(ln.get_xdata()) for ln in lines] == sorted(len(ln.get_xdata()) for ln in lines)
     rendered(ax.figure)
@@ -531,3 +531,137 @@ def test_the_engine_does_not_import_matplotlib(tmp_path):
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True)
+
+
+# -- drawn from files ----------------------------------------------------------------------
+def test_figure13_from_a_history_npz_a_run_folder_and_a_sample(tmp_path, scene):
+    s, h = scene
+    h.save(tmp_path / "history.npz", k=2e-3, e0=0.9)
+
+    def panel_e(fig):
+        return curves(fig.axes[4])[0].get_ydata()
+
+    want = h._void_ratio(2e-3, 0.9)
+    # the K and e0 saved with the history are those drawn, unless others are given
+    for source in (tmp_path / "history.npz", str(tmp_path)):
+        np.testing.assert_array_equal(panel_e(plot.figure13(source)), want)
+    np.testing.assert_array_equal(
+        panel_e(plot.figure13(tmp_path, k=1e-4)), h._void_ratio(1e-4, 0.9)
+    )
+    np.testing.assert_array_equal(panel_e(plot.figure13(s)), h._void_ratio(5e-4, 0.7))
+    a = rendered(plot.figure13(h, k=2e-3, e0=0.9))
+    b = rendered(plot.figure13(tmp_path / "history.npz"))
+    np.testing.assert_array_equal(a, b)  # the same picture, to the pixel
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        plot.figure13(tmp_path / "nothing")
+    with pytest.raises(TypeError, match="expected a History, a Sample"):
+        plot.figure13(42)
+
+
+@pytest.fixture(scope="module")
+def small_sweep(tmp_path_factory):
+    from fractalcrush import sweep
+
+    out = tmp_path_factory.mktemp("sweep") / "store"
+    runs = sweep(
+        {"a": [1.0, 4.0], "m": [3.0, 5.0, 8.0]},
+        seeds=range(2),
+        workers=1,
+        until_triangles=600,
+        out=out,
+        progress=False,
+    )
+    return out, runs
+
+
+def sweep_lines(ax):
+    """The error-bar lines of a sweep panel (not the hollow markers)."""
+    return [ln for ln in ax.get_lines() if ln.get_linestyle() != "None"]
+
+
+def test_figure_sweep_from_a_store_a_summary_file_and_a_runs_table(tmp_path, small_sweep):
+    from fractalcrush import summarize_sweep
+
+    out, runs = small_sweep
+    summary = summarize_sweep(runs, ["a", "m"])
+    summary.to_csv(tmp_path / "summary.csv", index=False)
+    runs.to_parquet(tmp_path / "runs.parquet")
+    want = rendered(plot.figure_sweep(summary, ["a", "m"]))
+    for source in (out, str(out), tmp_path / "summary.csv", runs, tmp_path / "runs.parquet"):
+        fig = plot.figure_sweep(source)  # parameters read from the store or the table
+        assert [ax.get_xlabel() for ax in fig.axes[-2:]] == ["a", "m"]
+        np.testing.assert_array_equal(rendered(fig), want)
+    with pytest.raises(FileNotFoundError, match="holds no sweep.json"):
+        plot.figure_sweep(tmp_path)
+    with pytest.raises(ValueError, match="neither a summary"):
+        plot.figure_sweep(summary[["a", "m"]])
+
+
+def test_figure_sweep_has_distinct_colours_readable_legends_and_a_title(small_sweep):
+    import matplotlib
+    from matplotlib.colors import to_hex
+
+    out, _ = small_sweep
+    fig = plot.figure_sweep(out)
+    assert fig.get_suptitle().startswith("Sweep of a, m: 6 points × 2 seeds")
+    rows, cols = len(plot.SWEEP_PANELS), 2
+    axes = np.array(fig.axes).reshape(rows, cols)
+    for j, n_lines in ((0, 3), (1, 2)):  # against a: one line per m; against m: per a
+        for i in range(rows):
+            colours = [to_hex(ln.get_color()) for ln in sweep_lines(axes[i, j])]
+            assert len(colours) == n_lines and len(set(colours)) == n_lines
+        legend = axes[-1, j].get_legend()
+        assert len(legend.get_texts()) == n_lines
+        small = matplotlib.font_manager.FontProperties(size="small").get_size_in_points()
+        assert all(t.get_fontsize() >= small for t in legend.get_texts())
+    # many lines: still one colour each (tab20, then a sampled map with markers)
+    assert len({to_hex(c) for c in plot._sweep_colors(14)}) == 14
+    assert len({to_hex(c) for c in plot._sweep_colors(40)}) == 40
+
+
+def test_figure12_of_a_melange_keys_each_material(tmp_path):
+    s = Sample(grid=(2, 2), m=[5.0] * 4 + [9.0] * 4, a=[4.0] * 4 + [1.0] * 4, seed=3)
+    s.compress(until_triangles=2000)
+    assert len(s.materials) == 2
+    # position k of material_map is the k-th initial triangle
+    np.testing.assert_array_equal(Sample(grid=(2, 2)).leaves(), s.initial_triangles())
+    for drawn in (s, plot.Picture.of(s)):
+        fig = plot.figure12(drawn)
+        ax = fig.axes[0]
+        outlines = [c for c in ax.collections if c.get_gid() == "material-outline"]
+        assert len(outlines) == 2
+        texts = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert texts == ["material 1: m = 5, a = 4", "material 2: m = 9, a = 1"]
+        rendered(fig)
+    fig.savefig(tmp_path / "melange.png")
+    # one initial triangle each: each outline is that triangle's perimeter, (2 + √2) d0
+    s = Sample(grid=(1, 1), m=[5.0, 9.0], seed=0)
+    for label, segments in plot._material_outlines(s):
+        length = sum(np.hypot(*(sg[1] - sg[0])) for sg in segments)
+        assert length == pytest.approx((2 + np.sqrt(2)) * s.d0), label
+    # the union of two triangles of one material: the square's 4 sides, not the diagonal
+    s = Sample(grid=(2, 1), m=[5.0, 9.0, 5.0, 9.0], seed=0)  # positions 0, 2: one square
+    regions = plot._material_outlines(s)
+    assert [len(segments) for _, segments in regions] == [4, 4]
+    # one material: no outline, no legend
+    ax = plot.figure12(Sample(seed=0)).axes[0]
+    assert ax.get_legend() is None
+
+
+def test_one_path_draws_every_edge_once_in_one_path(scene):
+    s, _ = scene
+    ax = plot.fracture_pattern(s, one_path=True)
+    (coll,) = [c for c in ax.collections if c.get_gid() == "triangle-edges"]
+    (path,) = coll.get_paths()
+    v = s.vertices()
+    assert len(path.vertices) == 4 * len(v)
+    np.testing.assert_array_equal(path.vertices.reshape(-1, 4, 2)[:, :3], v)
+    assert coll.get_linewidths()[0] == pytest.approx(0.1)
+    # a coloured drawing keeps its collection of triangles
+    ax = plot.fracture_pattern(s, one_path=True, color_by="size")
+    assert any(isinstance(c, PolyCollection) for c in ax.collections)
+
+
+def test_log_axes_are_labelled_without_mathtext():
+    assert plot._power_of_ten(1e-3) == "10⁻³" and plot._power_of_ten(1.0) == "1"
+    assert plot._power_of_ten(100.0) == "10²" and plot._power_of_ten(0.5) == "0.5"

@@ -2,6 +2,7 @@
 
     fractalcrush run [options]      run a scene (default: the paper's) and write its results
     fractalcrush resume DIR         continue a run from its checkpoint, or extend a finished one
+    fractalcrush plot DIR           redraw a run's figures from its files, without re-running
     fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
@@ -217,26 +218,53 @@ def _scene_grid(path: Path, value) -> tuple[int, int]:
     raise CliError(f'the scene {path}: grid must be [i, j] or "IxJ", got {value!r}')
 
 
+def _count(text: str) -> int:
+    """A count given as an integer or as a float of integer value (``5e5``, ``130000.0``)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer (such as 500000 or 5e5), got {text!r}"
+        ) from None
+    if not math.isfinite(v) or v != math.floor(v):
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r} (not a whole number)")
+    return int(v)
+
+
 def _stopping_options(g, *, resume: bool) -> None:
     """The stopping rules, shared by `run` and `resume` (where they extend the run)."""
-    g.add_argument("--until-triangles", type=int, help="stop once the sample has this many")
+    g.add_argument(
+        "--until-triangles",
+        type=_count,
+        help="stop once the sample has this many (an integer; 5e5 is read as 500000)",
+    )
     g.add_argument(
         "--until-stress", type=float, help="stop before exceeding this stress (unit: sigma0)"
     )
     g.add_argument(
         "--increments",
-        type=int,
-        help="stop once the run has made this many increments (counted from its start)",
+        type=_count,
+        help="stop once the run has made this many increments in all, counted from its start "
+        + (
+            "(the increments already made count: 300 on a run at 200 makes 100 more)"
+            if resume
+            else "(a resume with --increments N goes on to N in all)"
+        ),
     )
     g.add_argument(
         "--until-void-ratio",
         type=float,
-        help="stop after the increment at which the void ratio of eq. (10) (--k, --e0) falls "
-        "to this or below; 0 ends the run where the work equation ends",
+        help="stop after the increment at which the void ratio of eq. (10) "
+        + ("(with the run's K and e0, run.json: derived) " if resume else "(--k, --e0) ")
+        + "falls to this or below; 0 ends the run where the work equation ends",
     )
     g.add_argument(
         "--max-triangles",
-        type=int,
+        type=_count,
         help="memory cap: stop, sample intact, before a pass would exceed it "
         + (
             "(default: the run's own cap if it set one, else as for run)"
@@ -388,7 +416,23 @@ def _parser() -> argparse.ArgumentParser:
         resume=True,
     )
     res.add_argument("--quiet", action="store_true", help="no progress bar or summary")
-    _figure_options(res)
+    # No defaults here: figure options given to a finished run ask for its figures again.
+    _figure_options(res, defaults=False)
+    plo = sub.add_parser(
+        "plot",
+        help="redraw a run's figures from its files, without re-running (Figure 12 from "
+        "checkpoint.fcs, Figure 13 from history.npz)",
+        formatter_class=_Help,
+    )
+    plo.add_argument("dir", type=Path, help="the --out folder of a run")
+    plo.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="folder to write the figures into (default: DIR itself)",
+    )
+    _figure_options(plo, none=False)
+    plo.add_argument("--quiet", action="store_true", help="no summary line")
     from .sweep import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
@@ -414,27 +458,30 @@ def _dpi(text: str) -> int:
     return v
 
 
-def _figure_options(g) -> None:
+def _figure_options(g, *, defaults: bool = True, none: bool = True) -> None:
+    """--figures, --format, --dpi (and --no-figures where drawing none makes sense). Without
+    `defaults` they stay None when not given (`_figure_choice` fills them in)."""
     g.add_argument(
         "--figures",
         type=_figure_list,
-        default=FIGURES,
-        metavar="12,13|none",
+        default=FIGURES if defaults else None,
+        metavar="12,13|none" if none else "12,13",
         help="which of the paper's figures to draw (default: both)",
     )
-    g.add_argument(
-        "--no-figures",
-        dest="figures",
-        action="store_const",
-        const=(),
-        help="draw no figure (the same as --figures none)",
-    )
+    if none:
+        g.add_argument(
+            "--no-figures",
+            dest="figures",
+            action="store_const",
+            const=(),
+            help="draw no figure (the same as --figures none)",
+        )
     g.add_argument(
         "--format",
         choices=FORMATS,
-        default="png",
-        help="file format of the figures; pdf and svg draw Figure 12 as vectors up to "
-        "200,000 triangles, as an embedded picture above",
+        default="png" if defaults else None,
+        help="file format of the figures (default: png); pdf and svg draw Figure 12 as "
+        "vectors up to 200,000 triangles, as an embedded picture above",
     )
     g.add_argument(
         "--dpi",
@@ -481,6 +528,8 @@ def main(argv: list[str] | None = None) -> int:
                 from .sweep import _main as sweep_main
 
                 return sweep_main(args)
+            if args.command == "plot":
+                return _plot(args)
             return _resume(args, session)
     except KeyboardInterrupt:
         if session.out is None:
@@ -587,11 +636,26 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             )
         if run.get("complete") is True and not extend:
             f = run.get("final") or {}
-            print(
+            finished = (
                 f"fractalcrush: {out} is finished (stopped by {f.get('stopped_by', '?')} with "
                 f"{f.get('n_triangles', '?')} triangles after {f.get('increments', '?')} "
-                "increments); nothing changed. Give --until-triangles, --until-stress, "
-                "--increments or --until-void-ratio to extend it",
+                "increments)"
+            )
+            asked = any(getattr(args, k) is not None for k in ("figures", "format", "dpi"))
+            if asked:
+                # Figures asked of a finished run: drawn again, as `plot` draws them (the
+                # run's files are not touched), rather than refused: that is what was asked.
+                written = _redraw(out, run, _figure_choice(args), out)
+                print(
+                    f"{finished}; redrew {', '.join(written) or 'no figure'} from its files "
+                    f"(as `fractalcrush plot {out}` does)",
+                    file=sys.stderr,
+                )
+                return 0
+            print(
+                f"{finished}; nothing changed. Give --until-triangles, --until-stress, "
+                "--increments or --until-void-ratio to extend it, or redraw its figures with "
+                f"`fractalcrush plot {out}`",
                 file=sys.stderr,
             )
             return 0
@@ -651,8 +715,77 @@ def _load(out: Path, run: dict):
 
 
 def _figure_choice(args: argparse.Namespace) -> dict:
-    """The figures asked for: names, format and dpi."""
-    return {"names": args.figures, "format": args.format, "dpi": args.dpi}
+    """The figures asked for: names, format and dpi (not given: both figures, png)."""
+    names = FIGURES if args.figures is None else args.figures
+    return {"names": names, "format": args.format or "png", "dpi": args.dpi}
+
+
+# -- plot ------------------------------------------------------------------------------------
+def _plot(args: argparse.Namespace) -> int:
+    """``fractalcrush plot DIR``: the figures of a run drawn again from its files (Figure 12
+    from checkpoint.fcs, Figure 13 from history.npz and run.json's K and e0); nothing is
+    compressed and no other file is changed."""
+    out: Path = args.dir
+    if not out.exists():
+        raise CliError(f"{out}: no such folder")
+    if not out.is_dir():
+        raise CliError(f"{out} is a file, not the folder of a run")
+    figures = _figure_choice(args)
+    if not figures["names"]:
+        raise CliError("--figures none draws nothing: give 12, 13 or 12,13")
+    dest: Path = args.out if args.out is not None else out
+    start = time.perf_counter()
+    with _Lock(out):
+        run = _read_run(out)
+        if run.get("complete") is not True:
+            print(
+                f"fractalcrush: note: the run in {out} is not finished (run.json: complete is "
+                "false); the figures show what its files hold",
+                file=sys.stderr,
+            )
+        _make_folder(dest)
+        written = _redraw(out, run, figures, dest)
+    if not args.quiet:
+        print(
+            f"fractalcrush: drew {', '.join(written)} in {time.perf_counter() - start:.2f} s; "
+            f"in {dest}/"
+        )
+    return 0
+
+
+def _redraw(out: Path, run: dict, figures: dict, dest: Path) -> list[str]:
+    """Draw `figures` of the run in `out` from its files into `dest` (the caller holds the
+    lock of `out`); returns the names of the files written."""
+    from .history import History
+    from .sample import Sample
+
+    need = {"12": CHECKPOINT, "13": "history.npz"}
+    for name in figures["names"]:
+        if not (out / need[name]).is_file():
+            raise CliError(
+                f"{out} holds no {need[name]}, from which Figure {name} is drawn: the run has "
+                f"not written its outputs (finish it with `fractalcrush resume {out}`)"
+            )
+    history = None
+    if "13" in figures["names"]:
+        try:
+            history = History.load(out / "history.npz")
+        except ValueError as e:
+            raise CliError(f"cannot draw Figure 13: {e}") from None
+    drawn = None
+    if "12" in figures["names"]:
+        try:
+            sample = Sample.load(out / CHECKPOINT)
+        except OSError as e:
+            raise CliError(f"cannot read {out / CHECKPOINT}: {e.strerror or e}") from None
+        if history is None:
+            history = sample.history
+        drawn = _figure12_source(sample, figures)
+        del sample
+    if history is None or not len(history):
+        raise CliError(f"the run in {out} has made no increment: there is nothing to draw")
+    _write_figures(drawn, history, dest, figures, **run["derived"])
+    return [f"figure{name}.{figures['format']}" for name in figures["names"]]
 
 
 def _stopping_from(args: argparse.Namespace) -> dict:
@@ -903,6 +1036,13 @@ def _claim(out: Path, *, force: bool) -> None:
     if not found:
         return
     if not force:
+        if _finished(out):
+            # `resume` alone would do nothing to a finished run: say what does something.
+            raise CliError(
+                f"{out} holds a finished run ({', '.join(found)}): pass --force to replace it, "
+                f"extend it with `fractalcrush resume {out} --until-triangles N` (or "
+                "--until-stress, --increments, --until-void-ratio), or use another --out"
+            )
         raise CliError(
             f"{out} holds another run ({', '.join(found)}): continue it with "
             f"`fractalcrush resume {out}`, or pass --force to replace it"
@@ -913,6 +1053,15 @@ def _claim(out: Path, *, force: bool) -> None:
             path.unlink()
         except OSError as e:
             raise CliError(f"cannot remove {path}: {e.strerror or e}") from None
+
+
+def _finished(out: Path) -> bool:
+    """Whether `out` holds a run that says it is complete (a record that cannot be read says
+    nothing: such a folder is treated as an unfinished run)."""
+    try:
+        return json.loads((out / RUN_JSON).read_text()).get("complete") is True
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _remove_stale(out: Path) -> None:
@@ -1188,22 +1337,7 @@ def _write_history(history, out: Path, k: float, e0: float) -> None:
     with _atomic(out / "history.csv") as fh:
         fh.write(("\n".join(lines) + "\n").encode())
     with _atomic(out / "history.npz") as fh:
-        np.savez_compressed(
-            fh,
-            stress=history.stress,
-            n_triangles=history.n_triangles,
-            passes=history.passes,
-            splits=history.splits,
-            hit_max_passes=history.hit_max_passes,
-            initial_counts=history.initial_counts,
-            d0=history.d0,
-            snapshot_increments=history.snapshot_increments,
-            snapshots=history.snapshots,
-            void_ratio=cols["void_ratio"][1:],
-            uniformity_coefficient=cols["uniformity_coefficient"][1:],
-            k=k,
-            e0=e0,
-        )
+        history.save(fh, k=k, e0=e0)
 
 
 def _fmt(v) -> str:
@@ -1236,25 +1370,18 @@ def _figure12_source(sample, figures: dict):
 
 
 def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float) -> None:
-    """Figures 12 (of `drawn`: a small sample or a `plot.Picture`) and 13 (of the history)."""
+    """Figures 12 (of `drawn`: a small sample or a `plot.Picture`) and 13 (of the history).
+    matplotlib is imported here, and only when a figure is drawn."""
     if not len(history):
         return
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from . import plot
 
     ext = figures["format"]
     for name in figures["names"]:
         dpi = figures["dpi"] or DEFAULT_DPI[name]
-        if name == "12":
-            fig = plot.figure12(drawn, raster=isinstance(drawn, plot.Picture))
-        else:
-            fig = plot.figure13(history, k=k, e0=e0)
-        try:
-            with _atomic(out / f"figure{name}.{ext}") as fh:
-                fig.savefig(fh, format=ext, dpi=dpi)
-        finally:
-            plt.close(fig)
+        source = drawn if name == "12" else history
+        with _atomic(out / f"figure{name}.{ext}") as fh:
+            plot._write_figure(name, source, fh, fmt=ext, dpi=dpi, k=k, e0=e0)

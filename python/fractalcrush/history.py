@@ -8,9 +8,12 @@ it can be recomputed for other parameters (say another ``K``) without re-running
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
+from typing import IO
 
 import numpy as np
 
@@ -133,6 +136,11 @@ class History:
         The sample's model and stepping parameters.
     void_area : float
         Fraction of the grid's area that is explicit voids (`Sample.voids`), in [0, 1).
+
+    A history is written by `save` (``history.npz`` of ``fractalcrush run``) and read back,
+    every field equal and of the same dtype, by `History.load`. ``History(**np.load(path))``
+    does not work: the file also holds derived quantities (the void ratio, snapshots) that
+    are not fields, and its scalars are 0-d arrays; `History.load` is the way back.
     """
 
     stress: np.ndarray
@@ -168,6 +176,102 @@ class History:
             f"<fractalcrush.History: {len(self)} increments, stress {self.stress[0]:.4g} to "
             f"{self.stress[-1]:.4g}, {self.n_triangles[-1]} triangles, {self.passes.sum()} "
             f"passes, stopped by {self.stopped_by or '-'}>"
+        )
+
+    # -- keeping ------------------------------------------------------------------------------
+    def save(
+        self, path: str | os.PathLike | IO[bytes], *, k: float = DEFAULT_K, e0: float = DEFAULT_E0
+    ) -> None:
+        """Write the history to `path` (a file name, taken as given: no ``.npz`` is appended;
+        or a binary file) as a compressed NumPy archive, the ``history.npz`` of ``fractalcrush
+        run`` (keys listed in docs/outputs.md). Every field is stored (`parameters` as JSON
+        text), and, for a reader without fractalcrush, the snapshots, the void ratio of eq.
+        (10) for `k` and `e0` and the uniformity coefficient; `load` reads the fields back
+        and recomputes the rest."""
+        n = len(self)
+        arrays = {
+            "format": np.array(_NPZ_FORMAT),
+            "version": np.array(_NPZ_VERSION),
+            "stress": self.stress,
+            "n_triangles": self.n_triangles,
+            "passes": self.passes,
+            "splits": self.splits,
+            "hit_max_passes": self.hit_max_passes,
+            "initial_counts": self.initial_counts,
+            "d0": np.array(self.d0),
+            "snapshot_every": np.array(self.snapshot_every),
+            "stopped_by": np.array(self.stopped_by),
+            "parameters": np.array(json.dumps(self.parameters)),
+            "void_area": np.array(self.void_area),
+            "snapshot_increments": self.snapshot_increments,
+            "snapshots": self.snapshots,
+            "void_ratio": self._void_ratio(k, e0),
+            "uniformity_coefficient": self.uniformity_coefficient() if n else np.zeros(0),
+            "k": np.array(k),
+            "e0": np.array(e0),
+        }
+        if isinstance(path, (str, os.PathLike)):
+            with open(path, "wb") as fh:
+                np.savez_compressed(fh, **arrays)
+        else:
+            np.savez_compressed(path, **arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike | IO[bytes]) -> History:
+        """Read a history written by `save` (or by ``fractalcrush run``: ``DIR/history.npz``).
+        Every field comes back equal to the saved one, arrays with their dtype; a file of an
+        older version (without `parameters`, `stopped_by`, `snapshot_every` or `void_area`)
+        gets their defaults. A file that is not such an archive is a ValueError naming what
+        is missing."""
+        name = getattr(path, "name", path)
+        try:
+            npz = np.load(path, allow_pickle=False)
+        except (ValueError, OSError) as e:
+            if isinstance(e, FileNotFoundError):
+                raise
+            raise ValueError(f"{name} is not a NumPy archive (.npz) of a history: {e}") from None
+        with npz:
+            if not hasattr(npz, "files"):
+                raise ValueError(f"{name} is a single NumPy array, not the archive of a history")
+            missing = [key for key in _NPZ_REQUIRED if key not in npz.files]
+            if missing:
+                raise ValueError(
+                    f"{name} lacks {', '.join(missing)}: not a history written by History.save"
+                )
+            kind = str(npz["format"]) if "format" in npz.files else _NPZ_FORMAT
+            if kind != _NPZ_FORMAT:
+                raise ValueError(f"{name} is a {kind!r} archive, not a history")
+            version = int(npz["version"]) if "version" in npz.files else 0
+            if version > _NPZ_VERSION:
+                raise ValueError(
+                    f"{name} is a history of format version {version}; this fractalcrush "
+                    f"reads up to {_NPZ_VERSION} (upgrade it)"
+                )
+            a = {key: npz[key] for key in npz.files}
+        splits, initial = a["splits"], a["initial_counts"]
+        n = len(a["stress"])
+        for key in ("n_triangles", "passes", "hit_max_passes"):
+            if a[key].shape != (n,):
+                raise ValueError(f"{name}: {key} has shape {a[key].shape}, stress has {n} rows")
+        if splits.ndim != 2 or splits.shape[0] != n or initial.shape != (splits.shape[1],):
+            raise ValueError(
+                f"{name}: splits of shape {splits.shape} and initial_counts of shape "
+                f"{initial.shape} do not make a record of {n} increments"
+            )
+        # `__post_init__` pads one order beyond the finest split; the saved arrays have it,
+        # so it is taken off here to be put back (the same width, not one more per round).
+        return cls(
+            stress=a["stress"],
+            n_triangles=a["n_triangles"],
+            passes=a["passes"],
+            splits=splits[:, :-1],
+            hit_max_passes=a["hit_max_passes"],
+            initial_counts=initial[:-1],
+            d0=float(a["d0"]),
+            snapshot_every=int(a["snapshot_every"]) if "snapshot_every" in a else 35,
+            stopped_by=str(a["stopped_by"]) if "stopped_by" in a else "",
+            parameters=json.loads(str(a["parameters"])) if "parameters" in a else {},
+            void_area=float(a["void_area"]) if "void_area" in a else 0.0,
         )
 
     # -- sizes and counts -------------------------------------------------------------------
@@ -409,6 +513,21 @@ class History:
             r2=r2,
             populated=populated,
         )
+
+
+#: What `History.save` writes: its ``format`` key and version (1: the fields of `History`
+#: beside the derived keys; a file without them is version 0, the record alone).
+_NPZ_FORMAT = "fractalcrush.history"
+_NPZ_VERSION = 1
+_NPZ_REQUIRED = (
+    "stress",
+    "n_triangles",
+    "passes",
+    "splits",
+    "hit_max_passes",
+    "initial_counts",
+    "d0",
+)
 
 
 def _first_negative(e: np.ndarray) -> int | None:

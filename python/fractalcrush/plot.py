@@ -19,7 +19,10 @@ side 1 and the initial triangles have equal sides ``d0 = 1 / sqrt(i j)``); the s
 
 from __future__ import annotations
 
+import json
+import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -35,6 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "GRID_EDGE_LIMIT",
+    "MATERIAL_LEGEND_LIMIT",
     "RASTER_PIXELS",
     "VECTOR_LIMIT",
     "Picture",
@@ -56,7 +60,9 @@ __all__ = [
 SNAPSHOT_CMAP = "viridis"
 _SNAPSHOT_RANGE = (0.85, 0.0)
 
-_STRESS_LABEL = r"macroscopic stress $\bar\sigma/\sigma_0$ (log scale)"
+#: The labels are plain Unicode, not mathtext: the first mathtext label of a process builds
+#: its parser (pyparsing), which cost a third of the time Figure 13 took to save.
+_STRESS_LABEL = "macroscopic stress σ/σ₀ (log scale)"
 _FIT_GID = "fractal-fit"
 _VOID_END_GID = "void-ratio-end"
 
@@ -73,6 +79,37 @@ def _new_axes(ax: Axes | None, figsize: tuple[float, float] = (6.0, 4.5)) -> Axe
         return ax
     _, ax = _pyplot().subplots(figsize=figsize, layout="constrained")
     return ax
+
+
+def _history_of(source: Any) -> tuple[History, dict]:
+    """The history to draw and eq. (10)'s ``k``, ``e0`` recorded with it (empty when none is):
+    `source` is a `History`, a `Sample` (its history), a ``history.npz`` (`History.load`;
+    its ``k`` and ``e0``) or a run folder (its ``history.npz``)."""
+    from .history import History
+
+    if isinstance(source, History):
+        return source, {}
+    if not isinstance(source, (str, os.PathLike)):
+        history = getattr(source, "history", None)
+        if isinstance(history, History):
+            return history, {}
+        raise TypeError(
+            "expected a History, a Sample, a history.npz or a run folder, got "
+            f"{type(source).__name__}"
+        )
+    path = Path(source)
+    if path.is_dir():
+        path = path / "history.npz"
+    if not path.exists():
+        raise FileNotFoundError(
+            f"{path}: no such file (a history.npz, or the folder of a run holding one)"
+        )
+    history = History.load(path)
+    import numpy as np
+
+    with np.load(path) as npz:
+        derived = {key: float(npz[key]) for key in ("k", "e0") if key in npz.files}
+    return history, derived
 
 
 def _require_increments(history: History) -> None:
@@ -115,7 +152,7 @@ def _snapshot_colors(n: int) -> np.ndarray:
 
 
 def _snapshot_label(history: History, increment: int) -> str:
-    return rf"$\bar\sigma/\sigma_0$ = {history.stress[increment] / _sigma0(history):.3g}"
+    return f"σ/σ₀ = {history.stress[increment] / _sigma0(history):.3g}"
 
 
 def _snapshots(history: History):
@@ -134,9 +171,9 @@ def _size_axis(history: History, d: np.ndarray, relative: bool) -> np.ndarray:
 
 def _size_label(relative: bool, log2: bool = False) -> str:
     if relative:
-        return r"$\log_2(d/d_0)$" if log2 else r"particle size $d/d_0$ (log scale)"
+        return "log₂(d/d₀)" if log2 else "particle size d/d₀ (log scale)"
     unit = "length unit: grid of unit area"
-    return rf"$\log_2 d$ ({unit})" if log2 else f"particle size $d$ ({unit}; log scale)"
+    return f"log₂ d ({unit})" if log2 else f"particle size d ({unit}; log scale)"
 
 
 def _integer_ticks(axis) -> None:
@@ -146,14 +183,40 @@ def _integer_ticks(axis) -> None:
 
 
 def _log_stress_axis(ax: Axes) -> None:
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    """Stress on a log scale, labelled at 1, 2, 5 per decade. No minor ticks: each tick is
+    a handful of artists, and the minor ones were most of those Figure 13 made."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
     ax.set_xscale("log")
     ax.xaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
-    ax.xaxis.set_minor_locator(LogLocator(base=10.0, subs=np.arange(1.0, 10.0)))
-    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.xaxis.set_minor_locator(NullLocator())
     ax.set_xlabel(_STRESS_LABEL)
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _power_of_ten(x: float, _pos=None) -> str:
+    """``10⁻³`` at a decade, else the value (``0.5``): a log axis's labels in Unicode
+    (matplotlib's default labels are mathtext, whose parser costs a few tenths of a second
+    to build)."""
+    e = np.log10(x) if x > 0 else np.nan
+    if not np.isfinite(e) or abs(e - round(e)) > 1e-9:
+        return f"{x:g}"
+    return "1" if round(e) == 0 else "10" + str(int(round(e))).translate(_SUPERSCRIPT)
+
+
+def _log_size_axis(ax: Axes, lo: float, hi: float) -> None:
+    """Sizes from `lo` to `hi` on a log scale: labelled at the decades, or at 1, 2, 5 per
+    decade when they span less than two."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.set_xscale("log")
+    subs = (1.0,) if hi > 100.0 * lo else (1.0, 2.0, 5.0)
+    ax.xaxis.set_major_locator(LogLocator(base=10.0, subs=subs))
+    ax.xaxis.set_major_formatter(FuncFormatter(_power_of_ten))
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _mark_snapshots(ax: Axes, history: History, x: np.ndarray, y: np.ndarray) -> None:
@@ -209,9 +272,9 @@ def _colour_scale(color_by: str, cmap: Any, lo: int, hi: int):
         cm = matplotlib.colormaps[cmap or "turbo"] if not hasattr(cmap, "N") else cmap
         cm = cm.resampled(hi - lo + 1)
         norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), cm.N)
-        return cm, norm, r"size order $r$   ($d/d_0 = 2^{-r/2}$)"
+        return cm, norm, "size order r   (d/d₀ = 2^(−r/2))"
     cm = matplotlib.colormaps[cmap or "plasma"] if not hasattr(cmap, "N") else cmap
-    return cm, LogNorm(vmin=3, vmax=max(hi, 4)), "co-ordination number $C$ (log scale)"
+    return cm, LogNorm(vmin=3, vmax=max(hi, 4)), "co-ordination number C (log scale)"
 
 
 def _colour_bar(ax: Axes, mappable, color_by: str, label: str, lo: int, hi: int) -> None:
@@ -264,6 +327,7 @@ def fracture_pattern(
     extent: tuple[float, float, float, float] | None = None,
     raster: bool | None = None,
     pixels: int | tuple[int, int] | None = None,
+    one_path: bool = False,
     **kwargs: Any,
 ) -> Axes:
     """The pattern of fractured triangles (the paper's Figure 12).
@@ -290,7 +354,8 @@ def fracture_pattern(
     cmap : colormap or name, optional
         Defaults: "turbo" for size, "plasma" for coordination.
     linewidth, edgecolor, facecolor
-        Vector drawing: edges (black; 0.15 pt, or 0.05 pt when coloured) and the face colour
+        Vector drawing: edges (black; 0.15 pt, 0.1 pt with `one_path`, or 0.05 pt when
+        coloured) and the face colour
         used when ``color_by`` is None. Raster drawing: ``linewidth`` is that of the initial
         grid's edges (0.4 pt).
     colorbar : bool
@@ -306,6 +371,14 @@ def fracture_pattern(
     void_color
         Face colour of the explicit voids (`Sample.voids`), drawn hatched over the grains in
         either drawing.
+    one_path : bool
+        Vector drawing with no colouring only: the edges of every triangle as one compound
+        path (a `matplotlib.collections.PathCollection` of one path, no faces: the axes'
+        white shows through), in place of the collection of triangles. The same exact lines,
+        each edge that two triangles share drawn once (in the collection it is drawn twice
+        and partly covered by the later triangle's white face), 0.1 pt wide by default for
+        about the same ink; about 4x faster to render. The command line draws Figure 12 so,
+        in every format.
     **kwargs
         Passed to `PolyCollection` (vector) or `imshow` (raster).
     """
@@ -335,22 +408,55 @@ def fracture_pattern(
         mappable, lo, hi = _raster_pattern(picture, ax, cmap, kwargs)
         _initial_grid_edges(ax, picture.grid_edges, 0.4 if linewidth is None else linewidth)
         voids = picture.voids
+        materials = picture.materials
     else:
         i, j = sample.grid
         x0, x1, y0, y1 = _check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
-        mappable, lo, hi = _vector_pattern(
-            sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs
-        )
+        if one_path and color_by is None:
+            mappable, lo, hi = _edges_pattern(sample, ax, linewidth, edgecolor, kwargs)
+        else:
+            mappable, lo, hi = _vector_pattern(
+                sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs
+            )
         voids = sample.vertices(sample.void_elements())
+        materials = _material_outlines(sample)
     _voids(voids, ax, void_color, edgecolor, linewidth)
+    _outline_materials(materials, ax)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
-    ax.set_xlabel("$x$ (grid of unit area)")
-    ax.set_ylabel("$y$ (grid of unit area)")
+    ax.set_xlabel("x (grid of unit area)")
+    ax.set_ylabel("y (grid of unit area)")
     if color_by is not None and colorbar:
         _colour_bar(ax, mappable, color_by, _colour_scale(color_by, cmap, lo, hi)[2], lo, hi)
     return ax
+
+
+def _edges_pattern(sample, ax, linewidth, edgecolor, kwargs):
+    """Every triangle's edges as one path (``one_path``): Agg strokes one path of 4 n
+    vertices in one pass, where a collection costs a Path object, a transform and a fill per
+    triangle."""
+    from matplotlib.collections import PathCollection
+    from matplotlib.path import Path
+
+    verts = sample.vertices()
+    n = len(verts)
+    closed = np.concatenate([verts, verts[:, :1]], axis=1).reshape(-1, 2)
+    step = np.array([Path.MOVETO, Path.LINETO, Path.LINETO, Path.CLOSEPOLY], dtype=Path.code_type)
+    coll = PathCollection(
+        [Path(closed, np.tile(step, n))],
+        facecolors="none",
+        edgecolors=edgecolor,
+        # 0.1 pt: about the ink of the collection's 0.15 pt edges, which the white faces of
+        # later triangles partly cover (pixel-wise on the paper's scene at 150 dpi: median
+        # difference 0, 95 % of the pixels within 32 of 255 grey levels)
+        linewidths=0.1 if linewidth is None else linewidth,
+        gid="triangle-edges",
+        **kwargs,
+    )
+    # (autolim off: the limits are the grid's, and computing them from 4 n vertices is slow)
+    ax.add_collection(coll, autolim=False)
+    return coll, 0, 0
 
 
 def _vector_pattern(sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs):
@@ -401,6 +507,8 @@ class Picture:
     """Vertices of the explicit voids."""
     title: str
     """What `figure12` says of the sample (grid, materials, seed, triangles, stress)."""
+    materials: tuple = ()
+    """``(label, segments)`` of each material's outline (`_material_outlines`)."""
 
     @classmethod
     def of(
@@ -434,6 +542,7 @@ class Picture:
             grid_edges=sample.vertices(edges),
             voids=sample.vertices(sample.void_elements()),
             title=_figure12_title(sample, raster=True),
+            materials=_material_outlines(sample),
         )
 
 
@@ -457,6 +566,83 @@ def _raster_pattern(picture: Picture, ax, cmap, kwargs):
         **kwargs,
     )
     return ScalarMappable(norm=norm, cmap=cm), lo, hi
+
+
+#: Up to this many materials Figure 12 outlines each material's region and keys it in a
+#: legend; a map of more (a mélange of hundreds) would be a legend no one can read.
+MATERIAL_LEGEND_LIMIT = 10
+
+
+def _material_outlines(sample: Sample) -> tuple:
+    """``(label, segments)`` per material of a sample of several (none for one, or beyond
+    `MATERIAL_LEGEND_LIMIT`): the edges of its initial triangles that no other initial
+    triangle of the same material shares, i.e. the outline of its region, voids excluded."""
+    mats = sample.materials
+    if not 1 < len(mats) <= MATERIAL_LEGEND_LIMIT:
+        return ()
+    tri = sample.initial_triangles()
+    verts = sample.vertices(tri)  # (n, 3, 2); position k of material_map is tri[k]
+    which = np.asarray(sample.material_map)
+    voids = set(sample.voids)
+    sigma = len({m.sigma0 for m in mats}) > 1
+    out = []
+    for k, mat in enumerate(mats):
+        mine = [p for p in np.flatnonzero(which == k) if p not in voids]
+        edges: dict = {}
+        for p in mine:
+            v = verts[p]
+            for a, b in ((0, 1), (1, 2), (2, 0)):
+                # keyed by rounded end points, in either direction (floats of one grid point
+                # computed from two triangles may differ in the last bits)
+                key = tuple(sorted((tuple(np.round(v[a], 9)), tuple(np.round(v[b], 9)))))
+                edges[key] = edges.get(key, 0) + 1
+        segments = np.array([e for e, c in edges.items() if c == 1], dtype=float)
+        label = f"material {k + 1}: m = {mat.m:g}, a = {mat.a:g}" + (
+            f", σ0 = {mat.sigma0:g}" if sigma else ""
+        )
+        out.append((label, segments.reshape(-1, 2, 2)))
+    return tuple(out)
+
+
+def _outline_materials(materials: tuple, ax) -> None:
+    """Each material's region outlined in its own colour, with a legend below the axes. Where
+    two regions meet their outlines are dashed in turn, so both colours show."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    if not materials:
+        return
+    import matplotlib
+
+    colors = matplotlib.colormaps["tab10"].colors
+    n = len(materials)
+    dash = 4.0
+    handles = []
+    for k, (label, segments) in enumerate(materials):
+        color = colors[k % len(colors)]
+        ax.add_collection(
+            LineCollection(
+                segments,
+                colors=[color],
+                linewidths=2.2,
+                linestyles=[(k * dash, (dash, dash * (n - 1)))],
+                gid="material-outline",
+                zorder=4,
+                clip_on=False,  # (whole on the grid's sides, not half cut by the axes)
+            ),
+            autolim=False,
+        )
+        handles.append(Line2D([], [], color=color, lw=2.2, label=label))
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.09),
+        ncols=min(n, 2),
+        fontsize="small",
+        frameon=False,
+        title="materials (outlines of their regions)",
+        title_fontsize="small",
+    )
 
 
 def _voids(voids: np.ndarray, ax, void_color, edgecolor, linewidth):
@@ -491,19 +677,43 @@ def figure12(sample: Sample | Picture, fig: Figure | None = None, **kw: Any) -> 
             raster = sample.n_in_sample > VECTOR_LIMIT
         title = _figure12_title(sample, raster)
     if fig is None:
-        size = (7.5, 7.0) if kw.get("color_by") or raster else (7.0, 7.0)
-        fig = _pyplot().figure(figsize=size, layout="constrained")
+        fig = _pyplot().figure(figsize=_figure12_size(kw, raster), layout="constrained")
     ax = fig.add_subplot()
     fracture_pattern(sample, ax=ax, raster=raster, **{k: v for k, v in kw.items() if k != "raster"})
     ax.set_title(title, fontsize="medium")
     return fig
 
 
+def _figure12_size(kw: dict, raster: bool) -> tuple[float, float]:
+    return (7.5, 7.0) if kw.get("color_by") or raster else (7.0, 7.0)
+
+
+def _write_figure(
+    name: str, source: Any, fh: Any, *, fmt: str, dpi: int, k: float, e0: float
+) -> None:
+    """Figure 12 (of `source`: a sample or a `Picture`) or 13 (of `source`, a history) into
+    the binary file `fh`, as the command line writes them: in figures outside pyplot (no
+    pyplot import, no figure manager to close), Figure 12's edges as one path (`one_path`),
+    PNG at zlib level 1 (level 6, PIL's default, took a fifth of Figure 13's save for files
+    5 % smaller)."""
+    from matplotlib.figure import Figure as _Figure
+
+    if name == "12":
+        raster = isinstance(source, Picture)
+        fig = _Figure(figsize=_figure12_size({}, raster), layout="constrained")
+        figure12(source, fig=fig, **({} if raster else {"one_path": True}))
+    else:
+        fig = _Figure(figsize=FIGURE13_SIZE)
+        figure13(source, fig=fig, k=k, e0=e0)
+    extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
+    fig.savefig(fh, format=fmt, dpi=dpi, **extra)
+
+
 def _figure12_title(sample: Sample, raster: bool) -> str:
     h = sample.history
     state = f"{sample.n_in_sample:,} triangles"
     if len(h):
-        state += rf", $\bar\sigma/\sigma_0$ = {h.stress[-1] / _sigma0(h):.3g}"
+        state += f", σ/σ₀ = {h.stress[-1] / _sigma0(h):.3g}"
     i, j = sample.grid
     title = (
         f"Pattern of fractured triangles at end of analysis\n{i} × {j} grid, "
@@ -518,11 +728,13 @@ def _figure12_title(sample: Sample, raster: bool) -> str:
 def _percentage_panel(history, ax, curve, ylabel, legend_at, relative):
     """Panels (a) and (d): a percentage against d (log scale), one curve per snapshot, only
     populated size classes drawn."""
+    lo, hi = np.inf, 0.0
     for inc, color, label, populated in _snapshots(history):
         d, p = curve(inc)
         x = _size_axis(history, d, relative)
         ax.plot(x[populated], p[populated], "o-", color=color, ms=3, lw=1.3, label=label)
-    ax.set_xscale("log")
+        lo, hi = min(lo, x[populated].min()), max(hi, x[populated].max())
+    _log_size_axis(ax, lo, hi)
     ax.set_xlabel(_size_label(relative))
     ax.set_ylabel(ylabel)
     ax.set_ylim(-3.0, 103.0)
@@ -542,7 +754,7 @@ def percent_larger_by_number(
         history,
         _new_axes(ax),
         history.percent_larger_by_number,
-        "percentage by number larger than $d$ (%)",
+        "percentage by number larger than d (%)",
         "lower left" if legend else None,
         relative,
     )
@@ -598,7 +810,7 @@ def log_percent_larger(
                 label=_wrap(f"no fractal range ({ff.reason})", 48),
             )
     ax.set_xlabel(_size_label(relative, log2=True))
-    ax.set_ylabel("$\\log_2$(percentage by number larger than $d$)")
+    ax.set_ylabel("log₂(percentage by number larger than d)")
     _integer_ticks(ax.xaxis)
     _integer_ticks(ax.yaxis)
     if legend:
@@ -619,7 +831,7 @@ def log_number_larger(
         y = np.log2(n[populated].astype(float))
         ax.plot(x[populated], y, "o-", color=color, ms=3, lw=1.3, label=label)
     ax.set_xlabel(_size_label(relative, log2=True))
-    ax.set_ylabel("$\\log_2$(number larger than $d$)")
+    ax.set_ylabel("log₂(number larger than d)")
     _integer_ticks(ax.xaxis)
     _integer_ticks(ax.yaxis)
     if legend:
@@ -636,7 +848,7 @@ def percent_smaller_by_mass(
         history,
         _new_axes(ax),
         history.percent_smaller_by_mass,
-        "percentage by mass smaller than $d$ (%)",
+        "percentage by mass smaller than d (%)",
         "upper left" if legend else None,
         relative,
     )
@@ -660,7 +872,7 @@ def void_ratio(
     x = history.stress / _sigma0(history)
     # The panel marks where eq. (10) ends (below) rather than warning: it is seen there.
     e = history._void_ratio(k, e0)
-    ax.plot(x, e, "-", color="black", lw=1.3, label=f"eq. (10): $e_0$ = {e0:g}, K = {k:g} σ0")
+    ax.plot(x, e, "-", color="black", lw=1.3, label=f"eq. (10): e₀ = {e0:g}, K = {k:g} σ₀")
     if snapshots:
         _mark_snapshots(ax, history, x, e)
     end = history.void_ratio_exhausted(k=k, e0=e0)
@@ -676,7 +888,7 @@ def void_ratio(
             label=f"e < 0 from σ/σ0 = {x[end]:.3g}: eq. (10) past its end",
         )
     _log_stress_axis(ax)
-    ax.set_ylabel("void ratio $e$")
+    ax.set_ylabel("void ratio e")
     _legend(ax, "lower left")
     return ax
 
@@ -694,7 +906,7 @@ def uniformity_coefficient(
     if snapshots:
         _mark_snapshots(ax, history, x, uc)
     _log_stress_axis(ax)
-    ax.set_ylabel("uniformity coefficient $U_c = d_{60}/d_{10}$")
+    ax.set_ylabel("uniformity coefficient Uc = d₆₀/d₁₀")
     ax.set_ylim(bottom=0.0)
     _integer_ticks(ax.yaxis)
     return ax
@@ -711,7 +923,7 @@ def d10(history: History, ax: Axes | None = None, *, snapshots: bool = True) -> 
     if snapshots:
         _mark_snapshots(ax, history, x, y)
     _log_stress_axis(ax)
-    ax.set_ylabel("$\\log_2(d_{10}/d_0)$")
+    ax.set_ylabel("log₂(d₁₀/d₀)")
     _integer_ticks(ax.yaxis)
     return ax
 
@@ -743,8 +955,20 @@ def _summary(history: History, k: float, e0: float) -> str:
     return "\n".join(lines)
 
 
+#: Size of Figure 13 (inches) and the margins of its 4 × 2 panels (fractions of the figure).
+FIGURE13_SIZE = (11.0, 15.0)
+_FIGURE13_MARGINS = {
+    "left": 0.075,
+    "right": 0.985,
+    "bottom": 0.035,
+    "top": 0.95,
+    "hspace": 0.3,
+    "wspace": 0.22,
+}
+
+
 def figure13(
-    history: History,
+    history: History | Sample | str | os.PathLike,
     fig: Figure | None = None,
     *,
     k: float | None = None,
@@ -752,14 +976,22 @@ def figure13(
 ) -> Figure:
     """The paper's Figure 13, "Example of output from the numerical simulation": panels (a)-(g)
     on a 4 × 2 grid; the eighth cell holds the snapshot legend shared by (a)-(d) (and marked
-    by the dots of (e)-(g)) and a summary of the run. ``k`` and ``e0`` are eq. (10)'s, for
-    panel (e) (defaults `DEFAULT_K`, `DEFAULT_E0`)."""
+    by the dots of (e)-(g)) and a summary of the run.
+
+    `history` is a `History`, a `Sample` (its history), or a path: a ``history.npz``
+    (`History.load`) or the folder of a run (its ``history.npz``), so that a run's figure can
+    be drawn again without re-running it. ``k`` and ``e0`` are eq. (10)'s, for panel (e)
+    (defaults: those saved in the ``history.npz`` read, else `DEFAULT_K`, `DEFAULT_E0`)."""
+    history, saved = _history_of(history)
     _require_increments(history)
-    k = DEFAULT_K if k is None else k
-    e0 = DEFAULT_E0 if e0 is None else e0
+    k = saved.get("k", DEFAULT_K) if k is None else k
+    e0 = saved.get("e0", DEFAULT_E0) if e0 is None else e0
     if fig is None:
-        fig = _pyplot().figure(figsize=(11.0, 15.0), layout="constrained")
-    axes = fig.subplots(4, 2).ravel()
+        fig = _pyplot().figure(figsize=FIGURE13_SIZE)
+    # Fixed margins, not constrained layout: the panels' contents are alike from run to run,
+    # and the layout engine measured every tick label twice over, more than half the time
+    # Figure 13 took to save. (A figure given with its own layout engine keeps it.)
+    axes = fig.subplots(4, 2, gridspec_kw=_FIGURE13_MARGINS).ravel()
     percent_larger_by_number(history, axes[0], legend=False)
     log_percent_larger(history, axes[1], legend=False)
     log_number_larger(history, axes[2], legend=False)
@@ -771,13 +1003,13 @@ def figure13(
     if fit_lines:
         _legend(axes[1], "lower left", handles=fit_lines)
     titles = (
-        "(a) percentage by number larger than $d$",
-        "(b) $\\log_2$(percentage by number larger than $d$)",
-        "(c) $\\log_2$(number larger than $d$)",
-        "(d) percentage by mass smaller than $d$",
+        "(a) percentage by number larger than d",
+        "(b) log₂(percentage by number larger than d)",
+        "(c) log₂(number larger than d)",
+        "(d) percentage by mass smaller than d",
         "(e) void ratio",
         "(f) uniformity coefficient",
-        "(g) $\\log_2(d_{10}/d_0)$",
+        "(g) log₂(d₁₀/d₀)",
     )
     for ax, title in zip(axes, titles, strict=False):
         ax.set_title(title, loc="left", fontsize="medium")
@@ -794,7 +1026,7 @@ def figure13(
         fontsize="small",
     )
     info.text(0.0, 0.0, _summary(history, k, e0), transform=info.transAxes, va="bottom", ha="left")
-    fig.suptitle("Example of output from the numerical simulation (after Figure 13)")
+    fig.suptitle("Example of output from the numerical simulation (after Figure 13)", y=0.985)
     return fig
 
 
@@ -802,35 +1034,122 @@ def figure13(
 #: Quantities of `figure_sweep`: (summary column prefix, axis label, log scale).
 SWEEP_PANELS = (
     ("fractal_dimension", "fractal dimension D", False),
-    ("uniformity_coefficient", "uniformity coefficient $U_c$", True),
-    ("stress", r"final stress $\bar\sigma/\sigma_0$", True),
+    ("uniformity_coefficient", "uniformity coefficient Uc", True),
+    ("stress", "final stress σ/σ₀", True),
     ("void_ratio", "void ratio e (eq. (10))", False),
 )
 
 
-def figure_sweep(summary, parameters, fig: Figure | None = None) -> Figure:
+def _sweep_of(source: Any, parameters) -> tuple[Any, list[str]]:
+    """``(summary, parameters)`` of `figure_sweep`'s argument: a summary or a table of runs
+    (`sweep`, `read_sweep`: summarised by `summarize_sweep`), a sweep's store folder, or a
+    file holding either table (``.csv``, ``.parquet``). Parameters not given are read from
+    the store's definition, or from the table: a summary's columns before ``point``, a table
+    of runs' before ``seed``."""
+    import pandas as pd
+
+    from .sweep import _column, read_sweep, summarize_sweep
+
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        if path.is_dir():
+            definition = path / "sweep.json"
+            if not definition.is_file():
+                raise FileNotFoundError(f"{path} holds no sweep.json: not the store of a sweep")
+            if parameters is None:
+                swept = json.loads(definition.read_text()).get("swept", [])
+                parameters = [_column(k) for k in swept]
+            source = read_sweep(path)
+        elif path.suffix == ".csv":
+            source = pd.read_csv(path)
+        elif path.suffix == ".parquet":
+            source = pd.read_parquet(path)
+        elif not path.exists():
+            raise FileNotFoundError(f"{path}: no such file or folder")
+        else:
+            raise ValueError(
+                f"{path}: expected a sweep's store folder, or a summary or runs table "
+                "(.csv or .parquet)"
+            )
+    if not isinstance(source, pd.DataFrame):
+        raise TypeError(
+            "expected a summary or runs table (pandas DataFrame), a sweep's store folder or a "
+            f".csv/.parquet file of one, got {type(source).__name__}"
+        )
+    cols = list(source.columns)
+    if "n_runs" not in cols:  # a table of runs: one row per run, summarised here
+        if "seed" not in cols:
+            raise ValueError(
+                "the table is neither a summary (summarize_sweep: n_runs, *_mean columns) nor "
+                "a table of runs (sweep, read_sweep: a seed column)"
+            )
+        if parameters is None:
+            parameters = _varied(source, [c for c in cols[: cols.index("seed")] if c != "point"])
+        source = summarize_sweep(source, parameters)
+        cols = list(source.columns)
+    if parameters is None:
+        parameters = _varied(source, cols[: cols.index("point")] if "point" in cols else [])
+    return source, list(parameters)
+
+
+def _varied(table, names: list[str]) -> list[str]:
+    """Of a table's parameter columns, those taking more than one value (a table of runs also
+    holds the fixed arguments, such as ``until_triangles``, before its seed)."""
+    return [c for c in names if table[c].astype(str).nunique() > 1]
+
+
+#: Line styles of `figure_sweep` beyond the colours (markers, so that lines stay apart in
+#: grey print and beyond the ten colours of tab10).
+_SWEEP_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*")
+
+
+def _sweep_colors(n: int) -> list:
+    """`n` distinct colours: tab10 up to 10 lines, tab20 up to 20, beyond a sampled turbo (the
+    markers then tell neighbours apart)."""
+    import matplotlib
+
+    if n <= 10:
+        return list(matplotlib.colormaps["tab10"].colors[:n])
+    if n <= 20:
+        return list(matplotlib.colormaps["tab20"].colors[:n])
+    return list(matplotlib.colormaps["turbo"](np.linspace(0.05, 0.95, n)))
+
+
+def figure_sweep(
+    summary, parameters=None, fig: Figure | None = None, *, title: str | None = None
+) -> Figure:
     """Each quantity of a sweep (rows: D, U_c, final σ, e) against each swept parameter
     (columns), one line per combination of the other parameters, error bars the confidence
     interval of the mean across seeds (`fractalcrush.summarize_sweep`). D is the mean over the
     runs whose fit has a fractal range: a point with none has no D and is not drawn, one with
-    a range in fewer than half its seeds is drawn hollow. Each column's legend sits below it,
-    clear of the data."""
+    a range in fewer than half its seeds is drawn hollow. Within a column every line has its
+    own colour and marker; each column's legend sits below it, clear of the data.
+
+    `summary` is a summary (`summarize_sweep`), a table of runs (`sweep`, `read_sweep`:
+    summarised here), a sweep's store folder (``out=`` of `sweep`, ``--out`` of ``fractalcrush
+    sweep``) or a ``.csv``/``.parquet`` file of either table; `parameters` the swept columns
+    (default: from the store's definition, or the table's columns before ``point``/``seed``).
+    `title` replaces the default title (what was swept, over how many points and seeds)."""
     plt = _pyplot()
-    parameters = list(parameters)
+    summary, parameters = _sweep_of(summary, parameters)
+    if not parameters:
+        raise ValueError("figure_sweep needs at least one swept parameter (a column of summary)")
     rows = len(SWEEP_PANELS)
-    cols = max(len(parameters), 1)
+    cols = len(parameters)
     if fig is None:
-        fig = plt.figure(figsize=(4.2 * cols, 2.9 * rows), layout="constrained")
+        fig = plt.figure(figsize=(4.6 * cols, 3.0 * rows + 1.2), layout="constrained")
     # one x axis per column: a point without D leaves the D row the same range as the rest
     axes = fig.subplots(rows, cols, squeeze=False, sharex="col")
     for j, x in enumerate(parameters):
         others = [p for p in parameters if p != x]
-        groups = summary.groupby(others, sort=False) if others else [((), summary)]
+        groups = list(summary.groupby(others, sort=False)) if others else [((), summary)]
+        colors = _sweep_colors(len(groups))
         xs = list(dict.fromkeys(summary[x]))
         numeric = all(isinstance(v, (int, float, np.integer, np.floating)) for v in xs)
-        for key, g in groups:
+        for n, (key, g) in enumerate(groups):
             key = key if isinstance(key, tuple) else (key,)
-            label = ", ".join(f"{p}={v}" for p, v in zip(others, key, strict=False)) or None
+            label = ", ".join(f"{p} = {v}" for p, v in zip(others, key, strict=False)) or None
+            style = {"color": colors[n], "marker": _SWEEP_MARKERS[n % len(_SWEEP_MARKERS)]}
             g = g.sort_values(x) if numeric else g
             xv = g[x].to_numpy(dtype=float) if numeric else [xs.index(v) for v in g[x]]
             for i, (q, _, _) in enumerate(SWEEP_PANELS):
@@ -841,25 +1160,25 @@ def figure_sweep(summary, parameters, fig: Figure | None = None) -> Figure:
                         [mean - g[f"{q}_lo"].to_numpy(float), g[f"{q}_hi"].to_numpy(float) - mean]
                     )
                 )
-                line = ax.errorbar(
+                ax.errorbar(
                     xv,
                     mean,
                     yerr=np.nan_to_num(err),
-                    marker="o",
-                    ms=4,
+                    ms=4.5,
                     capsize=2,
-                    lw=1,
+                    lw=1.2,
                     label=label if i == 0 else None,
+                    **style,
                 )
                 if q == "fractal_dimension":
                     hollow = g["is_fractal"].to_numpy(float) < 0.5
                     ax.plot(
                         np.asarray(xv, float)[hollow],
                         mean[hollow],
-                        "o",
-                        ms=7,
+                        ls="none",
+                        ms=8,
                         mfc="white",
-                        color=line.lines[0].get_color(),
+                        **style,
                     )
         for i, (_, label, log) in enumerate(SWEEP_PANELS):
             ax = axes[i, j]
@@ -872,16 +1191,26 @@ def figure_sweep(summary, parameters, fig: Figure | None = None) -> Figure:
             if j == 0:
                 ax.set_ylabel(label)
             ax.grid(alpha=0.3)
+        axes[0, j].set_title(f"against {x}", fontsize="medium")
         if others:
             handles, labels = axes[0, j].get_legend_handles_labels()
             axes[-1, j].legend(
                 handles,
                 labels,
-                fontsize=6,
-                ncol=2,
+                fontsize="small",
+                ncols=1 if len(labels) <= 6 else 2,
                 title=f"lines: {', '.join(others)}",
-                title_fontsize=7,
+                title_fontsize="small",
                 loc="upper center",
-                bbox_to_anchor=(0.5, -0.28),
+                bbox_to_anchor=(0.5, -0.3),
+                frameon=False,
             )
+    if title is None:
+        seeds = summary["n_runs"].max() if "n_runs" in summary and len(summary) else "?"
+        title = (
+            f"Sweep of {', '.join(parameters)}: {len(summary)} points × {seeds} seeds "
+            "(mean and its confidence interval across seeds; hollow D: a fractal range in "
+            "fewer than half the seeds)"
+        )
+    fig.suptitle(_wrap(title, 40 + 50 * cols))
     return fig

@@ -465,7 +465,11 @@ class Sample:
     def _model_repr(self) -> str:
         if len(self._material_list) == 1:
             return f"m={self.m:g}, a={self.a:g}"
-        return f"{len(self._material_list)} materials"
+        mats = self._material_list
+        shown = mats if len(mats) <= 4 else mats[:3]  # (a map may hold hundreds)
+        sets = "; ".join(f"m={x.m:g}, a={x.a:g}, sigma0={x.sigma0:g}" for x in shown)
+        more = f"; and {len(mats) - len(shown)} more" if len(shown) < len(mats) else ""
+        return f"{len(mats)} materials ({sets}{more})"
 
     def _per_position(self, k: int) -> float | np.ndarray:
         if len(self._material_list) == 1:
@@ -922,7 +926,9 @@ class Sample:
         until_stress : float, optional
             Stop before the first increment whose stress would exceed this (stress unit).
         increments : int, optional
-            Apply this many increments (counted from this call).
+            Apply this many more increments, counted from this call (`n_increments` counts
+            them from the sample's first; ``fractalcrush run --increments`` counts from the
+            run's start, so that a resume goes on to the same total).
         until_void_ratio : float, optional
             Stop after the increment at which the void ratio of eq. (10),
             ``e = e0 − Σ (K / σ) Σ_r B_r (d_r / d0)``, falls to this value or below (with
@@ -1067,9 +1073,21 @@ class Sample:
         i, j = self.grid
         n = self.n_increments
         state = f", {n} increments to stress {self.stress:.4g}" if n else ""
+        # What sets this sample apart from the paper's (only what differs is named, so the
+        # paper's scene reads as before).
+        kinds = []
+        if self.strength == "quenched":
+            kinds.append(f"quenched strengths ({self.stepping} stepping)")
+        if self.sampler != "paper":
+            kinds.append(f"{self.sampler} sampler")
+        if self.boundary != "walls":
+            kinds.append(f"{self.boundary} boundary")
+        if self.voids:
+            kinds.append(f"{len(self.voids)} void{'s' if len(self.voids) > 1 else ''}")
+        kind = "".join(f", {k}" for k in kinds)
         return (
             f"<fractalcrush.Sample {i}x{j} grid, {self.n_in_sample} triangles in the sample "
-            f"({self.n_elements} elements), {self._model_repr()}, seed={self.seed}{state}>"
+            f"({self.n_elements} elements), {self._model_repr()}{kind}, seed={self.seed}{state}>"
         )
 
 

@@ -1,0 +1,117 @@
+"""What a person waits for: the main job, ``python -m fractalcrush run`` on the paper's scene with
+its default figures, timed in fresh processes (imports, compression, outputs and figures, as a
+user meets them), the package as it is now beside the package of an earlier commit.
+
+    python benches/main_job.py [--runs 5] [--before REF|none] [-- RUN OPTIONS]
+
+``--before REF`` (default: the commit before the main job was made fast) exports that commit's
+``python/fractalcrush`` with ``git archive`` into a temporary folder and runs it against the
+installed compiled engine (``_core``), so both sides share one engine and differ only in their
+Python (drawing, imports, outputs); ``--before none`` times the current package alone. The two
+are run alternately, so that a machine loaded by other work slows both alike.
+
+Prints, for each side, the median over the runs of the wall time of the whole process and of
+each stage that ``run.json`` records (``timings``: compression, checkpoint, history,
+figures), with the range; then the ratio of the medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import fractalcrush
+
+#: The last commit before the main job's drawing was made fast (Figure 13 with constrained
+#: layout and mathtext, Figure 12 as one polygon per triangle, PNG at zlib level 6).
+DEFAULT_BEFORE = "8006625"
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def export(ref: str, into: Path) -> Path:
+    """``python/fractalcrush`` of commit `ref`, beside a link to the installed engine."""
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", ref, "python/fractalcrush"],
+        check=True,
+        capture_output=True,
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    package = into / "python" / "fractalcrush"
+    engine = next(Path(fractalcrush.__file__).parent.glob("_core*.so"), None)
+    if engine is None:
+        raise SystemExit("the installed fractalcrush has no compiled _core*.so to share")
+    for old in package.glob("_core*.so"):
+        old.unlink()
+    os.symlink(engine, package / engine.name)
+    return into / "python"
+
+
+def one_run(path: Path | None, out: Path, options: list[str]) -> dict:
+    env = dict(os.environ)
+    if path is not None:
+        env["PYTHONPATH"] = str(path) + os.pathsep + env.get("PYTHONPATH", "")
+    cmd = [sys.executable, "-m", "fractalcrush", "run", "--out", str(out), "--force", "--quiet"]
+    start = time.perf_counter()
+    subprocess.run([*cmd, *options], check=True, env=env, cwd=out.parent)
+    wall = time.perf_counter() - start
+    timings = json.loads((out / "run.json").read_text()).get("timings", {})
+    return {"wall_s": wall, **timings}
+
+
+def describe(label: str, runs: list[dict]) -> str:
+    keys = ["wall_s", *[k for k in runs[0] if k != "wall_s"]]
+    cells = []
+    for k in keys:
+        v = [r[k] for r in runs]
+        cells.append(f"{k} {statistics.median(v):.3f} ({min(v):.3f}-{max(v):.3f})")
+    return f"{label:>7}: " + ", ".join(cells)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--runs", type=int, default=5, help="fresh processes per side")
+    p.add_argument("--before", default=DEFAULT_BEFORE, help="commit to compare with, or none")
+    p.add_argument("options", nargs="*", help="options of `fractalcrush run` (after --)")
+    args = p.parse_args()
+    if args.runs < 1:
+        p.error("--runs must be at least 1")
+    work = Path(tempfile.mkdtemp(prefix="fractalcrush-main-job-"))
+    try:
+        sides: dict[str, Path | None] = {"now": None}
+        if args.before != "none":
+            sides = {"before": export(args.before, work / "before"), **sides}
+        results: dict[str, list[dict]] = {k: [] for k in sides}
+        for _ in range(args.runs):
+            for label, path in sides.items():  # alternated: the load falls on both alike
+                results[label].append(one_run(path, work / f"out-{label}", args.options))
+        print(
+            f"python -m fractalcrush run {' '.join(args.options)} (the paper's scene unless "
+            f"the options say otherwise), median of {args.runs} fresh processes (range):"
+        )
+        for label, runs in results.items():
+            print(describe(label, runs))
+        if "before" in results:
+            ratio = {
+                k: statistics.median(r[k] for r in results["before"])
+                / max(statistics.median(r[k] for r in results["now"]), 1e-9)
+                for k in ("wall_s", "figures_s")
+            }
+            print(
+                f"  ratio: wall {ratio['wall_s']:.2f}x, figures {ratio['figures_s']:.2f}x "
+                f"(before {args.before} / now)"
+            )
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
