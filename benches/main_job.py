@@ -10,7 +10,8 @@ installed compiled engine (``_core``), so both sides share one engine and differ
 Python (drawing, imports, outputs); ``--before none`` times the current package alone. The two
 are run alternately, so that a machine loaded by other work slows both alike.
 
-Prints, for each side, the median over the runs of the wall time of the whole process and of
+Prints, for each side, the median over the runs of the wall time and the CPU time (user +
+system: on a loaded machine the wall time counts waits for a core) of the whole process, and of
 each stage that ``run.json`` records (``timings``: compression, checkpoint, history,
 figures), with the range; then the ratio of the medians.
 """
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -44,6 +46,7 @@ def export(ref: str, into: Path) -> Path:
         check=True,
         capture_output=True,
     ).stdout
+    into.mkdir(parents=True)
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     package = into / "python" / "fractalcrush"
     engine = next(Path(fractalcrush.__file__).parent.glob("_core*.so"), None)
@@ -60,11 +63,16 @@ def one_run(path: Path | None, out: Path, options: list[str]) -> dict:
     if path is not None:
         env["PYTHONPATH"] = str(path) + os.pathsep + env.get("PYTHONPATH", "")
     cmd = [sys.executable, "-m", "fractalcrush", "run", "--out", str(out), "--force", "--quiet"]
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run([*cmd, *options], check=True, env=env, cwd=out.parent)
     wall = time.perf_counter() - start
+    now = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # CPU time of the process (user + system): on a machine loaded by other work the wall
+    # time counts the waits for a core, this does not
+    cpu = (now.ru_utime - used.ru_utime) + (now.ru_stime - used.ru_stime)
     timings = json.loads((out / "run.json").read_text()).get("timings", {})
-    return {"wall_s": wall, **timings}
+    return {"wall_s": wall, "cpu_s": cpu, **timings}
 
 
 def describe(label: str, runs: list[dict]) -> str:
@@ -103,11 +111,11 @@ def main() -> None:
             ratio = {
                 k: statistics.median(r[k] for r in results["before"])
                 / max(statistics.median(r[k] for r in results["now"]), 1e-9)
-                for k in ("wall_s", "figures_s")
+                for k in ("wall_s", "cpu_s", "figures_s")
             }
             print(
-                f"  ratio: wall {ratio['wall_s']:.2f}x, figures {ratio['figures_s']:.2f}x "
-                f"(before {args.before} / now)"
+                f"  ratio: wall {ratio['wall_s']:.2f}x, cpu {ratio['cpu_s']:.2f}x, figures "
+                f"{ratio['figures_s']:.2f}x (before {args.before} / now)"
             )
     finally:
         shutil.rmtree(work, ignore_errors=True)

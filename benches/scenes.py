@@ -192,21 +192,12 @@ def melange_figure(kept: dict, path: str) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(15, 7), layout="constrained")
     s, _h = kept["checkerboard of both"]
+    # (fracture_pattern outlines each material's region and keys it in a legend)
     plot.fracture_pattern(s, ax=left, linewidth=0.1)
-    side = s.d0
-    for x, y in zip(*np.nonzero(CHECKER), strict=True):
-        left.add_patch(
-            Rectangle((x * side, y * side), side, side, fill=False, ec="tab:red", lw=1.5)
-        )
-    left.set_title(
-        f"checkerboard, seed 0: {s.n_in_sample:,} triangles; squares outlined in red: "
-        "m = 10, a = 1, the others m = 5, a = 4",
-        fontsize="medium",
-    )
+    left.set_title(f"checkerboard, seed 0: {s.n_in_sample:,} triangles", fontsize="medium")
     for name, (_s, h) in kept.items():
         d, p = h.percent_larger_by_number()
         right.plot(d / h.d0, p, "o-", ms=3, label=f"{name} (seed 0)")

@@ -409,3 +409,31 @@ def test_the_main_job_imports_matplotlib_only_for_what_it_draws(tmp_path):
     assert out["none"] == ["0", "False", "False"]  # no matplotlib at all
     count, pyplot, _ = out["12,13"]
     assert int(count) > 0 and pyplot == "False"  # the figures need no pyplot
+
+
+def test_the_main_job_bench_runs_both_sides_and_prints_medians():
+    bench = os.path.join(os.path.dirname(__file__), "..", "benches", "main_job.py")
+    r = subprocess.run(
+        [
+            sys.executable,
+            bench,
+            "--runs",
+            "1",
+            "--before",
+            "HEAD",
+            "--",
+            "--until-triangles",
+            "800",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("python -m fractalcrush run --until-triangles 800")
+    for side in ("before", "now"):
+        (line,) = [ln for ln in lines if ln.strip().startswith(f"{side}:")]
+        for key in ("wall_s", "cpu_s", "compression_s", "figures_s"):
+            assert key in line
+    assert "ratio: wall" in lines[-1]

@@ -623,8 +623,6 @@ def test_figure12_of_a_melange_keys_each_material(tmp_path):
     s = Sample(grid=(2, 2), m=[5.0] * 4 + [9.0] * 4, a=[4.0] * 4 + [1.0] * 4, seed=3)
     s.compress(until_triangles=2000)
     assert len(s.materials) == 2
-    # position k of material_map is the k-th initial triangle
-    np.testing.assert_array_equal(Sample(grid=(2, 2)).leaves(), s.initial_triangles())
     for drawn in (s, plot.Picture.of(s)):
         fig = plot.figure12(drawn)
         ax = fig.axes[0]
@@ -632,7 +630,16 @@ def test_figure12_of_a_melange_keys_each_material(tmp_path):
         assert len(outlines) == 2
         texts = [t.get_text() for t in ax.get_legend().get_texts()]
         assert texts == ["material 1: m = 5, a = 4", "material 2: m = 9, a = 1"]
+        tints = [c for c in ax.collections if c.get_gid() == "material-tint"]
+        # tinted where the faces are white; a picture's colours are left as the bar says
+        assert len(tints) == (0 if isinstance(drawn, plot.Picture) else 2)
         rendered(fig)
+    # with voids, the positions of material_map still name the right triangles
+    v = Sample(grid=(2, 2), m=[5.0] * 4 + [9.0] * 4, voids=[1, 6], seed=3)
+    verts, which = plot._initial_by_position(v)
+    fresh = Sample(grid=(2, 2))
+    np.testing.assert_allclose(verts, fresh.vertices(fresh.leaves()))
+    assert which.tolist() == [0, -1, 0, 0, 1, 1, -1, 1]
     fig.savefig(tmp_path / "melange.png")
     # one initial triangle each: each outline is that triangle's perimeter, (2 + √2) d0
     s = Sample(grid=(1, 1), m=[5.0, 9.0], seed=0)

@@ -421,7 +421,10 @@ def fracture_pattern(
         voids = sample.vertices(sample.void_elements())
         materials = _material_outlines(sample)
     _voids(voids, ax, void_color, edgecolor, linewidth)
-    _outline_materials(materials, ax)
+    # A light tint of each region where the faces are white (over colours it would change
+    # what the colour bar says): a region enclosed by another is then told apart too.
+    tint = _material_tints(sample) if picture is None and color_by is None else ()
+    _outline_materials(materials, ax, tint)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -573,6 +576,15 @@ def _raster_pattern(picture: Picture, ax, cmap, kwargs):
 MATERIAL_LEGEND_LIMIT = 10
 
 
+def _initial_by_position(sample: Sample) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, material)`` of the initial triangles by position (the order of `leaves` on
+    a new sample, which `material_map` and `voids` follow; voids get material −1)."""
+    elements = np.sort(np.concatenate([sample.initial_triangles(), sample.void_elements()]))
+    which = np.asarray(sample.material_map).astype(np.int64)
+    which[list(sample.voids)] = -1
+    return sample.vertices(elements), which
+
+
 def _material_outlines(sample: Sample) -> tuple:
     """``(label, segments)`` per material of a sample of several (none for one, or beyond
     `MATERIAL_LEGEND_LIMIT`): the edges of its initial triangles that no other initial
@@ -580,35 +592,44 @@ def _material_outlines(sample: Sample) -> tuple:
     mats = sample.materials
     if not 1 < len(mats) <= MATERIAL_LEGEND_LIMIT:
         return ()
-    tri = sample.initial_triangles()
-    verts = sample.vertices(tri)  # (n, 3, 2); position k of material_map is tri[k]
-    which = np.asarray(sample.material_map)
-    voids = set(sample.voids)
+    verts, which = _initial_by_position(sample)
     sigma = len({m.sigma0 for m in mats}) > 1
     out = []
     for k, mat in enumerate(mats):
-        mine = [p for p in np.flatnonzero(which == k) if p not in voids]
-        edges: dict = {}
-        for p in mine:
-            v = verts[p]
-            for a, b in ((0, 1), (1, 2), (2, 0)):
-                # keyed by rounded end points, in either direction (floats of one grid point
-                # computed from two triangles may differ in the last bits)
-                key = tuple(sorted((tuple(np.round(v[a], 9)), tuple(np.round(v[b], 9)))))
-                edges[key] = edges.get(key, 0) + 1
-        segments = np.array([e for e, c in edges.items() if c == 1], dtype=float)
+        edges = verts[which == k][:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2, 2)
+        # An edge is keyed by its end points rounded (one grid point computed from two
+        # triangles may differ in the last bits), in either direction.
+        key = np.round(edges, 9).reshape(-1, 4)
+        swap = (key[:, 0] > key[:, 2]) | ((key[:, 0] == key[:, 2]) & (key[:, 1] > key[:, 3]))
+        key[swap] = key[swap][:, [2, 3, 0, 1]]
+        _, first, count = np.unique(key, axis=0, return_index=True, return_counts=True)
         label = f"material {k + 1}: m = {mat.m:g}, a = {mat.a:g}" + (
             f", σ0 = {mat.sigma0:g}" if sigma else ""
         )
-        out.append((label, segments.reshape(-1, 2, 2)))
+        out.append((label, edges[first[count == 1]]))
     return tuple(out)
 
 
-def _outline_materials(materials: tuple, ax) -> None:
-    """Each material's region outlined in its own colour, with a legend below the axes. Where
-    two regions meet their outlines are dashed in turn, so both colours show."""
-    from matplotlib.collections import LineCollection
-    from matplotlib.lines import Line2D
+def _material_tints(sample: Sample) -> tuple:
+    """Vertices of each material's initial triangles (voids excluded), as `_material_outlines`
+    orders the materials (none for one material, or beyond `MATERIAL_LEGEND_LIMIT`)."""
+    mats = sample.materials
+    if not 1 < len(mats) <= MATERIAL_LEGEND_LIMIT:
+        return ()
+    verts, which = _initial_by_position(sample)
+    return tuple(verts[which == k] for k in range(len(mats)))
+
+
+#: Opacity of the tint of each material's region (`_material_tints`).
+_TINT_ALPHA = 0.16
+
+
+def _outline_materials(materials: tuple, ax, tints: tuple = ()) -> None:
+    """Each material's region outlined in its own colour (and tinted with it, when `tints`
+    are given), with a legend below the axes. Where two regions meet their outlines are
+    dashed in turn, so both colours show."""
+    from matplotlib.collections import LineCollection, PolyCollection
+    from matplotlib.patches import Patch
 
     if not materials:
         return
@@ -620,6 +641,17 @@ def _outline_materials(materials: tuple, ax) -> None:
     handles = []
     for k, (label, segments) in enumerate(materials):
         color = colors[k % len(colors)]
+        if tints:
+            ax.add_collection(
+                PolyCollection(
+                    tints[k],
+                    facecolors=[(*color, _TINT_ALPHA)],
+                    edgecolors="none",
+                    gid="material-tint",
+                    zorder=3,
+                ),
+                autolim=False,
+            )
         ax.add_collection(
             LineCollection(
                 segments,
@@ -632,7 +664,8 @@ def _outline_materials(materials: tuple, ax) -> None:
             ),
             autolim=False,
         )
-        handles.append(Line2D([], [], color=color, lw=2.2, label=label))
+        face = (*color, _TINT_ALPHA) if tints else "none"
+        handles.append(Patch(facecolor=face, edgecolor=color, lw=2.2, label=label))
     ax.legend(
         handles=handles,
         loc="upper center",
