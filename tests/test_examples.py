@@ -1,0 +1,167 @@
+"""Every example a user reads runs as written: the code blocks of README.md and of the docs
+pages (docs/**/*.md), and the scripts of examples/.
+
+- ```python blocks are saved as a script and run by a fresh interpreter (``python FILE``), as a
+  user who copies one into a file would run it: a sweep without a main guard is exercised as
+  such. The blocks of one page run in order in one temporary folder (a page that makes a run
+  and then reloads it reads what its earlier block wrote), each in its own process.
+- ```toml blocks are scene files: each is run by ``fractalcrush run --scene`` with a small
+  ``--until-triangles`` (the command line wins over the scene), so that the scene is read,
+  checked and run in full at a fraction of its size.
+- ```console blocks (``$ `` marks a command) and ```sh blocks are run line by line with bash,
+  ``python -m fractalcrush`` / ``fractalcrush`` by this interpreter, except:
+  the set-up commands in `SETUP` (installing, making a venv, cloning, running this test suite:
+  tests/run has done them before this test runs), and a line that carries the visible
+  opt-out comment `OPT_OUT` (a command that needs a cluster or installs a package).
+- The MyST notebook pages (``{code-cell}`` blocks, the tutorial) are executed by the docs
+  build (docs/build, called by tests/run), not here.
+
+A block fails the test with the page, the line of the block and its stderr.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PAGES = sorted(
+    [ROOT / "README.md"]
+    + [p for p in (ROOT / "docs").rglob("*.md") if "_build" not in p.relative_to(ROOT).parts]
+)
+EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
+RUNNABLE = {"python", "toml", "console", "sh", "bash", "shell"}
+
+#: The visible comment that keeps a console line out of this test.
+OPT_OUT = "(not run by tests/test_examples.py"
+#: Commands that set up the package or run this very suite: done by tests/run before this test.
+SETUP = re.compile(
+    r"^\s*(pip |python3? -m pip |python3? -m venv |source |\. |git |cd |bash tests/run"
+    r"|bash \.ci/|cargo |maturin )"
+)
+#: A scene block is run to this many triangles instead of its own target.
+SCENE_TRIANGLES = 3000
+#: Per block; the whole test takes well under a minute on one core.
+TIMEOUT_S = 120
+
+FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```\s*$", re.S | re.M)
+
+
+def blocks(page: Path) -> list[tuple[str, int, str]]:
+    """(language, line of the opening fence, text) of every fenced block of `page`."""
+    text = page.read_text()
+    return [
+        (m.group(1).strip(), text.count("\n", 0, m.start()) + 1, m.group(2))
+        for m in FENCE.finditer(text)
+    ]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["MPLBACKEND"] = "Agg"  # no display; figures are saved, not shown
+    env.pop("PYTHONPATH", None)  # the installed package, not the source tree
+    return env
+
+
+def _run(cmd: list[str] | str, cwd: Path, where: str, shell: bool = False) -> None:
+    done = subprocess.run(
+        cmd,
+        cwd=cwd,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        shell=shell,
+        executable="/bin/bash" if shell else None,
+        stdin=subprocess.DEVNULL,
+    )
+    assert done.returncode == 0, (
+        f"{where} failed (exit {done.returncode}):\n{done.stdout[-2000:]}\n{done.stderr[-4000:]}"
+    )
+
+
+def _commands(lang: str, text: str) -> list[str]:
+    """The commands of a console (``$ ``-prefixed lines) or sh block that this test runs."""
+    if lang == "console":
+        lines = [ln[2:] for ln in text.splitlines() if ln.startswith("$ ")]
+    else:
+        lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    python = shlex.quote(sys.executable)
+    return [
+        re.sub(r"^(python3? -m fractalcrush|fractalcrush)\b", f"{python} -m fractalcrush", ln)
+        for ln in lines
+        if OPT_OUT not in ln and not SETUP.match(ln)
+    ]
+
+
+def run_page(page: Path, folder: Path) -> int:
+    """Run every block of `page` in `folder`, in order; the number of blocks run."""
+    ran = 0
+    for lang, line, text in blocks(page):
+        where = f"{page.relative_to(ROOT)}:{line} ({lang} block)"
+        if lang == "python":
+            script = folder / f"block_{line}.py"
+            script.write_text(text)
+            _run([sys.executable, script.name], folder, where)
+        elif lang == "toml":
+            scene = folder / f"scene_{line}.toml"
+            scene.write_text(text)
+            out = f"scene-out-{line}"
+            cmd = [sys.executable, "-m", "fractalcrush", "run", "--scene", scene.name]
+            _run(cmd + ["--until-triangles", str(SCENE_TRIANGLES), "--out", out, "--quiet"],
+                 folder, where)  # fmt: skip
+            assert (folder / out / "run.json").exists(), f"{where} wrote no run.json"
+        elif lang in RUNNABLE:
+            commands = _commands(lang, text)
+            for cmd in commands:
+                _run(cmd, folder, f"{where}: {cmd}", shell=True)
+            ran += bool(commands)
+            continue
+        else:
+            continue
+        ran += 1
+    return ran
+
+
+def test_pages_are_found():
+    """The examples are where this test looks (a moved docs folder must not empty it)."""
+    names = {p.relative_to(ROOT).as_posix() for p in PAGES}
+    assert {"README.md", "docs/getting-started.md", "docs/howto/reload.md"} <= names
+    assert len(EXAMPLES) >= 3
+
+
+@pytest.mark.parametrize(
+    "page",
+    [p for p in PAGES if any(lang in RUNNABLE for lang, _, _ in blocks(p))],
+    ids=lambda p: p.relative_to(ROOT).as_posix(),
+)
+def test_page_blocks_run(page: Path, tmp_path: Path):
+    assert run_page(page, tmp_path) >= 1, f"{page} has code blocks but none of them ran"
+
+
+@pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
+def test_example_script_runs(script: Path, tmp_path: Path):
+    _run([sys.executable, str(script)], tmp_path, f"examples/{script.name}")
+
+
+def test_commands_are_chosen_as_documented():
+    """The selection rules above, on a made-up block: set-up and opted-out lines are left out,
+    the package's commands run by this interpreter."""
+    text = (
+        "$ pip install .\n"
+        "$ python -m fractalcrush run --quiet\n"
+        "output line\n"
+        "$ fractalcrush sweep s.toml  # (not run by tests/test_examples.py: a cluster)\n"
+        "$ fractalcrush plot out\n"
+    )
+    python = shlex.quote(sys.executable)
+    assert _commands("console", text) == [
+        f"{python} -m fractalcrush run --quiet",
+        f"{python} -m fractalcrush plot out",
+    ]
