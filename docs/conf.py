@@ -15,7 +15,6 @@ version = release
 
 extensions = [
     "sphinx.ext.autodoc",
-    "sphinx.ext.mathjax",
     "numpydoc",
     "myst_nb",
 ]
@@ -52,7 +51,7 @@ numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
 # -- MyST and myst-nb ----------------------------------------------------------------------------
-myst_enable_extensions = ["dollarmath", "colon_fence", "deflist"]
+myst_enable_extensions = ["colon_fence", "deflist"]
 myst_heading_anchors = 3
 # The tutorial runs on every build, and a failing cell fails the build.
 nb_execution_mode = "force"
@@ -73,5 +72,18 @@ html_theme_options = {
     "footer_end": ["sphinx-version"],
     "secondary_sidebar_items": ["page-toc"],
 }
-html_sidebars = {"index": []}
+# Pages without sub-pages need no section navigation: the article takes the width.
+html_sidebars = {
+    page: []
+    for page in ("index", "getting-started", "tutorial", "guide", "outputs", "model", "paper")
+    + ("accuracy", "scenes", "studies", "performance")
+}
 html_static_path: list[str] = []
+
+
+# -- `name` in a docstring -----------------------------------------------------------------------
+# The docstrings name objects in single backticks (numpy's habit). As on numpy's pages, such a
+# name becomes a link when it names a documented object (`Sample.compress`, `History`) and stays
+# emphasised text when it does not (a parameter, `leaves`): autosummary's "autolink" role, which
+# numpydoc loads.
+default_role = "autolink"

@@ -13,6 +13,8 @@ pages (docs/**/*.md), and the scripts of examples/.
   the set-up commands in `SETUP` (installing, making a venv, cloning, running this test suite:
   tests/run has done them before this test runs), and a line that carries the visible
   opt-out comment `OPT_OUT` (a command that needs a cluster or installs a package).
+- A ```text block that follows a python block with nothing but "prints" between them is that
+  block's output: what the script prints must be exactly it.
 - The MyST notebook pages (``{code-cell}`` blocks, the tutorial) are executed by the docs
   build (docs/build, called by tests/run), not here.
 
@@ -53,13 +55,16 @@ TIMEOUT_S = 120
 FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```\s*$", re.S | re.M)
 
 
-def blocks(page: Path) -> list[tuple[str, int, str]]:
-    """(language, line of the opening fence, text) of every fenced block of `page`."""
+def blocks(page: Path) -> list[tuple[str, int, str, str]]:
+    """(language, line of the opening fence, text, the text before it since the previous
+    block) of every fenced block of `page`."""
     text = page.read_text()
-    return [
-        (m.group(1).strip(), text.count("\n", 0, m.start()) + 1, m.group(2))
-        for m in FENCE.finditer(text)
-    ]
+    found, end = [], 0
+    for m in FENCE.finditer(text):
+        line = text.count("\n", 0, m.start()) + 1
+        found.append((m.group(1).strip(), line, m.group(2), text[end : m.start()]))
+        end = m.end()
+    return found
 
 
 def _env() -> dict:
@@ -69,7 +74,7 @@ def _env() -> dict:
     return env
 
 
-def _run(cmd: list[str] | str, cwd: Path, where: str, shell: bool = False) -> None:
+def _run(cmd: list[str] | str, cwd: Path, where: str, shell: bool = False) -> str:
     done = subprocess.run(
         cmd,
         cwd=cwd,
@@ -84,6 +89,7 @@ def _run(cmd: list[str] | str, cwd: Path, where: str, shell: bool = False) -> No
     assert done.returncode == 0, (
         f"{where} failed (exit {done.returncode}):\n{done.stdout[-2000:]}\n{done.stderr[-4000:]}"
     )
+    return done.stdout
 
 
 def _commands(lang: str, text: str) -> list[str]:
@@ -102,13 +108,18 @@ def _commands(lang: str, text: str) -> list[str]:
 
 def run_page(page: Path, folder: Path) -> int:
     """Run every block of `page` in `folder`, in order; the number of blocks run."""
-    ran = 0
-    for lang, line, text in blocks(page):
+    ran, printed = 0, None
+    for lang, line, text, before in blocks(page):
         where = f"{page.relative_to(ROOT)}:{line} ({lang} block)"
+        if lang == "text" and printed is not None and before.strip() in ("", "prints"):
+            assert printed.rstrip() == text.rstrip(), (
+                f"{where}: the block before printed\n{printed}"
+            )
+        printed = None
         if lang == "python":
             script = folder / f"block_{line}.py"
             script.write_text(text)
-            _run([sys.executable, script.name], folder, where)
+            printed = _run([sys.executable, script.name], folder, where)
         elif lang == "toml":
             scene = folder / f"scene_{line}.toml"
             scene.write_text(text)
@@ -138,7 +149,7 @@ def test_pages_are_found():
 
 @pytest.mark.parametrize(
     "page",
-    [p for p in PAGES if any(lang in RUNNABLE for lang, _, _ in blocks(p))],
+    [p for p in PAGES if any(b[0] in RUNNABLE for b in blocks(p))],
     ids=lambda p: p.relative_to(ROOT).as_posix(),
 )
 def test_page_blocks_run(page: Path, tmp_path: Path):
