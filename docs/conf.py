@@ -84,6 +84,32 @@ html_static_path: list[str] = []
 # -- `name` in a docstring -----------------------------------------------------------------------
 # The docstrings name objects in single backticks (numpy's habit). As on numpy's pages, such a
 # name becomes a link when it names a documented object (`Sample.compress`, `History`) and stays
-# emphasised text when it does not (a parameter, `leaves`): autosummary's "autolink" role, which
-# numpydoc loads.
-default_role = "autolink"
+# emphasised text when it does not (a parameter, `leaves`, a module constant): not every name in
+# backticks is an object, so such a name is no broken reference. (autosummary's "autolink" role
+# decides by importing the name, and then warns for an importable name that has no page.)
+default_role = "obj_or_text"
+
+
+def _obj_or_text(name, rawtext, text, lineno, inliner, options=None, content=None):
+    from docutils import nodes
+    from sphinx.addnodes import pending_xref
+
+    env = inliner.document.settings.env
+    node = pending_xref(rawtext, refdomain="py", reftype="obj", reftarget=text, obj_or_text=True)
+    node["py:module"] = env.ref_context.get("py:module")
+    node["py:class"] = env.ref_context.get("py:class")
+    node += nodes.literal(rawtext, text, classes=["xref", "py", "py-obj"])
+    return [node], []
+
+
+def _unresolved_as_text(app, env, node, contnode):
+    from docutils import nodes
+
+    if node.get("obj_or_text"):
+        return nodes.emphasis(node.astext(), node.astext())
+    return None
+
+
+def setup(app):
+    app.add_role("obj_or_text", _obj_or_text)
+    app.connect("missing-reference", _unresolved_as_text)

@@ -18,7 +18,8 @@ pages (docs/**/*.md), and the scripts of examples/.
 - The MyST notebook pages (``{code-cell}`` blocks, the tutorial) are executed by the docs
   build (docs/build, called by tests/run), not here.
 
-A block fails the test with the page, the line of the block and its stderr.
+A block fails the test with the page, the line of the block and its stderr. The pages and
+scripts run side by side, one per core.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import re
 import shlex
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -49,7 +51,7 @@ SETUP = re.compile(
 )
 #: A scene block is run to this many triangles instead of its own target.
 SCENE_TRIANGLES = 3000
-#: Per block; the whole test takes well under a minute on one core.
+#: Per block (a block's own run takes seconds).
 TIMEOUT_S = 120
 
 FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```\s*$", re.S | re.M)
@@ -147,18 +149,38 @@ def test_pages_are_found():
     assert len(EXAMPLES) >= 3
 
 
-@pytest.mark.parametrize(
-    "page",
-    [p for p in PAGES if any(b[0] in RUNNABLE for b in blocks(p))],
-    ids=lambda p: p.relative_to(ROOT).as_posix(),
-)
-def test_page_blocks_run(page: Path, tmp_path: Path):
-    assert run_page(page, tmp_path) >= 1, f"{page} has code blocks but none of them ran"
+CODE_PAGES = [p for p in PAGES if any(b[0] in RUNNABLE for b in blocks(p))]
+
+
+def _run_script(script: Path, folder: Path) -> int:
+    _run([sys.executable, str(script)], folder, f"examples/{script.name}")
+    return 1
+
+
+@pytest.fixture(scope="module")
+def started(tmp_path_factory):
+    """Every page and script, started at once on a pool of one thread per core (each drives
+    its own subprocesses, which are independent), so that the whole takes about the time of
+    its CPU work divided by the cores; each test below waits for its own."""
+    workers = max(1, min(os.cpu_count() or 1, 4))
+    with ThreadPoolExecutor(workers) as pool:
+        jobs = {p: pool.submit(run_page, p, tmp_path_factory.mktemp("page")) for p in CODE_PAGES}
+        for s in EXAMPLES:
+            jobs[s] = pool.submit(_run_script, s, tmp_path_factory.mktemp("example"))
+        yield jobs
+        for job in jobs.values():
+            job.cancel()
+
+
+@pytest.mark.parametrize("page", CODE_PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_page_blocks_run(page: Path, started):
+    ran = started[page].result()
+    assert ran >= 1, f"{page} has code blocks but none of them ran"
 
 
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
-def test_example_script_runs(script: Path, tmp_path: Path):
-    _run([sys.executable, str(script)], tmp_path, f"examples/{script.name}")
+def test_example_script_runs(script: Path, started):
+    started[script].result()
 
 
 def test_commands_are_chosen_as_documented():
