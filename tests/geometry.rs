@@ -348,3 +348,46 @@ fn long_random_runs_agree_with_geometry() {
         run_case(grid, 1000 + n as u64, 3000, 0.3, 500);
     }
 }
+
+#[path = "../benches/common/pointers.rs"]
+mod pointers;
+
+/// The neighbour-pointer yardstick of the benches (`benches/common/pointers.rs`) counts what
+/// the engine counts: the same split sequence on both, every element's co-ordination equal
+/// after every split's neighbourhood and, in full, every 500 splits; geometry checks the
+/// engine's at the end. Uniform and strongly graded (newest-leaf) sequences.
+#[test]
+fn the_pointer_yardstick_counts_what_the_engine_counts() {
+    for (n, &grid) in GRIDS.iter().enumerate() {
+        for chain in [0.0, 0.6] {
+            let mut sample = Sample::new(grid.0, grid.1).unwrap();
+            let mut yard = pointers::Pointers::new(sample.tree());
+            let mut rng = ChaCha8Rng::seed_from_u64(77 + n as u64);
+            let mut leaves = sample.tree().leaves().unwrap();
+            for s in 0..6000 {
+                let pos = if rng.random::<f64>() < chain {
+                    leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
+                } else {
+                    rng.random_range(0..leaves.len())
+                };
+                let t = leaves.swap_remove(pos);
+                let split = sample.split(t).unwrap();
+                assert_eq!(yard.split(t), split.children);
+                let tree = sample.tree();
+                let (a, b) = split.children;
+                for e in [a, b].into_iter().chain(split.affected) {
+                    assert_eq!(yard.coordination[e as usize], tree.coordination_of(e));
+                }
+                leaves.extend([a, b]);
+                if s % 500 == 0 {
+                    assert_eq!(yard.coordination, tree.coordination().unwrap(), "{grid:?}");
+                }
+            }
+            assert_eq!(yard.coordination, sample.tree().coordination().unwrap());
+            // and built afresh from the final tree, the pointers give the same numbers
+            let fresh = pointers::Pointers::new(sample.tree());
+            assert_eq!(fresh.coordination, yard.coordination);
+            check_against_geometry(&mut sample);
+        }
+    }
+}
