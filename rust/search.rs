@@ -15,7 +15,8 @@
 //! `digit_buffer` holds the digits read so far, last digit first.
 
 use crate::tree::{
-    Tree, BOUNDARY, EDGE_H as H, EDGE_LA as LA, EDGE_LB as LB, IN_SAMPLE, MASTER, SPLIT,
+    Arrays, Tree, BOUNDARY, EDGE_H as H, EDGE_LA as LA, EDGE_LB as LB, HINT_FAR, HINT_SIDE,
+    IN_SAMPLE, MASTER, SPLIT,
 };
 
 /// Reusable buffers of the search, so that a query allocates nothing once warm.
@@ -23,6 +24,8 @@ use crate::tree::{
 pub struct Scratch {
     pub digits: Vec<u8>,
     pub chain: Ancestors,
+    /// The stack of [`count_across`]'s walks along an edge.
+    pub descent: Vec<(u32, u8)>,
 }
 
 /// Co-ordination number of in-sample leaf `t` by the search: neighbours (IN_SAMPLE or BOUNDARY
@@ -157,33 +160,36 @@ pub fn coordination_of_child(
     count + u32::from(base_or_left)
 }
 
-/// [`affected_triangle`] for the triangle whose walk is `walk` (started at it), reading its
-/// ancestors from the shared walk.
-pub fn affected_from(tree: &Tree, walk: &mut Ancestors, digit_buffer: &mut Vec<u8>) -> Option<u32> {
-    digit_buffer.clear();
-    let t = walk.get(tree, 0).0;
-    let depth = tree.depth(t) as usize; // digits; position depth − 1 is the master
-    let mut pair_index = 1u8;
-    let mut pair_found = false;
-    let mut q = 0;
-    while q < depth - 1 && !pair_found {
-        let z_i = walk.get(tree, q).1;
-        if pair_index == 0 && z_i == digit_buffer[digit_buffer.len() - 1] {
-            pair_found = true;
+/// Resolve a hypotenuse hint ([`Tree::hyp_hint`]) down to `depth` digits for the triangle
+/// whose walk is `walk` (started at it, `depth` no deeper than it): STEPS 6–11 of the
+/// affected-triangle routine, following the complement of the triangle's digits, but only from
+/// the hint down, so that only the digits below the hint's depth are read from the walk (none
+/// when the hint is current). Returns the element of `depth` digits on that path, or the leaf
+/// (larger) where the path ends, or the hint's sentinel.
+pub fn resolve_hint(tree: &Tree, walk: &mut Ancestors, hint: u32, depth: u32) -> u32 {
+    if !real(hint) {
+        return hint;
+    }
+    let own = tree.depth(walk.get(tree, 0).0);
+    let mut y = hint;
+    loop {
+        let dy = tree.depth(y);
+        if dy >= depth || tree.flag(y) != SPLIT {
+            return y;
         }
-        digit_buffer.push(z_i);
-        pair_index = 1 - pair_index;
-        q += 1;
+        // the digit of the string at depth dy + 1 (the walk's entry 0 is at `own`)
+        let z = walk.get(tree, (own - dy - 1) as usize).1;
+        y = tree.child0(y) + u32::from(1 - z);
     }
-    if !pair_found {
-        return None;
-    }
-    let i = if q == depth - 1 {
-        MASTER
-    } else {
-        walk.get(tree, q).0
-    };
-    descend_complement(tree, i, digit_buffer)
+}
+
+/// The affected triangle of the split of the triangle whose walk is `walk` (started at it),
+/// from its hypotenuse hint: the hint resolved to the triangle's size, and the answer of
+/// [`affected_triangle`] (the tests compare the two after random splits).
+pub fn affected_by_hint(tree: &Tree, walk: &mut Ancestors) -> (u32, Option<u32>) {
+    let t = walk.get(tree, 0).0;
+    let y = resolve_hint(tree, walk, tree.hyp_hint(t), tree.depth(t));
+    (y, (real(y) && tree.flag(y) == IN_SAMPLE).then_some(y))
 }
 
 /// STEPS 6–11 of the affected-triangle routine: from `i`, follow the complement of every
@@ -381,9 +387,94 @@ pub fn affected_triangle(tree: &Tree, t: u32, digit_buffer: &mut Vec<u8>) -> Opt
 }
 
 /// Beyond the master's hypotenuse: nothing.
-const FAR: u32 = u32::MAX;
+const FAR: u32 = HINT_FAR;
 /// The master's legs, `y = 0` and `x = 0`: the sample's base and left sides.
-const SIDE: u32 = u32::MAX - 1;
+const SIDE: u32 = HINT_SIDE;
+
+/// An element, not one of the sentinels [`FAR`] and [`SIDE`].
+#[inline]
+fn real(x: u32) -> bool {
+    x != FAR && x != SIDE
+}
+
+/// The elements across the edges (H, LA, LB) of the children of split element `t` (digit 0,
+/// then 1), from those across `t`'s own (`across`): each element of `t`'s size across an edge
+/// that is split gives its child on that edge; a larger leaf (or `t`'s size and a leaf) stays
+/// what the children meet there. Digit 0 is `(M; B, R)`: H = the parent's RB, LA = MB (half
+/// of AB), LB = MR (the median); digit 1 is `(M; R, A)`: H = the parent's RA, LA = MR, LB = MA.
+#[inline]
+pub fn children_across<A: Arrays + ?Sized>(tree: &A, t: u32, across: [u32; 3]) -> [[u32; 3]; 2] {
+    let depth = tree.depth(t);
+    let child = |x: u32, second: bool| {
+        if real(x) && tree.flag(x) == SPLIT && tree.depth(x) == depth {
+            tree.child0(x) + u32::from(second)
+        } else {
+            x
+        }
+    };
+    let c0 = tree.child0(t);
+    let [h, la, lb] = across;
+    [
+        [child(lb, true), child(h, true), c0 + 1],
+        [child(la, false), c0, child(h, false)],
+    ]
+}
+
+/// Co-ordination of the in-sample leaf whose edges have `across` (as [`children_across`]
+/// gives them): the IN_SAMPLE leaves (and, with `walls`, BOUNDARY leaves and one for an edge
+/// on the base or left side, condition (14)) along its three edges. Across H is the other
+/// element's H, across LA its LB, across LB its LA.
+#[inline]
+pub fn count_across<A: Arrays + ?Sized>(
+    tree: &A,
+    across: [u32; 3],
+    walls: bool,
+    descent: &mut Vec<(u32, u8)>,
+) -> u32 {
+    let mut c = u32::from(walls && across.contains(&SIDE));
+    for (x, edge) in across.into_iter().zip([H, LB, LA]) {
+        c += count_along(tree, x, edge, walls, descent);
+    }
+    c
+}
+
+/// IN_SAMPLE (and, with `walls`, BOUNDARY) leaves of `x`'s subtree, or `x` itself, a leaf,
+/// that reach its edge `edge`.
+fn count_along<A: Arrays + ?Sized>(
+    tree: &A,
+    x: u32,
+    edge: u8,
+    walls: bool,
+    descent: &mut Vec<(u32, u8)>,
+) -> u32 {
+    if !real(x) {
+        return 0;
+    }
+    let counted = |flag: u8| u32::from(flag == IN_SAMPLE || (walls && flag == BOUNDARY));
+    let flag = tree.flag(x);
+    if flag != SPLIT {
+        return counted(flag);
+    }
+    descent.clear();
+    descent.push((x, edge));
+    let mut count = 0;
+    while let Some((m, e)) = descent.pop() {
+        let flag = tree.flag(m);
+        if flag != SPLIT {
+            count += counted(flag);
+            continue;
+        }
+        let c0 = tree.child0(m);
+        match e {
+            // both children have half of the hypotenuse as a leg
+            H => descent.extend([(c0, LA), (c0 + 1, LB)]),
+            // a leg is the hypotenuse of one child
+            LA => descent.push((c0 + 1, H)),
+            _ => descent.push((c0, H)),
+        }
+    }
+    count
+}
 
 /// Every in-sample leaf's co-ordination number in one walk down the tree, at a cost
 /// proportional to the number of elements and contacts rather than to triangles × depth: the
@@ -392,13 +483,10 @@ const SIDE: u32 = u32::MAX - 1;
 ///
 /// Each element carries, for each of its edges, the element of the same size across it in
 /// the uniform triangulation of its level, or the larger leaf that covers that place, or one
-/// of the master's sides. Children inherit them from their parent by the geometry of the split
-/// (digit 0 is `(M; B, R)`, digit 1 is `(M; R, A)`, `M` the midpoint of `AB`): a child's
-/// hypotenuse is a leg of its parent, its legs are the median `MR` (shared with its sibling)
-/// and half of its parent's hypotenuse, and legs always meet legs of the other kind (`RA` of
-/// one triangle lies on `RB` of the other). A leaf then counts the IN_SAMPLE and BOUNDARY leaves
-/// along each edge: the larger leaf across it, or the leaves of the same-size element's subtree
-/// that reach the edge, plus one for an edge on the base or left side (condition (14)).
+/// of the master's sides ([`children_across`]). A leaf then counts the IN_SAMPLE and BOUNDARY
+/// leaves along each edge: the larger leaf across it, or the leaves of the same-size element's
+/// subtree that reach the edge, plus one for an edge on the base or left side
+/// ([`count_across`]). What is across the hypotenuse is the element's exact hypotenuse hint.
 ///
 /// [`Contacts::inside`] counts only the IN_SAMPLE leaves inside the sample, and nothing for
 /// its sides: the part of a wrap-around boundary's co-ordination that does not cross a side
@@ -415,7 +503,7 @@ pub struct Contacts {
 impl Default for Contacts {
     fn default() -> Contacts {
         Contacts {
-            stack: vec![(MASTER, [FAR, SIDE, SIDE])],
+            stack: vec![Contacts::ROOT],
             descent: Vec::new(),
             walls: true,
         }
@@ -423,6 +511,20 @@ impl Default for Contacts {
 }
 
 impl Contacts {
+    /// The walk of the subtree of `t` only, whose edges have `across` (as
+    /// [`children_across`] gives them), counting as `walls` says ([`Contacts::inside`]).
+    pub fn subtree(t: u32, across: [u32; 3], walls: bool) -> Contacts {
+        Contacts {
+            stack: vec![(t, across)],
+            descent: Vec::new(),
+            walls,
+        }
+    }
+
+    /// The walk starts at the master, whose hypotenuse faces nothing and whose legs are the
+    /// base and left sides.
+    pub const ROOT: (u32, [u32; 3]) = (MASTER, [FAR, SIDE, SIDE]);
+
     /// In-sample neighbours only, nothing for the sides.
     pub fn inside() -> Contacts {
         Contacts {
@@ -431,74 +533,37 @@ impl Contacts {
         }
     }
 
-    /// Walk on, appending `(leaf, co-ordination)` for in-sample leaves, until `out` holds
-    /// `max` pairs; returns false once every element was visited.
-    pub fn next_block(&mut self, tree: &Tree, out: &mut Vec<(u32, u32)>, max: usize) -> bool {
+    /// Walk on, appending `(element, co-ordination, hypotenuse hint)` for in-sample leaves
+    /// and split elements (co-ordination 0), until `out` holds `max` entries; returns false
+    /// once every element was visited.
+    pub fn next_block<A: Arrays + ?Sized>(
+        &mut self,
+        tree: &A,
+        out: &mut Vec<(u32, u32, u32)>,
+        max: usize,
+    ) -> bool {
         while let Some((t, across)) = self.stack.pop() {
             match tree.flag(t) {
                 SPLIT => {
-                    let depth = tree.depth(t);
-                    // The same-size element across an edge splits into the child on that
-                    // edge; a larger leaf stays what its children meet there.
-                    let child = |x: u32, second: bool| {
-                        if x < SIDE && tree.flag(x) == SPLIT && tree.depth(x) == depth {
-                            tree.child0(x) + u32::from(second)
-                        } else {
-                            x
-                        }
-                    };
+                    if t != MASTER {
+                        out.push((t, 0, across[0]));
+                    }
+                    let [zero, one] = children_across(tree, t, across);
                     let c0 = tree.child0(t);
-                    let [h, la, lb] = across;
-                    // child 1 (M; R, A): H = parent's RA, LA = MR, LB = MA (half of AB)
-                    self.stack
-                        .push((c0 + 1, [child(la, false), c0, child(h, false)]));
-                    // child 0 (M; B, R): H = parent's RB, LA = MB (half of AB), LB = MR
-                    self.stack
-                        .push((c0, [child(lb, true), child(h, true), c0 + 1]));
+                    self.stack.push((c0 + 1, one));
+                    self.stack.push((c0, zero));
                 }
                 IN_SAMPLE => {
-                    let depth = tree.depth(t);
-                    let mut c = u32::from(self.walls && across.contains(&SIDE));
-                    for (x, edge) in across.into_iter().zip([H, LB, LA]) {
-                        c += self.count_along(tree, x, edge, depth);
-                    }
-                    out.push((t, c));
-                    if out.len() >= max {
-                        return true;
-                    }
+                    let c = count_across(tree, across, self.walls, &mut self.descent);
+                    out.push((t, c, across[0]));
                 }
                 _ => {}
             }
+            if out.len() >= max {
+                return true;
+            }
         }
         false
-    }
-
-    /// IN_SAMPLE and BOUNDARY leaves of `x`'s subtree (or `x` itself, a leaf) that reach its
-    /// edge `edge` (the edge shared with a triangle of `depth` digits).
-    fn count_along(&mut self, tree: &Tree, x: u32, edge: u8, depth: u32) -> u32 {
-        if x >= SIDE {
-            return 0;
-        }
-        debug_assert!(tree.depth(x) <= depth);
-        self.descent.clear();
-        self.descent.push((x, edge));
-        let mut count = 0;
-        while let Some((m, e)) = self.descent.pop() {
-            if tree.flag(m) != SPLIT {
-                let flag = tree.flag(m);
-                count += u32::from(flag == IN_SAMPLE || (self.walls && flag == BOUNDARY));
-                continue;
-            }
-            let c0 = tree.child0(m);
-            match e {
-                // both children have half of the hypotenuse as a leg
-                H => self.descent.extend([(c0, LA), (c0 + 1, LB)]),
-                // a leg is the hypotenuse of one child
-                LA => self.descent.push((c0 + 1, H)),
-                _ => self.descent.push((c0, H)),
-            }
-        }
-        count
     }
 }
 

@@ -8,7 +8,7 @@
 
 use crate::error::{push_grow, try_grow, Result};
 use crate::search::{self, Scratch};
-use crate::tree::{Scene, Tree, IN_SAMPLE};
+use crate::tree::{Arrays, Scene, Shared, Tree, IN_SAMPLE, SPLIT};
 use crate::wrap::{Boundary, Wrap, WrapScratch};
 
 /// What one split did.
@@ -111,7 +111,12 @@ impl Sample {
             Some(_) => search::Contacts::inside(),
             None => search::Contacts::default(),
         };
-        blocks(&self.tree, walk, &mut |t, c| out[t as usize] = c)?;
+        let tree = &self.tree;
+        blocks(tree, walk, &mut |t, c, _| {
+            if tree.flag(t) == IN_SAMPLE {
+                out[t as usize] = c
+            }
+        })?;
         if let Some(wrap) = &self.wrap {
             wrap.fill(&self.tree, &mut |t| out[t as usize] += 1)?;
         }
@@ -139,9 +144,14 @@ impl Sample {
     }
 
     /// Fracture in-sample leaf `t`: append its two children (digit 0, then 1), give them their
-    /// co-ordination numbers by the search, and add one to the co-ordination of the triangle on
-    /// `t`'s hypotenuse that is at least as large, if it is in the sample (paper, "Calculating
-    /// the probabilities"). The three searches share one walk of `t`'s ancestors.
+    /// co-ordination numbers, and add one to the co-ordination of the triangle on `t`'s
+    /// hypotenuse that is at least as large, if it is in the sample (paper, "Calculating the
+    /// probabilities"). The answers are the paper's search's and its affected-triangle
+    /// routine's (the tests check them after random splits, and debug builds at every split),
+    /// found without them: what is across `t`'s edges comes from the hypotenuse hints
+    /// (`Sample::neighbourhood`), and each child counts the leaves along its edges
+    /// ([`search::count_across`], the walk a load uses), so a split reads `t`'s ancestors
+    /// only as far as a hint is out of date.
     pub fn split(&mut self, t: u32) -> Result<Split> {
         self.tree.check_in_sample(t)?;
         if self.tree.depth(t) >= crate::tree::MAX_DIGITS {
@@ -160,19 +170,58 @@ impl Sample {
                 affected: None,
             });
         }
-        if self.wrap.is_some() {
-            return self.split_periodic(t);
-        }
-        let Scratch { digits, chain } = &mut self.scratch;
-        chain.start(&self.tree, t);
-        let affected = search::affected_from(&self.tree, chain, digits);
+        let walls = self.wrap.is_none();
+        // The affected triangle: across t's hypotenuse, at least as large, in the sample; on a
+        // torus, when t's hypotenuse lies on a side, the one across the wrap holding all of it.
+        let (across, affected) = self.neighbourhood(t);
+        let affected = match (affected, &self.wrap) {
+            (None, Some(wrap)) => wrap.affected(&self.tree, t, &mut self.wrap_scratch)?,
+            _ => affected,
+        };
         let (a, b) = self.tree.append_children(t)?;
         self.tree.mark_split(t);
-        for (child, digit) in [(a, 0u8), (b, 1u8)] {
-            let c = search::coordination_of_child(&self.tree, (child, digit), chain, digits);
-            self.tree.set_coordination(child, c);
+        let tree = &mut self.tree;
+        tree.set_hyp_hint(t, across[0]);
+        let children = search::children_across(&*tree, t, across);
+        for (child, across) in [a, b].into_iter().zip(children) {
+            tree.set_hyp_hint(child, across[0]);
+            let mut c = search::count_across(&*tree, across, walls, &mut self.scratch.descent);
+            if let Some(wrap) = &self.wrap {
+                wrap.contacts(tree, child, &mut self.wrap_scratch, &mut |_| c += 1)?;
+            }
+            debug_assert_eq!(c, {
+                let (found, base_or_left) = search_neighbours(tree, child, &self.wrap);
+                found + u32::from(walls && base_or_left)
+            });
+            tree.set_coordination(child, c);
         }
         Ok(self.raise_affected((a, b), affected))
+    }
+
+    /// What is across the edges (H, LA, LB) of in-sample leaf `t`, each the element of `t`'s
+    /// size there or the larger leaf that covers the place (or a sentinel for the master's
+    /// sides), and the affected triangle of its split by the tree alone (the in-sample leaf
+    /// across the hypotenuse, if any). The hypotenuse is `t`'s hint resolved to its size
+    /// ([`Tree::hyp_hint`]); the leg that is the median of the parent has the sibling; the leg
+    /// that is half of the parent's hypotenuse has the parent's hint, resolved one digit
+    /// further (their strings scan alike up to the divergence point of the affected-triangle
+    /// routine, so the complement of `t`'s digits leads down from either). No search: a walk
+    /// of `t`'s ancestors only as far as a hint is out of date.
+    fn neighbourhood(&mut self, t: u32) -> ([u32; 3], Option<u32>) {
+        let tree = &self.tree;
+        let chain = &mut self.scratch.chain;
+        chain.start(tree, t);
+        let (h, affected) = search::affected_by_hint(tree, chain);
+        let depth = tree.depth(t);
+        let outer = search::resolve_hint(tree, chain, tree.hyp_hint(tree.parent(t)), depth);
+        let across = if tree.digit(t) == 0 {
+            // (M; B, R) of the parent: LA = MB, half of its hypotenuse; LB = MR, the median
+            [h, outer, t + 1]
+        } else {
+            // (M; R, A): LA = MR, the median; LB = MA
+            [h, t - 1, outer]
+        };
+        (across, affected)
     }
 
     /// The affected triangle's co-ordination rises by one (it now touches both halves of the
@@ -184,35 +233,6 @@ impl Sample {
             self.tree.set_coordination(x, c);
         }
         Split { children, affected }
-    }
-
-    /// [`Sample::split`] on a torus: the same searches, counting in-sample leaves only (a
-    /// BOUNDARY leaf is not a neighbour, and no side counts), plus the contacts across the
-    /// wrap ([`crate::wrap`]); the affected triangle is the paper's, or, when `t`'s
-    /// hypotenuse lies on a side, the one across the wrap that holds all of it.
-    fn split_periodic(&mut self, t: u32) -> Result<Split> {
-        let Some(wrap) = &self.wrap else {
-            unreachable!("called for a periodic boundary only")
-        };
-        let Scratch { digits, chain } = &mut self.scratch;
-        let ws = &mut self.wrap_scratch;
-        chain.start(&self.tree, t);
-        let affected = match search::affected_from(&self.tree, chain, digits) {
-            Some(x) => Some(x),
-            None => wrap.affected(&self.tree, t, ws)?,
-        };
-        let (a, b) = self.tree.append_children(t)?;
-        self.tree.mark_split(t);
-        for (child, digit) in [(a, 0u8), (b, 1u8)] {
-            let tree = &self.tree;
-            let mut c = 0u32;
-            search::search_child(tree, (child, digit), chain, digits, &mut |j| {
-                c += u32::from(tree.flag(j) == IN_SAMPLE)
-            });
-            wrap.contacts(tree, child, ws, &mut |_| c += 1)?;
-            self.tree.set_coordination(child, c);
-        }
-        Ok(self.raise_affected((a, b), affected))
     }
 
     /// Co-ordination number of in-sample leaf `t` by the paper's search (Stages 1–3), not the
@@ -273,16 +293,33 @@ impl Sample {
     }
 }
 
+/// The paper's search for in-sample leaf `t` (with, on a torus, the contacts across the wrap
+/// and in-sample neighbours only): the number of neighbours and whether `t` lies on the base
+/// or left side. The debug builds check every split's counts against it.
+fn search_neighbours(tree: &Tree, t: u32, wrap: &Option<Wrap>) -> (u32, bool) {
+    let mut digits = Vec::new();
+    let mut found = 0u32;
+    let base_or_left = search::search(tree, t, &mut digits, &mut |j| {
+        found += u32::from(wrap.is_none() || tree.flag(j) == IN_SAMPLE)
+    });
+    if let Some(wrap) = wrap {
+        let mut ws = WrapScratch::default();
+        wrap.contacts(tree, t, &mut ws, &mut |_| found += 1)
+            .expect("contacts of an in-sample leaf");
+    }
+    (found, base_or_left)
+}
+
 /// Leaves answered per block by [`fill_coordination`]: their numbers wait in a buffer of this
-/// size (8 bytes each) before they are stored.
+/// size (12 bytes each) before they are stored.
 const FILL_BLOCK: usize = 1 << 16;
 
 /// Give every in-sample leaf its co-ordination number, by one walk down the tree
 /// ([`search::Contacts`], which the tests check against the paper's search leaf by leaf); on a
 /// torus the in-sample contacts, then those across the wrap ([`Wrap::fill`]).
 fn fill_coordination(tree: &mut Tree, wrap: Option<&Wrap>) -> Result<()> {
+    fill_parallel(tree, wrap.is_none())?;
     if let Some(wrap) = wrap {
-        fill_blocks(tree, search::Contacts::inside())?;
         let mut across = Vec::new();
         let mut failed = Ok(());
         wrap.fill(tree, &mut |t| {
@@ -295,35 +332,81 @@ fn fill_coordination(tree: &mut Tree, wrap: Option<&Wrap>) -> Result<()> {
             let c = tree.coordination_of(t) + 1;
             tree.set_coordination(t, c);
         }
-        return Ok(());
     }
-    fill_blocks(tree, search::Contacts::default())
+    Ok(())
 }
 
-/// Every in-sample leaf's number by `walk`, handed to `set` block by block.
-fn blocks(tree: &Tree, mut walk: search::Contacts, set: &mut impl FnMut(u32, u32)) -> Result<()> {
+/// Subtrees the walk of [`fill_parallel`] is cut into.
+const FILL_TASKS: usize = 4096;
+
+/// [`search::Contacts`]'s walk, the top of the tree serially (breadth first, until the
+/// frontier holds [`FILL_TASKS`] subtrees or only leaves), then the subtrees of the frontier
+/// in parallel, each thread storing its own elements' numbers and hints through
+/// [`crate::tree::Shared`]. Every element's numbers depend on the tree alone, not on the
+/// order of the walk: the result is the serial walk's (a test compares them).
+fn fill_parallel(tree: &mut Tree, walls: bool) -> Result<()> {
+    let mut level = Vec::new();
+    push_grow(&mut level, search::Contacts::ROOT, 1)?;
+    while level.len() < FILL_TASKS && level.iter().any(|&(t, _)| tree.flag(t) == SPLIT) {
+        let mut next = Vec::new();
+        try_grow(&mut next, 2 * level.len())?;
+        for &(t, across) in &level {
+            if tree.flag(t) != SPLIT {
+                next.push((t, across));
+                continue;
+            }
+            if t != crate::tree::MASTER {
+                tree.set_hyp_hint(t, across[0]);
+            }
+            let c0 = tree.child0(t);
+            let [zero, one] = search::children_across(&*tree, t, across);
+            next.extend([(c0, zero), (c0 + 1, one)]);
+        }
+        level = next;
+    }
+    let shared = Shared::new(tree);
+    let max = level
+        .iter()
+        .map(|&(t, across)| {
+            let mut walk = search::Contacts::subtree(t, across, walls);
+            let mut block = Vec::with_capacity(1024);
+            let mut max = 0;
+            loop {
+                block.clear();
+                let more = walk.next_block(&shared, &mut block, 1024);
+                for &(e, c, hint) in &block {
+                    if shared.flag(e) == SPLIT {
+                        shared.set_split_hint(e, hint);
+                    } else {
+                        shared.set_leaf(e, c, hint);
+                        max = max.max(c);
+                    }
+                }
+                if !more {
+                    return max;
+                }
+            }
+        })
+        .max()
+        .unwrap_or(0);
+    tree.raise_max_coordination(max);
+    Ok(())
+}
+
+/// Every in-sample leaf's number and every split element's and in-sample leaf's hypotenuse
+/// hint by `walk`, handed to `set` block by block.
+fn blocks(
+    tree: &Tree,
+    mut walk: search::Contacts,
+    set: &mut impl FnMut(u32, u32, u32),
+) -> Result<()> {
     let mut block = Vec::new();
     try_grow(&mut block, FILL_BLOCK)?;
     loop {
         block.clear();
         let more = walk.next_block(tree, &mut block, FILL_BLOCK);
-        for &(t, c) in &block {
-            set(t, c);
-        }
-        if !more {
-            return Ok(());
-        }
-    }
-}
-
-fn fill_blocks(tree: &mut Tree, mut walk: search::Contacts) -> Result<()> {
-    let mut block = Vec::new();
-    try_grow(&mut block, FILL_BLOCK)?;
-    loop {
-        block.clear();
-        let more = walk.next_block(tree, &mut block, FILL_BLOCK);
-        for &(t, c) in &block {
-            tree.set_coordination(t, c);
+        for &(t, c, hint) in &block {
+            set(t, c, hint);
         }
         if !more {
             return Ok(());

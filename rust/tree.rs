@@ -9,6 +9,8 @@
 //! the search ([`crate::search`]) is a query over the tree, and [`crate::split`], above both,
 //! keeps the stored numbers current. The tree knows nothing of stress.
 
+use std::sync::atomic::{AtomicU32, Ordering};
+
 use crate::error::{push_grow, try_grow, Error, Result};
 
 /// `F[]` values (paper: SPLIT, IN_SAMPLE, BOUNDARY, DISCARDED).
@@ -86,14 +88,20 @@ pub const MAX_DIGITS: u32 = u16::MAX as u32;
 /// together: one cache line per step of the walk instead of four. `C1` is not stored: the
 /// children of a split are appended together, so `C1[t] = C0[t] + 1` (paper, "Derivation of the
 /// initial grid"). The Python arrays are rebuilt from these records and are unchanged.
+///
+/// Each record also holds its element's hypotenuse hint ([`Tree::hyp_hint`]) at no cost in
+/// bytes: a leaf has no `C0` and a split element no co-ordination, so the hint takes the word
+/// the element does not use (`c0` of a leaf, `coordination` of a split element), and the
+/// accessors read each word only where it means what its name says.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 #[repr(C)]
 pub(crate) struct Node {
     /// `P[]`: the parent (`P[0] = 0`).
     pub(crate) p: u32,
-    /// `C0[]`: the child with last digit 0; 0 for a leaf.
+    /// `C0[]`: the child with last digit 0, for a split element; a leaf's hypotenuse hint.
     pub(crate) c0: u32,
-    /// Co-ordination number of an in-sample leaf, kept current by [`crate::split::Sample::split`]; 0 elsewhere.
+    /// Co-ordination number of an in-sample leaf, kept current by
+    /// [`crate::split::Sample::split`] (0 for other leaves); a split element's hypotenuse hint.
     pub(crate) coordination: u32,
     /// Number of digits of the element's string (master = 1). Stored because the fracture
     /// probability needs the size of every triangle in every pass.
@@ -105,8 +113,9 @@ pub(crate) struct Node {
     pub(crate) material: u8,
 }
 
-// The interleaved record stays one quarter of a cache line.
-const _: () = assert!(std::mem::size_of::<Node>() == 16);
+// The interleaved record stays one quarter of a cache line, and four 4-byte words
+// ([`Shared`] relies on both).
+const _: () = assert!(std::mem::size_of::<Node>() == 16 && std::mem::align_of::<Node>() == 4);
 
 impl Node {
     #[inline]
@@ -122,14 +131,51 @@ impl Node {
         self.zf = (self.zf & 1) | (flag << 1);
     }
     #[inline]
+    pub(crate) fn split(&self) -> bool {
+        self.f() == SPLIT
+    }
+    /// `C0[]`: 0 for a leaf (whose word holds its hint).
+    #[inline]
+    pub(crate) fn child0(&self) -> u32 {
+        if self.split() {
+            self.c0
+        } else {
+            0
+        }
+    }
+    #[inline]
     pub(crate) fn c1(&self) -> u32 {
-        if self.c0 == 0 {
+        if self.split() {
+            self.c0 + 1
+        } else {
+            0
+        }
+    }
+    /// The stored co-ordination: 0 for a split element (whose word holds its hint).
+    #[inline]
+    pub(crate) fn count(&self) -> u32 {
+        if self.split() {
             0
         } else {
-            self.c0 + 1
+            self.coordination
+        }
+    }
+    #[inline]
+    pub(crate) fn hint(&self) -> u32 {
+        if self.split() {
+            self.coordination
+        } else {
+            self.c0
         }
     }
 }
+
+/// A hypotenuse hint meaning that the element's hypotenuse lies on the master's hypotenuse:
+/// nothing is across it (the master is never anyone's neighbour).
+pub const HINT_FAR: u32 = MASTER;
+/// A hypotenuse hint meaning that the element's hypotenuse lies on one of the master's legs,
+/// the sample's base or left side (never an element: indices stay below `u32::MAX`).
+pub const HINT_SIDE: u32 = u32::MAX;
 
 /// What a new grid is made of: `i × j` squares, the positions (in the order of
 /// [`Tree::leaves`] on the new grid) of the initial triangles that are voids, and the material
@@ -164,6 +210,93 @@ pub(crate) fn prefetch<T>(x: &T) {
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = x;
+}
+
+/// What the walks down the tree read of an element: `F[]`, the string's length and `C0[]`. The
+/// tree itself, and [`Shared`], through which threads walk disjoint subtrees at once.
+pub trait Arrays: Sync {
+    fn flag(&self, t: u32) -> u8;
+    fn depth(&self, t: u32) -> u32;
+    fn child0(&self, t: u32) -> u32;
+}
+
+impl Arrays for Tree {
+    #[inline]
+    fn flag(&self, t: u32) -> u8 {
+        Tree::flag(self, t)
+    }
+    #[inline]
+    fn depth(&self, t: u32) -> u32 {
+        Tree::depth(self, t)
+    }
+    #[inline]
+    fn child0(&self, t: u32) -> u32 {
+        Tree::child0(self, t)
+    }
+}
+
+/// The records of a tree as atomic words (four per record, in the order of [`Node`]'s
+/// fields), so that threads walking disjoint subtrees can each store the co-ordination numbers
+/// and hints of their own elements while reading the structure of any: every access is an
+/// atomic load or store (relaxed: plain moves on common processors), so none is a data race.
+/// The structure (`P`, `C0` of split elements, the lengths and flags) is only read.
+pub struct Shared<'a> {
+    words: &'a [AtomicU32],
+}
+
+impl<'a> Shared<'a> {
+    /// The records of `tree` (borrowed exclusively while the view lives).
+    pub fn new(tree: &'a mut Tree) -> Shared<'a> {
+        let len = tree.nodes.len() * 4;
+        // SAFETY: `Node` is `repr(C)`, 16 bytes (checked at compile time), alignment 4, made of
+        // a u32, a u32, a u32 and four bytes: four 4-byte words. `AtomicU32` has the size,
+        // alignment and bit validity of `u32`, and every bit pattern is a valid word. The
+        // exclusive borrow of the records lasts as long as the view, so nothing else reads or
+        // writes them meanwhile.
+        let words =
+            unsafe { std::slice::from_raw_parts(tree.nodes.as_mut_ptr().cast::<AtomicU32>(), len) };
+        Shared { words }
+    }
+
+    #[inline]
+    fn last_word(&self, t: u32) -> [u8; 4] {
+        self.words[4 * t as usize + 3]
+            .load(Ordering::Relaxed)
+            .to_ne_bytes()
+    }
+
+    /// Store a leaf's co-ordination number and hint ([`Tree::hyp_hint`]).
+    #[inline]
+    pub fn set_leaf(&self, t: u32, coordination: u32, hint: u32) {
+        self.words[4 * t as usize + 1].store(hint, Ordering::Relaxed);
+        self.words[4 * t as usize + 2].store(coordination, Ordering::Relaxed);
+    }
+
+    /// Store a split element's hint.
+    #[inline]
+    pub fn set_split_hint(&self, t: u32, hint: u32) {
+        self.words[4 * t as usize + 2].store(hint, Ordering::Relaxed);
+    }
+}
+
+impl Arrays for Shared<'_> {
+    #[inline]
+    fn flag(&self, t: u32) -> u8 {
+        (self.last_word(t)[2] >> 1) & 3
+    }
+    #[inline]
+    fn depth(&self, t: u32) -> u32 {
+        let w = self.last_word(t);
+        u32::from(u16::from_ne_bytes([w[0], w[1]]))
+    }
+    #[inline]
+    fn child0(&self, t: u32) -> u32 {
+        if self.flag(t) == SPLIT {
+            self.words[4 * t as usize + 1].load(Ordering::Relaxed)
+        } else {
+            0
+        }
+    }
 }
 
 /// A sample: the paper's arrays plus the stored co-ordination number of every in-sample leaf.
@@ -462,7 +595,10 @@ impl Tree {
             };
             push_grow(&mut self.nodes, child, 1024)?;
         }
-        self.nodes[t as usize].c0 = first;
+        // a leaf's hint becomes the split element's (the word the count used)
+        let node = &mut self.nodes[t as usize];
+        node.coordination = node.c0;
+        node.c0 = first;
         self.max_digits = self.max_digits.max(digits);
         Ok((first, first + 1))
     }
@@ -471,14 +607,43 @@ impl Tree {
     pub(crate) fn mark_split(&mut self, t: u32) {
         let node = &mut self.nodes[t as usize];
         node.set_f(SPLIT);
-        node.coordination = 0;
         self.n_in_sample += 1; // one triangle out, two in
+    }
+
+    /// The hypotenuse hint of element `t`: an element on the far side of `t`'s hypotenuse, no
+    /// deeper than `t`, from which the paper's affected-triangle routine, walking down the
+    /// complement of `t`'s digits (its STEPS 6–11), reaches the element of `t`'s size across
+    /// the hypotenuse, or the larger leaf that covers it; [`HINT_FAR`] or [`HINT_SIDE`] when
+    /// the hypotenuse lies on the master's hypotenuse or on its legs (the routine finds no
+    /// pair). It is exact when set and only goes stale, by pointing at an ancestor of the
+    /// answer, when that larger leaf splits later: [`crate::split::Sample::split`] resolves it
+    /// from there and keeps it; the tests check every resolution against the routine.
+    /// Meaningful while the sample keeps its co-ordination numbers.
+    #[inline]
+    pub fn hyp_hint(&self, t: u32) -> u32 {
+        self.nodes[t as usize].hint()
+    }
+
+    #[inline]
+    pub(crate) fn set_hyp_hint(&mut self, t: u32, hint: u32) {
+        let node = &mut self.nodes[t as usize];
+        if node.split() {
+            node.coordination = hint;
+        } else {
+            node.c0 = hint;
+        }
     }
 
     /// Store the co-ordination number of in-sample leaf `t`.
     #[inline]
     pub(crate) fn set_coordination(&mut self, t: u32, c: u32) {
         self.nodes[t as usize].coordination = c;
+        self.max_coordination = self.max_coordination.max(c);
+    }
+
+    /// No in-sample leaf has a co-ordination above `c` after numbers were stored other than by
+    /// [`Tree::set_coordination`].
+    pub(crate) fn raise_max_coordination(&mut self, c: u32) {
         self.max_coordination = self.max_coordination.max(c);
     }
 
@@ -635,7 +800,7 @@ impl Tree {
     /// `C0[t]` (0 for a leaf).
     #[inline]
     pub fn child0(&self, t: u32) -> u32 {
-        self.nodes[t as usize].c0
+        self.nodes[t as usize].child0()
     }
     /// `C1[t] = C0[t] + 1` (0 for a leaf).
     #[inline]
@@ -655,7 +820,7 @@ impl Tree {
     /// Stored co-ordination of `t` (0 unless `t` is an in-sample leaf).
     #[inline]
     pub fn coordination_of(&self, t: u32) -> u32 {
-        self.nodes[t as usize].coordination
+        self.nodes[t as usize].count()
     }
 
     /// One value per element, in a new vector allocated fallibly.
@@ -672,7 +837,7 @@ impl Tree {
     }
     /// `C0[]` of every element.
     pub fn children0(&self) -> Result<Vec<u32>> {
-        self.per_element(|n| n.c0)
+        self.per_element(Node::child0)
     }
     /// `C1[]` of every element.
     pub fn children1(&self) -> Result<Vec<u32>> {
@@ -688,7 +853,7 @@ impl Tree {
     }
     /// Co-ordination of every element (0 for those not in the sample).
     pub fn coordination(&self) -> Result<Vec<u32>> {
-        self.per_element(|n| n.coordination)
+        self.per_element(Node::count)
     }
     /// Material index of every element.
     pub fn materials(&self) -> Result<Vec<u8>> {

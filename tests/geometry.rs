@@ -391,3 +391,56 @@ fn the_pointer_yardstick_counts_what_the_engine_counts() {
         }
     }
 }
+
+/// The hypotenuse hints that splits keep (and that find the affected triangle) resolve, for
+/// every in-sample leaf, to the exact hint a fresh rebuild of the same tree computes by its
+/// walk, and give the paper's affected-triangle routine's answer; walls and wrap-around
+/// boundaries, uniform and strongly graded split sequences.
+#[test]
+fn hypotenuse_hints_stay_current_after_random_splits() {
+    use _core::search::{affected_by_hint, affected_triangle, Ancestors};
+    use _core::tree::Scene;
+    use _core::wrap::Boundary;
+    for boundary in [Boundary::Walls, Boundary::Periodic] {
+        for (n, &grid) in GRIDS.iter().enumerate() {
+            for chain in [0.0, 0.7] {
+                let mut sample = Sample::with_boundary(grid.0, grid.1, boundary).unwrap();
+                let mut rng = ChaCha8Rng::seed_from_u64(500 + n as u64);
+                let mut leaves = sample.tree().leaves().unwrap();
+                let (mut walk, mut digits) = (Ancestors::default(), Vec::new());
+                for s in 1..=3000 {
+                    let pos = if rng.random::<f64>() < chain {
+                        leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
+                    } else {
+                        rng.random_range(0..leaves.len())
+                    };
+                    let t = leaves.swap_remove(pos);
+                    let (a, b) = sample.split(t).unwrap().children;
+                    leaves.extend([a, b]);
+                    if s % 600 != 0 {
+                        continue;
+                    }
+                    let tree = sample.tree();
+                    let splits: Vec<u32> = {
+                        let mut v = vec![0; tree.n_splits()];
+                        tree.split_sequence_into(0, &mut v);
+                        v
+                    };
+                    let fresh = Sample::from_split_sequence(
+                        &Scene::grid(grid.0, grid.1),
+                        &splits,
+                        boundary,
+                        true,
+                    )
+                    .unwrap();
+                    for &t in &leaves {
+                        walk.start(tree, t);
+                        let (resolved, affected) = affected_by_hint(tree, &mut walk);
+                        assert_eq!(resolved, fresh.tree().hyp_hint(t), "hint of {t}, {grid:?}");
+                        assert_eq!(affected, affected_triangle(tree, t, &mut digits), "{t}");
+                    }
+                }
+            }
+        }
+    }
+}
