@@ -7,6 +7,7 @@
 //!
 //!     cargo bench --bench splits                       criterion, N = 10^5 and 10^6
 //!     cargo bench --bench splits -- --rates 1e5,1e6,1e7 [--repeats 3]
+//!     cargo bench --bench splits -- --load 1e6,1e7 [--repeats 3]
 //!
 //! The second form prints one JSON line per N: the median splits per second of each over the
 //! repeats, the two run alternately so that a load on the machine falls on both, and their
@@ -118,6 +119,57 @@ fn rates(sizes: &[u64], repeats: usize) {
     }
 }
 
+/// `--load`: the tree of `n` triangles rebuilt from its split sequence, as a load does
+/// (replay, then the walk that stores every co-ordination number and hint), with rayon's
+/// threads and with one, alternated: medians of wall seconds, one JSON line per size.
+fn loads(sizes: &[u64], repeats: usize) {
+    use _core::tree::{Scene, Tree};
+    use _core::wrap::Boundary;
+    for &n in sizes {
+        let mut s = Sample::new(5, 5).expect("5 x 5 grid");
+        s.reserve_for(n).expect("capacity");
+        let mut leaves = s.tree().leaves().expect("leaves");
+        grow(&mut leaves, n, |t| {
+            s.split(t).expect("split of an in-sample leaf").children
+        });
+        let mut splits = vec![0; s.tree().n_splits()];
+        s.tree().split_sequence_into(0, &mut splits);
+        drop(s);
+        let scene = Scene::grid(5, 5);
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .expect("a pool of one thread");
+        let (mut replay, mut all, mut serial) = (vec![], vec![], vec![]);
+        for _ in 0..repeats {
+            let t0 = Instant::now();
+            black_box(Tree::from_split_sequence(&scene, &splits).expect("replay"));
+            replay.push(t0.elapsed().as_secs_f64());
+            let t0 = Instant::now();
+            black_box(
+                Sample::from_split_sequence(&scene, &splits, Boundary::Walls, true).expect("load"),
+            );
+            all.push(t0.elapsed().as_secs_f64());
+            let t0 = Instant::now();
+            one.install(|| {
+                black_box(
+                    Sample::from_split_sequence(&scene, &splits, Boundary::Walls, true)
+                        .expect("load"),
+                )
+            });
+            serial.push(t0.elapsed().as_secs_f64());
+        }
+        println!(
+            "{{\"n\": {n}, \"threads\": {}, \"replay_s\": {:.4}, \"load_s\": {:.4}, \
+             \"load_one_thread_s\": {:.4}}}",
+            rayon::current_num_threads(),
+            median(replay),
+            median(all),
+            median(serial),
+        );
+    }
+}
+
 fn criterion_benches(c: &mut Criterion) {
     let mut group = c.benchmark_group("random_leaf_splits_to");
     group
@@ -157,6 +209,10 @@ fn main() {
     };
     if let Some(k) = args.iter().position(|a| a == "--rates") {
         rates(&sizes(k), repeats);
+        return;
+    }
+    if let Some(k) = args.iter().position(|a| a == "--load") {
+        loads(&sizes(k), repeats);
         return;
     }
     let mut c = Criterion::default().configure_from_args();

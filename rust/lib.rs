@@ -20,7 +20,8 @@
 //!   the sides of a periodic sample, by walking the arrays from the initial grid's sides.
 //! - [`geometry`]: "Orientation and position": vertices from `P` and `Z` in exact integers.
 //! - [`split`]: the fracture of one triangle, which keeps the stored co-ordination numbers
-//!   current by the search.
+//!   current through each element's hypotenuse hint and the contacts along the children's
+//!   edges (the search's answers, which the tests check), and the load's walk on every core.
 //! - [`outcome`]: what a pass or an increment did (`B_r` of eq. (9)).
 //! - [`paper`]: the paper's pass (one uniform draw per triangle).
 //! - [`classes`]: the class sampler (one binomial draw per size/co-ordination class).

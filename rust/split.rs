@@ -336,7 +336,8 @@ fn fill_coordination(tree: &mut Tree, wrap: Option<&Wrap>) -> Result<()> {
     Ok(())
 }
 
-/// Subtrees the walk of [`fill_parallel`] is cut into.
+/// Subtrees the walk of [`fill_parallel`] is shared out in (rayon's threads take them in
+/// turn, so a few large ones and many small ones keep both cores busy).
 const FILL_TASKS: usize = 4096;
 
 /// [`search::Contacts`]'s walk, the top of the tree serially (breadth first, until the
@@ -345,6 +346,7 @@ const FILL_TASKS: usize = 4096;
 /// [`crate::tree::Shared`]. Every element's numbers depend on the tree alone, not on the
 /// order of the walk: the result is the serial walk's (a test compares them).
 fn fill_parallel(tree: &mut Tree, walls: bool) -> Result<()> {
+    use rayon::prelude::*;
     let mut level = Vec::new();
     push_grow(&mut level, search::Contacts::ROOT, 1)?;
     while level.len() < FILL_TASKS && level.iter().any(|&(t, _)| tree.flag(t) == SPLIT) {
@@ -366,7 +368,7 @@ fn fill_parallel(tree: &mut Tree, walls: bool) -> Result<()> {
     }
     let shared = Shared::new(tree);
     let max = level
-        .iter()
+        .par_iter()
         .map(|&(t, across)| {
             let mut walk = search::Contacts::subtree(t, across, walls);
             let mut block = Vec::with_capacity(1024);

@@ -444,3 +444,63 @@ fn hypotenuse_hints_stay_current_after_random_splits() {
         }
     }
 }
+
+/// A load's walk, shared out over the threads by subtrees, stores exactly what one serial
+/// walk down the whole tree finds (every element's co-ordination and hypotenuse hint), and
+/// what the splits kept: on trees large enough to be shared out (2·10^5 triangles, uniform and
+/// graded), walls and wrap-around boundaries.
+#[test]
+fn a_parallel_load_equals_the_serial_walk_and_the_splits() {
+    use _core::search::Contacts;
+    use _core::tree::Scene;
+    use _core::wrap::Boundary;
+    for boundary in [Boundary::Walls, Boundary::Periodic] {
+        for (seed, chain) in [(1u64, 0.0), (2, 0.8)] {
+            let mut sample = Sample::with_boundary(5, 5, boundary).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut leaves = sample.tree().leaves().unwrap();
+            while leaves.len() < 200_000 {
+                let pos = if rng.random::<f64>() < chain {
+                    leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
+                } else {
+                    rng.random_range(0..leaves.len())
+                };
+                let t = leaves.swap_remove(pos);
+                let (a, b) = sample.split(t).unwrap().children;
+                leaves.extend([a, b]);
+            }
+            let tree = sample.tree();
+            let mut splits = vec![0; tree.n_splits()];
+            tree.split_sequence_into(0, &mut splits);
+            let loaded =
+                Sample::from_split_sequence(&Scene::grid(5, 5), &splits, boundary, true).unwrap();
+            assert_eq!(
+                loaded.tree().coordination().unwrap(),
+                tree.coordination().unwrap()
+            );
+            let max = *tree.coordination().unwrap().iter().max().unwrap();
+            assert!(loaded.tree().max_coordination() >= max);
+            let mut walk = match boundary {
+                Boundary::Walls => Contacts::default(),
+                Boundary::Periodic => Contacts::inside(),
+            };
+            let mut block = Vec::new();
+            let mut seen = 0;
+            loop {
+                block.clear();
+                let more = walk.next_block(tree, &mut block, 4096);
+                for &(e, _, hint) in &block {
+                    assert_eq!(loaded.tree().hyp_hint(e), hint, "hint of {e}");
+                    seen += 1;
+                }
+                if !more {
+                    break;
+                }
+            }
+            let expected = (1..tree.len() as u32)
+                .filter(|&e| matches!(tree.flag(e), SPLIT | IN_SAMPLE))
+                .count();
+            assert_eq!(seen, expected);
+        }
+    }
+}
