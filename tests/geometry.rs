@@ -348,3 +348,159 @@ fn long_random_runs_agree_with_geometry() {
         run_case(grid, 1000 + n as u64, 3000, 0.3, 500);
     }
 }
+
+#[path = "../benches/common/pointers.rs"]
+mod pointers;
+
+/// The neighbour-pointer yardstick of the benches (`benches/common/pointers.rs`) counts what
+/// the engine counts: the same split sequence on both, every element's co-ordination equal
+/// after every split's neighbourhood and, in full, every 500 splits; geometry checks the
+/// engine's at the end. Uniform and strongly graded (newest-leaf) sequences.
+#[test]
+fn the_pointer_yardstick_counts_what_the_engine_counts() {
+    for (n, &grid) in GRIDS.iter().enumerate() {
+        for chain in [0.0, 0.6] {
+            let mut sample = Sample::new(grid.0, grid.1).unwrap();
+            let mut yard = pointers::Pointers::new(sample.tree());
+            let mut rng = ChaCha8Rng::seed_from_u64(77 + n as u64);
+            let mut leaves = sample.tree().leaves().unwrap();
+            for s in 0..6000 {
+                let pos = if rng.random::<f64>() < chain {
+                    leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
+                } else {
+                    rng.random_range(0..leaves.len())
+                };
+                let t = leaves.swap_remove(pos);
+                let split = sample.split(t).unwrap();
+                assert_eq!(yard.split(t), split.children);
+                let tree = sample.tree();
+                let (a, b) = split.children;
+                for e in [a, b].into_iter().chain(split.affected) {
+                    assert_eq!(yard.coordination[e as usize], tree.coordination_of(e));
+                }
+                leaves.extend([a, b]);
+                if s % 500 == 0 {
+                    assert_eq!(yard.coordination, tree.coordination().unwrap(), "{grid:?}");
+                }
+            }
+            assert_eq!(yard.coordination, sample.tree().coordination().unwrap());
+            // and built afresh from the final tree, the pointers give the same numbers
+            let fresh = pointers::Pointers::new(sample.tree());
+            assert_eq!(fresh.coordination, yard.coordination);
+            check_against_geometry(&mut sample);
+        }
+    }
+}
+
+/// The hypotenuse hints that splits keep (and that find the affected triangle) resolve, for
+/// every in-sample leaf, to the exact hint a fresh rebuild of the same tree computes by its
+/// walk, and give the paper's affected-triangle routine's answer; walls and wrap-around
+/// boundaries, uniform and strongly graded split sequences.
+#[test]
+fn hypotenuse_hints_stay_current_after_random_splits() {
+    use _core::search::{affected_by_hint, affected_triangle, Ancestors};
+    use _core::tree::Scene;
+    use _core::wrap::Boundary;
+    for boundary in [Boundary::Walls, Boundary::Periodic] {
+        for (n, &grid) in GRIDS.iter().enumerate() {
+            for chain in [0.0, 0.7] {
+                let mut sample = Sample::with_boundary(grid.0, grid.1, boundary).unwrap();
+                let mut rng = ChaCha8Rng::seed_from_u64(500 + n as u64);
+                let mut leaves = sample.tree().leaves().unwrap();
+                let (mut walk, mut digits) = (Ancestors::default(), Vec::new());
+                for s in 1..=3000 {
+                    let pos = if rng.random::<f64>() < chain {
+                        leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
+                    } else {
+                        rng.random_range(0..leaves.len())
+                    };
+                    let t = leaves.swap_remove(pos);
+                    let (a, b) = sample.split(t).unwrap().children;
+                    leaves.extend([a, b]);
+                    if s % 600 != 0 {
+                        continue;
+                    }
+                    let tree = sample.tree();
+                    let splits: Vec<u32> = {
+                        let mut v = vec![0; tree.n_splits()];
+                        tree.split_sequence_into(0, &mut v);
+                        v
+                    };
+                    let fresh = Sample::from_split_sequence(
+                        &Scene::grid(grid.0, grid.1),
+                        &splits,
+                        boundary,
+                        true,
+                    )
+                    .unwrap();
+                    for &t in &leaves {
+                        walk.start(tree, t);
+                        let (resolved, affected) = affected_by_hint(tree, &mut walk);
+                        assert_eq!(resolved, fresh.tree().hyp_hint(t), "hint of {t}, {grid:?}");
+                        assert_eq!(affected, affected_triangle(tree, t, &mut digits), "{t}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A load's walk, shared out over the threads by subtrees, stores exactly what one serial
+/// walk down the whole tree finds (every element's co-ordination and hypotenuse hint), and
+/// what the splits kept: on trees large enough to be shared out (2·10^5 triangles, uniform and
+/// graded), walls and wrap-around boundaries.
+#[test]
+fn a_parallel_load_equals_the_serial_walk_and_the_splits() {
+    use _core::search::Contacts;
+    use _core::tree::Scene;
+    use _core::wrap::Boundary;
+    for boundary in [Boundary::Walls, Boundary::Periodic] {
+        for (seed, chain) in [(1u64, 0.0), (2, 0.8)] {
+            let mut sample = Sample::with_boundary(5, 5, boundary).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut leaves = sample.tree().leaves().unwrap();
+            while leaves.len() < 200_000 {
+                let pos = if rng.random::<f64>() < chain {
+                    leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
+                } else {
+                    rng.random_range(0..leaves.len())
+                };
+                let t = leaves.swap_remove(pos);
+                let (a, b) = sample.split(t).unwrap().children;
+                leaves.extend([a, b]);
+            }
+            let tree = sample.tree();
+            let mut splits = vec![0; tree.n_splits()];
+            tree.split_sequence_into(0, &mut splits);
+            let loaded =
+                Sample::from_split_sequence(&Scene::grid(5, 5), &splits, boundary, true).unwrap();
+            assert_eq!(
+                loaded.tree().coordination().unwrap(),
+                tree.coordination().unwrap()
+            );
+            let max = *tree.coordination().unwrap().iter().max().unwrap();
+            assert!(loaded.tree().max_coordination() >= max);
+            let mut walk = match boundary {
+                Boundary::Walls => Contacts::default(),
+                Boundary::Periodic => Contacts::inside(),
+            };
+            let mut block = Vec::new();
+            let mut seen = 0;
+            loop {
+                block.clear();
+                let more = walk.next_block(tree, &mut block, 4096);
+                for &(e, _, hint) in &block {
+                    assert_eq!(loaded.tree().hyp_hint(e), hint, "hint of {e}");
+                    seen += 1;
+                }
+                if !more {
+                    break;
+                }
+            }
+            let expected = (1..tree.len() as u32)
+                .filter(|&e| matches!(tree.flag(e), SPLIT | IN_SAMPLE))
+                .count();
+            assert_eq!(seen, expected);
+        }
+    }
+}
