@@ -14,7 +14,7 @@ from fractalcrush import History, Sample, plot
 run = Path(sys.argv[1] if len(sys.argv) > 1 else "run")
 if not (run / "history.npz").exists():
     cmd = [sys.executable, "-m", "fractalcrush", "run", "--until-triangles", "10000"]
-    subprocess.run([*cmd, "--out", str(run), "--quiet"], check=True)
+    subprocess.run([*cmd, "--out", str(run), "--no-figures", "--quiet"], check=True)
 
 h = History.load(run / "history.npz")
 print(h.fractal_dimension())
