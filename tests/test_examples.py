@@ -158,15 +158,24 @@ def _run_script(script: Path, folder: Path) -> int:
 
 
 @pytest.fixture(scope="module")
-def started(tmp_path_factory):
-    """Every page and script, started at once on a pool of one thread per core (each drives
-    its own subprocesses, which are independent), so that the whole takes about the time of
-    its CPU work divided by the cores; each test below waits for its own."""
+def started(request, tmp_path_factory):
+    """Every selected page and script, started at once on a pool of one thread per core (each
+    drives its own subprocesses, which are independent), so that the whole takes about the
+    time of its CPU work divided by the cores; each test below waits for its own."""
+    selected = {
+        item.callspec.params.get("page") or item.callspec.params.get("script")
+        for item in request.session.items
+        if item.module is request.module and hasattr(item, "callspec")
+    }
     workers = max(1, min(os.cpu_count() or 1, 4))
     with ThreadPoolExecutor(workers) as pool:
-        jobs = {p: pool.submit(run_page, p, tmp_path_factory.mktemp("page")) for p in CODE_PAGES}
+        jobs = {}
+        for p in CODE_PAGES:
+            if p in selected:
+                jobs[p] = pool.submit(run_page, p, tmp_path_factory.mktemp("page"))
         for s in EXAMPLES:
-            jobs[s] = pool.submit(_run_script, s, tmp_path_factory.mktemp("example"))
+            if s in selected:
+                jobs[s] = pool.submit(_run_script, s, tmp_path_factory.mktemp("example"))
         yield jobs
         for job in jobs.values():
             job.cancel()
