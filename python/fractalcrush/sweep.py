@@ -18,9 +18,17 @@ The store (``out=DIR``)::
     DIR/runs/*.parquet   one row per finished run; one file per batch of results
     DIR/curves/*.parquet with curves=True: one row per increment of every run (long format)
 
-Each batch is written to a hidden temporary file (``.*.tmp``, which Parquet readers skip) and
-renamed, so a SIGKILL at any moment loses at most the runs in flight; when the sweep completes
-the batches are merged into one file. `read_sweep` reads a store back.
+Each batch is written to a hidden temporary file (``.*.tmp``, named by the writer's process and
+a random part, which Parquet readers skip) and renamed, so a SIGKILL at any moment loses at
+most the runs in flight; when the sweep completes the batches are merged into one file.
+`read_sweep` reads a store back.
+
+A store belongs to one sweep at a time: ``DIR/.fractalcrush.lock`` (the run folder's lock,
+released by the kernel when its owner dies) refuses a second live sweep into it with a
+`RuntimeError` naming the owner's process. Each batch carries in its Parquet key-value metadata
+the SHA-256 of its content and the identity (SHA-256) of the sweep definition it belongs to; a
+batch that is damaged (a bit flipped, cut short) or another sweep's is reported by a
+`SweepStoreWarning` naming the file, moved aside (``.NAME.damaged``) and its runs run again.
 
 The package re-exports `sweep`, `read_sweep`, `summarize_sweep` and `SweepDefinitionError`, so
 ``fractalcrush.sweep`` is the function: ``import fractalcrush.sweep as m`` gives the function
@@ -851,7 +859,10 @@ def sweep(
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
         Where the runs are executed. Default: serial in this process when ``workers == 1``,
         else a local process pool of `workers` processes (spawned; they exit if this process
-        is killed). Runs travel as plain dicts and come back as plain dicts (nothing of a
+        is killed). A script that calls the sweep outside ``if __name__ == "__main__":``
+        (which spawned workers would run again) gets forked workers instead, on Linux with no
+        other thread running; elsewhere it is refused with a `RuntimeError` naming the fix,
+        before anything is written. Runs travel as plain dicts and come back as plain dicts (nothing of a
         `Sample` is pickled). A ``ThreadPoolExecutor`` runs in parallel too, since the engine
         releases the GIL during each increment; the Python side of a run (the record, the
         derived quantities) does not, and warnings are caught per process, so the
@@ -862,7 +873,9 @@ def sweep(
     out : path, optional
         Folder of the store (module docstring). Finished runs are appended as they arrive; a
         second call with the same definition runs only the runs missing from it (none, once
-        complete); a different definition raises `SweepDefinitionError`.
+        complete, and the runs of a damaged batch); a different definition raises
+        `SweepDefinitionError`, a sweep running into it `RuntimeError`. At most `MAX_RUNS`
+        runs (points × seeds), counted before any list is made.
     curves : bool
         Also keep each run's per-increment stress σ, triangles n, passes, void ratio e (eq.
         (10), K = 5·10^−4 σ0, e0 = 0.7) and U_c; needs `out` (read them with `read_sweep`).
