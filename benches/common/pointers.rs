@@ -119,9 +119,9 @@ impl Pointers {
         let zero = [child(lb, true), child(h, true), c0 + 1];
         // child 1 (M; R, A): H = parent's RA, LA = MR, LB = MA (half of AB)
         let one = [child(la, false), c0, child(h, false)];
-        for e in 0..3 {
-            self.across[e][c0 as usize] = zero[e];
-            self.across[e][c0 as usize + 1] = one[e];
+        for (a, (z, o)) in self.across.iter_mut().zip(zero.into_iter().zip(one)) {
+            a[c0 as usize] = z;
+            a[c0 as usize + 1] = o;
         }
         (c0, c0 + 1)
     }
