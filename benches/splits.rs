@@ -8,6 +8,7 @@
 //!     cargo bench --bench splits                       criterion, N = 10^5 and 10^6
 //!     cargo bench --bench splits -- --rates 1e5,1e6,1e7 [--repeats 3]
 //!     cargo bench --bench splits -- --load 1e6,1e7 [--repeats 3]
+//!     cargo bench --bench splits -- --compress 1e6,1e7 [--repeats 3]
 //!
 //! The second form prints one JSON line per N: the median splits per second of each over the
 //! repeats, the two run alternately so that a load on the machine falls on both, and their
@@ -170,6 +171,42 @@ fn loads(sizes: &[u64], repeats: usize) {
     }
 }
 
+/// `--compress`: the paper's scene compressed to `n` triangles by each formulation (class
+/// sampler, paper sampler, quenched events), splits per second of thread time, medians over
+/// the repeats (seeds 0, 1, ...), the formulations alternated; one JSON line per size.
+fn compressions(sizes: &[u64], repeats: usize) {
+    use _core::engine::{Config, Engine, Stop};
+    let modes = [
+        ("classes", "paper"),
+        ("paper", "paper"),
+        ("paper", "quenched"),
+    ];
+    for &n in sizes {
+        let mut rates = vec![Vec::new(); modes.len()];
+        for seed in 0..repeats {
+            for (k, &(sampler, strength)) in modes.iter().enumerate() {
+                let config = Config {
+                    seed: seed as i128,
+                    sampler: sampler.into(),
+                    strength: strength.into(),
+                    ..Config::default()
+                };
+                let mut e = Engine::new(&config).expect("the paper's scene");
+                let stop = Stop::new(Some(n as i64), None, None, Some(4 * n as i64)).expect("stop");
+                let start = thread_seconds();
+                e.compress_until(&stop, u64::MAX).expect("compression");
+                let dt = thread_seconds() - start;
+                rates[k].push((e.tree().n_in_sample() - 50) as f64 / dt);
+            }
+        }
+        let [c, p, q] = [0, 1, 2].map(|k| median(rates[k].clone()));
+        println!(
+            "{{\"n\": {n}, \"classes_splits_per_s\": {c:.6e}, \"paper_splits_per_s\": {p:.6e}, \
+             \"quenched_splits_per_s\": {q:.6e}}}"
+        );
+    }
+}
+
 fn criterion_benches(c: &mut Criterion) {
     let mut group = c.benchmark_group("random_leaf_splits_to");
     group
@@ -209,6 +246,10 @@ fn main() {
     };
     if let Some(k) = args.iter().position(|a| a == "--rates") {
         rates(&sizes(k), repeats);
+        return;
+    }
+    if let Some(k) = args.iter().position(|a| a == "--compress") {
+        compressions(&sizes(k), repeats);
         return;
     }
     if let Some(k) = args.iter().position(|a| a == "--load") {
