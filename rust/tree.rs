@@ -235,7 +235,7 @@ impl Arrays for Tree {
     }
 }
 
-/// The records of a tree as atomic words (four per record, in the order of [`Node`]'s
+/// The records of a tree as atomic words (four per record, in the order of the record's
 /// fields), so that threads walking disjoint subtrees can each store the co-ordination numbers
 /// and hints of their own elements while reading the structure of any: every access is an
 /// atomic load or store (relaxed: plain moves on common processors), so none is a data race.
