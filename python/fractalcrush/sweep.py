@@ -862,10 +862,10 @@ def sweep(
         is killed). A script that calls the sweep outside ``if __name__ == "__main__":``
         (which spawned workers would run again) gets forked workers instead, on Linux with no
         other thread running; elsewhere it is refused with a `RuntimeError` naming the fix,
-        before anything is written. Runs travel as plain dicts and come back as plain dicts (nothing of a
-        `Sample` is pickled). A ``ThreadPoolExecutor`` runs in parallel too, since the engine
-        releases the GIL during each increment; the Python side of a run (the record, the
-        derived quantities) does not, and warnings are caught per process, so the
+        before anything is written. Runs travel as plain dicts and come back as plain dicts
+        (nothing of a `Sample` is pickled). A ``ThreadPoolExecutor`` runs in parallel too,
+        since the engine releases the GIL during each increment; the Python side of a run (the
+        record, the derived quantities) does not, and warnings are caught per process, so the
         ``warnings`` column may mix between concurrent threads.
     workers : int, optional
         Processes of the default pool (default: the cores, ``os.cpu_count()``); with an
