@@ -154,7 +154,8 @@ def _apply_scene(
         try:
             value = _scene_value(action, value)
         except (argparse.ArgumentTypeError, ValueError) as e:
-            raise CliError(f"the scene {path}: {key} {e}") from None
+            text = str(e).removeprefix(f"{action.dest} ")  # (_grid names the grid itself)
+            raise CliError(f"the scene {path}: {key} {text}") from None
         setattr(args, action.dest, value)
         applied.add(action.dest)
     args.scene_keys = applied
