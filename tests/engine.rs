@@ -5,6 +5,9 @@
 
 use std::collections::BTreeMap;
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
 use _core::engine::{Config, Engine, Stop};
 use _core::error::Error;
 use _core::state::{ArrayBuf, ArrayIn, Scalar, ARRAYS};
@@ -170,10 +173,14 @@ fn class_sampler_counts_have_the_papers_distribution() {
     let runs = 400;
     let mut counts = Vec::new();
     for s in 0..runs {
+        // Another generator: the same sample saved by a run of seed s + 1 (a load checks that
+        // the generator is its seed's).
         let mut state = saved.clone();
-        state
-            .0
-            .insert("rng_seed".into(), Scalar::Str(format!("{:064x}", s + 1)));
+        let seed = s + 1;
+        let words = ChaCha8Rng::seed_from_u64(seed).get_seed();
+        let hex: String = words.iter().map(|b| format!("{b:02x}")).collect();
+        state.0.insert("seed".into(), Scalar::Int(i128::from(seed)));
+        state.0.insert("rng_seed".into(), Scalar::Str(hex));
         let mut e = restore(&state).unwrap();
         let pass = e.pass(sigma, i64::MAX).unwrap();
         assert_eq!(pass.fractured, pass.splits.iter().sum::<u64>());

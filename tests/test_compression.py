@@ -359,7 +359,8 @@ def test_compress_arguments_out_of_range_are_refused_before_anything_runs(kwargs
     s = Sample(seed=1)
     before = s._engine.state_scalars()
     with pytest.raises(ValueError, match=said):
-        s.compress(**kwargs)
+        # (a small cap: where the argument was taken, the run ended there, not at 10^7)
+        s.compress(**{"max_triangles": 5000, **kwargs})
     assert s._engine.state_scalars() == before and s.n_increments == 0
 
 
@@ -405,7 +406,6 @@ def test_the_callback_is_called_after_every_increment_the_last_included(rule):
     # and a second call's callbacks continue the count
     s.compress(increments=2, callback=lambda sample: seen.append(sample.n_increments))
     assert seen[-2:] == [len(h) + 1, len(h) + 2]
-
 
 
 # -- the void ratio is intensive ---------------------------------------------------------------
