@@ -276,7 +276,7 @@ impl Quenched {
     /// `ln σ_c` it had when it split (its σ_c at the least co-ordination, 3: a split never
     /// lowers a co-ordination, so it had at least that). A triangle splits only once the
     /// stress reaches its σ_c, so `lower` is at most the stress its increment stepped to.
-    /// One step per element: the keys are carried down the tree, as [`Quenched::rebuild`]
+    /// One step per element: the keys are carried down the tree, as `Quenched::rebuild`
     /// does.
     pub fn split_strengths(
         &self,
