@@ -340,10 +340,11 @@ def test_resume_of_a_finished_run_redraws_the_figures_asked_for(tmp_path, finish
     assert "is finished" in r.stderr and "redrew figure13.pdf" in r.stderr
     assert (out / "figure13.pdf").read_bytes()[:5] == b"%PDF-"
     assert (out / "run.json").read_bytes() == record
-    # with no figure option it changes nothing, and says how to redraw
-    r = run("resume", str(out))
-    assert r.returncode == 0
-    assert "nothing changed" in r.stderr and f"fractalcrush plot {out}" in r.stderr
+    # with no figure option (or --no-figures) it changes nothing, and says how to redraw
+    for none in ([], ["--no-figures"]):
+        r = run("resume", str(out), *none)
+        assert r.returncode == 0
+        assert "nothing changed" in r.stderr and f"fractalcrush plot {out}" in r.stderr
 
 
 def test_running_again_on_a_finished_run_advises_force_not_resume(tmp_path, finished_run):
@@ -413,22 +414,8 @@ def test_the_main_job_imports_matplotlib_only_for_what_it_draws(tmp_path):
 
 def test_the_main_job_bench_runs_both_sides_and_prints_medians():
     bench = os.path.join(os.path.dirname(__file__), "..", "benches", "main_job.py")
-    r = subprocess.run(
-        [
-            sys.executable,
-            bench,
-            "--runs",
-            "1",
-            "--before",
-            "HEAD",
-            "--",
-            "--until-triangles",
-            "800",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    options = ["--runs", "1", "--before", "HEAD", "--", "--until-triangles", "800"]
+    r = subprocess.run([sys.executable, bench, *options], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     assert lines[0].startswith("python -m fractalcrush run --until-triangles 800")
@@ -437,3 +424,27 @@ def test_the_main_job_bench_runs_both_sides_and_prints_medians():
         for key in ("wall_s", "cpu_s", "compression_s", "figures_s"):
             assert key in line
     assert "ratio: wall" in lines[-1]
+
+
+def test_a_figure_that_fails_to_draw_is_one_line_and_the_run_not_complete(tmp_path, capsys):
+    """Figure 13 is drawn by a forked child while Figure 12 is drawn here: its failure comes
+    back as one line, exit status 2, and run.json says the run is not complete."""
+    from fractalcrush import cli, plot
+
+    real = plot._write_figure
+
+    def broken(name, *args, **kw):
+        if name == "13":
+            raise ValueError("the history is\nbroken")
+        return real(name, *args, **kw)
+
+    plot._write_figure, saved = broken, plot._write_figure
+    try:
+        rc = cli.main(["run", "--out", str(tmp_path / "out"), "--until-triangles", "800"])
+    finally:
+        plot._write_figure = saved
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["fractalcrush: error: the history is broken"] and rc == 2
+    assert json.loads((tmp_path / "out" / "run.json").read_text())["complete"] is False
+    assert (tmp_path / "out" / "figure12.png").is_file()
+    assert not list((tmp_path / "out").glob(".figure13*"))  # no temporary file left

@@ -466,7 +466,8 @@ def _figure_options(g, *, defaults: bool = True, none: bool = True) -> None:
         type=_figure_list,
         default=FIGURES if defaults else None,
         metavar="12,13|none" if none else "12,13",
-        help="which of the paper's figures to draw (default: both)",
+        help="which of the paper's figures to draw (default: both)"
+        + ("" if defaults else "; given to a finished run, they are drawn again from its files"),
     )
     if none:
         g.add_argument(
@@ -641,7 +642,9 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
                 f"{f.get('n_triangles', '?')} triangles after {f.get('increments', '?')} "
                 "increments)"
             )
-            asked = any(getattr(args, k) is not None for k in ("figures", "format", "dpi"))
+            asked = args.figures != () and any(
+                getattr(args, k) is not None for k in ("figures", "format", "dpi")
+            )
             if asked:
                 # Figures asked of a finished run: drawn again, as `plot` draws them (the
                 # run's files are not touched), rather than refused: that is what was asked.
@@ -1371,7 +1374,10 @@ def _figure12_source(sample, figures: dict):
 
 def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float) -> None:
     """Figures 12 (of `drawn`: a small sample or a `plot.Picture`) and 13 (of the history).
-    matplotlib is imported here, and only when a figure is drawn."""
+    matplotlib is imported here, and only when a figure is drawn. With both figures asked,
+    the last is drawn by a forked copy of this process while this one draws the first (the
+    two take about as long, and a machine has two cores more often than one); the copy hands
+    back the file's bytes, and this process writes every file, in order."""
     if not len(history):
         return
     import matplotlib
@@ -1380,8 +1386,78 @@ def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float
     from . import plot
 
     ext = figures["format"]
-    for name in figures["names"]:
+
+    def draw(name: str, fh) -> None:
         dpi = figures["dpi"] or DEFAULT_DPI[name]
         source = drawn if name == "12" else history
-        with _atomic(out / f"figure{name}.{ext}") as fh:
-            plot._write_figure(name, source, fh, fmt=ext, dpi=dpi, k=k, e0=e0)
+        plot._write_figure(name, source, fh, fmt=ext, dpi=dpi, k=k, e0=e0)
+
+    names = list(figures["names"])
+    child = _fork(draw, names[-1]) if len(names) > 1 else None
+    try:
+        for name in names[:-1] if child is not None else names:
+            with _atomic(out / f"figure{name}.{ext}") as fh:
+                draw(name, fh)
+        if child is not None:
+            data = _join(child)
+            child = None
+            with _atomic(out / f"figure{names[-1]}.{ext}") as fh:
+                fh.write(data)
+    finally:
+        if child is not None:
+            _stop(child)
+
+
+def _fork(draw, name: str):
+    """``(pid, pipe, name)`` of a child process drawing figure `name` into memory, or None
+    where forking is not safe (no fork, or other threads that might hold a lock). The child
+    sends ``b"+"`` and the file's bytes, ``b"!"`` if it was interrupted, or ``b"-"`` and its
+    failure as one line."""
+    if not hasattr(os, "fork") or threading.active_count() > 1:
+        return None
+    read, send = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: draw, send, and leave without running the parent's clean-up
+        os.close(read)
+        status = 0
+        try:
+            import io
+
+            buf = io.BytesIO()
+            draw(name, buf)
+            message = b"+" + buf.getvalue()
+        except KeyboardInterrupt:  # (Ctrl-C reaches both; a SIGINT to this one alone too)
+            status, message = 1, b"!"
+        except BaseException as e:  # noqa: BLE001  (every failure is reported, as one line)
+            status = 1
+            message = b"-" + (" ".join(str(e).split()) or type(e).__name__).encode()
+        with contextlib.suppress(OSError), os.fdopen(send, "wb") as fh:
+            fh.write(message)
+        os._exit(status)
+    os.close(send)
+    return pid, read, name
+
+
+def _join(child) -> bytes:
+    """The bytes of the child's figure, once it has ended; its failure as a CliError."""
+    pid, read, name = child
+    with os.fdopen(read, "rb") as fh:
+        message = fh.read()
+    _, status = os.waitpid(pid, 0)
+    if message == b"!":
+        raise KeyboardInterrupt
+    if os.waitstatus_to_exitcode(status) != 0 or not message.startswith(b"+"):
+        said = message[1:].decode(errors="replace")
+        raise CliError(said or f"drawing Figure {name} failed (status {status})")
+    return message[1:]
+
+
+def _stop(child) -> None:
+    """End a drawing child when this process fails or is interrupted first."""
+    pid, read, _ = child
+    with contextlib.suppress(OSError):
+        os.kill(pid, signal.SIGTERM)
+    with contextlib.suppress(OSError):
+        os.close(read)
+    with contextlib.suppress(OSError):
+        os.waitpid(pid, 0)

@@ -6,6 +6,10 @@ The engine never imports this module, and it imports matplotlib only inside its 
 panel function takes ``ax=None`` (a new figure and axes when None) and returns the axes; the
 ``figure*`` functions return a `matplotlib.figure.Figure`. Nothing calls ``plt.show()``.
 
+`figure13` also takes a ``history.npz`` or a run folder (what ``fractalcrush run`` wrote), and
+`figure_sweep` a sweep's store folder or a summary/runs file, so that figures can be drawn again
+without re-running; ``fractalcrush plot DIR`` does it for a run folder.
+
 Units: lengths are in the engine's unit, in which the grid has unit area (so a square grid has
 side 1 and the initial triangles have equal sides ``d0 = 1 / sqrt(i j)``); the size axes show
 ``d / d0`` unless ``relative=False``. Stress is shown as ``σ / σ0``.
@@ -184,7 +188,8 @@ def _integer_ticks(axis) -> None:
 
 def _log_stress_axis(ax: Axes) -> None:
     """Stress on a log scale, labelled at 1, 2, 5 per decade. No minor ticks: each tick is
-    a handful of artists, and the minor ones were most of those Figure 13 made."""
+    a handful of artists (two lines, two labels), and the minor ones were most of those
+    Figure 13 made."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
     ax.set_xscale("log")
@@ -209,14 +214,15 @@ def _power_of_ten(x: float, _pos=None) -> str:
 
 def _log_size_axis(ax: Axes, lo: float, hi: float) -> None:
     """Sizes from `lo` to `hi` on a log scale: labelled at the decades, or at 1, 2, 5 per
-    decade when they span less than two."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    decade when they span less than two. No minor ticks (as on the stress axes: they were
+    most of the ticks of Figure 13, and each tick costs a handful of artists)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
     ax.set_xscale("log")
     subs = (1.0,) if hi > 100.0 * lo else (1.0, 2.0, 5.0)
     ax.xaxis.set_major_locator(LogLocator(base=10.0, subs=subs))
     ax.xaxis.set_major_formatter(FuncFormatter(_power_of_ten))
-    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.xaxis.set_minor_locator(NullLocator())
 
 
 def _mark_snapshots(ax: Axes, history: History, x: np.ndarray, y: np.ndarray) -> None:
@@ -1045,7 +1051,9 @@ def figure13(
         "(g) log₂(d₁₀/d₀)",
     )
     for ax, title in zip(axes, titles, strict=False):
-        ax.set_title(title, loc="left", fontsize="medium")
+        # y given: matplotlib then leaves the title where it is, rather than measuring
+        # every artist above the axes to lift it clear (a fifth of the save; nothing is)
+        ax.set_title(title, loc="left", fontsize="medium", y=1.0)
     info = axes[7]
     info.axis("off")
     handles, labels = axes[0].get_legend_handles_labels()
