@@ -210,20 +210,25 @@ fn check_against_geometry(sample: &mut Sample) {
 
 const GRIDS: [(u32, u32); 6] = [(1, 1), (5, 5), (6, 10), (7, 3), (16, 16), (2, 9)];
 
-/// Random splits: with probability `chain` the newest leaf (driving the tree deep), otherwise a
-/// uniformly chosen one. Checks the whole sample every `every` splits and at the end.
+/// Takes a leaf out of `leaves` to split: with probability `chain` one of the two newest (driving
+/// the tree deep), otherwise a uniformly chosen one.
+fn take_leaf(leaves: &mut Vec<u32>, rng: &mut ChaCha8Rng, chain: f64) -> u32 {
+    let pos = if rng.random::<f64>() < chain {
+        leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
+    } else {
+        rng.random_range(0..leaves.len())
+    };
+    leaves.swap_remove(pos)
+}
+
+/// Random splits (`take_leaf`), checking the whole sample every `every` splits and at the end.
 fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize) -> u32 {
     let mut sample = Sample::new(grid.0, grid.1).unwrap();
     check_against_geometry(&mut sample);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut leaves = sample.tree().leaves().unwrap();
     for s in 0..splits {
-        let pos = if rng.random::<f64>() < chain {
-            leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
-        } else {
-            rng.random_range(0..leaves.len())
-        };
-        let t = leaves.swap_remove(pos);
+        let t = take_leaf(&mut leaves, &mut rng, chain);
         let parent_c = sample.tree().coordination_of(t);
         // The paper's affected-triangle routine (its own ancestor walk) and the one the split
         // runs (the shared ancestor chain) agree; geometry checks the result below.
@@ -365,12 +370,7 @@ fn the_pointer_yardstick_counts_what_the_engine_counts() {
             let mut rng = ChaCha8Rng::seed_from_u64(77 + n as u64);
             let mut leaves = sample.tree().leaves().unwrap();
             for s in 0..6000 {
-                let pos = if rng.random::<f64>() < chain {
-                    leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
-                } else {
-                    rng.random_range(0..leaves.len())
-                };
-                let t = leaves.swap_remove(pos);
+                let t = take_leaf(&mut leaves, &mut rng, chain);
                 let split = sample.split(t).unwrap();
                 assert_eq!(yard.split(t), split.children);
                 let tree = sample.tree();
@@ -409,12 +409,7 @@ fn hypotenuse_hints_stay_current_after_random_splits() {
                 let mut leaves = sample.tree().leaves().unwrap();
                 let (mut walk, mut digits) = (Ancestors::default(), Vec::new());
                 for s in 1..=3000 {
-                    let pos = if rng.random::<f64>() < chain {
-                        leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
-                    } else {
-                        rng.random_range(0..leaves.len())
-                    };
-                    let t = leaves.swap_remove(pos);
+                    let t = take_leaf(&mut leaves, &mut rng, chain);
                     let (a, b) = sample.split(t).unwrap().children;
                     leaves.extend([a, b]);
                     if s % 600 != 0 {
@@ -460,12 +455,7 @@ fn a_parallel_load_equals_the_serial_walk_and_the_splits() {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let mut leaves = sample.tree().leaves().unwrap();
             while leaves.len() < 200_000 {
-                let pos = if rng.random::<f64>() < chain {
-                    leaves.len() - 1 - rng.random_range(0..2.min(leaves.len()))
-                } else {
-                    rng.random_range(0..leaves.len())
-                };
-                let t = leaves.swap_remove(pos);
+                let t = take_leaf(&mut leaves, &mut rng, chain);
                 let (a, b) = sample.split(t).unwrap().children;
                 leaves.extend([a, b]);
             }

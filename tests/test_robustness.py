@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import threading
 import time
 
 import numpy as np
@@ -83,18 +82,10 @@ def test_a_factor_that_cannot_move_the_stress_is_a_value_error():
     assert s.history.n_triangles[-1:].tolist() in ([], [s.n_in_sample])  # record intact
 
 
-def test_a_second_thread_is_told_the_sample_is_busy():
+def test_a_second_thread_is_told_the_sample_is_busy(compressing):
     s = Sample(sampler="classes", seed=5)
     errors, histories = [], []
-    started = threading.Event()
-
-    def compress():
-        started.set()
-        s.compress(until_triangles=3_000_000)
-
-    worker = threading.Thread(target=compress)
-    worker.start()
-    started.wait()
+    worker = compressing(s, until_triangles=3_000_000)
     deadline = time.monotonic() + 60
     while worker.is_alive() and time.monotonic() < deadline:
         for action in (lambda: s.compress(increments=1), lambda: s.save("/nonexistent/x")):

@@ -133,19 +133,11 @@ def test_a_pickle_taken_during_a_compression_is_one_real_state():
     assert len(loaded) > 60
 
 
-def test_pickling_in_another_thread_during_a_compression_is_refused_not_torn():
+def test_pickling_in_another_thread_during_a_compression_is_refused_not_torn(compressing):
     """One long compression, pickled from another thread meanwhile: refused, never torn."""
     s = Sample(sampler="classes", seed=2)
     got: list = []
-    started = threading.Event()
-
-    def compress():
-        started.set()
-        s.compress(until_triangles=1_000_000)
-
-    worker = threading.Thread(target=compress)
-    worker.start()
-    started.wait()
+    worker = compressing(s, until_triangles=1_000_000)
     refused = 0
     while worker.is_alive():
         try:
