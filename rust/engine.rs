@@ -248,6 +248,7 @@ impl Engine {
         let tracking = materials.keeps_coordination();
         let scene = crate::tree::Scene {
             grid: (i, j),
+            layers: 0,
             voids: &voids,
             materials: &map,
         };

@@ -36,6 +36,7 @@ pub mod classes;
 pub mod engine;
 pub mod error;
 pub mod geometry;
+pub mod kuhn;
 pub mod material;
 pub mod outcome;
 pub mod paper;

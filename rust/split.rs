@@ -7,6 +7,7 @@
 //! changed only by [`Sample::split`], which keeps them so. The samplers split through it.
 
 use crate::error::{push_grow, try_grow, Result};
+use crate::kuhn::Solid;
 use crate::search::{self, Scratch};
 use crate::tree::{Arrays, Scene, Shared, Tree, IN_SAMPLE, SPLIT};
 use crate::wrap::{Boundary, Wrap, WrapScratch};
@@ -18,6 +19,18 @@ pub struct Split {
     pub children: (u32, u32),
     /// The in-sample triangle whose co-ordination rose by one, if any.
     pub affected: Option<u32>,
+    /// In three dimensions a split halves two faces: the second in-sample tetrahedron whose
+    /// co-ordination rose by one (by two when it is `affected` too, across a periodic side),
+    /// if any. Always `None` in the plane.
+    pub also: Option<u32>,
+}
+
+impl Split {
+    /// Every in-sample element whose co-ordination rose (`affected`, then `also`).
+    #[inline]
+    pub fn raised(&self) -> impl Iterator<Item = u32> {
+        self.affected.into_iter().chain(self.also)
+    }
 }
 
 /// A tree with current co-ordination numbers, and the search's scratch space.
@@ -32,6 +45,11 @@ pub struct Sample {
     /// eq. (1) does not depend on C, and a split skips the search; they are 0, and
     /// [`Sample::coordination`] computes them when asked).
     tracking: bool,
+    /// The seam between the dimensions: `None` for the paper's triangles, the faces of the
+    /// initial grid and the search's scratch for Kuhn tetrahedra ([`crate::kuhn`]). Every
+    /// verb below goes one way or the other here, and nothing above the sample (samplers,
+    /// formulations, record, state) depends on which.
+    solid: Option<Box<Solid>>,
 }
 
 impl Sample {
@@ -76,6 +94,20 @@ impl Sample {
     }
 
     fn from_tree(mut tree: Tree, boundary: Boundary, tracking: bool) -> Result<Sample> {
+        if tree.dimension() == 3 {
+            let mut solid = Solid::new(&tree, boundary == Boundary::Periodic)?;
+            if tracking {
+                solid.fill(&mut tree)?;
+            }
+            return Ok(Sample {
+                tree,
+                scratch: Scratch::default(),
+                wrap: None,
+                wrap_scratch: WrapScratch::default(),
+                tracking,
+                solid: Some(Box::new(solid)),
+            });
+        }
         let wrap = match boundary {
             Boundary::Walls => None,
             Boundary::Periodic => Some(Wrap::new(&tree)?),
@@ -89,7 +121,13 @@ impl Sample {
             wrap,
             wrap_scratch: WrapScratch::default(),
             tracking,
+            solid: None,
         })
+    }
+
+    /// The three-dimensional part, for Kuhn tetrahedra (`None` in the plane).
+    pub fn solid(&self) -> Option<&Solid> {
+        self.solid.as_deref()
     }
 
     /// Whether the stored co-ordination numbers are kept (see the field).
@@ -103,6 +141,12 @@ impl Sample {
     pub fn coordination(&self) -> Result<Vec<u32>> {
         if self.tracking {
             return self.tree.coordination();
+        }
+        if let Some(solid) = &self.solid {
+            // a copy that keeps the numbers, filled by the walk from the initial grid
+            let mut tree = self.tree.clone();
+            solid.clone().fill(&mut tree)?;
+            return tree.coordination();
         }
         let mut out = Vec::new();
         try_grow(&mut out, self.tree.len())?;
@@ -125,7 +169,7 @@ impl Sample {
 
     /// The sample's boundary.
     pub fn boundary(&self) -> Boundary {
-        if self.wrap.is_some() {
+        if self.wrap.is_some() || self.solid.as_ref().is_some_and(|s| !s.walls()) {
             Boundary::Periodic
         } else {
             Boundary::Walls
@@ -168,6 +212,15 @@ impl Sample {
             return Ok(Split {
                 children,
                 affected: None,
+                also: None,
+            });
+        }
+        if let Some(solid) = &mut self.solid {
+            let (children, [affected, also]) = solid.split(&mut self.tree, t)?;
+            return Ok(Split {
+                children,
+                affected,
+                also,
             });
         }
         let walls = self.wrap.is_none();
@@ -232,13 +285,20 @@ impl Sample {
             let c = self.tree.coordination_of(x) + 1;
             self.tree.set_coordination(x, c);
         }
-        Split { children, affected }
+        Split {
+            children,
+            affected,
+            also: None,
+        }
     }
 
     /// Co-ordination number of in-sample leaf `t` by the paper's search (Stages 1–3), not the
     /// stored value (on a torus: the in-sample neighbours and the contacts across the wrap).
     pub fn search_coordination(&mut self, t: u32) -> Result<u32> {
         self.tree.check_in_sample(t)?;
+        if let Some(solid) = &mut self.solid {
+            return Ok(solid.neighbours(&self.tree, t).0);
+        }
         if self.wrap.is_some() {
             return Ok(self.neighbours(t)?.0.len() as u32);
         }
@@ -256,6 +316,12 @@ impl Sample {
     /// (`false`).
     pub fn neighbours(&mut self, t: u32) -> Result<(Vec<u32>, bool)> {
         self.tree.check_in_sample(t)?;
+        if let Some(solid) = &mut self.solid {
+            // in 3-D: the in-sample neighbours, once per contact, and whether a face lies on a
+            // side of the block (walls)
+            let (c, found) = solid.neighbours(&self.tree, t);
+            return Ok((found.clone(), c as usize > found.len()));
+        }
         let mut found = Vec::new();
         let tree = &self.tree;
         let base_or_left = search::search(tree, t, &mut self.scratch.digits, &mut |j| {
@@ -278,6 +344,9 @@ impl Sample {
     /// one across the wrap when `t`'s hypotenuse lies on a side.
     pub fn affected_triangle(&mut self, t: u32) -> Result<Option<u32>> {
         self.tree.check_in_sample(t)?;
+        if let Some(solid) = &mut self.solid {
+            return Ok(solid.affected(&self.tree, t)[0]);
+        }
         let inside = search::affected_triangle(&self.tree, t, &mut self.scratch.digits);
         match (&self.wrap, inside) {
             (Some(wrap), None) => wrap.affected(&self.tree, t, &mut self.wrap_scratch),
@@ -290,6 +359,7 @@ impl Sample {
         self.tree.heap_bytes()
             + self.scratch.digits.capacity()
             + self.wrap.as_ref().map_or(0, Wrap::heap_bytes)
+            + self.solid.as_ref().map_or(0, |s| s.heap_bytes())
     }
 }
 

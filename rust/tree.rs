@@ -183,6 +183,9 @@ pub const HINT_SIDE: u32 = u32::MAX;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Scene<'a> {
     pub grid: (u32, u32),
+    /// Layers `k` of a three-dimensional block of `i × j × k` cubes ([`crate::kuhn`]); 0 for
+    /// the paper's plane grid.
+    pub layers: u32,
     pub voids: &'a [u32],
     pub materials: &'a [u8],
 }
@@ -192,6 +195,7 @@ impl Scene<'_> {
     pub fn grid(i: u32, j: u32) -> Scene<'static> {
         Scene {
             grid: (i, j),
+            layers: 0,
             voids: &[],
             materials: &[],
         }
@@ -304,8 +308,15 @@ impl Arrays for Shared<'_> {
 pub struct Tree {
     nodes: Vec<Node>,
     grid: (u32, u32),
-    /// Smallest `n` with `i + j <= 2^n`; the grid takes `2n` passes.
+    /// Layers `k` of a block of cubes (0 in the plane).
+    layers: u32,
+    /// 2 for the paper's triangles, 3 for Kuhn tetrahedra ([`crate::kuhn`]).
+    dimension: u8,
+    /// Smallest `n` with `i + j <= 2^n` (in 3-D `i + j + k <= 2^n`); the grid takes `2n`
+    /// passes (`3n` in 3-D).
     n: u32,
+    /// Digits of the strings of the initial elements: `2n + 1` (`3n + 1` in 3-D).
+    base: u32,
     /// Un-split elements outside the sample after the initial grid (BOUNDARY + DISCARDED).
     outside: u32,
     /// Elements of the initial grid: every later element was appended by a split.
@@ -348,24 +359,7 @@ impl Tree {
             n += 1;
         }
         let side = 1i32 << n;
-        let mut master = Node {
-            digits: 1,
-            ..Node::default()
-        };
-        master.set_f(IN_SAMPLE);
-        let mut tree = Tree {
-            nodes: Vec::new(),
-            grid: (i, j),
-            n,
-            outside: 0,
-            initial: 0,
-            n_in_sample: 0,
-            max_coordination: 3,
-            max_digits: 1,
-            side_edges: Vec::new(),
-            voids: Vec::new(),
-        };
-        push_grow(&mut tree.nodes, master, 1024)?;
+        let mut tree = Tree::with_master((i, j), 0, 2, n)?;
         // Vertices (right angle R, then A, B counter-clockwise) of each element, used only
         // here; sides are at most 2^13, so 32-bit coordinates are exact.
         let mut vertices: Vec<[(i32, i32); 3]> = Vec::new();
@@ -458,7 +452,11 @@ impl Tree {
     /// The initial grid of a scene: its initial triangles given their materials and those at
     /// its voids made voids.
     pub fn scene(scene: &Scene<'_>) -> Result<Tree> {
-        let mut tree = Tree::new(scene.grid.0, scene.grid.1)?;
+        let mut tree = if scene.layers == 0 {
+            Tree::new(scene.grid.0, scene.grid.1)?
+        } else {
+            crate::kuhn::derive_grid(scene.grid.0, scene.grid.1, scene.layers)?
+        };
         tree.set_materials(scene.materials)?;
         tree.make_voids(scene.voids)?;
         Ok(tree)
@@ -713,7 +711,7 @@ impl Tree {
 
     /// Size order `r`: splits since the initial grid (negative for the grid's ancestors).
     pub fn size_order(&self, t: u32) -> i64 {
-        i64::from(self.nodes[t as usize].digits) - i64::from(2 * self.n + 1)
+        i64::from(self.nodes[t as usize].digits) - i64::from(self.base)
     }
 
     /// Equal side `d = d0 · 2^(−r/2)` of element `t`, in units where the grid has unit area.
@@ -749,6 +747,18 @@ impl Tree {
     pub fn grid(&self) -> (u32, u32) {
         self.grid
     }
+    /// Layers `k` of a block of cubes (0 for a plane grid).
+    pub fn layers(&self) -> u32 {
+        self.layers
+    }
+    /// 2 (triangles) or 3 (Kuhn tetrahedra).
+    pub fn dimension(&self) -> u8 {
+        self.dimension
+    }
+    /// Digits of the strings of the initial elements (size order 0).
+    pub fn base_digits(&self) -> u32 {
+        self.base
+    }
     pub fn n(&self) -> u32 {
         self.n
     }
@@ -766,7 +776,7 @@ impl Tree {
     }
     /// No in-sample leaf has a larger size order (a bound).
     pub fn max_size_order(&self) -> i64 {
-        i64::from(self.max_digits) - i64::from(2 * self.n + 1)
+        i64::from(self.max_digits) - i64::from(self.base)
     }
 
     /// Ask the processor to bring element `t`'s record into cache (a hint; no effect on
@@ -861,7 +871,7 @@ impl Tree {
     }
     /// Size order r of every element (negative above the initial grid).
     pub fn size_orders(&self) -> Result<Vec<i32>> {
-        let base = (2 * self.n + 1) as i32;
+        let base = self.base as i32;
         self.per_element(|n| i32::from(n.digits) - base)
     }
     /// Indices of the in-sample leaves, in creation order.
@@ -874,7 +884,7 @@ impl Tree {
     /// The triangles of the initial grid (size order 0, in the sample or split since), in
     /// index order: the outline a picture of the sample overlays.
     pub fn initial_triangles(&self) -> Result<Vec<u32>> {
-        let base = (2 * self.n + 1) as u16;
+        let base = self.base as u16;
         let mut out = Vec::new();
         try_grow(&mut out, 0)?;
         for (t, node) in self.nodes[..self.initial as usize].iter().enumerate() {
@@ -889,13 +899,79 @@ impl Tree {
         let mut counts = vec![0u64; self.max_size_order().max(0) as usize + 1];
         for node in &self.nodes {
             if node.f() == IN_SAMPLE {
-                counts[(i64::from(node.digits) - i64::from(2 * self.n + 1)) as usize] += 1;
+                counts[(i64::from(node.digits) - i64::from(self.base)) as usize] += 1;
             }
         }
         while counts.len() > 1 && counts.last() == Some(&0) {
             counts.pop();
         }
         counts
+    }
+
+    /// A tree holding only the master element: of a plane grid (`dimension` 2, `layers` 0,
+    /// `2n` passes to go) or of a block of `grid × layers` cubes (3, [`crate::kuhn`], `3n`).
+    pub(crate) fn with_master(
+        grid: (u32, u32),
+        layers: u32,
+        dimension: u8,
+        n: u32,
+    ) -> Result<Tree> {
+        let mut master = Node {
+            digits: 1,
+            ..Node::default()
+        };
+        master.set_f(IN_SAMPLE);
+        let dim = u32::from(dimension);
+        let mut tree = Tree {
+            nodes: Vec::new(),
+            grid,
+            layers,
+            dimension,
+            n,
+            base: dim * n + 1,
+            outside: 0,
+            initial: 0,
+            n_in_sample: 0,
+            // every face touches a neighbour or a side: C >= 3 in the plane, 4 in space
+            max_coordination: dim + 1,
+            max_digits: 1,
+            side_edges: Vec::new(),
+            voids: Vec::new(),
+        };
+        push_grow(&mut tree.nodes, master, 1024)?;
+        Ok(tree)
+    }
+
+    /// While deriving a grid: split `t` (no counts kept yet).
+    pub(crate) fn derive_split(&mut self, t: u32) -> Result<(u32, u32)> {
+        let children = self.append_children(t)?;
+        self.nodes[t as usize].set_f(SPLIT);
+        Ok(children)
+    }
+
+    /// While deriving a grid: give un-split element `t` its flag (IN_SAMPLE, BOUNDARY or
+    /// DISCARDED) once, counting it in or outside the sample.
+    pub(crate) fn derive_flag(&mut self, t: u32, flag: u8) {
+        debug_assert!(flag != SPLIT);
+        if flag == IN_SAMPLE {
+            self.n_in_sample += 1;
+        } else {
+            self.outside += 1;
+        }
+        self.nodes[t as usize].set_f(flag);
+    }
+
+    /// While deriving a grid: an element outside the sample found to touch it after all
+    /// (DISCARDED becomes BOUNDARY; the counts do not change).
+    pub(crate) fn derive_touching(&mut self, t: u32) {
+        debug_assert!(self.nodes[t as usize].f() == DISCARDED);
+        self.nodes[t as usize].set_f(BOUNDARY);
+    }
+
+    /// The derivation of the grid is over: every later element is appended by a split.
+    pub(crate) fn derive_done(&mut self) {
+        self.initial = self.nodes.len() as u32;
+        self.max_digits = self.nodes.last().map_or(1, |n| n.digits);
     }
 
     /// Edges of the initial in-sample triangles that lie on the sample's sides, in element
