@@ -112,10 +112,11 @@ impl ClassBuckets {
 
     /// `t`'s co-ordination just rose by one: it leaves class (r, C − 1) (its entry there
     /// goes stale) and joins (r, C).
-    fn moved_up(&mut self, tree: &Tree, t: u32) -> Result<()> {
+    fn moved_up(&mut self, tree: &Tree, t: u32, rise: u32) -> Result<()> {
         let key = Self::key(tree, t);
-        // (C ≥ 1 after a rise, so key − 1 is the same material and size order at C − 1)
-        if let Some(old) = self.classes.get_mut(&(key - 1)) {
+        // (C ≥ rise after a rise, so key − rise is the same material and size order at
+        // C − rise)
+        if let Some(old) = self.classes.get_mut(&(key - Key::from(rise))) {
             old.live -= 1;
         }
         self.live -= 1;
@@ -359,12 +360,12 @@ pub fn classes_pass(
         let tree = sample.tree();
         buckets.insert(tree, split.children.0)?;
         buckets.insert(tree, split.children.1)?;
-        if let Some(x) = split.affected {
+        for (x, rise) in split.raised() {
             // A triangle selected in this pass has left its list already and splits later
             // (an affected triangle is in the sample, so one found in `selected` is still to
             // come, never one already split).
             if selected.binary_search(&x).is_err() {
-                buckets.moved_up(tree, x)?;
+                buckets.moved_up(tree, x, rise)?;
             }
         }
     }

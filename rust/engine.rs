@@ -71,6 +71,9 @@ impl Mode {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Config {
     pub grid: (i64, i64),
+    /// Layers `k` of a three-dimensional block of `i × j × k` cubes of Kuhn tetrahedra
+    /// ([`crate::kuhn`]); 0 for the paper's plane grid of `i × j` squares.
+    pub layers: i64,
     pub m: f64,
     pub a: f64,
     pub sigma0: f64,
@@ -100,6 +103,7 @@ impl Default for Config {
     fn default() -> Config {
         Config {
             grid: (5, 5),
+            layers: 0,
             m: 5.0,
             a: 4.0,
             sigma0: 1.0,
@@ -237,18 +241,13 @@ impl Engine {
     /// A new sample: the initial grid with its co-ordination numbers, every parameter checked.
     pub fn new(config: &Config) -> Result<Engine> {
         let (materials, map, stepping, seed) = check_config(config)?;
-        let (i, j) = config.grid;
-        let side = |name, v: i64| integer(name, v, 1, u64::from(crate::tree::MAX_GRID_SIDE));
-        let (i, j) = (
-            side("grid columns i", i)? as u32,
-            side("grid rows j", j)? as u32,
-        );
+        let (i, j, layers) = check_grid(config)?;
         let voids = void_positions(&config.voids)?;
         let boundary = Boundary::parse(&config.boundary)?;
         let tracking = materials.keeps_coordination();
         let scene = crate::tree::Scene {
             grid: (i, j),
-            layers: 0,
+            layers,
             voids: &voids,
             materials: &map,
         };
@@ -667,6 +666,31 @@ impl Engine {
     }
 }
 
+/// The grid of `config`: `(i, j, 0)` for the plane, each side in [1, 4096]; `(i, j, k)` for a
+/// block of cubes, each in [1, [`crate::kuhn::MAX_BLOCK_SIDE`]].
+pub(crate) fn check_grid(config: &Config) -> Result<(u32, u32, u32)> {
+    let (i, j) = config.grid;
+    if config.layers == 0 {
+        let side = |name, v: i64| integer(name, v, 1, u64::from(crate::tree::MAX_GRID_SIDE));
+        return Ok((
+            side("grid columns i", i)? as u32,
+            side("grid rows j", j)? as u32,
+            0,
+        ));
+    }
+    let max = i64::from(crate::kuhn::MAX_BLOCK_SIDE);
+    let k = config.layers;
+    if [i, j, k].iter().all(|v| (1..=max).contains(v)) {
+        Ok((i as u32, j as u32, k as u32))
+    } else {
+        Err(Error::parameter(
+            "grid",
+            format!("(i, j, k) with each side an integer in [1, {max}]"),
+            format!("({i}, {j}, {k})"),
+        ))
+    }
+}
+
 fn not_quenched() -> Error {
     Error::parameter(
         "strength",
@@ -692,6 +716,8 @@ pub(crate) fn check_config(config: &Config) -> Result<(Materials, Vec<u8>, Stepp
         };
         (materials, map)
     };
+    // eq. (1)'s least co-ordination: 3 for triangles, 4 for tetrahedra
+    let materials = materials.in_dimension(if config.layers > 0 { 3 } else { 2 });
     let seed = u64::try_from(config.seed)
         .map_err(|_| Error::parameter("seed", "an integer in [0, 2^64 - 1]", config.seed))?;
     let initial_survival = real("initial_survival", config.initial_survival, 0.0, 1.0, true)?;

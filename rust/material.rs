@@ -87,6 +87,14 @@ impl Materials {
     }
 
     /// Rebuild from saved sets (checked like new ones).
+    /// Eq. (1) for grains of `dimension` 2 or 3 in every material ([`Weibull::in_dimension`]).
+    pub fn in_dimension(mut self, dimension: u8) -> Materials {
+        for w in &mut self.list {
+            *w = w.in_dimension(dimension);
+        }
+        self
+    }
+
     pub fn from_list(list: &[Weibull]) -> Result<Materials> {
         if list.is_empty() || list.len() > MAX_MATERIALS {
             return Err(Error::state(

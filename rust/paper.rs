@@ -299,7 +299,7 @@ pub fn paper_pass(
         leaves.set(t, NOT_LEAF);
         // The triangle whose co-ordination rose changes class (one made in this pass gets its
         // code below, with the others made in it).
-        if let Some(a) = split.affected.filter(|&a| a < first_new) {
+        for (a, _) in split.raised().filter(|&(a, _)| a < first_new) {
             let code = leaves.code(sample.tree(), a)?;
             leaves.set(a, code);
         }

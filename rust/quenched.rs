@@ -86,7 +86,7 @@ pub fn log_critical_stress(weibull: &Weibull, r: i64, c: u32, x: f64) -> f64 {
     let coordination_term = if weibull.a == 0.0 {
         0.0
     } else {
-        weibull.a * libm::log(f64::from(c.max(3) - 2))
+        weibull.a * weibull.log_contacts(c)
     };
     libm::log(weibull.sigma0)
         + (libm::log(x) + coordination_term + r as f64 * std::f64::consts::LN_2) / weibull.m

@@ -26,10 +26,15 @@ pub struct Split {
 }
 
 impl Split {
-    /// Every in-sample element whose co-ordination rose (`affected`, then `also`).
+    /// Every in-sample element whose co-ordination rose, once each, with the rise (1, or 2
+    /// when `also` is `affected`).
     #[inline]
-    pub fn raised(&self) -> impl Iterator<Item = u32> {
-        self.affected.into_iter().chain(self.also)
+    pub fn raised(&self) -> impl Iterator<Item = (u32, u32)> {
+        let twice = self.also.is_some() && self.also == self.affected;
+        let first = self.affected.map(|a| (a, 1 + u32::from(twice)));
+        first
+            .into_iter()
+            .chain(self.also.filter(|_| !twice).map(|b| (b, 1)))
     }
 }
 

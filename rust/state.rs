@@ -155,6 +155,8 @@ impl Engine {
                 Scalar::Str(r.and_then(|r| r.stopped_by).map_or("", |s| s.name()).into()),
             ),
             ("capped_at", opt(r.and_then(|r| r.capped_at).map(int))),
+            // the dimension: layers of a block of cubes, 0 for the plane grid
+            ("grid_k", int(u64::from(self.tree().layers()))),
         ]
     }
 
@@ -175,7 +177,7 @@ impl Engine {
             "materials" if self.materials.is_uniform() => 0,
             "materials" => 3 * self.materials.len(),
             "material_map" if self.materials.is_uniform() => 0,
-            "material_map" => 2 * tree.grid().0 as usize * tree.grid().1 as usize,
+            "material_map" => tree.initial_count() as usize,
             "split_sequence" => tree.n_splits(),
             "class_lists" => match &self.mode {
                 Mode::Classes(b) => 4 * b.n_lists(),
@@ -308,8 +310,8 @@ impl Engine {
         small("grid_i", 1, 4096)?;
         small("grid_j", 1, 4096)?;
         let (materials, map, stepping, seed) = check_config(&config).map_err(as_state)?;
-        let (i, j) = (config.grid.0 as u32, config.grid.1 as u32);
-        let positions = 2 * u64::from(i) * u64::from(j);
+        let (i, j, layers) = crate::engine::check_grid(&config).map_err(as_state)?;
+        let positions = Tree::initial_count_of(i, j, layers);
         if !config.material_map.is_empty() && config.material_map.len() as u64 != positions {
             return Err(Error::state(
                 "material_map",
@@ -320,7 +322,7 @@ impl Engine {
             ));
         }
         let grid_flags = array_u8(arrays, "grid_flags")?;
-        let minimum = Tree::min_initial_elements(i, j);
+        let minimum = 2 * positions - 1;
         if (grid_flags.len() as u64) < minimum {
             return Err(Error::state(
                 "grid_flags",
@@ -333,16 +335,16 @@ impl Engine {
         let splits = array_u32(arrays, "split_sequence")?;
         let boundary = Boundary::parse(&config.boundary).map_err(as_state)?;
         let voids = array_u32(arrays, "voids")?;
-        if voids.len() as u64 >= 2 * u64::from(i) * u64::from(j) {
+        if voids.len() as u64 >= positions {
             return Err(Error::state(
                 "voids",
-                format!("{} voids on a grid of {} triangles", voids.len(), 2 * i * j),
+                format!("{} voids on a grid of {positions} elements", voids.len()),
             ));
         }
         let tracking = materials.keeps_coordination();
         let scene = crate::tree::Scene {
             grid: (i, j),
-            layers: 0,
+            layers,
             voids,
             materials: &map,
         };
@@ -660,6 +662,11 @@ pub fn config_from(scalars: &BTreeMap<String, Scalar>) -> Result<Config> {
     };
     Ok(Config {
         grid: (int("grid_i")?, int("grid_j")?),
+        // a state saved before the third dimension has no grid_k: the plane
+        layers: match scalars.get("grid_k") {
+            None | Some(Scalar::Null) => 0,
+            Some(_) => int("grid_k")?,
+        },
         m: float("m")?,
         a: float("a")?,
         sigma0: float("sigma0")?,

@@ -415,6 +415,22 @@ impl Tree {
         4 * u64::from(i) * u64::from(j) - 1
     }
 
+    /// Initial in-sample elements of a new grid: `2 i j` triangles, or `6 i j k` tetrahedra
+    /// for a block of `k` layers of cubes.
+    pub fn initial_count_of(i: u32, j: u32, layers: u32) -> u64 {
+        let cells = u64::from(i) * u64::from(j) * u64::from(layers.max(1));
+        if layers == 0 {
+            2 * cells
+        } else {
+            6 * cells
+        }
+    }
+
+    /// Initial in-sample elements of this grid's derivation, voids included.
+    pub fn initial_count(&self) -> u64 {
+        Tree::initial_count_of(self.grid.0, self.grid.1, self.layers)
+    }
+
     /// Rebuild a tree from the initial grid of `i × j` and its split sequence (`splits[k]` is
     /// the element whose split appended elements `initial + 2k` and `initial + 2k + 1`),
     /// with co-ordination numbers still 0. Each entry must name an in-sample leaf that exists

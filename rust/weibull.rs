@@ -13,6 +13,11 @@ pub struct Weibull {
     /// Tensile strength `σ0` of the initial triangles (the paper sets it to 1), in
     /// [1e−300, 1e300].
     pub sigma0: f64,
+    /// The least co-ordination of the model, one more than the dimension: 3 for the paper's
+    /// triangles (eq. (1)'s `C − 2`), 4 for tetrahedra, whose eq. (1) is
+    /// `Ps = exp(−(V/V0)(σ/σ0)^m / (C − 3)^a)` with `V/V0 = 2^−r`, the same size term as the
+    /// plane's `(d/d0)² = 2^−r` ([`Weibull::in_dimension`]).
+    pub least: u32,
 }
 
 pub const M_RANGE: (f64, f64) = (0.0, 1000.0);
@@ -41,7 +46,28 @@ impl Weibull {
             return Err(invalid("a", "a finite number in [0, 100]", a));
         }
         check_stress("sigma0", sigma0)?;
-        Ok(Weibull { m, a, sigma0 })
+        Ok(Weibull {
+            m,
+            a,
+            sigma0,
+            least: 3,
+        })
+    }
+
+    /// Eq. (1) for grains of `dimension` 2 (triangles, the paper's) or 3 (tetrahedra: four
+    /// faces, so `C − 3 = 1` at the least co-ordination, as `C − 2` is in the plane).
+    pub fn in_dimension(self, dimension: u8) -> Weibull {
+        Weibull {
+            least: u32::from(dimension) + 1,
+            ..self
+        }
+    }
+
+    /// `ln(C − (least − 1))`, the co-ordination's logarithm in eq. (1), `C` raised to the
+    /// least co-ordination first (see [`Weibull::log_exponent`]).
+    #[inline]
+    pub fn log_contacts(&self, c: u32) -> f64 {
+        libm::log(f64::from(c.max(self.least) - (self.least - 1)))
     }
 
     /// `ln x` with `x = (d/d0)² (σ/σ0)^m / (C−2)^a` the exponent of eq. (1), for a triangle of
@@ -58,7 +84,7 @@ impl Weibull {
         let coordination_term = if self.a == 0.0 {
             0.0 // (C−2)^0 = 1 for every C, without forming 0 · ln(C−2)
         } else {
-            self.a * libm::log(f64::from(c.max(3) - 2))
+            self.a * self.log_contacts(c)
         };
         -(r as f64) * std::f64::consts::LN_2 + self.m * (libm::log(sigma) - libm::log(self.sigma0))
             - coordination_term

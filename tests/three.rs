@@ -380,9 +380,11 @@ fn affected_tetrahedra_are_those_whose_count_rises() {
                 .filter(|&e| e != t && after[e as usize] != before[e as usize])
                 .collect();
             risen.sort();
-            let mut raised: Vec<u32> = split.raised().collect();
-            raised.dedup();
+            let mut raised: Vec<u32> = split.raised().map(|(e, _)| e).collect();
             raised.sort();
+            for (e, rise) in split.raised() {
+                assert_eq!(after[e as usize], before[e as usize] + rise);
+            }
             assert_eq!(risen, raised);
         }
     }
@@ -437,4 +439,76 @@ fn bad_grids_are_refused_naming_grid() {
         let err = Sample::build(&scene, Boundary::Walls, true).unwrap_err();
         assert!(err.to_string().contains("grid"), "{err}");
     }
+}
+
+/// A compression in every formulation, walls and periodic, keeps every co-ordination equal to
+/// the brute force, eq. (1) with `C − 3`, and the record's splits per size order the tree's.
+#[test]
+fn compressions_in_every_formulation_agree_with_geometry() {
+    use _core::engine::{Config, Engine, Stop};
+    let formulations = [
+        ("paper", "paper", "increments"),
+        ("classes", "paper", "increments"),
+        ("paper", "quenched", "continuous"),
+        ("paper", "quenched", "increments"),
+    ];
+    for (f, (sampler, strength, stepping)) in formulations.into_iter().enumerate() {
+        for boundary in ["walls", "periodic"] {
+            let config = Config {
+                grid: (2, 2),
+                layers: 2,
+                sampler: sampler.into(),
+                strength: strength.into(),
+                stepping: Some(stepping.into()),
+                boundary: boundary.into(),
+                seed: f as i128,
+                ..Config::default()
+            };
+            let mut e = Engine::new(&config).unwrap();
+            assert_eq!(e.materials().get(0).least, 4);
+            let stop = Stop::new(Some(3000), None, None, None).unwrap();
+            e.compress_until(&stop, u64::MAX).unwrap();
+            let tree = e.tree();
+            assert!(tree.n_in_sample() >= 3000);
+            let bf = brute_force(tree, (2, 2, 2), boundary == "periodic");
+            for (&t, &c) in &bf {
+                assert_eq!(
+                    tree.coordination_of(t),
+                    c,
+                    "{sampler} {strength} {boundary}"
+                );
+            }
+            let record = e.record().unwrap();
+            let total: u64 = record.initial_counts.iter().sum::<u64>()
+                + (0..record.len())
+                    .map(|r| record.row(r).iter().sum::<u64>())
+                    .sum::<u64>();
+            assert_eq!(total, tree.n_in_sample(), "each split adds one tetrahedron");
+            check_volumes(tree, (2, 2, 2));
+        }
+    }
+}
+
+/// Eq. (1) in 3-D: `C − 3 = 1` at the least co-ordination, and the first stress is where an
+/// initial tetrahedron (V = V0, C = 4) survives with `initial_survival`.
+#[test]
+fn eq_1_in_three_dimensions() {
+    use _core::engine::{Config, Engine};
+    let e = Engine::new(&Config {
+        grid: (1, 1),
+        layers: 1,
+        ..Config::default()
+    })
+    .unwrap();
+    let w = *e.materials().get(0);
+    let sigma = e.initial_stress().unwrap();
+    assert!((w.log_survival(0, 4, sigma) - (0.98f64).ln()).abs() < 1e-15);
+    // C = 5: (C − 3)^a = 2^4
+    let x4 = w.log_exponent(0, 4, sigma);
+    assert!((w.log_exponent(0, 5, sigma) - (x4 - 4.0 * std::f64::consts::LN_2)).abs() < 1e-12);
+    // V/V0 = 2^-r
+    assert!((w.log_exponent(3, 4, sigma) - (x4 - 3.0 * std::f64::consts::LN_2)).abs() < 1e-12);
+    // the plane keeps C − 2
+    let plane = Engine::new(&Config::default()).unwrap();
+    assert_eq!(plane.materials().get(0).least, 3);
 }
