@@ -494,7 +494,12 @@ impl Engine {
             s,
             tree.size_order(t),
             tree.size(t),
-            geometry::orientation(tree, t),
+            // (in 3-D the tetrahedron's tag k of the bisection rule, 1..=3)
+            if tree.dimension() == 3 {
+                crate::kuhn::tag(tree.depth(t)) as u8
+            } else {
+                geometry::orientation(tree, t)
+            },
         ))
     }
     /// Vertices of elements, shape (k, 3, 2): right angle, clockwise and anticlockwise 45°.
@@ -510,6 +515,19 @@ impl Engine {
             .map(|&t| idx(&c, t))
             .collect::<R<_>>()?;
         let tree = c.tree();
+        if tree.dimension() == 3 {
+            // Kuhn tetrahedra: (k, 4, 3), [x0, x1, x2, x3] in cube sides
+            let flat: Vec<f64> = py.allow_threads(|| {
+                checked
+                    .iter()
+                    .flat_map(|&t| crate::kuhn::vertices(tree, t))
+                    .flatten()
+                    .collect()
+            });
+            let arr = Array3::from_shape_vec((checked.len(), 4, 3), flat)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            return Ok(arr.into_pyarray(py));
+        }
         let flat: Vec<f64> = py.allow_threads(|| {
             checked
                 .iter()
@@ -542,6 +560,14 @@ impl Engine {
         };
         let c = self.lock(py)?;
         let tree = c.tree();
+        if tree.dimension() == 3 {
+            let e = Error::WrongState {
+                why: "raster() draws the plane grid; a block of tetrahedra is drawn by its \
+                      planar sections"
+                    .into(),
+            };
+            return Err(to_py(e));
+        }
         let window = extent.map_or_else(
             || Window::sample(tree),
             |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },

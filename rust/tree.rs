@@ -730,9 +730,16 @@ impl Tree {
         i64::from(self.nodes[t as usize].digits) - i64::from(self.base)
     }
 
-    /// Equal side `d = d0 · 2^(−r/2)` of element `t`, in units where the grid has unit area.
+    /// Equal side `d = d0 · 2^(−r/2)` of element `t`, in units where the grid has unit area;
+    /// in 3-D `d = d0 · 2^(−r/3)` (`V/V0 = 2^−r`) in cube sides, `d0 = 1`.
     pub fn size(&self, t: u32) -> f64 {
         let r = self.size_order(t);
+        if self.dimension == 3 {
+            // d = d0 · 2^(−r/3), d0 = 1 (the cube's side): exact for r a multiple of 3
+            let third = r.div_euclid(3) as i32;
+            let rest = [1.0, 0.793_700_525_984_099_8, 0.629_960_524_947_436_6];
+            return (2f64).powi(-third) * rest[r.rem_euclid(3) as usize];
+        }
         // 2^(-r/2) as a power of two times 1 or 1/sqrt(2): exact for even r, one rounding else.
         let half = r.div_euclid(2) as i32;
         let base = self.d0() * (2f64).powi(-half);
@@ -744,13 +751,19 @@ impl Tree {
     }
 
     /// `h = 2^n / sqrt(i j)`: the master triangle's equal side (its "height" in the paper), for a
-    /// grid of unit area.
+    /// grid of unit area; in 3-D the side `2^n` of the master's cube, in cube sides.
     pub fn master_height(&self) -> f64 {
+        if self.dimension == 3 {
+            return (2f64).powi(self.n as i32); // the master's cube side, in cube sides
+        }
         (2f64).powi(self.n as i32) / (f64::from(self.grid.0) * f64::from(self.grid.1)).sqrt()
     }
 
     /// `d0 = h / 2^n`: the equal side of the initial triangles.
     pub fn d0(&self) -> f64 {
+        if self.dimension == 3 {
+            return 1.0; // the side of a cube of the block: the unit of length in 3-D
+        }
         1.0 / (f64::from(self.grid.0) * f64::from(self.grid.1)).sqrt()
     }
 

@@ -120,15 +120,15 @@ _PROBE = {
 }
 
 
-def _materials(grid: tuple[int, int], **values: float | np.ndarray) -> dict:
+def _materials(grid: tuple[int, ...], **values: float | np.ndarray) -> dict:
     """When any of `values` is not a single number: the distinct ``(m, a, sigma0)`` sets
     (``materials``) and the set of each initial triangle (``material_map``, one byte each), as
     the engine takes them; else nothing (the scalars). A 2-d map gives both triangles of a
     square its value. The engine checks each set and orders them by first appearance."""
     if all(isinstance(v, float) for v in values.values()):
         return {}
-    i, j = grid
-    n = 2 * i * j
+    i, j = grid[:2]
+    n = _initial_count(grid)
     squares = None
     columns = []
     for name, v in values.items():
@@ -141,6 +141,11 @@ def _materials(grid: tuple[int, int], **values: float | np.ndarray) -> dict:
                     f"grid (in the order of leaves() on a new sample), got {len(v)}"
                 )
             columns.append(v)
+        elif len(grid) == 3:
+            raise ValueError(
+                f"{name} must be a real number or one value per initial tetrahedron ({n}, in "
+                f"the order of leaves() on a new sample), got an array of shape {v.shape}"
+            )
         else:
             if v.shape != (i, j):
                 raise ValueError(
@@ -169,6 +174,29 @@ def _materials(grid: tuple[int, int], **values: float | np.ndarray) -> dict:
         "materials": [tuple(float(x) for x in row) for row in sets],
         "material_map": inverse.reshape(-1).astype(np.uint8).tobytes(),
     }
+
+
+def _initial_count(grid: tuple[int, ...]) -> int:
+    """Initial elements of a new grid: ``2 i j`` triangles, or ``6 i j k`` tetrahedra."""
+    if len(grid) == 3:
+        return 6 * grid[0] * grid[1] * grid[2]
+    return 2 * grid[0] * grid[1]
+
+
+def _grid(grid: object) -> tuple[int, ...]:
+    """``(i, j)`` for the plane or ``(i, j, k)`` for a block of cubes, as integers."""
+    try:
+        sides = tuple(grid)  # type: ignore[call-overload]
+    except TypeError:
+        sides = ()
+    if len(sides) == 2:
+        return (_integer("grid columns i", sides[0]), _integer("grid rows j", sides[1]))
+    if len(sides) == 3:
+        return tuple(_integer("grid", v) for v in sides)
+    raise TypeError(
+        f"grid must be a pair of integers (i, j), or a triple (i, j, k) for a block of cubes, "
+        f"got {grid!r}"
+    )
 
 
 def _optional(check, name: str, value: object):
@@ -275,6 +303,22 @@ class Sample:
     grid : (int, int)
         ``(i, j)``: squares along x and along y, each in [1, 4096]. The grid has unit area, so
         the initial triangles have equal sides ``d0 = 1 / sqrt(i j)``.
+
+        ``(i, j, k)``: the model in three dimensions, a block of ``i × j × k`` unit cubes
+        (each side in [1, 256]), each cut into the six Kuhn tetrahedra along its main
+        diagonal, split by newest-vertex (Maubach) bisection: a tetrahedron ``[x0, x1, x2,
+        x3]`` with tag ``t`` splits at the midpoint ``z`` of ``x0–xt`` into ``[x0, …, z, …,
+        x3]`` (``z`` at position ``t``) and ``[x1, …, xt, z, …, x3]``, both tagged ``t − 1`` (3
+        after 1). The unit of length is the cube's side (``d0 = 1``; the block's volume is
+        ``i j k``), size order ``r`` counts bisections below the initial tetrahedra
+        (``V/V0 = 2^−r``, ``d = d0 · 2^(−r/3)``), the co-ordination counts the tetrahedra
+        sharing a piece of face of positive area plus one per face on a side of the block
+        (walls; across the sides when periodic, once per contact), and eq. (1) becomes ``Ps =
+        exp(−(V/V0)(σ/σ0)^m / (C − 3)^a)``: ``C − 3 = 1`` at the least co-ordination 4, as
+        ``C − 2`` is in the plane. `initial_survival` is then that of an initial tetrahedron
+        (``V = V0``, ``C = 4``); ``1 − 1/(6 i j k)`` makes one expected to break. Materials are
+        a number or one value per initial tetrahedron. See docs/model.md, "Three
+        dimensions".
     m : float, sequence or array
         Weibull modulus of eq. (1), in (0, 1000]. Like `a` and `sigma0` it may differ between
         initial triangles (the discussion's mélange; their descendants inherit it): a
@@ -342,6 +386,9 @@ class Sample:
         adds to no one's co-ordination, and has none), is drawn filled in Figure 12, and its
         area enters the void ratio (`History.void_ratio`). A triangle left with fewer than
         three contacts beside voids is loaded in eq. (1) as one with C = 3.
+    dimension : int or None
+        2 or 3, the length of `grid` (checked when given, so that ``Sample(**parameters())``
+        rebuilds a sample); None: from `grid`.
 
     Examples
     --------
@@ -369,16 +416,21 @@ class Sample:
         stepping: str | None = None,
         boundary: str = "walls",
         voids: Sequence[int] = (),
+        dimension: int | None = None,
     ) -> None:
-        try:
-            i, j = grid
-        except (TypeError, ValueError):
-            raise TypeError(f"grid must be a pair of integers (i, j), got {grid!r}") from None
-        i, j = _integer("grid columns i", i), _integer("grid rows j", j)
+        sides = _grid(grid)
+        i, j = sides[:2]
+        if dimension is not None and dimension != len(sides):
+            raise ValueError(
+                f"dimension must be {len(sides)} for grid={sides!r} (2 for (i, j), 3 for "
+                f"(i, j, k)), or None, got {dimension!r}"
+            )
         values = {k: _material_values(k, v) for k, v in (("m", m), ("a", a), ("sigma0", sigma0))}
         materials = {}
-        if 1 <= i <= 4096 and 1 <= j <= 4096:  # (the engine names a bad grid)
-            materials = _materials((i, j), **values)
+        top = 4096 if len(sides) == 2 else 256
+        if all(1 <= v <= top for v in sides):  # (the engine names a bad grid)
+            materials = _materials(sides, **values)
+        layers = {"grid_k": sides[2]} if len(sides) == 3 else {}
         # (with per-triangle values the engine reads those, not the scalars; the paper's stand
         # in, so that a bad grid is named as such)
         paper = {"m": 5.0, "a": 4.0, "sigma0": 1.0}
@@ -387,6 +439,7 @@ class Sample:
             {
                 "grid_i": i,
                 "grid_j": j,
+                **layers,
                 **first,
                 "seed": _integer("seed", seed, bits=64),
                 "initial_survival": _real("initial_survival", initial_survival),
@@ -460,9 +513,16 @@ class Sample:
 
     # -- parameters -------------------------------------------------------------------------
     @property
-    def grid(self) -> tuple[int, int]:
-        """``(i, j)``: squares along x and y."""
-        return (self._params["grid_i"], self._params["grid_j"])
+    def grid(self) -> tuple[int, ...]:
+        """``(i, j)``: squares along x and y; or ``(i, j, k)``: cubes along x, y and z."""
+        k = self._params.get("grid_k", 0)
+        ij = (self._params["grid_i"], self._params["grid_j"])
+        return (*ij, k) if k else ij
+
+    @property
+    def dimension(self) -> int:
+        """2 for the paper's grid of triangles, 3 for a block of Kuhn tetrahedra."""
+        return 3 if self._params.get("grid_k", 0) else 2
 
     @property
     def m(self) -> float | np.ndarray:
@@ -507,8 +567,7 @@ class Sample:
     def material_map(self) -> np.ndarray:
         """Index in `materials` of each initial triangle, by position (uint8)."""
         if len(self._material_list) == 1:
-            i, j = self.grid
-            return _read_only(np.zeros(2 * i * j, dtype=np.uint8))
+            return _read_only(np.zeros(_initial_count(self.grid), dtype=np.uint8))
         return self._material_map
 
     @property
@@ -556,8 +615,7 @@ class Sample:
     def void_area(self) -> float:
         """Fraction of the grid's area that is explicit voids (each initial triangle is
         ``1 / (2 i j)`` of it)."""
-        i, j = self.grid
-        return len(self._voids) / (2 * i * j)
+        return len(self._voids) / _initial_count(self.grid)
 
     @property
     def factor(self) -> float:
@@ -592,7 +650,12 @@ class Sample:
         for k in ("m", "a", "sigma0"):  # one per initial triangle with several materials
             if isinstance(plain[k], np.ndarray):
                 plain[k] = [float(x) for x in plain[k]]
-        return {"grid": list(self.grid), **plain, "voids": list(self.voids)}
+        return {
+            "grid": list(self.grid),
+            "dimension": self.dimension,
+            **plain,
+            "voids": list(self.voids),
+        }
 
     def threshold(self, i: int) -> float:
         """Quenched strengths: the threshold ``x*`` of element ``i`` (the same for the life of
@@ -755,7 +818,14 @@ class Sample:
         it, then the anticlockwise one, by the paper's recursion from ``P`` and ``Z`` in exact
         integer arithmetic (section "Orientation and position"). ``indices=None`` means every
         in-sample triangle, in the order of `leaves`. The grid's bottom-left corner is the
-        origin."""
+        origin.
+
+        In 3-D (``grid=(i, j, k)``): shape ``(k, 4, 3)``, the vertices ``[x0, x1, x2, x3]`` of
+        each tetrahedron in the order of the bisection rule (a tetrahedron with tag ``t``
+        splits at the midpoint of ``x0–xt``), followed down its string from the master's in
+        exact integer arithmetic: exact dyadic numbers. The unit of length is the side of a
+        cube of the block (the block is ``[0, i] × [0, j] × [0, k]``, its corner at the
+        origin)."""
         if indices is None:
             idx = self.leaves().astype(np.int64)
         else:
@@ -1111,7 +1181,8 @@ class Sample:
             self._attach(engine)
 
     def __repr__(self) -> str:
-        i, j = self.grid
+        grid = "x".join(str(v) for v in self.grid)
+        grains = "tetrahedra" if self.dimension == 3 else "triangles"
         n = self.n_increments
         state = f", {n} increments to stress {self.stress:.4g}" if n else ""
         # What sets this sample apart from the paper's (only what differs is named, so the
@@ -1127,7 +1198,7 @@ class Sample:
             kinds.append(f"{len(self.voids)} void{'s' if len(self.voids) > 1 else ''}")
         kind = "".join(f", {k}" for k in kinds)
         return (
-            f"<fractalcrush.Sample {i}x{j} grid, {self.n_in_sample} triangles in the sample "
+            f"<fractalcrush.Sample {grid} grid, {self.n_in_sample} {grains} in the sample "
             f"({self.n_elements} elements), {self._model_repr()}{kind}, seed={self.seed}{state}>"
         )
 

@@ -1,0 +1,73 @@
+"""The three-dimensional sample's interface: grids, vertices, splits, formulations, saving."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+from fractalcrush import Sample
+
+
+def test_a_block_of_cubes_is_a_three_dimensional_sample():
+    s = Sample(grid=(2, 3, 1), seed=1)
+    assert s.dimension == 3 and s.grid == (2, 3, 1)
+    assert s.parameters()["dimension"] == 3 and s.parameters()["grid"] == [2, 3, 1]
+    assert Sample(grid=(5, 5)).dimension == 2
+    leaves = s.leaves()
+    assert len(leaves) == 6 * 2 * 3 * 1
+    v = s.vertices()
+    assert v.shape == (36, 4, 3) and v.dtype == np.float64
+    # six Kuhn tetrahedra per unit cube: volume 1/6 each, the block's corner at the origin
+    e = v[:, 1:] - v[:, :1]
+    assert np.allclose(np.abs(np.linalg.det(e)) / 6, 1 / 6)
+    assert v.min() == 0 and tuple(v.max(axis=(0, 1))) == (2, 3, 1)
+    assert (s.coordination[leaves] == 4).all()
+    assert (s.size_orders[leaves] == 0).all()
+
+
+def test_splits_keep_co_ordination_and_halve_volume():
+    s = Sample(grid=(1, 1, 1))
+    t = int(s.leaves()[0])
+    a, b = s.split(t)
+    va, vb, vt = (
+        np.abs(np.linalg.det(s.vertices([x])[0, 1:] - s.vertices([x])[0, :1])) for x in (a, b, t)
+    )
+    assert va == vb == vt / 2
+    assert s.size_orders[a] == 1 and s.binary_string(a).endswith("0")
+    leaves = s.leaves()
+    assert (s.search_coordination(leaves) == s.coordination[leaves]).all()
+    assert all(n in set(leaves.tolist()) for n in s.neighbours(a))
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"sampler": "classes"},
+        {"strength": "quenched"},
+        {"strength": "quenched", "stepping": "increments"},
+        {"boundary": "periodic"},
+    ],
+)
+def test_compressions_save_load_and_pickle(tmp_path, kw):
+    s = Sample(grid=(2, 2, 2), seed=3, **kw)
+    s.compress(until_triangles=1500)
+    assert s.n_in_sample >= 1500
+    leaves = s.leaves()
+    assert (s.search_coordination(leaves) == s.coordination[leaves]).all()
+    path = tmp_path / "s.fcs"
+    s.save(path)
+    for t in (Sample.load(path), pickle.loads(pickle.dumps(s))):
+        assert t.grid == (2, 2, 2) and t.dimension == 3
+        assert (t.coordination == s.coordination).all()
+        assert t.n_increments == s.n_increments and t.stress == s.stress
+    again = Sample(**s.parameters())
+    assert again.grid == s.grid
+
+
+def test_bad_grids_name_grid_and_the_range():
+    for grid in [(0, 1, 1), (1, 1, 257), (1, 2, 3, 4)]:
+        with pytest.raises((ValueError, TypeError), match="grid"):
+            Sample(grid=grid)
+    with pytest.raises(ValueError, match="dimension"):
+        Sample(grid=(2, 2), dimension=3)
