@@ -60,12 +60,20 @@ pub struct ClassBuckets {
     /// (elements, triangles) of the tree the buckets describe; a tree split by other means
     /// (a user's `split`) triggers a rebuild.
     synced: (usize, u64),
+    /// Two words per pass applied, in order: the triangles it selected, and the generator's
+    /// word position once its binomial counts were drawn (saturated at `u64::MAX`). With
+    /// the split sequence this replays the picks, and so these lists, without drawing the
+    /// counts again ([`crate::replay`]). `None` when restored from a file that kept none.
+    pub(crate) log: Option<Vec<u64>>,
 }
 
 impl ClassBuckets {
     /// Buckets of every in-sample triangle of `tree`, in index order.
     pub fn new(tree: &Tree) -> Result<ClassBuckets> {
-        let mut b = ClassBuckets::default();
+        let mut b = ClassBuckets {
+            log: Some(Vec::new()),
+            ..ClassBuckets::default()
+        };
         b.rebuild(tree)?;
         Ok(b)
     }
@@ -202,7 +210,12 @@ impl ClassBuckets {
     /// triangle live twice, and every in-sample triangle live once. Stale entries (triangles
     /// that split or moved class since) are kept: the order of the lists decides the random
     /// choices, and a resumed run must make the same ones.
-    pub fn import(tree: &Tree, classes: &[[u64; 4]], entries: &[u32]) -> Result<ClassBuckets> {
+    pub fn import(
+        tree: &Tree,
+        classes: &[[u64; 4]],
+        entries: &[u32],
+        log: Option<&[u64]>,
+    ) -> Result<ClassBuckets> {
         let bad = |why: String| Error::state("class sampler lists", why);
         let total = classes
             .iter()
@@ -280,7 +293,57 @@ impl ClassBuckets {
             )));
         }
         b.synced = (tree.len(), tree.n_in_sample());
+        if let Some(log) = log {
+            if log.len() % 2 != 0 {
+                return Err(Error::state("class_passes", "not two words per pass"));
+            }
+            let mut kept = Vec::new();
+            try_grow(&mut kept, log.len())?;
+            kept.extend_from_slice(log);
+            b.log = Some(kept);
+        }
         Ok(b)
+    }
+
+    /// The count per class (in class order) of a pass that selected `run`, in-sample
+    /// triangles of the tree these lists describe: what [`classes_pass`] drew, for the
+    /// replay of the pass ([`crate::replay`]). Each at most its class's live members.
+    pub(crate) fn counts_of(&self, tree: &Tree, run: &[u32]) -> Result<Vec<u64>> {
+        let mut by_key: BTreeMap<Key, u64> = BTreeMap::new();
+        for &t in run {
+            *by_key.entry(Self::key(tree, t)).or_default() += 1;
+        }
+        let mut counts = Vec::new();
+        try_grow(&mut counts, self.classes.len())?;
+        for (key, class) in &self.classes {
+            let k = by_key.remove(key).unwrap_or(0);
+            if k > class.live {
+                return Err(Error::state(
+                    "class_passes",
+                    format!(
+                        "a pass selects {k} of the {} in class {:?}",
+                        class.live,
+                        unpack(*key)
+                    ),
+                ));
+            }
+            counts.push(k);
+        }
+        if let Some(key) = by_key.keys().next() {
+            return Err(Error::state(
+                "class_passes",
+                format!(
+                    "a pass selects from class {:?}, which has no list",
+                    unpack(*key)
+                ),
+            ));
+        }
+        Ok(counts)
+    }
+
+    /// The log of [`ClassBuckets::log`] (empty when none is kept).
+    pub fn pass_log(&self) -> &[u64] {
+        self.log.as_deref().unwrap_or(&[])
     }
 }
 
@@ -329,10 +392,32 @@ pub fn classes_pass(
         outcome.capped = true;
         return Ok(outcome);
     }
+    let drawn_at = u64::try_from(rng.get_word_pos()).unwrap_or(u64::MAX);
+    let outcome = pick_and_split(sample, buckets, rng, &counts, outcome)?;
+    if let Some(log) = buckets.log.as_mut() {
+        push_grow(log, total, 64)?;
+        push_grow(log, drawn_at, 64)?;
+    }
+    Ok(outcome)
+}
+
+/// The second half of a pass: `counts[i]` members of the `i`-th class (in class order)
+/// chosen uniformly, then split in index order. Also the replay's pass, with counts read
+/// from the split sequence and the generator where the pass had drawn them
+/// ([`crate::replay`]). Each count must be at most its class's live members.
+pub(crate) fn pick_and_split(
+    sample: &mut Sample,
+    buckets: &mut ClassBuckets,
+    rng: &mut ChaCha8Rng,
+    counts: &[u64],
+    mut outcome: PassOutcome,
+) -> Result<PassOutcome> {
+    let tree = sample.tree();
+    let total: u64 = counts.iter().sum();
     let mut selected = Vec::new();
     try_grow(&mut selected, total as usize)?;
     let mut stale = 0u64;
-    for ((&key, class), &k) in buckets.classes.iter_mut().zip(&counts) {
+    for ((&key, class), &k) in buckets.classes.iter_mut().zip(counts) {
         let c = unpack(key).2;
         let mut chosen = 0;
         while chosen < k {

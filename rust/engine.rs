@@ -20,7 +20,7 @@ use crate::material::Materials;
 use crate::outcome::{IncrementOutcome, PassOutcome};
 use crate::paper::{paper_pass, LeafList};
 use crate::quenched::{batch_increment, Quenched};
-use crate::record::{Record, Row, StopReason};
+use crate::record::{Marks, Record, Row, StopReason};
 use crate::split::{Sample, Split};
 use crate::weibull::{check_stress, Weibull};
 use crate::wrap::Boundary;
@@ -525,7 +525,9 @@ impl Engine {
         if self.record.is_none() {
             let first = self.initial_stress()?;
             let counts = self.sample.tree().counts_by_order();
-            self.record = Some(Record::new(first, self.stepping.factor, counts));
+            let mut record = Record::new(first, self.stepping.factor, counts);
+            record.marks = Some(Marks::start(self.mark()));
+            self.record = Some(record);
         }
         if let Some(k) = stop.until_triangles {
             if k > self.sample.tree().n_in_sample() {
@@ -566,6 +568,7 @@ impl Engine {
             let n = tree.n_in_sample();
             let continuous = matches!(self.mode, Mode::Events(_));
             let event_stress = self.event_stress().unwrap_or(sigma);
+            let mark = self.mark();
             let record = self.record.as_mut().expect("started above");
             if out.capped {
                 let reached = stop.until_triangles.is_some_and(|k| n >= k);
@@ -581,6 +584,7 @@ impl Engine {
                         splits: &out.splits,
                         hit_max_passes: out.hit_max_passes,
                         complete: false,
+                        mark,
                     })?;
                     done += 1;
                 }
@@ -599,6 +603,7 @@ impl Engine {
                 splits: &out.splits,
                 hit_max_passes: out.hit_max_passes,
                 complete: true,
+                mark,
             })?;
             done += 1;
             if out.fractured == 0 && self.mode.quenched().is_some() {

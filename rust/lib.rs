@@ -31,6 +31,7 @@
 //! - [`record`]: the per-increment record of a compression.
 //! - [`engine`]: the run: parameters, formulation, stress stepping and stopping rules.
 //! - [`state`]: the saved state (one schema of plain arrays), and its validation on restore.
+//! - [`replay`]: the sample as it was after any increment, from the split sequence.
 
 pub mod classes;
 pub mod engine;
@@ -42,6 +43,7 @@ pub mod paper;
 pub mod quenched;
 pub mod raster;
 pub mod record;
+pub mod replay;
 pub mod search;
 pub mod split;
 pub mod state;

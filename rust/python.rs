@@ -637,12 +637,61 @@ impl Engine {
         self.lock(py)?.set_stopped_by(reason);
         Ok(())
     }
+    /// A new engine as this one was after increment k, without the GIL.
+    fn at_increment(&self, py: Python<'_>, k: i64) -> R<Engine> {
+        let c = self.lock(py)?;
+        let core = &*c;
+        let out = py.allow_threads(|| core.at_increment(k)).map_err(to_py)?;
+        Ok(Engine::wrap(out))
+    }
+    /// Where each increment's splits end in the split sequence (entry 0: where the record
+    /// starts).
+    fn increment_ends<'py>(&self, py: Python<'py>) -> R<Bound<'py, PyArray1<u64>>> {
+        Ok(self.lock(py)?.increment_ends().into_pyarray(py))
+    }
+    /// A cursor over this engine's increments and the engine it advances (at increment 0).
+    fn replay(&self, py: Python<'_>) -> R<(Replay, Engine)> {
+        let c = self.lock(py)?;
+        let core = &*c;
+        let (cursor, engine) = py
+            .allow_threads(|| crate::replay::Replay::start(core, None))
+            .map_err(to_py)?;
+        Ok((
+            Replay {
+                inner: Mutex::new(cursor),
+            },
+            Engine::wrap(engine),
+        ))
+    }
+}
+
+/// [`crate::replay::Replay`]: advances the engine `Engine.replay` made with it.
+#[pyclass(module = "fractalcrush._core", frozen)]
+pub struct Replay {
+    inner: Mutex<crate::replay::Replay>,
+}
+
+#[pymethods]
+impl Replay {
+    /// Bring `engine` to increment k (ascending), without the GIL.
+    fn advance(&self, py: Python<'_>, engine: &Engine, k: i64) -> R<()> {
+        let mut cursor = self.inner.lock().map_err(|_| busy())?;
+        let mut c = engine.lock(py)?;
+        let (cursor, core) = (&mut *cursor, &mut *c);
+        py.allow_threads(|| cursor.advance(core, k)).map_err(to_py)
+    }
+    /// Increments replayed so far.
+    #[getter]
+    fn at(&self) -> R<usize> {
+        Ok(self.inner.lock().map_err(|_| busy())?.at())
+    }
 }
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add_class::<Engine>()?;
+    m.add_class::<Replay>()?;
     for (name, flag) in [
         ("SPLIT", SPLIT),
         ("IN_SAMPLE", IN_SAMPLE),

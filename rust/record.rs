@@ -82,6 +82,39 @@ pub struct Record {
     /// Rows recorded when the memory cap stopped the run (the partial row, if any, is this
     /// one), if it did.
     pub capped_at: Option<u64>,
+    /// What the run's state was at the start and after each row beyond the split sequence
+    /// ([`crate::replay`]); `None` for a record restored from a file that kept none
+    /// (version 4 and before).
+    pub marks: Option<Marks>,
+}
+
+/// The part of the live state after each increment that the split sequence cannot give back
+/// ([`crate::replay`]): entry 0 is at the start of the record, entry `k` after row `k − 1`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Marks {
+    /// The generator's word position (ChaCha8, 32-bit words drawn from stream 0).
+    pub word_pos: Vec<u64>,
+    /// Quenched strengths: the stress the events had reached (stress unit); empty for the
+    /// paper's strengths.
+    pub event_stress: Vec<f64>,
+}
+
+/// One row's [`Marks`], as [`Record::push`] takes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mark {
+    /// The generator's word position, saturated at `u64::MAX` (2^64 words: no run gets near).
+    pub word_pos: u64,
+    pub event_stress: Option<f64>,
+}
+
+impl Marks {
+    /// The marks of a record that starts at `mark`.
+    pub fn start(mark: Mark) -> Marks {
+        let mut m = Marks::default();
+        m.word_pos.push(mark.word_pos);
+        m.event_stress.extend(mark.event_stress);
+        m
+    }
 }
 
 /// One row, as [`Record::push`] takes it.
@@ -92,6 +125,8 @@ pub struct Row<'a> {
     pub splits: &'a [u64],
     pub hit_max_passes: bool,
     pub complete: bool,
+    /// The state after the row (see [`Marks`]).
+    pub mark: Mark,
 }
 
 impl Record {
@@ -111,6 +146,7 @@ impl Record {
             ends: Vec::new(),
             stopped_by: None,
             capped_at: None,
+            marks: None,
         }
     }
 
@@ -142,6 +178,12 @@ impl Record {
         }
         self.splits.extend_from_slice(row.splits);
         push_grow(&mut self.ends, self.splits.len() as u64, 64)?;
+        if let Some(marks) = self.marks.as_mut() {
+            push_grow(&mut marks.word_pos, row.mark.word_pos, 64)?;
+            if let (Some(e), false) = (row.mark.event_stress, marks.event_stress.is_empty()) {
+                push_grow(&mut marks.event_stress, e, 64)?;
+            }
+        }
         if row.complete {
             self.grid_steps += 1;
             self.next_stress *= self.factor;
@@ -224,6 +266,7 @@ impl Record {
         if capped_at.is_some_and(|c| c > n as u64) {
             return Err(bad("capped_at", format!("row {capped_at:?} of {n}")));
         }
+        check_replay_rows(&rows, n, width, initial_counts.len())?;
         let mut counts: Vec<u64> = Vec::new();
         try_grow(&mut counts, width + 1)?;
         counts.extend_from_slice(&initial_counts);
@@ -272,15 +315,20 @@ impl Record {
                 ));
             }
             last_stress = stress;
-            // Rows keep the saved width, so the record's width (and the history's shape) is
-            // the same as it was.
+            // Rows keep their own widths where the file has them (version 5), else the saved
+            // width, so the record's width (and the history's shape) is the same as it was.
+            let own = rows.row_width.get(k).map_or(width, |&w| w as usize);
             record.push(Row {
                 stress,
                 n_triangles: rows.n_triangles[k],
                 passes: rows.passes[k],
-                splits: row,
+                splits: &row[..own],
                 hit_max_passes: rows.hit_max_passes[k] == 1,
                 complete: complete == 1,
+                mark: Mark {
+                    word_pos: 0,
+                    event_stress: None,
+                },
             })?;
         }
         let end = counts.iter().rposition(|&c| c != 0).map_or(0, |r| r + 1);
@@ -292,8 +340,83 @@ impl Record {
         }
         record.stopped_by = stopped_by;
         record.capped_at = capped_at;
+        if !rows.word_pos.is_empty() {
+            let mut marks = Marks::default();
+            try_grow(&mut marks.word_pos, rows.word_pos.len())?;
+            marks.word_pos.extend_from_slice(rows.word_pos);
+            try_grow(&mut marks.event_stress, rows.event_stress.len())?;
+            marks.event_stress.extend_from_slice(rows.event_stress);
+            record.marks = Some(marks);
+        }
         Ok(record)
     }
+
+    /// The stress factor of the grid.
+    pub fn factor(&self) -> f64 {
+        self.factor
+    }
+}
+
+/// The saved arrays of version 5 that [`crate::replay`] reads: each row's own width (the
+/// splits table pads to the widest), and the marks of [`Marks`]. Each is absent (empty), or
+/// one per row (widths) or one more than the rows (marks).
+fn check_replay_rows(rows: &RowsIn<'_>, n: usize, width: usize, initial: usize) -> Result<()> {
+    let bad = |field: &'static str, why: String| Err(Error::state(field, why));
+    if !rows.row_width.is_empty() {
+        if rows.row_width.len() != n {
+            return bad(
+                "history_row_width",
+                format!("{} widths for {n} rows", rows.row_width.len()),
+            );
+        }
+        let mut widest = initial.max(1);
+        for (k, &w) in rows.row_width.iter().enumerate() {
+            let row = &rows.splits[k * width..(k + 1) * width];
+            let used = row.iter().rposition(|&b| b != 0).map_or(0, |r| r + 1);
+            if w > width as u64 || (w as usize) < used {
+                return bad(
+                    "history_row_width",
+                    format!("row {k}: width {w}, its splits use {used} of {width} columns"),
+                );
+            }
+            widest = widest.max(w as usize);
+        }
+        if widest != width {
+            return bad(
+                "history_row_width",
+                format!("the widest row is {widest} columns, the table {width}"),
+            );
+        }
+    }
+    let marks = [
+        ("history_word_pos", rows.word_pos.len()),
+        ("history_event_stress", rows.event_stress.len()),
+    ];
+    for (name, len) in marks {
+        if len != 0 && len != n + 1 {
+            return bad(
+                name,
+                format!("{len} values for {n} rows (one more expected)"),
+            );
+        }
+    }
+    if rows.word_pos.is_empty() && !rows.event_stress.is_empty() {
+        return bad(
+            "history_event_stress",
+            "event stresses without generator positions".into(),
+        );
+    }
+    if let Some(k) = rows
+        .event_stress
+        .windows(2)
+        .position(|w| !(w[0] >= 0.0 && w[1] >= w[0] && w[1] <= 1e300))
+    {
+        return bad(
+            "history_event_stress",
+            format!("entry {} decreases or is out of [0, 1e300]", k + 1),
+        );
+    }
+    Ok(())
 }
 
 /// How a formulation counts the passes of an increment, for [`Record::check_passes`].
@@ -392,4 +515,9 @@ pub struct RowsIn<'a> {
     pub complete: &'a [u8],
     /// `rows × width`, row-major.
     pub splits: &'a [u64],
+    /// Each row's own width (empty: every row the table's width).
+    pub row_width: &'a [u64],
+    /// [`Marks::word_pos`] and [`Marks::event_stress`] (empty: no marks).
+    pub word_pos: &'a [u64],
+    pub event_stress: &'a [f64],
 }

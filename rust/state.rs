@@ -27,7 +27,7 @@ use crate::tree::{Tree, IN_SAMPLE, SPLIT};
 use crate::wrap::Boundary;
 
 /// Version of the schema below; a file of another version is refused.
-pub const STATE_VERSION: u32 = 4;
+pub const STATE_VERSION: u32 = 5;
 
 /// Element type of a saved array (little-endian in a file).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -75,6 +75,14 @@ pub const ARRAYS: &[(&str, Dtype)] = &[
     ("history_complete", Dtype::U8),
     // rows × `record_width`, row-major
     ("history_splits", Dtype::U64),
+    // Version 5, for `crate::replay` (absent from older files): each row's own width; the
+    // generator's word position and (quenched) the event stress at the record's start and
+    // after each row; the class sampler's two words per pass (triangles selected, word
+    // position once its counts were drawn).
+    ("history_row_width", Dtype::U64),
+    ("history_word_pos", Dtype::U64),
+    ("history_event_stress", Dtype::F64),
+    ("class_passes", Dtype::U64),
 ];
 
 /// A scalar of the saved state.
@@ -169,6 +177,7 @@ impl Engine {
     pub fn state_len(&self, name: &str) -> Result<usize> {
         let tree = self.tree();
         let rows = self.record.as_ref().map_or(0, Record::len);
+        let marks = self.record.as_ref().and_then(|r| r.marks.as_ref());
         Ok(match name {
             "grid_flags" => tree.initial_elements() as usize,
             "voids" => tree.voids().len(),
@@ -186,6 +195,13 @@ impl Engine {
                 _ => 0,
             },
             "history_initial_counts" => self.record.as_ref().map_or(0, |r| r.initial_counts.len()),
+            "history_row_width" => rows,
+            "history_word_pos" => marks.map_or(0, |m| m.word_pos.len()),
+            "history_event_stress" => marks.map_or(0, |m| m.event_stress.len()),
+            "class_passes" => match &self.mode {
+                Mode::Classes(b) => b.pass_log().len(),
+                _ => 0,
+            },
             "history_splits" => self.record.as_ref().map_or(0, |r| rows * r.width()),
             "history_stress"
             | "history_n_triangles"
@@ -247,6 +263,10 @@ impl Engine {
                 }
                 ArrayBuf::U32(out)
             }
+            "class_passes" => match &self.mode {
+                Mode::Classes(b) => slice(b.pass_log()),
+                _ => ArrayBuf::U64(Vec::new()),
+            },
             _ => {
                 let Some(r) = record else {
                     return Ok(empty_of(name));
@@ -260,6 +280,14 @@ impl Engine {
                         ArrayBuf::U8(r.hit_max_passes[start..stop].to_vec())
                     }
                     "history_complete" => ArrayBuf::U8(r.complete[start..stop].to_vec()),
+                    "history_row_width" => {
+                        ArrayBuf::U64((start..stop).map(|k| r.row(k).len() as u64).collect())
+                    }
+                    "history_word_pos" => slice(r.marks.as_ref().map_or(&[][..], |m| &m.word_pos)),
+                    "history_event_stress" => {
+                        let e = r.marks.as_ref().map_or(&[][..], |m| &m.event_stress);
+                        ArrayBuf::F64(e[start..stop].to_vec())
+                    }
                     _ => ArrayBuf::U64(r.splits_range(r.width(), start, stop)?),
                 }
             }
@@ -398,6 +426,9 @@ impl Engine {
                         hit_max_passes: array_u8(arrays, "history_hit_max_passes")?,
                         complete: array_u8(arrays, "history_complete")?,
                         splits: array_u64(arrays, "history_splits")?,
+                        row_width: array_u64(arrays, "history_row_width")?,
+                        word_pos: array_u64(arrays, "history_word_pos")?,
+                        event_stress: array_f64(arrays, "history_event_stress")?,
                     },
                     width,
                     stopped_by,
@@ -478,9 +509,37 @@ fn check_parts_agree(engine: &mut Engine, splits: &[u32]) -> Result<()> {
         ..
     } = engine;
     match mode {
-        Mode::Events(q) => check_quenched(q, sample.tree(), materials, record, &rows, true),
-        Mode::Batches(q) => check_quenched(q, sample.tree(), materials, record, &rows, false),
-        _ => Ok(()),
+        Mode::Events(q) => check_quenched(q, sample.tree(), materials, record, &rows, true)?,
+        Mode::Batches(q) => check_quenched(q, sample.tree(), materials, record, &rows, false)?,
+        _ => (),
+    }
+    check_marks(engine)
+}
+
+/// The marks of a record ([`crate::record::Marks`]) against the live state: the generator
+/// never goes back (a pass the memory cap refused may have drawn after the last row), the
+/// event stresses are kept exactly for quenched strengths and end at the events' stress.
+fn check_marks(engine: &Engine) -> Result<()> {
+    let Some(marks) = engine.record.as_ref().and_then(|r| r.marks.as_ref()) else {
+        return Ok(());
+    };
+    let now = u64::try_from(engine.rng.get_word_pos()).unwrap_or(u64::MAX);
+    if marks.word_pos.windows(2).any(|w| w[1] < w[0]) || marks.word_pos.last() > Some(&now) {
+        return Err(Error::state(
+            "history_word_pos",
+            format!("not increasing up to the generator's position {now}"),
+        ));
+    }
+    match (engine.mode_quenched(), marks.event_stress.last()) {
+        (None, None) => Ok(()),
+        (Some(q), Some(&e)) if e == q.stress => Ok(()),
+        (q, e) => Err(Error::state(
+            "history_event_stress",
+            format!(
+                "ends at {e:?}, the events' stress is {:?}",
+                q.map(|q| q.stress)
+            ),
+        )),
     }
 }
 
@@ -834,7 +893,11 @@ fn restore_mode(
                 .chunks_exact(4)
                 .map(|c| [c[0], c[1], c[2], c[3]])
                 .collect();
-            Mode::Classes(ClassBuckets::import(tree, &classes, entries)?)
+            let log = array_u64(arrays, "class_passes")?;
+            // (a file of version 5 keeps the log with its marks; an older one has neither)
+            let kept = !array_u64(arrays, "history_word_pos")?.is_empty()
+                || scalars.get("record") != Some(&Scalar::Bool(true));
+            Mode::Classes(ClassBuckets::import(tree, &classes, entries, kept.then_some(log))?)
         }
         ("paper", "quenched", "continuous") => Mode::Events(restored(materials)?),
         ("paper", "quenched", "increments") => Mode::Batches(restored(materials)?),

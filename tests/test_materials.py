@@ -211,7 +211,8 @@ def test_a_version_3_file_reads_as_one_material(tmp_path, monkeypatch):
     s = Sample(seed=6, sampler="classes")
     s.compress(until_triangles=4000)
     state = _store.state_of(s._engine)
-    old = {k: v for k, v in state["arrays"].items() if k not in ("materials", "material_map")}
+    gone = ("materials", "material_map", *_store._REPLAY)
+    old = {k: v for k, v in state["arrays"].items() if k not in gone}
     monkeypatch.setattr(_store, "VERSION", 3)
     _store.write_state(tmp_path / "v3.fcs", {**state, "version": 3, "arrays": old})
     monkeypatch.undo()

@@ -208,7 +208,9 @@ def test_a_version_3_file_with_materials_is_refused(tmp_path, monkeypatch):
     # one material: version 3 holds it, and it loads
     plain = Sample(seed=1)
     plain.compress(until_triangles=1000)
-    _store.write_state(path, _store.state_of(plain._engine))
+    state = _store.state_of(plain._engine)
+    arrays = {k: v for k, v in state["arrays"].items() if k not in _store._REPLAY}
+    _store.write_state(path, {**state, "arrays": arrays})
     assert Sample.load(path).n_in_sample == plain.n_in_sample
 
 

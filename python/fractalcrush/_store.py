@@ -36,10 +36,13 @@ __all__ = ["SampleFileError", "engine_from", "load", "save", "state_of", "write_
 MAGIC = b"FRACTALCRUSH SAMPLE\n"
 VERSION = _core.STATE_VERSION
 #: Versions this reads: 3 is 4 without per-triangle materials (arrays `materials` and
-#: `material_map`, absent there, mean one material, the scalars m, a, sigma0).
-READABLE = (3, VERSION)
+#: `material_map`, absent there, mean one material, the scalars m, a, sigma0); 4 is 5 without
+#: what `Sample.at_increment` reads (each row's width, the generator's position after each
+#: increment, the events' stress, the class sampler's passes).
+READABLE = (3, 4, VERSION)
+_REPLAY = ("history_row_width", "history_word_pos", "history_event_stress", "class_passes")
 #: Arrays that a version cannot hold (an empty one says nothing, and is allowed).
-_NOT_IN_VERSION = {3: ("materials", "material_map")}
+_NOT_IN_VERSION = {3: ("materials", "material_map", *_REPLAY), 4: _REPLAY}
 FORMAT = "fractalcrush.sample"
 _FIXED = len(MAGIC) + 12
 _DIGEST = 32
@@ -206,9 +209,13 @@ def _check_version_fields(version: int, arrays: dict, where: str) -> None:
     """Refuse arrays the file's version cannot hold: such a file was written by no version."""
     for name in _NOT_IN_VERSION.get(version, ()):
         if len(arrays.get(name, ())):
+            why = (
+                "no record for at_increment"
+                if name in _REPLAY
+                else "one material, the scalars m, a, sigma0"
+            )
             raise SampleFileError(
-                f"{where}: {name}: version {version} files hold no {name} (one material, the "
-                "scalars m, a, sigma0)"
+                f"{where}: {name}: version {version} files hold no {name} ({why})"
             )
 
 

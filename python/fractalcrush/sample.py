@@ -14,7 +14,7 @@ import os
 import signal
 import threading
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -1077,6 +1077,75 @@ class Sample:
         h = self._history()
         e = h._void_ratio(k, e0)
         return float(e[-1]) if len(e) else h._void_start(e0)
+
+    # -- going back: the sample after any increment -----------------------------------------
+    def at_increment(self, k: int) -> Sample:
+        """A new sample exactly as this one was after increment `k` of its compression.
+
+        ``k = 0`` is the sample when the compression started (the initial grid, unless it was
+        split by hand first) and ``k = n_increments`` this sample itself (a copy). The new
+        sample's arrays (`parents`, `children0`/`children1`, `digits`, `flags`,
+        `coordination`, `material`, `size_orders`, `leaves`), its generator, its sampler's
+        lists and its history (the first `k` rows, ``stopped_by == "increments"``, or
+        ``"max_triangles"`` if the memory cap cut increment `k` short) are those of a run with
+        the same parameters stopped by ``compress(increments=k)``, and a compression continued
+        from it is bit-identical to the one this sample made. It works on a loaded sample, in
+        every formulation and scene.
+
+        It is rebuilt from the split sequence (the tree after increment `k` is its prefix; the
+        history says how many splits each increment made) and, per increment, what the prefix
+        cannot give back (the generator's position, the events' stress, the class sampler's
+        picks; kept since state version 5): no pass is run again, no eq. (1) evaluated. Cost:
+        one split per split of the prefix, a fraction of what the compression to `k` took
+        (see docs/howto/replay.md for figures), and the memory of the new sample.
+
+        Raises
+        ------
+        ValueError
+            `k` outside ``[0, n_increments]``; or ``0 < k < n_increments`` where this sample
+            cannot give it exactly, said in the message: its history was loaded from a file of
+            version 4 or older (which kept no generator position per increment), or the class
+            sampler's sample was split by hand before its compression.
+        SampleFileError
+            The kept marks disagree with the split sequence (a damaged state).
+        """
+        k = _integer("k", k)
+        return Sample._wrap(self._engine.at_increment(k))
+
+    def replay(self, increments: Iterable[int]) -> Iterator[Sample]:
+        """The sample after each of `increments` (ascending, repeats allowed, each in
+        ``[0, n_increments]``), as `at_increment` gives it, for frames of a movie.
+
+        One new `Sample` is made and advanced IN PLACE from increment to increment: every item
+        yielded is that same object, valid until the next step (take ``s.at_increment(k)`` of
+        it, or pickle it, to keep one). So the whole sequence costs what `at_increment` of the
+        last increment does, not the sum over the increments. This sample is read once, at
+        the start (it may change afterwards); the replayed one must not be changed during the
+        iteration (compressing or splitting it ends the replay with a RuntimeError).
+
+        Raises
+        ------
+        ValueError
+            An increment out of range or out of order (named, with the range), or one this
+            sample cannot give exactly (see `at_increment`).
+        """
+        cursor, engine = self._engine.replay()
+        sample = Sample._wrap(engine)
+        for k in increments:
+            k = _integer("increments", k)
+            with sample._held():
+                cursor.advance(engine, k)
+            yield sample
+
+    def increment_elements(self) -> np.ndarray:
+        """Where each increment's pairs of children sit in the arrays: an int64 array ``e`` of
+        ``n_increments + 1`` element counts, ``e[0]`` when the compression started and ``e[k]``
+        after increment ``k``, so that increment ``k`` appended elements ``e[k-1]`` to
+        ``e[k] - 1`` (its ``(e[k] - e[k-1]) / 2`` splits, ``history.splits[k-1].sum()``). The
+        tree after increment ``k`` is the elements below ``e[k]`` (`at_increment`). A new
+        array."""
+        ends = self._engine.increment_ends().astype(np.int64)
+        return self.n_elements - 2 * (int(ends[-1]) - ends)
 
     # -- keeping and resuming ---------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
