@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadwriteArray2};
 use pyo3::create_exception;
 use pyo3::exceptions::{
     PyIndexError, PyMemoryError, PyOverflowError, PyRuntimeError, PyValueError,
@@ -25,7 +25,7 @@ use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
 use crate::engine::{Engine as Core, Stop};
 use crate::error::Error;
 use crate::geometry;
-use crate::raster::{rasterise, Quantity, Window};
+use crate::raster::{paint_elements, paint_prefix, rasterise, Quantity, Window};
 use crate::record::StopReason;
 use crate::state::{config_from, ArrayBuf, ArrayIn, Dtype, Scalar, ARRAYS, STATE_VERSION};
 use crate::tree::{BOUNDARY, DISCARDED, IN_SAMPLE, MAX_GRID_SIDE, SPLIT};
@@ -552,6 +552,42 @@ impl Engine {
         let arr = Array2::from_shape_vec((r.height, r.width), r.values)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok((arr.into_pyarray(py), r.leaves))
+    }
+    /// Figure 12 painted a few triangles at a time (a movie's frames, each over the last), in
+    /// place on `keys` (height × width uint64, the working keys of `raster`), without the GIL:
+    /// the leaves of the element prefix `..end` among `first..end`, or, given `elements`, those
+    /// in-sample leaves. Returns the triangles painted.
+    fn paint(
+        &self,
+        py: Python<'_>,
+        mut keys: PyReadwriteArray2<'_, u64>,
+        extent: Option<(f64, f64, f64, f64)>,
+        first: usize,
+        end: usize,
+        elements: Option<PyReadonlyArray1<'_, i64>>,
+    ) -> R<u64> {
+        let c = self.lock(py)?;
+        let tree = c.tree();
+        let window = extent.map_or_else(
+            || Window::sample(tree),
+            |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
+        );
+        let (height, width) = keys.as_array().dim();
+        let keys = keys.as_slice_mut()?;
+        let out = match elements {
+            None => {
+                py.allow_threads(|| paint_prefix(tree, window, (width, height), keys, first, end))
+            }
+            Some(list) => {
+                let checked: Vec<u32> = list
+                    .as_slice()?
+                    .iter()
+                    .map(|&t| idx(&c, t))
+                    .collect::<R<_>>()?;
+                py.allow_threads(|| paint_elements(tree, window, (width, height), keys, &checked))
+            }
+        };
+        out.map_err(to_py)
     }
     /// (threshold x*, critical stress σ_c or None for a triangle not in the sample): quenched.
     fn strength_of(&self, py: Python<'_>, t: i64) -> R<(f64, Option<f64>)> {

@@ -256,6 +256,185 @@ fn cover(keys: &mut [u64], width: usize, height: usize, p: &[Pt; 3], key: u64) -
     any
 }
 
+/// Paint the leaves of the prefix `..end` of the tree's elements that lie in `first..end`
+/// onto `keys` (the working keys of a `width × height` picture of `window`, row 0 at `y0`, as
+/// [`rasterise`] keeps them: see [`key_value`]), each claiming its pixels as in [`rasterise`]
+/// (the finest order wins, then the larger `C`); returns how many were painted.
+///
+/// The tree's elements are in the order of its splits (each split appends its pair of
+/// children), so the sample as it was after any increment is the prefix of the elements that
+/// existed then: the in-sample ones among `..end` that are leaves or split only at or after
+/// `end`. A movie paints `0..E_0` for its first frame (the initial grid) and then
+/// `E_(k−1)..E_k` for each frame (the children made since), over the last frame's keys:
+/// children exactly cover their parent and are finer, so they win every pixel centre the
+/// parent held, and the picture equals [`rasterise`] of the sample after increment `k`
+/// wherever no triangle is smaller than a pixel. (A pixel given to a sub-pixel triangle by
+/// its centroid keeps that claim after the triangle splits: there it shows the finest order
+/// any triangle under it has had, which [`rasterise`] would give only to the current ones.)
+///
+/// The cost is one walk from the element to the master per element painted (its vertices by
+/// the midpoint rule of Figure 2, in the exact arithmetic of [`rasterise`], so that both
+/// claim the same pixels) plus the pixel tests of its bounding box: it grows with the
+/// elements painted, not with the sample.
+pub fn paint_prefix(
+    tree: &Tree,
+    window: Window,
+    (width, height): (usize, usize),
+    keys: &mut [u64],
+    first: usize,
+    end: usize,
+) -> Result<u64> {
+    if first > end || end > tree.len() {
+        return Err(Error::parameter(
+            "increments",
+            format!("element ranges within 0..={} in order", tree.len()),
+            format!("{first}..{end}"),
+        ));
+    }
+    let mut painter = Painter::new(tree, window, (width, height), keys)?;
+    let mut painted = 0u64;
+    for t in first..end {
+        let t = t as u32;
+        let leaf_then = match tree.flag(t) {
+            IN_SAMPLE => true,
+            SPLIT => tree.child0(t) as usize >= end,
+            _ => false, // outside the sample
+        };
+        if leaf_then {
+            painter.paint(t);
+            painted += 1;
+        }
+    }
+    Ok(painted)
+}
+
+/// Paint in-sample leaves `elements` onto `keys` (as [`paint_prefix`]), each with its key now:
+/// a movie coloured by co-ordination repaints the triangles whose `C` has grown since the
+/// last frame (a split only ever adds neighbours, so a larger key is the newer). Elements not
+/// in the sample are an error.
+pub fn paint_elements(
+    tree: &Tree,
+    window: Window,
+    (width, height): (usize, usize),
+    keys: &mut [u64],
+    elements: &[u32],
+) -> Result<u64> {
+    if let Some(&t) = elements
+        .iter()
+        .find(|&&t| (t as usize) >= tree.len() || tree.flag(t) != IN_SAMPLE)
+    {
+        return Err(Error::parameter(
+            "elements",
+            format!("in-sample leaves (indices below {})", tree.len()),
+            t,
+        ));
+    }
+    let mut painter = Painter::new(tree, window, (width, height), keys)?;
+    for &t in elements {
+        painter.paint(t);
+    }
+    Ok(elements.len() as u64)
+}
+
+/// What a pixel of `keys` shows: the size order `r` or co-ordination `C` of its claim, −1 for
+/// none (the values of [`Raster`]).
+pub fn key_value(key: u64, quantity: Quantity) -> i32 {
+    match (key, quantity) {
+        (0, _) => -1,
+        (k, Quantity::SizeOrder) => ((k >> 32) - 1).min(i32::MAX as u64) as i32,
+        (k, Quantity::Coordination) => (k & 0xffff_ffff).min(i32::MAX as u64) as i32,
+    }
+}
+
+/// One picture's keys and its pixel coordinates, for painting elements one by one.
+struct Painter<'a> {
+    tree: &'a Tree,
+    keys: &'a mut [u64],
+    width: usize,
+    height: usize,
+    scale: Pt,
+    offset: Pt,
+    base: i64,
+    digits: Vec<u8>,
+}
+
+impl<'a> Painter<'a> {
+    fn new(
+        tree: &'a Tree,
+        window: Window,
+        (width, height): (usize, usize),
+        keys: &'a mut [u64],
+    ) -> Result<Painter<'a>> {
+        window.check()?;
+        if width == 0 || height == 0 || keys.len() != width * height {
+            return Err(Error::parameter(
+                "keys",
+                format!("{width} × {height} keys, one per pixel"),
+                keys.len(),
+            ));
+        }
+        // The pixel coordinates of [`rasterise`], computed the same way so that both give
+        // the same pixels the same claims.
+        let h = tree.master_height();
+        let (w, hh) = (width as f64, height as f64);
+        let scale = [
+            h * w / (window.x1 - window.x0),
+            h * hh / (window.y1 - window.y0),
+        ];
+        let offset = [
+            window.x0 * w / (window.x1 - window.x0),
+            window.y0 * hh / (window.y1 - window.y0),
+        ];
+        let mut digits = Vec::new();
+        try_grow(&mut digits, 64)?;
+        Ok(Painter {
+            tree,
+            keys,
+            width,
+            height,
+            scale,
+            offset,
+            base: i64::from(2 * tree.n() + 1),
+            digits,
+        })
+    }
+
+    /// Claim `t`'s pixels (its centres, or else the pixel of its centroid) with its key.
+    fn paint(&mut self, t: u32) {
+        let tree = self.tree;
+        // [R, A, B] in units of h, from the master's down by the rule of [`rasterise`].
+        self.digits.clear();
+        let mut i = t;
+        while i != MASTER {
+            self.digits.push(tree.digit(i));
+            i = tree.parent(i);
+        }
+        let mut rab: [Pt; 3] = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        for &d in self.digits.iter().rev() {
+            let [r, a, b] = rab;
+            let m = [(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5];
+            rab = if d == 0 { [m, b, r] } else { [m, r, a] };
+        }
+        let px = rab.map(|p| {
+            [
+                p[0] * self.scale[0] - self.offset[0],
+                p[1] * self.scale[1] - self.offset[1],
+            ]
+        });
+        let order = i64::from(tree.depth(t)) - self.base;
+        let key = ((order.max(0) as u64 + 1) << 32) | u64::from(tree.coordination_of(t));
+        let (wf, hf) = (self.width as f64, self.height as f64);
+        if !cover(self.keys, self.width, self.height, &px, key) {
+            let cx = (px[0][0] + px[1][0] + px[2][0]) / 3.0;
+            let cy = (px[0][1] + px[1][1] + px[2][1]) / 3.0;
+            if (0.0..wf).contains(&cx) && (0.0..hf).contains(&cy) {
+                let slot = &mut self.keys[cy as usize * self.width + cx as usize];
+                *slot = (*slot).max(key);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -303,5 +482,105 @@ mod tests {
                 assert_eq!(v, if col < 10 { 0 } else { -1 }, "pixel ({col}, {row})");
             }
         }
+    }
+
+    /// Splits in stages (every third in-sample leaf, in turn), the element count after each.
+    fn staged(s: &mut Sample, stages: usize) -> Vec<usize> {
+        let mut ends = vec![s.tree().len()];
+        for stage in 0..stages {
+            let leaves = s.tree().leaves().unwrap();
+            for (k, &t) in leaves.iter().enumerate() {
+                if k % 3 == stage % 3 {
+                    s.split(t).unwrap();
+                }
+            }
+            ends.push(s.tree().len());
+        }
+        ends
+    }
+
+    fn values(keys: &[u64], quantity: Quantity) -> Vec<i32> {
+        keys.iter().map(|&k| key_value(k, quantity)).collect()
+    }
+
+    #[test]
+    fn painting_the_whole_sample_is_its_raster() {
+        let mut s = Sample::new(3, 2).unwrap();
+        staged(&mut s, 4);
+        let tree = s.tree();
+        let w = Window::sample(tree);
+        // coarse pixels, so that many triangles are smaller than one (claimed by centroid)
+        for (width, height) in [(7, 5), (64, 40)] {
+            let mut keys = vec![0u64; width * height];
+            paint_prefix(tree, w, (width, height), &mut keys, 0, tree.len()).unwrap();
+            for q in [Quantity::SizeOrder, Quantity::Coordination] {
+                let r = rasterise(tree, w, width, height, q).unwrap();
+                assert_eq!(values(&keys, q), r.values, "{width} × {height}, {q:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn painting_each_stage_over_the_last_is_the_raster_of_that_stage() {
+        let mut s = Sample::new(2, 2).unwrap();
+        let (width, height) = (96, 96);
+        let w = Window {
+            x0: 0.1,
+            x1: 0.9,
+            y0: 0.0,
+            y1: 0.7,
+        };
+        let mut keys = vec![0u64; width * height];
+        let mut from = 0;
+        let mut ends = vec![];
+        let mut expected = vec![];
+        for _ in 0..5 {
+            let end = s.tree().len();
+            paint_prefix(s.tree(), w, (width, height), &mut keys, from, end).unwrap();
+            let r = rasterise(s.tree(), w, width, height, Quantity::SizeOrder).unwrap();
+            assert_eq!(
+                values(&keys, Quantity::SizeOrder),
+                r.values,
+                "stage ending at {end}"
+            );
+            ends.push(end);
+            expected.push(r.values);
+            from = end;
+            staged(&mut s, 1);
+        }
+        // The same frames from the final tree, whose elements split after a frame's end.
+        let mut keys = vec![0u64; width * height];
+        let mut from = 0;
+        for (end, want) in ends.iter().zip(&expected) {
+            paint_prefix(s.tree(), w, (width, height), &mut keys, from, *end).unwrap();
+            assert_eq!(&values(&keys, Quantity::SizeOrder), want);
+            from = *end;
+        }
+    }
+
+    #[test]
+    fn painting_checks_its_arguments() {
+        let mut s = Sample::new(2, 2).unwrap();
+        staged(&mut s, 1);
+        let tree = s.tree();
+        let w = Window::sample(tree);
+        let mut keys = vec![0u64; 100];
+        let n = tree.len();
+        assert!(paint_prefix(tree, w, (10, 10), &mut keys, 0, n + 1).is_err());
+        assert!(paint_prefix(tree, w, (10, 10), &mut keys, 5, 4).is_err());
+        assert!(paint_prefix(tree, w, (10, 9), &mut keys, 0, n).is_err());
+        let flat = Window { x1: w.x0, ..w };
+        assert!(paint_prefix(tree, flat, (10, 10), &mut keys, 0, n).is_err());
+        let split = (0..n as u32).find(|&t| tree.flag(t) == SPLIT).unwrap();
+        assert!(paint_elements(tree, w, (10, 10), &mut keys, &[split]).is_err());
+        assert!(paint_elements(tree, w, (10, 10), &mut keys, &[n as u32]).is_err());
+        assert_eq!(keys, vec![0u64; 100], "a refused call paints nothing");
+        let leaves = tree.leaves().unwrap();
+        assert_eq!(
+            paint_elements(tree, w, (10, 10), &mut keys, &leaves).unwrap(),
+            leaves.len() as u64
+        );
+        let r = rasterise(tree, w, 10, 10, Quantity::Coordination).unwrap();
+        assert_eq!(values(&keys, Quantity::Coordination), r.values);
     }
 }

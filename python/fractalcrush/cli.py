@@ -4,6 +4,7 @@
     fractalcrush resume DIR         continue a run from its checkpoint, or extend a finished one
     fractalcrush plot DIR           redraw a run's figures from its files, without re-running
     fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
+    fractalcrush animate DIR --out crush.gif   a movie of a run (fractalcrush.movie)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
 fractured triangles; a picture of size orders above 200,000 triangles), ``figure13.png`` (the
@@ -505,6 +506,9 @@ def _parser() -> argparse.ArgumentParser:
     from .sweep import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
+    from .movie import add_parser as add_animate_parser
+
+    add_animate_parser(sub)
     return p
 
 
@@ -602,6 +606,10 @@ def main(argv: list[str] | None = None) -> int:
                 return sweep_main(args)
             if args.command == "plot":
                 return _plot(args)
+            if args.command == "animate":
+                from .movie import _main as animate_main
+
+                return animate_main(args)
             return _resume(args, session)
     except KeyboardInterrupt:
         if session.out is None:

@@ -1255,3 +1255,10 @@ def figure_sweep(
         )
     fig.suptitle(_wrap(title, 40 + 50 * cols))
     return fig
+
+
+# -- movies and the explorer (their own modules; matplotlib is imported inside them too) ----
+from .explore import explore  # noqa: E402
+from .movie import animate  # noqa: E402
+
+__all__ += ["animate", "explore"]
