@@ -21,6 +21,7 @@ __all__ = [
     "DEFAULT_K",
     "DEFAULT_E0",
     "PAPER_SOLID_VOLUME",
+    "PAPER_SOLID_VOLUME_3D",
     "FRACTAL_MAX_DIMENSION",
     "FRACTAL_MIN_ORDERS",
     "FRACTAL_MIN_R2",
@@ -41,6 +42,19 @@ DEFAULT_K = 5e-4
 #: the same void ratio in every box, and `K` keeps the value and the meaning it has for the
 #: paper's scene (docs/model.md).
 PAPER_SOLID_VOLUME = 25
+#: The same in three dimensions, in units of ``h³`` (``h`` the side of the initial grid's
+#: cubes): a block of 5 × 5 × 5 cubes, the 3-D counterpart of the paper's sample
+#: (docs/model.md, "Eq. (8) in three dimensions").
+PAPER_SOLID_VOLUME_3D = 125
+
+#: Area of the new face a split of a tetrahedron of size order r creates, relative to that of
+#: size order 0, for r = 0, 1, 2 (then each three orders divide it by 4). A Kuhn tetrahedron of
+#: a cube of side h, ``[0, h e_a, h (e_a + e_b), h (e_a + e_b + e_c)]``, is cut through the
+#: midpoint of its diagonal ``x0–x3`` by the triangle ``x1 x2 z``, of area ``√2 h² / 4``; its
+#: children (tag 2) by ``x1 z w`` (``w`` the middle of ``x0–x2``), ``√2 h² / 8``; theirs (tag
+#: 1) by a right isosceles triangle of legs ``h / 2``, ``h² / 8``; and three bisections give
+#: Kuhn tetrahedra of half the side (tests/test_history3.py measures each on exact vertices).
+NEW_FACE_AREA_3D = (1.0, 0.5, 0.5 / math.sqrt(2.0))
 
 #: A fit is a fractal dimension only if ``0 < D <= FRACTAL_MAX_DIMENSION``: the particles of a
 #: planar sample fill at most its area, so a power law ``N(≥ d) ∝ d^−D`` steeper than ``d^−2``
@@ -71,7 +85,10 @@ class FractalFit:
     outside ``(0, FRACTAL_MAX_DIMENSION]``, R² is below `FRACTAL_MIN_R2`, or fewer than
     `FRACTAL_MIN_ORDERS` size orders are populated in the range; ``reason`` then says which
     (``""`` when it is fractal). With fewer than two size orders there is no line at all and
-    ``dimension``, ``intercept`` and ``r2`` are NaN."""
+    ``dimension``, ``intercept`` and ``r2`` are NaN.
+
+    ``embedding`` is the dimension of the space the grains fill (2: triangles in the plane,
+    the bound `FRACTAL_MAX_DIMENSION`; 3: tetrahedra, bound 3 by the same argument)."""
 
     dimension: float
     intercept: float
@@ -82,6 +99,7 @@ class FractalFit:
     points: int
     r2: float
     populated: int = -1
+    embedding: int = 2
     is_fractal: bool = field(init=False)
     reason: str = field(init=False)
 
@@ -89,16 +107,15 @@ class FractalFit:
         if self.populated < 0:
             object.__setattr__(self, "populated", self.points)
         why = []
+        bound = FRACTAL_MAX_DIMENSION if self.embedding == 2 else float(self.embedding)
+        grains = "triangles" if self.embedding == 2 else "tetrahedra"
         if self.populated < FRACTAL_MIN_ORDERS:
             word = "order holds" if self.populated == 1 else "orders hold"
             why.append(
-                f"{self.populated} size {word} triangles in the fit, fewer than "
-                f"{FRACTAL_MIN_ORDERS}"
+                f"{self.populated} size {word} {grains} in the fit, fewer than {FRACTAL_MIN_ORDERS}"
             )
-        if math.isfinite(self.dimension) and not 0.0 < self.dimension <= FRACTAL_MAX_DIMENSION:
-            why.append(
-                f"the slope gives D = {self.dimension:.3g}, outside (0, {FRACTAL_MAX_DIMENSION:g}]"
-            )
+        if math.isfinite(self.dimension) and not 0.0 < self.dimension <= bound:
+            why.append(f"the slope gives D = {self.dimension:.3g}, outside (0, {bound:g}]")
         if math.isfinite(self.r2) and self.r2 < FRACTAL_MIN_R2:
             why.append(f"R² = {self.r2:.3f}, below {FRACTAL_MIN_R2:g}")
         object.__setattr__(self, "reason", "; ".join(why))
@@ -283,14 +300,22 @@ class History:
 
     # -- sizes and counts -------------------------------------------------------------------
     @property
+    def dimension(self) -> int:
+        """2 for a sample of triangles, 3 for one of tetrahedra (``parameters["dimension"]``;
+        2 when the parameters do not say, as in a history written before 3-D)."""
+        return int(self.parameters.get("dimension", 2))
+
+    @property
     def size_orders(self) -> np.ndarray:
         """``r = 0, 1, …``: the columns of `splits` and `counts`."""
         return np.arange(self.splits.shape[1])
 
     @property
     def sizes(self) -> np.ndarray:
-        """``d_r = d0 · 2^(−r/2)`` for every size order (length unit)."""
-        return self.d0 * np.exp2(-self.size_orders / 2.0)
+        """``d_r = d0 · 2^(−r/2)`` for every size order (length unit); in 3-D ``d0 ·
+        2^(−r/3)``: each split halves the volume, so ``d`` is the size of a grain of that
+        volume, ``d ∝ V^(1/3)``."""
+        return self.d0 * np.exp2(-self.size_orders / float(self.dimension))
 
     def counts(self, increment: int | None = None) -> np.ndarray:
         """Triangles per size order after `increment` (negative counts from the end, and -1 of a
@@ -345,10 +370,11 @@ class History:
         return self.sizes, np.cumsum(c)
 
     def percent_smaller_by_mass(self, increment: int = -1) -> tuple[np.ndarray, np.ndarray]:
-        """``(d, P)``: percentage by mass (mass ∝ d², the area of a triangle) of particles no
-        larger than ``d_r`` — the fraction passing a sieve of aperture ``d_r`` (Figure 13(d))."""
+        """``(d, P)``: percentage by mass (mass ∝ d², the area of a triangle; in 3-D ∝ d³, the
+        volume of a tetrahedron) of particles no larger than ``d_r`` — the fraction passing a
+        sieve of aperture ``d_r`` (Figure 13(d))."""
         c = self.counts(increment).astype(float)
-        mass = c * self.sizes**2
+        mass = c * self.sizes**self.dimension
         finer = np.cumsum(mass[::-1])[::-1]
         return self.sizes, 100.0 * finer / mass.sum()
 
@@ -369,7 +395,7 @@ class History:
         if len(states) == 0:
             return np.zeros(0)
         d = self.sizes
-        mass = states * d**2
+        mass = states * d**self.dimension
         # percentage finer than or equal to d_r, each row ascending in size from the finest
         finer = 100.0 * np.cumsum(mass[:, ::-1], axis=1) / mass.sum(axis=1, keepdims=True)
         logd = np.log(d[::-1])
@@ -446,15 +472,32 @@ class History:
             raise ValueError(f"k (K of eq. (10)) must be a finite number >= 0, got {k!r}")
         if not math.isfinite(e0):
             raise ValueError(f"e0 must be finite, got {e0!r}")
-        surface = self.splits @ (self.sizes / self.d0)
+        surface = self.splits @ self.new_surface
         return self._void_start(e0) - np.cumsum(k * surface / self.stress) / self.solid_volume
+
+    @property
+    def new_surface(self) -> np.ndarray:
+        """New surface ``dS`` of eq. (8) one split of each size order creates, relative to a
+        split of order 0: ``d_r / d0`` in 2-D (a crack of length ``d_r / √2``); in 3-D the
+        area of the new face, which depends on ``r mod 3`` (`NEW_FACE_AREA_3D`: 1, 1/2,
+        1/(2√2), then divided by 4 each three orders)."""
+        if self.dimension == 2:
+            return self.sizes / self.d0
+        r = self.size_orders
+        return np.asarray(NEW_FACE_AREA_3D)[r % 3] * np.exp2(-2.0 * (r // 3))
 
     @property
     def solid_volume(self) -> float:
         """``V_s`` of eq. (8), the volume (in the plane, the area) of the solids, in units of
         that of the paper's sample, `PAPER_SOLID_VOLUME` = 25 ``d0²``: ``i j (1 − f) / 25``
         for an ``i × j`` grid with a fraction ``f`` of it void (the grid has unit area, so it
-        holds ``1 / d0² = i j`` squares of side ``d0``). Exactly 1 for the paper's scene."""
+        holds ``1 / d0² = i j`` squares of side ``d0``). Exactly 1 for the paper's scene.
+
+        In 3-D, in units of `PAPER_SOLID_VOLUME_3D` = 125 cubes of the initial grid: ``i j k
+        (1 − f) / 125`` for an ``i × j × k`` grid (``parameters["grid"]``)."""
+        if self.dimension == 3:
+            cubes = math.prod(int(n) for n in self.parameters["grid"])
+            return cubes / PAPER_SOLID_VOLUME_3D * (1.0 - self.void_area)
         squares = round(self.d0**-2)
         return squares / PAPER_SOLID_VOLUME * (1.0 - self.void_area)
 
@@ -512,6 +555,7 @@ class History:
                 points=len(sel),
                 r2=math.nan,
                 populated=populated,
+                embedding=self.dimension,
             )
         x, y = np.log(d[sel]), np.log(n[sel].astype(float))
         slope, intercept = np.polyfit(x, y, 1)
@@ -528,6 +572,7 @@ class History:
             points=len(sel),
             r2=r2,
             populated=populated,
+            embedding=self.dimension,
         )
 
 
