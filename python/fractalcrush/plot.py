@@ -1255,3 +1255,9 @@ def figure_sweep(
         )
     fig.suptitle(_wrap(title, 40 + 50 * cols))
     return fig
+
+
+# Figure 12 of a 3-D sample, as sections (a module of its own; reachable from here as well).
+from .sections import figure12_sections, section_pattern  # noqa: E402
+
+__all__ += ["figure12_sections", "section_pattern"]

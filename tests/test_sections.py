@@ -1,0 +1,83 @@
+"""Sections of a 3-D sample (fractalcrush.sections) on the oracle's exact tetrahedra: the cut
+polygons tile the plane's rectangle of the block, each tetrahedron straddling the plane is cut
+once and no other, and the grains cut have a fitted dimension with the bound of the plane."""
+
+import numpy as np
+import oracle3
+import pytest
+
+from fractalcrush import sections
+
+
+def _mesh(grid=(2, 1, 1), splits=600, seed=0):
+    s = oracle3.Bisection(grid, 1 << 12)
+    rng = np.random.default_rng(seed)
+    leaves = list(s.tets)
+    for _ in range(splits):
+        k = int(rng.integers(len(leaves)))
+        leaves[k], leaves[-1] = leaves[-1], leaves[k]
+        leaves.extend(s.split(leaves.pop()))
+    v = s.array()
+    r = np.array(list(s.tets.values()))
+    return v / s.unit, r, tuple(float(n) for n in grid)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_the_polygons_tile_the_section(axis):
+    v, r, extent = _mesh()
+    c = (0.5 + sections.OFF_MIDDLE) * extent[axis]
+    cut = sections.section(v, r, axis, c)
+    assert cut.extent == extent
+    others = [extent[a] for a in range(3) if a != axis]
+    # every polygon has area, and together they cover the block's cross-section exactly once
+    assert (cut.areas > 0).all()
+    np.testing.assert_allclose(cut.areas.sum(), others[0] * others[1], rtol=1e-12)
+    straddle = (v[:, :, axis].min(axis=1) < c) & (v[:, :, axis].max(axis=1) > c)
+    np.testing.assert_array_equal(cut.indices, np.flatnonzero(straddle))
+    np.testing.assert_array_equal(cut.size_orders, r[straddle])
+    # each polygon's vertices lie in its tetrahedron's faces: in the hull of the cut, at c
+    lo = v[cut.indices].min(axis=1)[:, [a for a in range(3) if a != axis]]
+    hi = v[cut.indices].max(axis=1)[:, [a for a in range(3) if a != axis]]
+    assert ((cut.polygons >= lo[:, None] - 1e-12) & (cut.polygons <= hi[:, None] + 1e-12)).all()
+
+
+def test_a_plane_in_the_faces_cuts_nothing_with_area():
+    v, r, extent = _mesh(grid=(1, 1, 1), splits=0)
+    # the six Kuhn tetrahedra of a cube cut at x = 0.5: those stepping along x first or last
+    # in triangles (one vertex beyond the plane), the two stepping along it second in
+    # quadrilaterals
+    mid = sections.section(v, r, 0, 0.5)
+    assert len(mid.indices) == 6
+    triangles = (mid.polygons[:, 2] == mid.polygons[:, 3]).all(axis=1)
+    assert triangles.sum() == 4
+    np.testing.assert_allclose(mid.areas.sum(), 1.0, rtol=1e-15)
+    # at x = 1 (a side) nothing is cut
+    assert len(sections.section(v, r, 0, 1.0).indices) == 0
+
+
+def test_the_dimension_of_a_section():
+    # cut counts N(>= d) ∝ d^-1.5 over 12 orders of d ∝ 2^(-r/3)
+    n_ge = np.round(2.0 ** (1.5 * np.arange(13) / 3) * 10).astype(np.int64)
+    counts = np.diff(np.concatenate([[0], n_ge]))
+    ff = sections.section_dimension(counts, fit=(0, 12))
+    assert ff.embedding == 2 and ff.is_fractal
+    assert ff.dimension == pytest.approx(1.5, abs=0.02)
+    steep = np.round(2.0 ** (2.5 * np.arange(13) / 3) * 10).astype(np.int64)
+    ff = sections.section_dimension(np.diff(np.concatenate([[0], steep])), fit=(0, 12))
+    assert not ff.is_fractal and "outside (0, 2]" in ff.reason
+    with pytest.raises(ValueError, match="cuts no tetrahedron"):
+        sections.section_dimension(np.zeros(3, dtype=np.int64))
+
+
+def test_drawing_a_section():
+    v, r, extent = _mesh()
+    cut = sections.section(v, r, 2, (0.5 + sections.OFF_MIDDLE) * extent[2])
+    ax = sections.section_pattern(cut)
+    (coll,) = ax.collections
+    assert len(coll.get_paths()) == len(cut.indices)
+    assert ax.get_xlim() == (0.0, 2.0) and ax.get_ylim() == (0.0, 1.0)
+    assert "tetrahedra cut" in ax.get_title()
+    with pytest.raises(ValueError, match="axis must be 0, 1 or 2"):
+        sections.section(v, r, 3, 0.5)
+    with pytest.raises(ValueError, match="shape"):
+        sections.section(v[:, :3], r, 0, 0.5)
