@@ -104,6 +104,15 @@ class Bisection:
         self.tets[c0] = self.tets[c1] = r + 1
         return c0, c1
 
+    def random_splits(self, n: int, seed: int) -> None:
+        """Split `n` leaves, each drawn uniformly from the leaves of the moment."""
+        rng = np.random.default_rng(seed)
+        leaves = list(self.tets)
+        for _ in range(n):
+            k = int(rng.integers(len(leaves)))
+            leaves[k], leaves[-1] = leaves[-1], leaves[k]
+            leaves.extend(self.split(leaves.pop()))
+
     def array(self) -> np.ndarray:
         """Vertices of every leaf, int64 ``(n, 4, 3)``, in the order of `tets`."""
         return np.array(list(self.tets), dtype=np.int64).reshape(-1, 4, 3)

@@ -17,15 +17,6 @@ def _refine_all(s: oracle3.Bisection, levels: int) -> None:
             s.split(t)
 
 
-def _random_splits(s: oracle3.Bisection, n: int, seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    leaves = list(s.tets)
-    for _ in range(n):
-        k = int(rng.integers(len(leaves)))
-        leaves[k], leaves[-1] = leaves[-1], leaves[k]
-        leaves.extend(s.split(leaves.pop()))
-
-
 def check_conforming(grid, levels: int, boundary: str) -> None:
     """Uniform refinement of Kuhn tetrahedra is conforming at every level: every face meets
     exactly one face or a side, so C = 4 everywhere; the volumes tile the block; the leaves of
@@ -170,7 +161,7 @@ def _slow_coordination(tets, extent, boundary):
 )
 def test_the_fast_count_equals_the_slow_one(grid, boundary, seed):
     s = oracle3.Bisection(grid, 1 << 8)
-    _random_splits(s, 30, seed)
+    s.random_splits(30, seed)
     tets = list(s.tets)
     fast = oracle3.coordination(s.array(), s.extent, boundary)
     assert fast.tolist() == _slow_coordination(tets, s.extent, boundary)
@@ -179,7 +170,7 @@ def test_the_fast_count_equals_the_slow_one(grid, boundary, seed):
 @pytest.mark.parametrize("boundary", ["walls", "periodic"])
 def test_many_random_splits(boundary):
     s = oracle3.Bisection((3, 2, 2), 1 << 12)
-    _random_splits(s, 1500, 7)
+    s.random_splits(1500, 7)
     v = s.array()
     oracle3.tiles_block(v, s.extent, points=100)
     c = oracle3.coordination(v, s.extent, boundary)

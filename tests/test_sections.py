@@ -11,12 +11,7 @@ from fractalcrush import sections
 
 def _mesh(grid=(2, 1, 1), splits=600, seed=0):
     s = oracle3.Bisection(grid, 1 << 12)
-    rng = np.random.default_rng(seed)
-    leaves = list(s.tets)
-    for _ in range(splits):
-        k = int(rng.integers(len(leaves)))
-        leaves[k], leaves[-1] = leaves[-1], leaves[k]
-        leaves.extend(s.split(leaves.pop()))
+    s.random_splits(splits, seed)
     v = s.array()
     r = np.array(list(s.tets.values()))
     return v / s.unit, r, tuple(float(n) for n in grid)
