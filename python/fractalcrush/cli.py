@@ -82,12 +82,15 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def _grid(text: str) -> tuple[int, int]:
+def _grid(text: str) -> tuple[int, ...]:
+    """``IxJ`` (squares, 2-D) or ``IxJxK`` (a block of cubes, 3-D)."""
     try:
-        i, j = (int(v) for v in text.lower().split("x"))
+        sides = tuple(int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"grid must look like 5x5, got {text!r}") from None
-    return i, j
+        sides = ()
+    if len(sides) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"grid must look like 5x5 (or 5x5x5 in 3-D), got {text!r}")
+    return sides
 
 
 def _positions(text: str) -> list[int]:
@@ -171,11 +174,11 @@ def _scene_value(action: argparse.Action, value):
             return _grid(value)
         if (
             isinstance(value, list)
-            and len(value) == 2
+            and len(value) in (2, 3)
             and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
         ):
-            return (value[0], value[1])
-        raise ValueError(f'must be [i, j] or "IxJ", got {value!r}')
+            return tuple(value)
+        raise ValueError(f'must be [i, j] or "IxJ" (3-D: [i, j, k] or "IxJxK"), got {value!r}')
     if action.choices is not None:
         if not isinstance(value, str) or value not in action.choices:
             raise ValueError(f"must be one of {sorted(action.choices)}, got {value!r}")
@@ -377,7 +380,8 @@ def _parser() -> argparse.ArgumentParser:
         "--grid",
         type=_grid,
         default=(5, 5),
-        help="squares along x and y, IxJ, each side in [1, 4096]",
+        help="squares along x and y, IxJ, each side in [1, 4096]; or IxJxK, a block of cubes "
+        "along x, y and z (the model in 3-D: tetrahedra, Figure 12 as sections)",
     )
     g.add_argument("--m", type=float, default=5.0, help="Weibull modulus m, in (0, 1000]")
     g.add_argument("--a", type=float, default=4.0, help="co-ordination exponent a, in [0, 100]")
@@ -1408,6 +1412,8 @@ def _figure12_source(sample, figures: dict):
 
     if "12" not in figures["names"] or not sample.n_increments:
         return None
+    if getattr(sample, "dimension", 2) == 3:
+        return sample  # drawn as sections (fractalcrush.sections), whatever its size
     if sample.n_in_sample <= plot.VECTOR_LIMIT:
         return sample
     ext = figures["format"]
@@ -1441,6 +1447,10 @@ def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float
     def draw(name: str, fh) -> None:
         dpi = figures["dpi"] or DEFAULT_DPI[name]
         source = drawn if name == "12" else history
+        if name == "12" and getattr(source, "dimension", 2) == 3:
+            from . import sections
+
+            return sections.write_figure12(source, fh, fmt=ext, dpi=dpi)
         plot._write_figure(name, source, fh, fmt=ext, dpi=dpi, k=k, e0=e0)
 
     names = list(figures["names"])

@@ -30,7 +30,15 @@ if TYPE_CHECKING:
 
     from .sample import Sample
 
-__all__ = ["AXES", "Section", "figure12_sections", "section", "section_dimension", "slice_sample"]
+__all__ = [
+    "AXES",
+    "Section",
+    "figure12_sections",
+    "section",
+    "section_dimension",
+    "slice_sample",
+    "write_figure12",
+]
 
 #: Names of the three axes; a section normal to axis ``a`` is drawn in the other two, in order.
 AXES = ("x", "y", "z")
@@ -297,6 +305,17 @@ def figure12_sections(
         fontsize="medium",
     )
     return fig
+
+
+def write_figure12(sample: Sample, fh: Any, *, fmt: str, dpi: int) -> None:
+    """`figure12_sections` of `sample` into the binary file `fh`, as ``fractalcrush run``
+    writes its Figure 12 for a 3-D grid (a figure outside pyplot; PNG at zlib level 1)."""
+    from matplotlib.figure import Figure as _Figure
+
+    fig = _Figure(figsize=(16.0, 5.6), layout="constrained")
+    figure12_sections(sample, fig=fig)
+    extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
+    fig.savefig(fh, format=fmt, dpi=dpi, **extra)
 
 
 def _plain(x: Any) -> str:
