@@ -88,7 +88,9 @@ class FractalFit:
     ``dimension``, ``intercept`` and ``r2`` are NaN.
 
     ``embedding`` is the dimension of the space the grains fill (2: triangles in the plane,
-    the bound `FRACTAL_MAX_DIMENSION`; 3: tetrahedra, bound 3 by the same argument)."""
+    the bound `FRACTAL_MAX_DIMENSION`; 3: tetrahedra, bound 3 by the same argument), and
+    ``grains`` what the reason calls the grains counted (default: triangles in 2-D, tetrahedra
+    in 3-D)."""
 
     dimension: float
     intercept: float
@@ -100,6 +102,7 @@ class FractalFit:
     r2: float
     populated: int = -1
     embedding: int = 2
+    grains: str = ""
     is_fractal: bool = field(init=False)
     reason: str = field(init=False)
 
@@ -108,7 +111,7 @@ class FractalFit:
             object.__setattr__(self, "populated", self.points)
         why = []
         bound = FRACTAL_MAX_DIMENSION if self.embedding == 2 else float(self.embedding)
-        grains = "triangles" if self.embedding == 2 else "tetrahedra"
+        grains = self.grains or ("triangles" if self.embedding == 2 else "tetrahedra")
         if self.populated < FRACTAL_MIN_ORDERS:
             word = "order holds" if self.populated == 1 else "orders hold"
             why.append(

@@ -17,6 +17,7 @@ import matplotlib inside them and return an axes or a figure, as `fractalcrush.p
 from __future__ import annotations
 
 import dataclasses
+import textwrap
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -199,7 +200,7 @@ def section_dimension(cut: Section | np.ndarray, fit: tuple[int, int] | None = N
         d0=1.0,
         parameters={"dimension": 3, "grid": [1, 1, 1]},
     )
-    return dataclasses.replace(h.fractal_dimension(-1, fit=fit), embedding=2)
+    return dataclasses.replace(h.fractal_dimension(-1, fit=fit), embedding=2, grains="tetrahedra")
 
 
 # -- drawing --------------------------------------------------------------------------------
@@ -259,7 +260,10 @@ def section_pattern(
     title = f"section {cut.label}: {len(r):,} tetrahedra cut"
     if len(r):
         ff = section_dimension(cut)
-        title += "\n" + (f"D = {ff.dimension:.2f} (R² = {ff.r2:.3f})" if ff.is_fractal else str(ff))
+        if ff.is_fractal:
+            title += f"\nD = {ff.dimension:.2f} of the grains cut (R² = {ff.r2:.3f})"
+        else:
+            title += "\n" + textwrap.fill(f"no fractal range: {ff.reason}", 60)
     ax.set_title(title, fontsize="small")
     if colorbar:
         cb = ax.figure.colorbar(coll, ax=ax, shrink=0.85, pad=0.02)
