@@ -1262,3 +1262,8 @@ from .explore import explore  # noqa: E402
 from .movie import animate  # noqa: E402
 
 __all__ += ["animate", "explore"]
+
+# Figure 12 of a 3-D sample, as sections (a module of its own; reachable from here as well).
+from .sections import figure12_sections, section_pattern  # noqa: E402
+
+__all__ += ["figure12_sections", "section_pattern"]
