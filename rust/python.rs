@@ -25,7 +25,7 @@ use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
 use crate::engine::{Engine as Core, Stop};
 use crate::error::Error;
 use crate::geometry;
-use crate::raster::{rasterise, Quantity, Window};
+use crate::raster::{edge_coverage, rasterise, Image, Quantity, Window};
 use crate::record::StopReason;
 use crate::state::{config_from, ArrayBuf, ArrayIn, Dtype, Scalar, ARRAYS, STATE_VERSION};
 use crate::tree::{BOUNDARY, DISCARDED, IN_SAMPLE, MAX_GRID_SIDE, SPLIT};
@@ -145,6 +145,28 @@ impl Engine {
                 }
             }
         }
+    }
+}
+
+impl Engine {
+    /// A picture drawn by `draw` of the region `extent` (default the whole sample), without
+    /// the GIL: (height × width array, in-sample triangles met).
+    fn image<'py, T: numpy::Element + Send>(
+        &self,
+        py: Python<'py>,
+        extent: Option<(f64, f64, f64, f64)>,
+        draw: impl FnOnce(&crate::tree::Tree, Window) -> crate::error::Result<Image<T>> + Send,
+    ) -> R<(Bound<'py, PyArray2<T>>, u64)> {
+        let c = self.lock(py)?;
+        let tree = c.tree();
+        let window = extent.map_or_else(
+            || Window::sample(tree),
+            |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
+        );
+        let r = py.allow_threads(|| draw(tree, window)).map_err(to_py)?;
+        let arr = Array2::from_shape_vec((r.height, r.width), r.values)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok((arr.into_pyarray(py), r.leaves))
     }
 }
 
@@ -540,18 +562,24 @@ impl Engine {
                 return Err(to_py(e));
             }
         };
-        let c = self.lock(py)?;
-        let tree = c.tree();
-        let window = extent.map_or_else(
-            || Window::sample(tree),
-            |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
-        );
-        let r = py
-            .allow_threads(|| rasterise(tree, window, width, height, quantity))
-            .map_err(to_py)?;
-        let arr = Array2::from_shape_vec((r.height, r.width), r.values)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok((arr.into_pyarray(py), r.leaves))
+        self.image(py, extent, |tree, window| {
+            rasterise(tree, window, width, height, quantity)
+        })
+    }
+    /// The ink of the triangles' edges, without the GIL: (height × width float32 array of
+    /// the area of each pixel covered by strokes `line_width` pixels wide along every
+    /// in-sample triangle's edges, row 0 at y0; in-sample triangles met).
+    fn edge_coverage<'py>(
+        &self,
+        py: Python<'py>,
+        width: usize,
+        height: usize,
+        extent: Option<(f64, f64, f64, f64)>,
+        line_width: f64,
+    ) -> R<(Bound<'py, PyArray2<f32>>, u64)> {
+        self.image(py, extent, |tree, window| {
+            edge_coverage(tree, window, width, height, line_width)
+        })
     }
     /// (threshold x*, critical stress σ_c or None for a triangle not in the sample): quenched.
     fn strength_of(&self, py: Python<'_>, t: i64) -> R<(f64, Option<f64>)> {

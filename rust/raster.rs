@@ -73,16 +73,22 @@ impl Window {
     }
 }
 
-/// The picture: `values[row * width + col]`, row 0 at the bottom (`y0`), −1 where no in-sample
-/// triangle lies (outside the sample). `leaves` counts the in-sample triangles met in the
-/// window (those drawn).
+/// A picture: `values[row * width + col]`, row 0 at the bottom (`y0`). `leaves` counts the
+/// in-sample triangles met in the window (those drawn).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Raster {
+pub struct Image<T> {
     pub width: usize,
     pub height: usize,
-    pub values: Vec<i32>,
+    pub values: Vec<T>,
     pub leaves: u64,
 }
+
+/// What [`rasterise`] draws: a size order or co-ordination per pixel, −1 where no in-sample
+/// triangle lies (outside the sample).
+pub type Raster = Image<i32>;
+
+/// What [`edge_coverage`] draws: the covered area per pixel.
+pub type Coverage = Image<f32>;
 
 type Pt = [f64; 2];
 
@@ -95,6 +101,181 @@ pub fn rasterise(
     quantity: Quantity,
 ) -> Result<Raster> {
     window.check()?;
+    check_size(width, height)?;
+    // Key of a claim: (r + 1) in the high half and C in the low half, so that the largest key
+    // is the finest order (then the largest C); 0 is "nothing here".
+    let mut keys: Vec<u64> = Vec::new();
+    try_grow(&mut keys, width * height)?;
+    keys.resize(width * height, 0);
+    let (wf, hf) = (width as f64, height as f64);
+    let base = i64::from(2 * tree.n() + 1);
+    let leaves = walk_leaves(tree, window, width, height, |t, px| {
+        let order = i64::from(tree.depth(t)) - base;
+        let key = ((order.max(0) as u64 + 1) << 32) | u64::from(tree.coordination_of(t));
+        let claimed = cover(&mut keys, width, height, px, key);
+        if !claimed {
+            // No pixel centre inside: the pixel holding the centroid.
+            let cx = (px[0][0] + px[1][0] + px[2][0]) / 3.0;
+            let cy = (px[0][1] + px[1][1] + px[2][1]) / 3.0;
+            if (0.0..wf).contains(&cx) && (0.0..hf).contains(&cy) {
+                let slot = &mut keys[cy as usize * width + cx as usize];
+                *slot = (*slot).max(key);
+            }
+        }
+    })?;
+    let mut values: Vec<i32> = Vec::new();
+    try_grow(&mut values, keys.len())?;
+    values.extend(keys.iter().map(|&k| match (k, quantity) {
+        (0, _) => -1,
+        (k, Quantity::SizeOrder) => ((k >> 32) - 1).min(i32::MAX as u64) as i32,
+        (k, Quantity::Coordination) => (k & 0xffff_ffff).min(i32::MAX as u64) as i32,
+    }));
+    Ok(Image {
+        width,
+        height,
+        values,
+        leaves,
+    })
+}
+
+/// The ink of the triangles' edges: for each pixel (`values[row * width + col]`, row 0 at
+/// `y0`), the area of it, in pixels, covered by strokes `line_width` pixels wide drawn along
+/// the three edges of every in-sample triangle in the window: each triangle's own outline,
+/// so that an edge two triangles share is drawn twice, once by each (as a vector drawing of
+/// every triangle's outline draws it). Summed over the strokes, not clamped at 1: what the
+/// overlapping strokes make of a pixel is the caller's to say (one compound path adds them,
+/// and a coverage of 1 or more is a black pixel).
+///
+/// Each stroke's area in each pixel is exact, for a stroke whose ends are cut square to the
+/// axis its segment runs closer to (not to the segment: less than the width squared apart at
+/// each end; the joins between segments are left out alike). `leaves` counts the in-sample
+/// triangles met. Cost: one step per element in the window plus, for each edge, a few
+/// steps per pixel column (or row) it runs through.
+pub fn edge_coverage(
+    tree: &Tree,
+    window: Window,
+    width: usize,
+    height: usize,
+    line_width: f64,
+) -> Result<Coverage> {
+    window.check()?;
+    check_size(width, height)?;
+    if !(line_width.is_finite() && line_width > 0.0 && line_width <= MAX_LINE_WIDTH) {
+        return Err(Error::parameter(
+            "line_width",
+            format!("in (0, {MAX_LINE_WIDTH}] (pixels)"),
+            line_width,
+        ));
+    }
+    let mut values: Vec<f32> = Vec::new();
+    try_grow(&mut values, width * height)?;
+    values.resize(width * height, 0.0);
+    let leaves = walk_leaves(tree, window, width, height, |_, px| {
+        for (p, q) in [(px[0], px[1]), (px[1], px[2]), (px[2], px[0])] {
+            stroke(&mut values, width, height, p, q, line_width);
+        }
+    })?;
+    Ok(Image {
+        width,
+        height,
+        values,
+        leaves,
+    })
+}
+
+/// Widest stroke [`edge_coverage`] takes, in pixels (its cost grows with the width, and the
+/// ends and joins it leaves out grow with it too).
+pub const MAX_LINE_WIDTH: f64 = 4.0;
+
+/// Add to each pixel the area of it covered by the stroke of the segment `pq`, `line_width`
+/// wide: exactly, for the stroke as the parallelogram swept by its cross-section along the
+/// major axis of the segment (its ends cut square to that axis, not to the segment: a
+/// difference of less than the width squared at each end).
+fn stroke(values: &mut [f32], width: usize, height: usize, p: Pt, q: Pt, line_width: f64) {
+    let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+    let length = dx.hypot(dy);
+    if length == 0.0 {
+        return;
+    }
+    // Along the major axis u, the stroke's cross-section in the minor axis v is `line_width`
+    // over the cosine of the angle between the segment and u.
+    if dx.abs() >= dy.abs() {
+        let band = line_width * length / dx.abs();
+        sweep(
+            values,
+            (width, height),
+            [p[0], p[1], q[0], q[1]],
+            band,
+            |c, r| r * width + c,
+        );
+    } else {
+        let band = line_width * length / dy.abs();
+        sweep(
+            values,
+            (height, width),
+            [p[1], p[0], q[1], q[0]],
+            band,
+            |c, r| c * width + r,
+        );
+    }
+}
+
+/// The area in each pixel of the band `v ∈ [v(u) − h/2, v(u) + h/2]` along the segment from
+/// `(pu, pv)` to `(qu, qv)` (`|slope| ≤ 1`), pixel `(c, r)` being `[c, c + 1] × [r, r + 1]`
+/// in `(u, v)` and at `values[at(c, r)]`; `n` = the pixels along u and along v.
+fn sweep(
+    values: &mut [f32],
+    n: (usize, usize),
+    [pu, pv, qu, qv]: [f64; 4],
+    h: f64,
+    at: impl Fn(usize, usize) -> usize,
+) {
+    let (pu, pv, qu, qv) = if pu <= qu {
+        (pu, pv, qu, qv)
+    } else {
+        (qu, qv, pu, pv)
+    };
+    let slope = (qv - pv) / (qu - pu);
+    let (u_lo, u_hi) = (pu.max(0.0), qu.min(n.0 as f64));
+    if u_lo >= u_hi {
+        return;
+    }
+    // ∫ clamp(v, 0, 1) dv: the area under the overlap of [−∞, v] with a pixel's [0, 1].
+    let ramp = |v: f64| {
+        if v <= 0.0 {
+            0.0
+        } else if v >= 1.0 {
+            v - 0.5
+        } else {
+            0.5 * v * v
+        }
+    };
+    let half = 0.5 * h;
+    let mut c = u_lo.floor() as usize;
+    while c < n.0 && (c as f64) < u_hi {
+        let (a, b) = (u_lo.max(c as f64), u_hi.min(c as f64 + 1.0));
+        let (va, vb) = (pv + slope * (a - pu), pv + slope * (b - pu));
+        let (lo, hi) = (va.min(vb) - half, va.max(vb) + half);
+        let r0 = lo.floor().max(0.0);
+        let r1 = hi.floor().min(n.1 as f64 - 1.0);
+        let mut r = r0;
+        while r <= r1 {
+            // Overlap of [v − h/2, v + h/2] with [r, r + 1], integrated over u in [a, b].
+            let area = if (vb - va).abs() > 1e-9 {
+                let q = |v: f64| ramp(v + half - r) - ramp(v - half - r);
+                (b - a) / (vb - va) * (q(vb) - q(va))
+            } else {
+                let v = 0.5 * (va + vb) - r;
+                (b - a) * ((v + half).clamp(0.0, 1.0) - (v - half).clamp(0.0, 1.0))
+            };
+            values[at(c, r as usize)] += area as f32;
+            r += 1.0;
+        }
+        c += 1;
+    }
+}
+
+fn check_size(width: usize, height: usize) -> Result<()> {
     for (name, v) in [("width", width), ("height", height)] {
         if !(1..=MAX_PIXELS_SIDE).contains(&v) {
             return Err(Error::parameter(
@@ -104,13 +285,20 @@ pub fn rasterise(
             ));
         }
     }
-    // Key of a claim: (r + 1) in the high half and C in the low half, so that the largest key
-    // is the finest order (then the largest C); 0 is "nothing here".
-    let mut keys: Vec<u64> = Vec::new();
-    try_grow(&mut keys, width * height)?;
-    keys.resize(width * height, 0);
-    // Pixel coordinates: p = (x·h − x0) / dx, in which pixel (col, row) has its centre at
-    // (col + 1/2, row + 1/2).
+    Ok(())
+}
+
+/// Call `visit(t, [R, A, B])` for every in-sample triangle `t` whose bounding box meets the
+/// window, its vertices in pixel coordinates (pixel `(col, row)` is `[col, col + 1] ×
+/// [row, row + 1]`, row 0 at `y0`); the number of them.
+fn walk_leaves(
+    tree: &Tree,
+    window: Window,
+    width: usize,
+    height: usize,
+    mut visit: impl FnMut(u32, &[Pt; 3]),
+) -> Result<u64> {
+    // Pixel coordinates: p = (x·h − x0) / dx.
     let h = tree.master_height();
     let (sx, sy) = (
         h * width as f64 / (window.x1 - window.x0),
@@ -122,7 +310,6 @@ pub fn rasterise(
     );
     let to_px = |p: Pt| [p[0] * sx - ox, p[1] * sy - oy];
     let (wf, hf) = (width as f64, height as f64);
-    let base = i64::from(2 * tree.n() + 1);
     let mut leaves = 0u64;
     // Depth-first from the master, (element, [R, A, B] in units of h), on LANES stacks taken
     // in turn: each step's record was asked for (prefetched) when it was pushed, LANES steps
@@ -167,37 +354,13 @@ pub fn rasterise(
                 }
                 IN_SAMPLE => {
                     leaves += 1;
-                    let order = i64::from(tree.depth(t)) - base;
-                    let key =
-                        ((order.max(0) as u64 + 1) << 32) | u64::from(tree.coordination_of(t));
-                    let claimed = cover(&mut keys, width, height, &px, key);
-                    if !claimed {
-                        // No pixel centre inside: the pixel holding the centroid.
-                        let cx = (px[0][0] + px[1][0] + px[2][0]) / 3.0;
-                        let cy = (px[0][1] + px[1][1] + px[2][1]) / 3.0;
-                        if (0.0..wf).contains(&cx) && (0.0..hf).contains(&cy) {
-                            let slot = &mut keys[cy as usize * width + cx as usize];
-                            *slot = (*slot).max(key);
-                        }
-                    }
+                    visit(t, &px);
                 }
                 _ => {} // outside the sample
             }
         }
     }
-    let mut values: Vec<i32> = Vec::new();
-    try_grow(&mut values, keys.len())?;
-    values.extend(keys.iter().map(|&k| match (k, quantity) {
-        (0, _) => -1,
-        (k, Quantity::SizeOrder) => ((k >> 32) - 1).min(i32::MAX as u64) as i32,
-        (k, Quantity::Coordination) => (k & 0xffff_ffff).min(i32::MAX as u64) as i32,
-    }));
-    Ok(Raster {
-        width,
-        height,
-        values,
-        leaves,
-    })
+    Ok(leaves)
 }
 
 /// Stacks walked in turn (see [`rasterise`]).
@@ -286,6 +449,117 @@ mod tests {
         assert!(rasterise(s.tree(), nan, 10, 10, Quantity::SizeOrder).is_err());
         assert!(rasterise(s.tree(), w, 0, 10, Quantity::SizeOrder).is_err());
         assert!(rasterise(s.tree(), w, 10, MAX_PIXELS_SIDE + 1, Quantity::SizeOrder).is_err());
+    }
+
+    /// Splits of the first leaf in a xorshift order: a sample with triangles of many sizes.
+    fn split_some(s: &mut Sample, n: usize) {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..n {
+            let leaves = s.tree().leaves().unwrap();
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            s.split(leaves[(x % leaves.len() as u64) as usize]).unwrap();
+        }
+    }
+
+    #[test]
+    fn the_ink_of_the_edges_is_their_width_times_their_length() {
+        // Each stroke's area is exact, so over a window holding every edge the ink is the line
+        // width times the summed perimeters (an edge two triangles share counted twice).
+        let mut s = Sample::new(3, 2).unwrap();
+        split_some(&mut s, 400);
+        let tree = s.tree();
+        let w = Window::sample(tree);
+        let side = (w.x1 - w.x0).max(w.y1 - w.y0) + 0.2; // square: one scale in x and y
+        let wide = Window {
+            x0: w.x0 - 0.1,
+            x1: w.x0 - 0.1 + side,
+            y0: w.y0 - 0.1,
+            y1: w.y0 - 0.1 + side,
+        };
+        let (px, line) = (300, 0.3);
+        let c = edge_coverage(tree, wide, px, px, line).unwrap();
+        let scale = px as f64 / (wide.x1 - wide.x0); // pixels per unit, both axes
+        let perimeters: f64 = tree
+            .leaves()
+            .unwrap()
+            .iter()
+            .map(|&t| {
+                let v = crate::geometry::vertices(tree, t);
+                (0..3)
+                    .map(|k| {
+                        let (p, q) = (v[k], v[(k + 1) % 3]);
+                        (q[0] - p[0]).hypot(q[1] - p[1])
+                    })
+                    .sum::<f64>()
+            })
+            .sum();
+        let ink: f64 = c.values.iter().map(|&v| f64::from(v)).sum();
+        let want = line * perimeters * scale;
+        assert!(
+            (ink / want - 1.0).abs() < 1e-4,
+            "ink {ink}, width × length {want}"
+        );
+        assert_eq!(c.leaves as usize, tree.leaves().unwrap().len());
+    }
+
+    #[test]
+    fn a_stroke_covers_what_a_fine_sampling_of_it_covers() {
+        // One right-angled triangle, its edges against 64 × 64 samples per pixel of the three
+        // strokes (the parallelograms swept along each edge's major axis), pixel by pixel.
+        let s = Sample::new(1, 1).unwrap();
+        let tree = s.tree();
+        let (px, line) = (12, 0.7);
+        let c = edge_coverage(tree, Window::sample(tree), px, px, line).unwrap();
+        let h = px as f64 / Window::sample(tree).x1; // pixels per unit
+        let n = 64;
+        let edges: Vec<[Pt; 2]> = tree
+            .leaves()
+            .unwrap()
+            .iter()
+            .flat_map(|&t| {
+                let v = crate::geometry::vertices(tree, t).map(|p| [p[0] * h, p[1] * h]);
+                [[v[0], v[1]], [v[1], v[2]], [v[2], v[0]]]
+            })
+            .collect();
+        let inside = |x: f64, y: f64, [p, q]: [Pt; 2]| {
+            let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+            let (u, v, pu, pv, du, dv) = if dx.abs() >= dy.abs() {
+                (x, y, p[0], p[1], dx, dy)
+            } else {
+                (y, x, p[1], p[0], dy, dx)
+            };
+            let band = line * dx.hypot(dy) / du.abs() / 2.0;
+            let f = (u - pu) / du;
+            (0.0..=1.0).contains(&f) && (v - (pv + f * dv)).abs() <= band
+        };
+        for row in 0..px {
+            for col in 0..px {
+                let mut hits = 0usize;
+                for k in 0..n * n {
+                    let x = col as f64 + ((k % n) as f64 + 0.5) / n as f64;
+                    let y = row as f64 + ((k / n) as f64 + 0.5) / n as f64;
+                    hits += edges.iter().filter(|&&e| inside(x, y, e)).count();
+                }
+                let sampled = hits as f64 / (n * n) as f64;
+                let got = f64::from(c.values[row * px + col]);
+                assert!(
+                    (got - sampled).abs() < 0.03,
+                    "pixel ({col}, {row}): {got} vs {sampled}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn bad_line_widths_are_errors() {
+        let s = Sample::new(1, 1).unwrap();
+        let w = Window::sample(s.tree());
+        for bad in [0.0, -1.0, f64::NAN, MAX_LINE_WIDTH * 2.0] {
+            assert!(edge_coverage(s.tree(), w, 10, 10, bad).is_err(), "{bad}");
+        }
+        assert!(edge_coverage(s.tree(), w, 0, 10, 0.5).is_err());
     }
 
     #[test]

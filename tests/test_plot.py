@@ -128,6 +128,70 @@ def test_figure12(scene, tmp_path):
     rendered(fig)
 
 
+# -- Figure 12's edges drawn by the engine into a PNG -----------------------------------------
+def _figure12_png(s, dpi, **kw):
+    """Figure 12 as the command line draws it (one path), a PNG at `dpi`, as RGB levels."""
+    import io
+
+    from PIL import Image
+
+    fig = Figure(figsize=(7.0, 7.0), layout="constrained")
+    plot.figure12(s, fig=fig, one_path=True, **kw)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    (coll,) = (c for c in fig.axes[0].collections if c.get_gid() == "triangle-edges")
+    with Image.open(buf) as im:
+        return np.asarray(im.convert("RGB")).astype(np.int16), coll
+
+
+@pytest.mark.parametrize("dpi", [60, 150])
+def test_figure12_png_of_the_engine_matches_the_strokes(scene, dpi):
+    """The PNG drawn from the engine's ink of the edges against Agg's stroking of the same
+    path, per channel over the whole figure: mean within 1 level, 99 % of the pixels within
+    16, under 1 % off by more (measured 0.06-0.7 mean on 2·10^3-1.3·10^5 triangles at 72-600
+    dpi). The picture was drawn (no path was ever made), the vectors were not."""
+    s, _ = scene
+    picture, coll = _figure12_png(s, dpi)
+    assert coll._lazy_paths is not None  # the picture drew it: the path was never needed
+    vectors, coll = _figure12_png(s, dpi, engine_picture=False)
+    assert coll._lazy_paths is None
+    d = np.abs(picture - vectors)
+    assert d.mean() < 1.0, d.mean()
+    assert np.percentile(d, 99) <= 16
+    assert (d > 16).mean() < 0.01
+    assert (255 - vectors).sum() > 0.02 * 255 * vectors.size  # (there are edges to compare)
+
+
+def test_figure12_keeps_its_vectors_in_pdf_svg_and_wide_lines(scene, monkeypatch, tmp_path):
+    s, _ = scene
+    calls = []
+    real = Sample.edge_coverage
+    monkeypatch.setattr(Sample, "edge_coverage", lambda *a, **k: calls.append(1) or real(*a, **k))
+    for fmt in ("pdf", "svg"):
+        fig = Figure(figsize=(7.0, 7.0), layout="constrained")
+        plot.figure12(s, fig=fig, one_path=True)
+        fig.savefig(tmp_path / f"f.{fmt}")
+        data = (tmp_path / f"f.{fmt}").read_bytes()
+        assert b"/Subtype /Image" not in data and b"<image" not in data
+    # 1.2 pt at 72 dpi: 1.2 pixels, wider than the picture draws
+    assert 1.2 > plot.PICTURE_LINE_LIMIT
+    _, coll = _figure12_png(s, 72, linewidth=1.2)
+    assert calls == [] and coll._lazy_paths is None
+    _figure12_png(s, 72, linewidth=1.0)
+    assert calls == [1]
+
+
+def test_edge_coverage_refuses_bad_arguments(scene):
+    s, _ = scene
+    for bad in (0.0, -0.1, 4.5, float("nan")):
+        with pytest.raises(ValueError, match="line_width"):
+            s.edge_coverage(bad, pixels=(10, 10))
+    with pytest.raises(ValueError, match="pixels"):
+        s.edge_coverage(0.5, pixels=(0, 10))
+    c = s.edge_coverage(0.5, pixels=(40, 30))
+    assert c.shape == (30, 40) and c.dtype == np.float32 and not c.flags.writeable
+
+
 # -- Figure 12 as a picture -----------------------------------------------------------------
 def _centre_claims(s, width, height, extent, quantity):
     """The raster's rule recomputed in numpy from the exact vertices: for each pixel, the

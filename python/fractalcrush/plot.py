@@ -43,6 +43,7 @@ if TYPE_CHECKING:
 __all__ = [
     "GRID_EDGE_LIMIT",
     "MATERIAL_LEGEND_LIMIT",
+    "PICTURE_LINE_LIMIT",
     "RASTER_PIXELS",
     "VECTOR_LIMIT",
     "Picture",
@@ -254,6 +255,18 @@ RASTER_PIXELS = 1400
 #: triangles (beyond it they would cover the picture).
 GRID_EDGE_LIMIT = 20_000
 
+#: Widest line, in pixels of the output, at which the one-path drawing of the triangles'
+#: edges (``one_path``, what the command line draws) saved to a raster format (PNG) is the
+#: engine's picture of it (`Sample.edge_coverage`: the ink of every stroke per pixel) rather
+#: than Agg's stroking of every edge. Measured on the paper's scene, 0.1 pt lines, at 72-600
+#: dpi (lines 0.1-0.83 pixels wide): within 0.1-0.7 grey levels of the strokes on average,
+#: 99 % of the pixels within 1-16 levels, at most 1 % off by more than 16
+#: (docs/performance.md). Wider lines are stroked: the picture leaves out the joins of the
+#: segments, which grow with the width. The drawings with a face per triangle are always
+#: vectors: each face covers part of the earlier triangles' edges, which summed ink does not
+#: reproduce (3.4 levels off on average, 7 % of the pixels by more than 16).
+PICTURE_LINE_LIMIT = 1.0
+
 
 def _check_extent(extent) -> tuple[float, float, float, float] | None:
     if extent is None:
@@ -334,6 +347,7 @@ def fracture_pattern(
     raster: bool | None = None,
     pixels: int | tuple[int, int] | None = None,
     one_path: bool = False,
+    engine_picture: bool | None = None,
     **kwargs: Any,
 ) -> Axes:
     """The pattern of fractured triangles (the paper's Figure 12).
@@ -385,6 +399,13 @@ def fracture_pattern(
         and partly covered by the later triangle's white face), 0.1 pt wide by default for
         about the same ink; about 4x faster to render. The command line draws Figure 12 so,
         in every format.
+    engine_picture : bool, optional
+        With `one_path` only. None (default): saved to a raster format (PNG) with lines at
+        most `PICTURE_LINE_LIMIT` pixels wide, the edges are drawn as the engine's picture of
+        the same strokes, pixel for pixel at the output's resolution (`Sample.edge_coverage`),
+        in the place of stroking every edge, which is most of the time a PNG takes; they are
+        indistinguishable at the output's resolution (see `PICTURE_LINE_LIMIT`). PDF and SVG
+        keep the exact vectors. False: always the vectors.
     **kwargs
         Passed to `PolyCollection` (vector) or `imshow` (raster).
     """
@@ -419,7 +440,9 @@ def fracture_pattern(
         i, j = sample.grid
         x0, x1, y0, y1 = _check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
         if one_path and color_by is None:
-            mappable, lo, hi = _edges_pattern(sample, ax, linewidth, edgecolor, kwargs)
+            mappable, lo, hi = _edges_pattern(
+                sample, ax, linewidth, edgecolor, kwargs, engine_picture
+            )
         else:
             mappable, lo, hi = _vector_pattern(
                 sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs
@@ -441,19 +464,21 @@ def fracture_pattern(
     return ax
 
 
-def _edges_pattern(sample, ax, linewidth, edgecolor, kwargs):
+def _edges_pattern(sample, ax, linewidth, edgecolor, kwargs, picture=None):
     """Every triangle's edges as one path (``one_path``): Agg strokes one path of 4 n
     vertices in one pass, where a collection costs a Path object, a transform and a fill per
     triangle."""
     from matplotlib.collections import PathCollection
     from matplotlib.path import Path
 
-    verts = sample.vertices()
-    n = len(verts)
-    closed = np.concatenate([verts, verts[:, :1]], axis=1).reshape(-1, 2)
-    step = np.array([Path.MOVETO, Path.LINETO, Path.LINETO, Path.CLOSEPOLY], dtype=Path.code_type)
-    coll = PathCollection(
-        [Path(closed, np.tile(step, n))],
+    def path() -> list:
+        verts = sample.vertices()
+        closed = np.concatenate([verts, verts[:, :1]], axis=1).reshape(-1, 2)
+        step = np.array([Path.MOVETO, Path.LINETO, Path.LINETO, Path.CLOSEPOLY], Path.code_type)
+        return [Path(closed, np.tile(step, len(verts)))]
+
+    coll = _pictured(PathCollection)(
+        [],
         facecolors="none",
         edgecolors=edgecolor,
         # 0.1 pt: about the ink of the collection's 0.15 pt edges, which the white faces of
@@ -465,6 +490,12 @@ def _edges_pattern(sample, ax, linewidth, edgecolor, kwargs):
     )
     # (autolim off: the limits are the grid's, and computing them from 4 n vertices is slow)
     ax.add_collection(coll, autolim=False)
+    # The path is made when it is first asked for: a PNG drawn as the engine's picture never
+    # needs it. In one path, where strokes overlap their coverage adds up (Agg's nonzero rule).
+    coll._lazy_paths = path
+    # (Clipped to the axes, it takes no part in the layout, which would otherwise measure it.)
+    coll.set_in_layout(False)
+    coll._picture = _EdgePicture(sample) if picture is not False else None
     return coll, 0, 0
 
 
@@ -495,6 +526,98 @@ def _vector_pattern(sample, ax, color_by, cmap, linewidth, edgecolor, facecolor,
         coll.set_norm(norm)
     ax.add_collection(coll, autolim=False)
     return coll, lo, hi
+
+
+#: The collection classes whose drawing into pixels can be the engine's (`_pictured`).
+_PICTURED: dict = {}
+
+
+def _pictured(base):
+    """`base`, a matplotlib collection class, made to draw itself into a raster renderer as
+    the engine's picture of it when its ``_picture`` (an `_EdgePicture`) allows; in every
+    other case (PDF, SVG, lines too wide) as `base` does."""
+    cls = _PICTURED.get(base)
+    if cls is None:
+        from matplotlib.artist import allow_rasterization
+
+        class Pictured(base):  # type: ignore[misc, valid-type]
+            _picture = None
+            _lazy_paths = None
+
+            def get_paths(self):
+                if self._lazy_paths is not None:
+                    make, self._lazy_paths = self._lazy_paths, None
+                    self.set_paths(make())
+                return super().get_paths()
+
+            @allow_rasterization
+            def draw(self, renderer):
+                picture = self._picture
+                if picture is not None and self.get_visible() and picture.draw(self, renderer):
+                    return
+                super().draw(renderer)
+
+        Pictured.__name__ = Pictured.__qualname__ = f"Pictured{base.__name__}"
+        cls = _PICTURED[base] = Pictured
+    return cls
+
+
+@dataclass(frozen=True, eq=False)
+class _EdgePicture:
+    """How the engine draws the one-path drawing of `sample`'s edges (``one_path``) into
+    pixels: the ink of every stroke per pixel (`Sample.edge_coverage`), summed as Agg sums the
+    coverage of the strokes of one path, as the opacity of the edge colour."""
+
+    sample: Any
+
+    def draw(self, coll, renderer) -> bool:
+        """Draw `coll` as a picture into `renderer` if it is a raster renderer and the
+        drawing can be a picture (one edge colour and width, at most `PICTURE_LINE_LIMIT`
+        pixels, data coordinates on linear axes); whether it was drawn."""
+        from matplotlib.backends.backend_agg import RendererAgg
+
+        ax = coll.axes
+        if not isinstance(renderer, RendererAgg) or ax is None:
+            return False
+        if hasattr(renderer.draw_image, "__wrapped__"):
+            # A draw with the renderer's drawing disabled (savefig's first pass, which places
+            # the constrained layout): nothing would be drawn.
+            return True
+        widths = np.unique(coll.get_linewidth())
+        edges = np.unique(coll.get_edgecolor(), axis=0)
+        if (
+            coll.get_transform() is not ax.transData
+            or not ax.transData.is_affine
+            or len(widths) != 1
+            or len(edges) != 1
+            or ax.xaxis_inverted()
+            or ax.yaxis_inverted()
+        ):
+            return False
+        width = float(renderer.points_to_pixels(widths[0]))
+        if width > PICTURE_LINE_LIMIT:
+            return False
+        # The whole pixels that the axes touch, and the region of the data they show.
+        bb = ax.bbox
+        c0, c1 = int(np.floor(bb.x0)), int(np.ceil(bb.x1))
+        r0, r1 = int(np.floor(bb.y0)), int(np.ceil(bb.y1))
+        if not (0 < c1 - c0 <= 8192 and 0 < r1 - r0 <= 8192):
+            return False
+        (x0, y0), (x1, y1) = ax.transData.inverted().transform([(c0, r0), (c1, r1)])
+        image = np.zeros((r1 - r0, c1 - c0, 4), np.uint8)
+        colour = edges[0]
+        image[..., :3] = np.round(255.0 * colour[:3])
+        if width > 0:
+            ink = self.sample.edge_coverage(
+                width, pixels=(c1 - c0, r1 - r0), extent=(x0, x1, y0, y1)
+            )
+            image[..., 3] = np.round(np.minimum(ink, 1.0) * np.float32(255.0 * colour[3]))
+        # (Agg's draw_image takes the rows from the bottom up, as they are here)
+        gc = renderer.new_gc()
+        coll._set_gc_clip(gc)
+        renderer.draw_image(gc, c0, r0, image)
+        gc.restore()
+        return True
 
 
 @dataclass(frozen=True, eq=False)

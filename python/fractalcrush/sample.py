@@ -203,6 +203,26 @@ def _indices(value: object) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
+def _picture_region(pixels, extent) -> tuple[int, int, tuple[float, ...] | None]:
+    """``(width, height, extent)`` of `Sample.raster` and `Sample.edge_coverage`, checked."""
+    try:
+        width, height = (_integer("pixels", v) for v in pixels)
+    except (TypeError, ValueError):
+        raise ValueError(f"pixels must be (width, height), got {pixels!r}") from None
+    window = None
+    if extent is not None:
+        try:
+            window = tuple(_real("extent", v) for v in extent)
+        except TypeError:
+            raise ValueError(f"extent must be (x0, x1, y0, y1), got {extent!r}") from None
+        if len(window) != 4:
+            raise ValueError(f"extent must be (x0, x1, y0, y1), got {extent!r}")
+    for name, v in (("width", width), ("height", height)):
+        if not 1 <= v <= 8192:
+            raise ValueError(f"pixels: {name} must be in [1, 8192], got {v}")
+    return width, height, window
+
+
 def _read_only(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
@@ -787,22 +807,32 @@ class Sample:
         while drawing)."""
         if color_by not in ("size", "coordination"):
             raise ValueError(f"color_by must be 'size' or 'coordination', got {color_by!r}")
-        try:
-            width, height = (_integer("pixels", v) for v in pixels)
-        except (TypeError, ValueError):
-            raise ValueError(f"pixels must be (width, height), got {pixels!r}") from None
-        window = None
-        if extent is not None:
-            try:
-                window = tuple(_real("extent", v) for v in extent)
-            except TypeError:
-                raise ValueError(f"extent must be (x0, x1, y0, y1), got {extent!r}") from None
-            if len(window) != 4:
-                raise ValueError(f"extent must be (x0, x1, y0, y1), got {extent!r}")
-        for name, v in (("width", width), ("height", height)):
-            if not 1 <= v <= 8192:
-                raise ValueError(f"pixels: {name} must be in [1, 8192], got {v}")
+        width, height, window = _picture_region(pixels, extent)
         values, _ = self._engine.raster(color_by, width, height, window)
+        return _read_only(values)
+
+    def edge_coverage(
+        self,
+        line_width: float,
+        pixels: tuple[int, int] = (1024, 1024),
+        extent: tuple[float, float, float, float] | None = None,
+    ) -> np.ndarray:
+        """The ink of the triangles' edges as the engine draws it, without the GIL: a float32
+        array of shape ``(height, width)`` (`pixels` and `extent` as `raster`'s), row 0 at the
+        bottom, holding for each pixel the area of it (in pixels, so 1 is the whole pixel)
+        covered by strokes `line_width` pixels wide (in (0, 4]) along the three edges of every
+        in-sample triangle: each triangle's outline, so an edge two triangles share is drawn
+        twice. Summed, not clamped at 1. A stroke covers, in each pixel its centre line
+        crosses, its width times the length of line inside the pixel (the exact area for
+        strokes much thinner than a pixel). `plot.figure12` draws a PNG of the sample's
+        triangles from it (see `plot.PICTURE_LINE_LIMIT`). Cost: one step per element in the
+        region plus one per pixel each edge crosses; a new array of ``4 · width · height``
+        bytes."""
+        width, height, window = _picture_region(pixels, extent)
+        lw = _real("line_width", line_width)
+        if not 0.0 < lw <= 4.0:
+            raise ValueError(f"line_width must be in (0, 4] (pixels), got {line_width!r}")
+        values, _ = self._engine.edge_coverage(width, height, window, lw)
         return _read_only(values)
 
     # -- eq. (1) ----------------------------------------------------------------------------
