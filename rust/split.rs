@@ -366,34 +366,51 @@ fn fill_parallel(tree: &mut Tree, walls: bool) -> Result<()> {
         }
         level = next;
     }
+    let elements = tree.len();
     let shared = Shared::new(tree);
-    let max = level
-        .par_iter()
-        .map(|&(t, across)| {
-            let mut walk = search::Contacts::subtree(t, across, walls);
-            let mut block = Vec::with_capacity(1024);
-            let mut max = 0;
-            loop {
-                block.clear();
-                let more = walk.next_block(&shared, &mut block, 1024);
-                for &(e, c, hint) in &block {
-                    if shared.flag(e) == SPLIT {
-                        shared.set_split_hint(e, hint);
-                    } else {
-                        shared.set_leaf(e, c, hint);
-                        max = max.max(c);
-                    }
-                }
-                if !more {
-                    return max;
+    let subtree = |&(t, across): &(u32, [u32; 3])| {
+        let mut walk = search::Contacts::subtree(t, across, walls);
+        let mut block = Vec::with_capacity(1024);
+        let mut max = 0;
+        loop {
+            block.clear();
+            let more = walk.next_block(&shared, &mut block, 1024);
+            for &(e, c, hint) in &block {
+                if shared.flag(e) == SPLIT {
+                    shared.set_split_hint(e, hint);
+                } else {
+                    shared.set_leaf(e, c, hint);
+                    max = max.max(c);
                 }
             }
-        })
-        .max()
-        .unwrap_or(0);
+            if !more {
+                return max;
+            }
+        }
+    };
+    // A small tree is walked on this thread alone; a large one on a pool of threads made for
+    // this walk and ended with it (`build_scoped` joins them before it returns), so that no
+    // thread of the engine outlives a load: a process that forks afterwards (the command
+    // line draws a figure so) forks only the threads it knows of.
+    // (Should the threads not start, the walk is done on this one.)
+    let max = if elements < PARALLEL_FILL_ELEMENTS {
+        level.iter().map(subtree).max()
+    } else {
+        rayon::ThreadPoolBuilder::new()
+            .build_scoped(
+                |thread| thread.run(),
+                |pool| pool.install(|| level.par_iter().map(subtree).max()),
+            )
+            .unwrap_or_else(|_| level.iter().map(subtree).max())
+    }
+    .unwrap_or(0);
     tree.raise_max_coordination(max);
     Ok(())
 }
+
+/// Elements below which [`fill_parallel`] walks the tree on one thread (starting threads would
+/// cost more than they save).
+pub const PARALLEL_FILL_ELEMENTS: usize = 1 << 18;
 
 /// Every in-sample leaf's number and every split element's and in-sample leaf's hypotenuse
 /// hint by `walk`, handed to `set` block by block.

@@ -470,6 +470,7 @@ fn a_parallel_load_equals_the_serial_walk_and_the_splits() {
                 leaves.extend([a, b]);
             }
             let tree = sample.tree();
+            assert!(tree.len() >= _core::split::PARALLEL_FILL_ELEMENTS); // (shared out)
             let mut splits = vec![0; tree.n_splits()];
             tree.split_sequence_into(0, &mut splits);
             let loaded =

@@ -448,3 +448,48 @@ def test_a_figure_that_fails_to_draw_is_one_line_and_the_run_not_complete(tmp_pa
     assert json.loads((tmp_path / "out" / "run.json").read_text())["complete"] is False
     assert (tmp_path / "out" / "figure12.png").is_file()
     assert not list((tmp_path / "out").glob(".figure13*"))  # no temporary file left
+
+
+_FORK_GUARD = """
+import _thread, sys, threading, time
+from fractalcrush import Sample, cli
+
+s = Sample(seed=0)
+s.compress(until_triangles=150_000)  # 3*10^5 elements: a load walks them on a pool of threads
+s.save(sys.argv[1])
+Sample.load(sys.argv[1])
+# (a joined thread may show for a moment while the kernel lets it go)
+for _ in range(200):
+    if cli._os_threads() <= cli._THREADS_AT_IMPORT:
+        break
+    time.sleep(0.01)
+assert cli._os_threads() <= cli._THREADS_AT_IMPORT, "a thread of the load outlived it"
+child = cli._fork(lambda name, fh: fh.write(b"drawn " + name.encode()), "13")
+assert child is not None and cli._join(child) == b"drawn 13"
+# A native thread, which `threading` does not count: the guard must not fork beside it.
+started, release = _thread.allocate_lock(), _thread.allocate_lock()
+started.acquire()
+release.acquire()
+_thread.start_new_thread(lambda: (started.release(), release.acquire()), ())
+started.acquire()
+assert threading.active_count() == 1  # (what the guard used to look at alone)
+assert not cli._os_threads() <= cli._THREADS_AT_IMPORT
+assert cli._fork(lambda name, fh: None, "13") is None
+release.release()
+print("ok")
+"""
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads by /proc")
+def test_figure_child_is_forked_only_without_threads_the_process_did_not_start_with(tmp_path):
+    """The command line forks the child that draws Figure 13 only where no thread it does
+    not know of might hold a lock: threads are counted by the operating system (native ones,
+    invisible to `threading`, included), and a load ends the threads of its walk before it
+    returns. In a fresh process, so that no other test's threads are about."""
+    r = subprocess.run(
+        [sys.executable, "-c", _FORK_GUARD, str(tmp_path / "s.fcs")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr

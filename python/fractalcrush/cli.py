@@ -1459,12 +1459,36 @@ def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float
             _stop(child)
 
 
+def _os_threads() -> frozenset[str] | None:
+    """The ids of this process's threads as the operating system knows them (Linux:
+    ``/proc/self/task``), native ones included (a thread pool of a compiled library, which
+    `threading` does not see); None where that cannot be known."""
+    try:
+        return frozenset(os.listdir("/proc/self/task"))
+    except OSError:
+        return None
+
+
+#: The threads of the process when this module was first imported, before it did anything:
+#: the interpreter's and those its imports start (numpy's BLAS pool, which OpenBLAS stops
+#: itself across a fork). The engine ends its own threads before it returns (a load's walk).
+_THREADS_AT_IMPORT = _os_threads()
+
+
 def _fork(draw, name: str):
     """``(pid, pipe, name)`` of a child process drawing figure `name` into memory, or None
-    where forking is not safe (no fork, or other threads that might hold a lock). The child
+    where forking is not safe: no fork, or threads that might hold a lock, Python's or native
+    (an OS thread that was not there when this module was imported), or no way to know. The child
     sends ``b"+"`` and the file's bytes, ``b"!"`` if it was interrupted, or ``b"-"`` and its
     failure as one line."""
-    if not hasattr(os, "fork") or threading.active_count() > 1:
+    threads = _os_threads()
+    if (
+        not hasattr(os, "fork")
+        or threading.active_count() > 1
+        or threads is None
+        or _THREADS_AT_IMPORT is None
+        or not threads <= _THREADS_AT_IMPORT
+    ):
         return None
     read, send = os.pipe()
     pid = os.fork()
