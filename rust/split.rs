@@ -408,8 +408,8 @@ fn fill_parallel(tree: &mut Tree, walls: bool) -> Result<()> {
     Ok(())
 }
 
-/// Elements below which [`fill_parallel`] walks the tree on one thread (starting threads would
-/// cost more than they save).
+/// Elements below which a load's walk of the tree (the co-ordination numbers and hints) runs
+/// on one thread: starting threads would cost more than they save.
 pub const PARALLEL_FILL_ELEMENTS: usize = 1 << 18;
 
 /// Every in-sample leaf's number and every split element's and in-sample leaf's hypotenuse
