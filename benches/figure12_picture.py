@@ -3,18 +3,20 @@
 stroking of the same one-path drawing (``engine_picture=False``), at the output's resolution.
 
     python benches/figure12_picture.py [--triangles 130000] [--dpi 72,150,300,600]
-                                       [--linewidth 0.1] [--save DIR]
+                                       [--linewidth 0.1] [--repeats 1] [--save DIR]
 
 For each dpi prints, per channel over the whole figure, the mean and 99th percentile of the
 absolute difference in levels (0-255) and the fraction of values off by more than 16, with
-the time each savefig took. ``--save DIR`` writes both PNGs and a crop of each at 1:1 and
-zoomed 5x (the densest 80 x 80 pixels), to look at.
+the processor time of drawing and saving each (the median of `--repeats`, alternated; PNG at
+zlib level 1, as the command line writes it). ``--save DIR`` writes both PNGs and a crop of
+each at 1:1 and zoomed 5x (the densest 80 x 80 pixels), to look at.
 """
 
 from __future__ import annotations
 
 import argparse
 import io
+import statistics
 import time
 from pathlib import Path
 
@@ -26,12 +28,12 @@ from fractalcrush import Sample, plot
 
 
 def png(sample: Sample, dpi: int, **kw) -> tuple[np.ndarray, float]:
+    start = time.process_time()
     fig = Figure(figsize=(7.0, 7.0), layout="constrained")
     plot.figure12(sample, fig=fig, one_path=True, **kw)
     buf = io.BytesIO()
-    start = time.perf_counter()
-    fig.savefig(buf, format="png", dpi=dpi)
-    took = time.perf_counter() - start
+    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
+    took = time.process_time() - start
     with Image.open(buf) as im:
         return np.asarray(im.convert("RGB")), took
 
@@ -54,21 +56,28 @@ def main() -> None:
     p.add_argument("--dpi", default="72,150,300,600")
     p.add_argument("--linewidth", type=float, default=0.1, help="points")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--repeats", type=int, default=1, help="timings per side (median)")
     p.add_argument("--save", type=Path, help="folder for the PNGs and crops")
     args = p.parse_args()
     s = Sample(seed=args.seed)
     s.compress(until_triangles=int(args.triangles))
     print(f"{s.n_in_sample:,} triangles, lines {args.linewidth} pt, one path:")
     for dpi in (int(v) for v in args.dpi.split(",")):
-        vectors, tv = png(s, dpi, linewidth=args.linewidth, engine_picture=False)
-        picture, tp = png(s, dpi, linewidth=args.linewidth)
+        times: dict[str, list[float]] = {"vectors": [], "picture": []}
+        for _ in range(args.repeats):  # alternated: a load falls on both alike
+            vectors, t = png(s, dpi, linewidth=args.linewidth, engine_picture=False)
+            times["vectors"].append(t)
+            picture, t = png(s, dpi, linewidth=args.linewidth)
+            times["picture"].append(t)
+        tv, tp = (statistics.median(v) for v in times.values())
         d = np.abs(vectors.astype(np.int16) - picture.astype(np.int16))
         px = args.linewidth * dpi / 72.0
         drawn = "picture" if px <= plot.PICTURE_LINE_LIMIT else "vectors (too wide)"
         print(
             f"  {dpi:>4} dpi (lines {px:.2f} px, {drawn}): mean |d| {d.mean():.2f}, "
             f"99th percentile {np.percentile(d, 99):.0f}, > 16: {100 * (d > 16).mean():.2f} % "
-            f"of values; savefig {tv:.2f} s vectors, {tp:.2f} s picture"
+            f"of values; drawn and saved in {tv:.2f} s (vectors), {tp:.2f} s (picture) of "
+            f"processor time"
         )
         if args.save:
             args.save.mkdir(parents=True, exist_ok=True)
