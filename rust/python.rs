@@ -25,7 +25,9 @@ use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
 use crate::engine::{Engine as Core, Stop};
 use crate::error::Error;
 use crate::geometry;
-use crate::raster::{paint_elements, paint_prefix, rasterise, Quantity, Window};
+use crate::raster::{
+    edge_coverage, paint_elements, paint_prefix, rasterise, Image, Quantity, Window,
+};
 use crate::record::StopReason;
 use crate::state::{config_from, ArrayBuf, ArrayIn, Dtype, Scalar, ARRAYS, STATE_VERSION};
 use crate::tree::{BOUNDARY, DISCARDED, IN_SAMPLE, MAX_GRID_SIDE, SPLIT};
@@ -146,6 +148,40 @@ impl Engine {
             }
         }
     }
+}
+
+impl Engine {
+    /// A picture drawn by `draw` of the region `extent` (default the whole sample), without
+    /// the GIL: (height × width array, in-sample triangles met).
+    fn image<'py, T: numpy::Element + Send>(
+        &self,
+        py: Python<'py>,
+        extent: Option<(f64, f64, f64, f64)>,
+        draw: impl FnOnce(&crate::tree::Tree, Window) -> crate::error::Result<Image<T>> + Send,
+    ) -> R<(Bound<'py, PyArray2<T>>, u64)> {
+        let c = self.lock(py)?;
+        let tree = c.tree();
+        plane_only(tree)?;
+        let window = extent.map_or_else(
+            || Window::sample(tree),
+            |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
+        );
+        let r = py.allow_threads(|| draw(tree, window)).map_err(to_py)?;
+        let arr = Array2::from_shape_vec((r.height, r.width), r.values)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok((arr.into_pyarray(py), r.leaves))
+    }
+}
+
+/// The engine's pictures draw the plane grid; a block of tetrahedra is drawn by its planar
+/// sections (`fractalcrush.sections`), so they refuse it rather than draw nonsense.
+fn plane_only(tree: &crate::tree::Tree) -> R<()> {
+    if tree.dimension() == 3 {
+        let why = "the engine's pictures draw the plane grid; a block of tetrahedra is drawn by \
+                   its planar sections (fractalcrush.sections)";
+        return Err(to_py(Error::WrongState { why: why.into() }));
+    }
+    Ok(())
 }
 
 /// An element index from Python (negative ones do not exist).
@@ -558,26 +594,24 @@ impl Engine {
                 return Err(to_py(e));
             }
         };
-        let c = self.lock(py)?;
-        let tree = c.tree();
-        if tree.dimension() == 3 {
-            let e = Error::WrongState {
-                why: "raster() draws the plane grid; a block of tetrahedra is drawn by its \
-                      planar sections"
-                    .into(),
-            };
-            return Err(to_py(e));
-        }
-        let window = extent.map_or_else(
-            || Window::sample(tree),
-            |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
-        );
-        let r = py
-            .allow_threads(|| rasterise(tree, window, width, height, quantity))
-            .map_err(to_py)?;
-        let arr = Array2::from_shape_vec((r.height, r.width), r.values)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok((arr.into_pyarray(py), r.leaves))
+        self.image(py, extent, |tree, window| {
+            rasterise(tree, window, width, height, quantity)
+        })
+    }
+    /// The ink of the triangles' edges, without the GIL: (height × width float32 array of
+    /// the area of each pixel covered by strokes `line_width` pixels wide along every
+    /// in-sample triangle's edges, row 0 at y0; in-sample triangles met).
+    fn edge_coverage<'py>(
+        &self,
+        py: Python<'py>,
+        width: usize,
+        height: usize,
+        extent: Option<(f64, f64, f64, f64)>,
+        line_width: f64,
+    ) -> R<(Bound<'py, PyArray2<f32>>, u64)> {
+        self.image(py, extent, |tree, window| {
+            edge_coverage(tree, window, width, height, line_width)
+        })
     }
     /// Figure 12 painted a few triangles at a time (a movie's frames, each over the last), in
     /// place on `keys` (height × width uint64, the working keys of `raster`), without the GIL:
@@ -594,6 +628,7 @@ impl Engine {
     ) -> R<u64> {
         let c = self.lock(py)?;
         let tree = c.tree();
+        plane_only(tree)?;
         let window = extent.map_or_else(
             || Window::sample(tree),
             |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
