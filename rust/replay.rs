@@ -251,6 +251,13 @@ impl Replay {
             });
         }
         let k = k as usize;
+        let (now, then) = (self.ends[self.at], self.ends[k]);
+        if !matches!(engine.mode, Mode::Classes(_)) && then - now > then / 2 {
+            // Most of the prefix is still to come: the tree in one go, as a load rebuilds it
+            // (appended, then its co-ordination numbers found by one walk on every core),
+            // costs less than split by split. The class sampler's lists need each split.
+            rebuild_tree(engine, &self.splits[..then])?;
+        }
         while self.at < k {
             self.increment(engine)?;
         }
@@ -276,7 +283,7 @@ impl Replay {
                     ),
                 ));
             }
-        } else {
+        } else if engine.tree().n_splits() < to {
             for &t in &self.splits[from..to] {
                 engine.sample.split(t)?;
             }
@@ -407,6 +414,25 @@ impl Replay {
         });
         Ok(())
     }
+}
+
+/// Give `engine` the tree of `splits` (its sampler's caches are rebuilt from the tree when
+/// next used, as after a load).
+fn rebuild_tree(engine: &mut Engine, splits: &[u32]) -> Result<()> {
+    let tree = engine.tree();
+    let voids: Vec<u32> = tree.voids().iter().map(|v| v.0).collect();
+    let n = engine.state_len("material_map")?;
+    let ArrayBuf::U8(map) = engine.state_chunk("material_map", 0, n)? else {
+        unreachable!("material_map is a byte array")
+    };
+    let scene = crate::tree::Scene {
+        grid: tree.grid(),
+        voids: &voids,
+        materials: &map,
+    };
+    let (boundary, tracking) = (engine.sample.boundary(), engine.sample.tracking());
+    engine.sample = crate::split::Sample::from_split_sequence(&scene, splits, boundary, tracking)?;
+    Ok(())
 }
 
 /// Set the generator and the events' stress of `mark`.
