@@ -109,8 +109,9 @@ pub struct Replay {
 
 impl Replay {
     /// A cursor over `source`'s increments and the engine at increment 0 (a clone of the
-    /// source when it has no record). `wanted` is the increment the caller will ask for, if
-    /// one (the error for a sample that cannot give it names it).
+    /// source when it has no record). `wanted` is the last increment the caller will ask
+    /// for, if it knows (only that prefix of the split sequence is copied, and the error for
+    /// a sample that cannot give it names it); `None`: any.
     pub fn start(source: &Engine, wanted: Option<usize>) -> Result<(Replay, Engine)> {
         if source.damaged {
             return Err(Error::Damaged);
@@ -176,9 +177,11 @@ impl Replay {
             }
             _ => Vec::new(),
         };
+        // (only the prefix that will be replayed: the cost is the prefix's)
+        let keep = wanted.map_or(source.tree().n_splits(), |k| ends[k.min(len)]);
         let mut splits = Vec::new();
-        try_grow(&mut splits, source.tree().n_splits())?;
-        splits.resize(source.tree().n_splits(), 0);
+        try_grow(&mut splits, keep)?;
+        splits.resize(keep, 0);
         source.tree().split_sequence_into(0, &mut splits);
 
         let mut engine = Engine::new(&config_of(source)?)?;
