@@ -587,6 +587,8 @@ impl Engine {
                         mark,
                     })?;
                     done += 1;
+                } else {
+                    record.redrew_after_last(mark);
                 }
                 // (continuous stepping with max_triangles = until_triangles stops at exactly
                 // that many triangles: the target, not the cap)

@@ -351,6 +351,15 @@ impl Record {
         Ok(record)
     }
 
+    /// A pass the memory cap refused drew from the generator after the last row without
+    /// making one: the state after the last row ([`Marks`]) is now after those draws, as a
+    /// run with the same cap stopped there has it.
+    pub fn redrew_after_last(&mut self, mark: Mark) {
+        if let Some(w) = self.marks.as_mut().and_then(|m| m.word_pos.last_mut()) {
+            *w = mark.word_pos;
+        }
+    }
+
     /// The stress factor of the grid.
     pub fn factor(&self) -> f64 {
         self.factor

@@ -298,7 +298,8 @@ impl Replay {
         };
         let done = u64::try_from(engine.rng.get_word_pos()).unwrap_or(u64::MAX);
         let complete = self.record.complete[j] == 1;
-        if matches!(engine.mode, Mode::Classes(_)) && complete && done != mark.word_pos {
+        // (the mark may be further on: a pass the memory cap refused right after drew too)
+        if matches!(engine.mode, Mode::Classes(_)) && done > mark.word_pos {
             return Err(Error::state(
                 "class_passes",
                 format!(
@@ -402,15 +403,21 @@ impl Replay {
             engine.rng.set_word_pos(self.last.0);
             return Ok(());
         }
-        // the last cap within the first k increments, as the rows show it
-        let capped = self.record.capped_at.filter(|&c| c < k as u64).or_else(|| {
-            (0..k)
-                .rev()
-                .find(|&j| self.record.complete[j] == 0)
-                .map(|j| j as u64)
-        });
+        // The last cap within the first k increments, as the record shows it: one that made
+        // no row right after them (the record's last cap, at k, with row k a later call's),
+        // else the record's last before them or the last row a cap cut short.
+        let r = &self.record;
+        let no_row = r.capped_at == Some(k as u64) && r.complete[k] == 1;
+        let capped = if no_row {
+            Some(k as u64)
+        } else {
+            r.capped_at
+                .filter(|&c| c < k as u64)
+                .or_else(|| (0..k).rev().find(|&j| r.complete[j] == 0).map(|j| j as u64))
+        };
+        let cut_short = k > 0 && capped == Some(k as u64 - 1) && r.complete[k - 1] == 0;
         record.capped_at = capped;
-        record.stopped_by = Some(if k > 0 && capped == Some(k as u64 - 1) {
+        record.stopped_by = Some(if no_row || cut_short {
             StopReason::MaxTriangles
         } else {
             StopReason::Increments

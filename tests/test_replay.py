@@ -193,6 +193,28 @@ def test_a_run_cut_by_the_memory_cap():
     assert_same(a, s)
 
 
+@pytest.mark.parametrize(("kw", "cap"), [({"sampler": "classes"}, 2097), ({}, 2000)])
+def test_a_pass_the_cap_refused_before_its_increment_split_anything(kw, cap):
+    """The refused pass drew from the generator but made no row: the state after the last
+    row is after those draws, as the run with that cap has it, and goes on as it did."""
+
+    def capped():
+        s = Sample(seed=2, **kw)
+        with pytest.warns(fc.CapacityWarning):
+            s.compress(until_triangles=10**5, max_triangles=cap)
+        return s
+
+    s = capped()
+    n = s.n_increments
+    assert s._engine.state_chunk("history_complete", 0, n)[-1] == 1  # (no row of the cap's)
+    s.compress(until_triangles=5000)
+    a = s.at_increment(n)
+    assert a.history.stopped_by == "max_triangles"
+    assert_same(a, capped())
+    a.compress(until_triangles=5000)
+    assert_same(a, s)
+
+
 def old_file(s: Sample, path, monkeypatch) -> Sample:
     """`s` written as a version-4 file (without the arrays of version 5) and loaded."""
     state = _store.state_of(s._engine)
@@ -233,8 +255,8 @@ def test_a_version_4_file_with_arrays_of_version_5_is_refused(tmp_path, monkeypa
     [
         # a pass's selection one triangle longer: its picks are not the split sequence's
         ({"sampler": "classes"}, "class_passes", 0, "class_passes"),
-        # the generator one word off after the first increment: the class sampler's picks do
-        # not end there
+        # the generator one word back after the first increment: the class sampler's picks
+        # went further
         ({"sampler": "classes"}, "history_word_pos", 1, "class_passes"),
         # a row's own width beyond the table
         ({}, "history_row_width", 0, "history_row_width"),
@@ -246,7 +268,10 @@ def test_damaged_marks_are_refused(kw, name, at, message):
     s = stopped_after(kw, 40)
     state = _store.state_of(s._engine)
     a = state["arrays"][name].copy()
-    a[at] += 10**6 if name == "history_row_width" else 1
+    if name == "history_word_pos":
+        a[at] -= 1
+    else:
+        a[at] += 10**6 if name == "history_row_width" else 1
     hostile = {**state, "arrays": {**state["arrays"], name: a}}
     with pytest.raises(fc.SampleFileError, match=message):
         Sample._wrap(_store.engine_from(hostile)).at_increment(39)

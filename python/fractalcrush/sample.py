@@ -1087,17 +1087,20 @@ class Sample:
         sample's arrays (`parents`, `children0`/`children1`, `digits`, `flags`,
         `coordination`, `material`, `size_orders`, `leaves`), its generator, its sampler's
         lists and its history (the first `k` rows, ``stopped_by == "increments"``, or
-        ``"max_triangles"`` if the memory cap cut increment `k` short) are those of a run with
-        the same parameters stopped by ``compress(increments=k)``, and a compression continued
-        from it is bit-identical to the one this sample made. It works on a loaded sample, in
-        every formulation and scene.
+        ``"max_triangles"`` if the memory cap cut increment `k` short or refused the pass after
+        it) are those of a run with the same parameters stopped by
+        ``compress(increments=k)``, and a compression continued from it is bit-identical to
+        the one this sample made. It works on a loaded sample, in every formulation and
+        scene.
 
         It is rebuilt from the split sequence (the tree after increment `k` is its prefix; the
         history says how many splits each increment made) and, per increment, what the prefix
         cannot give back (the generator's position, the events' stress, the class sampler's
         picks; kept since state version 5): no pass is run again, no eq. (1) evaluated. Cost:
-        one split per split of the prefix, a fraction of what the compression to `k` took
-        (see docs/howto/replay.md for figures), and the memory of the new sample.
+        one split per split of the prefix (for the class sampler also one draw per pick), a
+        quarter of what the compression to `k` took with the paper's sampler or quenched
+        strengths and about as much with the class sampler (docs/howto/replay.md gives
+        figures), and the memory of the new sample.
 
         Raises
         ------
