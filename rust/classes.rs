@@ -341,7 +341,8 @@ impl ClassBuckets {
         Ok(counts)
     }
 
-    /// The log of [`ClassBuckets::log`] (empty when none is kept).
+    /// The log of the passes: two words per pass applied (the triangles it selected, the
+    /// generator's word position once its counts were drawn); empty when none is kept.
     pub fn pass_log(&self) -> &[u64] {
         self.log.as_deref().unwrap_or(&[])
     }
