@@ -1123,7 +1123,7 @@ class Sample:
         yielded is that same object, valid until the next step (take ``s.at_increment(k)`` of
         it, or pickle it, to keep one). So the whole sequence costs what `at_increment` of the
         last increment does, not the sum over the increments. This sample is read once, at
-        the start (it may change afterwards); the replayed one must not be changed during the
+        the first step (it may change afterwards); the replayed one must not be changed during the
         iteration (compressing or splitting it ends the replay with a RuntimeError).
 
         Raises
