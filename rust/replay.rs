@@ -109,8 +109,9 @@ pub struct Replay {
 
 impl Replay {
     /// A cursor over `source`'s increments and the engine at increment 0 (a clone of the
-    /// source when it has no record). `wanted` is the increment the caller will ask for, if
-    /// one (the error for a sample that cannot give it names it).
+    /// source when it has no record). `wanted` is the last increment the caller will ask
+    /// for, if it knows (only that prefix of the split sequence is copied, and the error for
+    /// a sample that cannot give it names it); `None`: any.
     pub fn start(source: &Engine, wanted: Option<usize>) -> Result<(Replay, Engine)> {
         if source.damaged {
             return Err(Error::Damaged);
@@ -176,9 +177,11 @@ impl Replay {
             }
             _ => Vec::new(),
         };
+        // (only the prefix that will be replayed: the cost is the prefix's)
+        let keep = wanted.map_or(source.tree().n_splits(), |k| ends[k.min(len)]);
         let mut splits = Vec::new();
-        try_grow(&mut splits, source.tree().n_splits())?;
-        splits.resize(source.tree().n_splits(), 0);
+        try_grow(&mut splits, keep)?;
+        splits.resize(keep, 0);
         source.tree().split_sequence_into(0, &mut splits);
 
         let mut engine = Engine::new(&config_of(source)?)?;
@@ -251,6 +254,13 @@ impl Replay {
             });
         }
         let k = k as usize;
+        let (now, then) = (self.ends[self.at], self.ends[k]);
+        if !matches!(engine.mode, Mode::Classes(_)) && then - now > then / 2 {
+            // Most of the prefix is still to come: the tree in one go, as a load rebuilds it
+            // (appended, then its co-ordination numbers found by one walk on every core),
+            // costs less than split by split. The class sampler's lists need each split.
+            rebuild_tree(engine, &self.splits[..then])?;
+        }
         while self.at < k {
             self.increment(engine)?;
         }
@@ -276,7 +286,7 @@ impl Replay {
                     ),
                 ));
             }
-        } else {
+        } else if engine.tree().n_splits() < to {
             for &t in &self.splits[from..to] {
                 engine.sample.split(t)?;
             }
@@ -288,7 +298,8 @@ impl Replay {
         };
         let done = u64::try_from(engine.rng.get_word_pos()).unwrap_or(u64::MAX);
         let complete = self.record.complete[j] == 1;
-        if matches!(engine.mode, Mode::Classes(_)) && complete && done != mark.word_pos {
+        // (the mark may be further on: a pass the memory cap refused right after drew too)
+        if matches!(engine.mode, Mode::Classes(_)) && done > mark.word_pos {
             return Err(Error::state(
                 "class_passes",
                 format!(
@@ -392,21 +403,46 @@ impl Replay {
             engine.rng.set_word_pos(self.last.0);
             return Ok(());
         }
-        // the last cap within the first k increments, as the rows show it
-        let capped = self.record.capped_at.filter(|&c| c < k as u64).or_else(|| {
-            (0..k)
-                .rev()
-                .find(|&j| self.record.complete[j] == 0)
-                .map(|j| j as u64)
-        });
+        // The last cap within the first k increments, as the record shows it: one that made
+        // no row right after them (the record's last cap, at k, with row k a later call's),
+        // else the record's last before them or the last row a cap cut short.
+        let r = &self.record;
+        let no_row = r.capped_at == Some(k as u64) && r.complete[k] == 1;
+        let capped = if no_row {
+            Some(k as u64)
+        } else {
+            r.capped_at
+                .filter(|&c| c < k as u64)
+                .or_else(|| (0..k).rev().find(|&j| r.complete[j] == 0).map(|j| j as u64))
+        };
+        let cut_short = k > 0 && capped == Some(k as u64 - 1) && r.complete[k - 1] == 0;
         record.capped_at = capped;
-        record.stopped_by = Some(if k > 0 && capped == Some(k as u64 - 1) {
+        record.stopped_by = Some(if no_row || cut_short {
             StopReason::MaxTriangles
         } else {
             StopReason::Increments
         });
         Ok(())
     }
+}
+
+/// Give `engine` the tree of `splits` (its sampler's caches are rebuilt from the tree when
+/// next used, as after a load).
+fn rebuild_tree(engine: &mut Engine, splits: &[u32]) -> Result<()> {
+    let tree = engine.tree();
+    let voids: Vec<u32> = tree.voids().iter().map(|v| v.0).collect();
+    let n = engine.state_len("material_map")?;
+    let ArrayBuf::U8(map) = engine.state_chunk("material_map", 0, n)? else {
+        unreachable!("material_map is a byte array")
+    };
+    let scene = crate::tree::Scene {
+        grid: tree.grid(),
+        voids: &voids,
+        materials: &map,
+    };
+    let (boundary, tracking) = (engine.sample.boundary(), engine.sample.tracking());
+    engine.sample = crate::split::Sample::from_split_sequence(&scene, splits, boundary, tracking)?;
+    Ok(())
 }
 
 /// Set the generator and the events' stress of `mark`.
