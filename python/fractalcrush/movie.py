@@ -267,18 +267,21 @@ class Movie:
         (self.path,) = cax.plot([], [], "-", color="black", lw=1.8, label="so far")
         (self.marker,) = cax.plot([], [], "o", color="tab:red", ms=8, zorder=5, gid=MARKER_GID)
         cax.set_title("compression curve (Figure 13(e))", loc="left", fontsize="medium")
-        ax.set_title(
-            f"pattern of fractured triangles (Figure 12): {s.grid[0]} × {s.grid[1]} grid, "
-            f"{plot._model_text(s.parameters())}, seed {s.seed}",
-            loc="left",
-            fontsize="medium",
+        title = (
+            f"Figure 12: {s.grid[0]} × {s.grid[1]} grid, {plot._model_text(s.parameters())}, "
+            f"seed {s.seed}" + (", wrap-around" if s.boundary == "periodic" else "")
         )
+        ax.set_title(plot._wrap(title, 56), loc="left", fontsize="medium")
+        legend = ax.get_legend()
+        if legend is not None:  # the materials' key, clear of the x label
+            legend.set_bbox_to_anchor((0.5, -0.13), transform=ax.transAxes)
         self.state = fig.text(
             0.5, 0.975, "", ha="center", va="top", fontsize="x-large", gid=STATE_GID
         )
         # Lay out once, then freeze: every frame has the same artists in the same places, and
         # the layout engine would measure them all again at each frame.
-        fig.set_layout_engine("constrained", rect=(0, 0, 1, 0.93))
+        # (wspace: room between the colour bar's label and the curve's axis label)
+        fig.set_layout_engine("constrained", rect=(0, 0, 1, 0.93), wspace=0.12)
         fig.canvas.draw()
         fig.set_layout_engine("none")
         box = ax.get_window_extent()
@@ -300,7 +303,7 @@ class Movie:
         """What frame ``k`` says: the stress, the triangles and D after increment ``k``."""
         h = self.history
         fit = h.fractal_dimension(k - 1)
-        d = f"D = {fit.dimension:.2f}" if fit.is_fractal else "D: no fractal range yet"
+        d = f"D = {fit.dimension:.2f}" if fit.is_fractal else "D: no fractal range"
         return (
             f"σ/σ₀ = {self.x[k - 1]:.4g}     {int(h.n_triangles[k - 1]):,} triangles     "
             f"{d}     (increment {k} of {len(h)})"
@@ -501,6 +504,10 @@ def write(
     return len(incs)
 
 
+#: The palette index of a GIF frame's pixels that stay as the last frame left them.
+_GIF_UNCHANGED = 255
+
+
 class _GifWriter:
     """A GIF written frame by frame (Pillow's GIF encoder, one frame at a time): one global
     palette for the whole movie, holding every colour of the colour map exactly (so that a
@@ -527,9 +534,12 @@ class _GifWriter:
 
         fixed = [tuple(int(v) for v in c[:3]) for c in movie._lut]
         fixed = list(dict.fromkeys([*fixed, (255, 255, 255), (0, 0, 0)]))[:200]
-        rest = Image.fromarray(rgb).quantize(256 - len(fixed), dither=Image.Dither.NONE)
-        extra = np.asarray(rest.getpalette()[: 3 * (256 - len(fixed))]).reshape(-1, 3)
-        return np.concatenate([np.asarray(fixed), extra]).astype(np.uint8)
+        # (the last entry is kept for "unchanged": see `add`)
+        free = _GIF_UNCHANGED - len(fixed)
+        rest = Image.fromarray(rgb).quantize(free, dither=Image.Dither.NONE)
+        extra = np.asarray(rest.getpalette()[: 3 * free]).reshape(-1, 3)
+        unchanged = np.array([[255, 0, 255]])
+        return np.concatenate([np.asarray(fixed), extra, unchanged]).astype(np.uint8)
 
     def _indices(self, rgb: np.ndarray) -> np.ndarray:
         assert self.palette is not None
@@ -541,7 +551,7 @@ class _GifWriter:
         new = np.unique(codes[~self.known[codes]])
         if len(new):
             colours = np.stack([(new >> 16) & 255, (new >> 8) & 255, new & 255], axis=1)
-            pal = self.palette.astype(np.int64)
+            pal = self.palette[:_GIF_UNCHANGED].astype(np.int64)
             for start in range(0, len(new), 4096):
                 part = colours[start : start + 4096].astype(np.int64)
                 d = ((part[:, None, :] - pal[None, :, :]) ** 2).sum(axis=2)
@@ -572,12 +582,17 @@ class _GifWriter:
                 if len(rows)
                 else (0, 0, 1, 1)
             )
-        part = Image.fromarray(np.ascontiguousarray(index[box[1] : box[3], box[0] : box[2]]))
-        part = part.convert("P") if part.mode != "P" else part
+        crop = index[box[1] : box[3], box[0] : box[2]].copy()
+        params: dict[str, Any] = {"duration": self.duration, "disposal": 1, "optimize": False}
+        if self.previous is not None:
+            # Within the rectangle too, the pixels that stay are left to the last frame
+            # (transparent over it): long runs of one index, which LZW packs to little.
+            same = crop == self.previous[box[1] : box[3], box[0] : box[2]]
+            crop[same] = _GIF_UNCHANGED
+            params["transparency"] = _GIF_UNCHANGED
+        part = Image.fromarray(crop, mode="P")
         part.putpalette(palette)
-        for chunk in GifImagePlugin.getdata(
-            part, offset=box[:2], duration=self.duration, disposal=1, optimize=False
-        ):
+        for chunk in GifImagePlugin.getdata(part, offset=box[:2], **params):
             self.fh.write(chunk)
         self.previous = index
 
