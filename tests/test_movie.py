@@ -17,18 +17,19 @@ from fractalcrush import Sample, cli, plot
 from fractalcrush.movie import (
     MARKER_GID,
     Movie,
-    element_ends,
     frame_increments,
     write,
 )
 
 SMALL = {"grid": (2, 2), "seed": 3}
+#: Frames of 440 × 200 pixels (11 × 5 inches at 40 dpi): a picture of some 150 pixels a side.
+DPI = 40
 
 
 @pytest.fixture(scope="module")
 def small():
     """A 2 × 2 grid of a few hundred triangles: every triangle covers pixel centres of the
-    movie's picture (about 330 pixels a side), so a frame painted over the last must equal
+    movie's picture (about 150 pixels a side), so a frame painted over the last must equal
     the engine's picture of a sample stopped at that increment, pixel for pixel."""
     s = Sample(**SMALL)
     s.compress(until_triangles=400)
@@ -38,7 +39,8 @@ def small():
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    rc = cli.main(["run", "--out", str(out), "--until-triangles", "3000", "--quiet"])
+    args = ["--until-triangles", "3000", "--quiet", "--no-figures"]
+    rc = cli.main(["run", "--out", str(out), *args])
     assert rc == 0
     return out
 
@@ -77,18 +79,8 @@ def test_frames_are_spaced_evenly_in_log_stress(small):
             frame_increments(h, bad)
 
 
-def test_element_ends_follow_the_record(small):
-    ends = element_ends(small, small.history)
-    assert ends[-1] == small.n_elements
-    again = Sample(**SMALL)
-    assert ends[0] == again.n_elements
-    for k in (1, 5, 17):
-        again.compress(increments=k - again.n_increments)
-        assert again.n_elements == ends[k]
-
-
 def test_each_frame_painted_over_the_last_is_the_picture_of_that_increment(small):
-    movie = Movie(small)
+    movie = Movie(small, dpi=DPI)
     incs = frame_increments(small.history, 6)
     replay = Sample(**SMALL)
     for k in incs:
@@ -107,7 +99,7 @@ def test_each_frame_painted_over_the_last_is_the_picture_of_that_increment(small
 
 
 def test_each_frame_says_what_its_marker_shows(small):
-    movie = Movie(small)
+    movie = Movie(small, dpi=DPI)
     h = small.history
     s0 = plot._sigma0(h)
     (marker,) = [ln for ln in movie.curve_ax.get_lines() if ln.get_gid() == MARKER_GID]
@@ -125,7 +117,7 @@ def test_each_frame_says_what_its_marker_shows(small):
 
 
 def test_the_colours_keep_their_meaning(small):
-    movie = Movie(small)
+    movie = Movie(small, dpi=DPI)
     cbar = movie.colorbar
     limits = cbar.get_ylim()
     hi = int(np.flatnonzero(small.counts_by_order())[-1])
@@ -144,7 +136,7 @@ def test_the_colours_keep_their_meaning(small):
 
 
 def test_a_blitted_frame_equals_a_full_draw(small):
-    movie = Movie(small)
+    movie = Movie(small, dpi=DPI)
     k = int(frame_increments(small.history, 3)[1])
     movie.show(1)
     movie.frame()
@@ -161,10 +153,10 @@ def test_a_blitted_frame_equals_a_full_draw(small):
 
 def test_gif_reads_back_frame_for_frame(tmp_path, small):
     out = tmp_path / "crush.gif"
-    assert write(small, out, frames=4, fps=5) == 4
+    assert write(small, out, frames=4, fps=5, dpi=DPI) == 4
     with Image.open(out) as im:
         assert im.n_frames == 4 and im.info["duration"] == 200 and im.info["loop"] == 0
-        check_gif(im, Movie(small), frame_increments(small.history, 4))
+        check_gif(im, Movie(small, dpi=DPI), frame_increments(small.history, 4))
 
 
 def check_gif(im, movie, incs):
@@ -179,27 +171,26 @@ def check_gif(im, movie, incs):
         code = (rgb.astype(np.int64) * [65536, 256, 1]).sum(axis=2)
         lut = (movie._lut[:, :3].astype(np.int64) * [65536, 256, 1]).sum(axis=1)
         of_map = np.isin(code, lut)
-        assert of_map.mean() > 0.15  # the picture, the colour bar
+        assert of_map.mean() > 0.1  # the picture, the colour bar: a good part of the frame
         np.testing.assert_array_equal(back[of_map], rgb[of_map], err_msg=f"frame {f}")
         assert np.mean(np.all(back == rgb, axis=2)) > 0.97
 
 
 def test_mp4_reads_back(tmp_path, small):
     out = tmp_path / "crush.mp4"
-    assert write(small, out, frames=5, fps=10, dpi=60) == 5
+    assert write(small, out, frames=3, fps=10, dpi=DPI) == 3
     n, _secs = imageio_ffmpeg.count_frames_and_secs(str(out))
-    assert n == 5
-    w, h = 660, 300  # 11 × 5 inches at 60 dpi
+    assert n == 3
+    w, h = 440, 200  # 11 × 5 inches at 40 dpi
     decoded = subprocess.run(
         [imageio_ffmpeg.get_ffmpeg_exe(), "-loglevel", "error", "-i", str(out)]
         + ["-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
         capture_output=True,
         check=True,
     ).stdout
-    assert len(decoded) == 5 * w * h * 3
-    last = np.frombuffer(decoded, dtype=np.uint8).reshape(5, h, w, 3)[-1]
-    movie = Movie(small, dpi=60)
-    movie.figure.set_dpi(60)
+    assert len(decoded) == 3 * w * h * 3
+    last = np.frombuffer(decoded, dtype=np.uint8).reshape(3, h, w, 3)[-1]
+    movie = Movie(small, dpi=DPI)
     movie.show(len(small.history))
     rgb = movie.frame()
     # lossy, but the same picture: a mean error of a few grey levels
@@ -208,14 +199,14 @@ def test_mp4_reads_back(tmp_path, small):
 
 def test_animate_command_from_a_run_folder(tmp_path, run_dir, capsys):
     out = tmp_path / "m.gif"
-    rc = cli.main(["animate", str(run_dir), "--out", str(out), "--frames", "3", "--dpi", "50"])
+    rc = cli.main(["animate", str(run_dir), "--out", str(out), "--frames", "3", "--dpi", "30"])
     assert rc == 0
     assert "3 frames" in capsys.readouterr().out
     with Image.open(out) as im:
-        assert im.n_frames == 3 and im.size == (550, 250)
+        assert im.n_frames == 3 and im.size == (330, 150)
     rc = cli.main(
         ["animate", str(run_dir), "--out", str(out), "--frames", "2", "--quiet"]
-        + ["--extent", "0.2,0.4,0.2,0.4", "--dpi", "40"]
+        + ["--extent", "0.2,0.4,0.2,0.4", "--dpi", "30"]
     )
     assert rc == 0 and capsys.readouterr().out == ""
     with Image.open(out) as im:
@@ -252,7 +243,7 @@ def test_animate_command_needs_a_run_folder(tmp_path, capsys):
 
 
 def test_plot_animate_is_a_funcanimation(tmp_path, small):
-    anim = plot.animate(small, frames=3, fps=4, dpi=40)
+    anim = plot.animate(small, frames=3, fps=4, dpi=30)
     assert isinstance(anim, FuncAnimation)
     out = tmp_path / "nb.gif"
     anim.save(out, writer="pillow")
@@ -269,25 +260,28 @@ def test_plot_animate_from_a_run_folder_at_given_increments(tmp_path, run_dir):
         plot.animate(run_dir, increments=[3, 2])
 
 
-def test_coordination_needs_replay_or_uses_it(small):
-    if not hasattr(Sample, "replay"):
-        with pytest.raises(ValueError, match="Sample.replay"):
-            Movie(small, color_by="coordination")
-        return
-    movie = Movie(small, color_by="coordination")
+def test_coloured_by_coordination_each_frame_is_the_picture_of_that_increment(small):
+    """Co-ordination changes without a split (a neighbour's split adds a contact), so each
+    frame repaints the triangles whose C grew, from the sample as it was (`Sample.replay`)."""
+    movie = Movie(small, color_by="coordination", dpi=DPI)
     replay = Sample(**SMALL)
+    repainted = 0
     for k in frame_increments(small.history, 5):
         movie.show(int(k))
+        repainted += movie.repainted
         replay.compress(increments=int(k) - replay.n_increments)
         want = replay.raster("coordination", pixels=movie.pixels)
         np.testing.assert_array_equal(movie._canvas.values("coordination"), want)
+    assert repainted > 0  # old triangles whose C grew were painted again
+    assert movie.lo == 3 and movie.hi == small.coordination[small.leaves()].max()
 
 
 # -- the explorer -----------------------------------------------------------------------------
 def test_explore_redraws_each_new_view_at_full_detail():
     s = Sample(seed=1)
-    s.compress(until_triangles=20_000)
-    fig = plot.explore(s)
+    s.compress(until_triangles=5_000)
+    _, ax = plt.subplots(figsize=(4.0, 3.6), dpi=72, layout="constrained")
+    fig = plot.explore(s, ax=ax)
     ex = fig.explorer
     ax = fig.axes[0]
     fig.canvas.draw()

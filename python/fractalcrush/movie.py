@@ -85,19 +85,6 @@ def frame_increments(history: History, frames: int = DEFAULT_FRAMES) -> np.ndarr
     return chosen.astype(np.int64) + 1
 
 
-def element_ends(sample: Sample, history: History) -> np.ndarray:
-    """``E_k`` for k = 0 … n: the elements that existed after increment ``k`` (a prefix of the
-    tree's, which is in the order of its splits): the final count less two per split made
-    since, by the record's ``B_r``."""
-    per_increment = history.splits.sum(axis=1)
-    start = sample.n_elements - 2 * int(per_increment.sum())
-    if start < 0 or len(history) != sample.n_increments:
-        raise ValueError(
-            "the sample's tree does not follow its history (a history of another sample?)"
-        )
-    return start + 2 * np.concatenate([[0], np.cumsum(per_increment)]).astype(np.int64)
-
-
 def _colour_table(sample: Sample, color_by: str, cmap: Any = None):
     """(RGBA bytes per value 0 … hi, a mappable for the colour bar, (lo, hi)): one colour map
     and one norm for every picture of `sample` (size orders from 0 to the finest present;
@@ -208,13 +195,8 @@ class Movie:
             raise ValueError(f"dpi must be an integer in [20, 600] dots per inch, got {dpi!r}")
         history = sample.history
         plot._require_increments(history)
-        if color_by == "coordination" and not hasattr(sample, "replay"):
-            raise ValueError(
-                "color_by='coordination' needs the sample as it was at each frame "
-                "(Sample.replay), which this version lacks: colour by 'size'"
-            )
         self.sample, self.history, self.color_by, self.dpi = sample, history, color_by, dpi
-        self.ends = element_ends(sample, history)
+        self.ends = sample.increment_elements()  # E_k: the elements after increment k
         i, j = sample.grid
         self.window = plot._check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
         self.sigma0 = plot._sigma0(history)
@@ -223,9 +205,13 @@ class Movie:
         self._lut, mappable, (lo, hi) = _colour_table(sample, color_by)
         self.lo, self.hi = lo, hi
         self.figure = figure if figure is not None else _new_figure()
+        self.figure.set_dpi(dpi)  # (before the layout: the picture's pixels follow from it)
         self._layout(mappable, k, e0)
-        self._replay = None
+        self._replay: Any = None
+        self._asked = _Asked()
         self._coordination: np.ndarray | None = None
+        #: Coloured by C: the triangles of the last frame painted again because their C grew.
+        self.repainted = 0
         self.shown: int | None = None
 
     def _rgba(self, values: np.ndarray) -> np.ndarray:
@@ -335,14 +321,15 @@ class Movie:
         from . import _core
 
         if self._replay is None:
-            self._replay = iter(self.sample.replay(range(k, len(self.history) + 1)))
-        then = next(self._replay)
+            self._replay = iter(self.sample.replay(self._asked))
+        self._asked.k = k
+        then = next(self._replay)  # (the one replayed sample, advanced in place to k)
         first = self._canvas.end
         if self._coordination is not None:
             now = then.coordination[:first]
             in_sample = then.flags[:first] == _core.IN_SAMPLE
             grew = np.flatnonzero((now != self._coordination) & in_sample)
-            self._canvas.paint_elements(then, grew)
+            self.repainted = self._canvas.paint_elements(then, grew)
         self._canvas.paint_prefix(then, self.ends[k])
         self._coordination = then.coordination.copy()
 
@@ -360,6 +347,18 @@ class Movie:
         for a in self.animated:
             fig.draw_artist(a)
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+class _Asked:
+    """The increments `Sample.replay` goes to, asked one at a time: the frame to show next."""
+
+    k = 0
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> int:
+        return self.k
 
 
 def _new_figure() -> Figure:
@@ -413,7 +412,6 @@ def animate(
     fps = _fps(fps)
     fig = _pyplot_figure()
     movie = Movie(sample, k=k, e0=e0, color_by=color_by, extent=extent, dpi=dpi, figure=fig)
-    fig.set_dpi(dpi)
 
     def update(inc):
         movie.show(int(inc))
@@ -484,7 +482,6 @@ def write(
     sample, k, e0 = _source(sample_or_dir)
     incs = _chosen(sample.history, frames, increments)
     movie = Movie(sample, k=k, e0=e0, color_by=color_by, extent=extent, dpi=dpi)
-    movie.figure.set_dpi(dpi)
     writer = (_GifWriter if suffix == ".gif" else _Mp4Writer)(out, fps)
     bar = None
     if progress:
