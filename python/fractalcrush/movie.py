@@ -40,7 +40,7 @@ import numpy as np
 from .history import DEFAULT_E0, DEFAULT_K
 
 if TYPE_CHECKING:
-    from matplotlib.animation import FuncAnimation
+    import matplotlib.animation
     from matplotlib.figure import Figure
 
     from .history import History
@@ -379,7 +379,7 @@ def animate(
     dpi: int = MOVIE_DPI,
     color_by: str = "size",
     extent: tuple[float, float, float, float] | None = None,
-) -> FuncAnimation:
+) -> matplotlib.animation.FuncAnimation:
     """The movie of a compression as a `matplotlib.animation.FuncAnimation` (in a notebook:
     ``HTML(anim.to_jshtml())``; ``anim.save("crush.gif")`` holds every frame in memory: the
     command ``fractalcrush animate`` streams them instead).
