@@ -40,7 +40,7 @@ import numpy as np
 from .history import DEFAULT_E0, DEFAULT_K
 
 if TYPE_CHECKING:
-    from matplotlib.animation import FuncAnimation
+    import matplotlib.animation
     from matplotlib.figure import Figure
 
     from .history import History
@@ -83,19 +83,6 @@ def frame_increments(history: History, frames: int = DEFAULT_FRAMES) -> np.ndarr
     for j in range(frames - 1, -1, -1):
         chosen[j] = min(chosen[j], n - 1 - (frames - 1 - j))
     return chosen.astype(np.int64) + 1
-
-
-def element_ends(sample: Sample, history: History) -> np.ndarray:
-    """``E_k`` for k = 0 … n: the elements that existed after increment ``k`` (a prefix of the
-    tree's, which is in the order of its splits): the final count less two per split made
-    since, by the record's ``B_r``."""
-    per_increment = history.splits.sum(axis=1)
-    start = sample.n_elements - 2 * int(per_increment.sum())
-    if start < 0 or len(history) != sample.n_increments:
-        raise ValueError(
-            "the sample's tree does not follow its history (a history of another sample?)"
-        )
-    return start + 2 * np.concatenate([[0], np.cumsum(per_increment)]).astype(np.int64)
 
 
 def _colour_table(sample: Sample, color_by: str, cmap: Any = None):
@@ -208,13 +195,8 @@ class Movie:
             raise ValueError(f"dpi must be an integer in [20, 600] dots per inch, got {dpi!r}")
         history = sample.history
         plot._require_increments(history)
-        if color_by == "coordination" and not hasattr(sample, "replay"):
-            raise ValueError(
-                "color_by='coordination' needs the sample as it was at each frame "
-                "(Sample.replay), which this version lacks: colour by 'size'"
-            )
         self.sample, self.history, self.color_by, self.dpi = sample, history, color_by, dpi
-        self.ends = element_ends(sample, history)
+        self.ends = sample.increment_elements()  # E_k: the elements after increment k
         i, j = sample.grid
         self.window = plot._check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
         self.sigma0 = plot._sigma0(history)
@@ -223,9 +205,13 @@ class Movie:
         self._lut, mappable, (lo, hi) = _colour_table(sample, color_by)
         self.lo, self.hi = lo, hi
         self.figure = figure if figure is not None else _new_figure()
+        self.figure.set_dpi(dpi)  # (before the layout: the picture's pixels follow from it)
         self._layout(mappable, k, e0)
-        self._replay = None
+        self._replay: Any = None
+        self._asked = _Asked()
         self._coordination: np.ndarray | None = None
+        #: Coloured by C: the triangles of the last frame painted again because their C grew.
+        self.repainted = 0
         self.shown: int | None = None
 
     def _rgba(self, values: np.ndarray) -> np.ndarray:
@@ -267,18 +253,21 @@ class Movie:
         (self.path,) = cax.plot([], [], "-", color="black", lw=1.8, label="so far")
         (self.marker,) = cax.plot([], [], "o", color="tab:red", ms=8, zorder=5, gid=MARKER_GID)
         cax.set_title("compression curve (Figure 13(e))", loc="left", fontsize="medium")
-        ax.set_title(
-            f"pattern of fractured triangles (Figure 12): {s.grid[0]} × {s.grid[1]} grid, "
-            f"{plot._model_text(s.parameters())}, seed {s.seed}",
-            loc="left",
-            fontsize="medium",
+        title = (
+            f"Figure 12: {s.grid[0]} × {s.grid[1]} grid, {plot._model_text(s.parameters())}, "
+            f"seed {s.seed}" + (", wrap-around" if s.boundary == "periodic" else "")
         )
+        ax.set_title(plot._wrap(title, 56), loc="left", fontsize="medium")
+        legend = ax.get_legend()
+        if legend is not None:  # the materials' key, clear of the x label
+            legend.set_bbox_to_anchor((0.5, -0.13), transform=ax.transAxes)
         self.state = fig.text(
             0.5, 0.975, "", ha="center", va="top", fontsize="x-large", gid=STATE_GID
         )
         # Lay out once, then freeze: every frame has the same artists in the same places, and
         # the layout engine would measure them all again at each frame.
-        fig.set_layout_engine("constrained", rect=(0, 0, 1, 0.93))
+        # (wspace: room between the colour bar's label and the curve's axis label)
+        fig.set_layout_engine("constrained", rect=(0, 0, 1, 0.93), wspace=0.12)
         fig.canvas.draw()
         fig.set_layout_engine("none")
         box = ax.get_window_extent()
@@ -300,7 +289,7 @@ class Movie:
         """What frame ``k`` says: the stress, the triangles and D after increment ``k``."""
         h = self.history
         fit = h.fractal_dimension(k - 1)
-        d = f"D = {fit.dimension:.2f}" if fit.is_fractal else "D: no fractal range yet"
+        d = f"D = {fit.dimension:.2f}" if fit.is_fractal else "D: no fractal range"
         return (
             f"σ/σ₀ = {self.x[k - 1]:.4g}     {int(h.n_triangles[k - 1]):,} triangles     "
             f"{d}     (increment {k} of {len(h)})"
@@ -332,14 +321,15 @@ class Movie:
         from . import _core
 
         if self._replay is None:
-            self._replay = iter(self.sample.replay(range(k, len(self.history) + 1)))
-        then = next(self._replay)
+            self._replay = iter(self.sample.replay(self._asked))
+        self._asked.k = k
+        then = next(self._replay)  # (the one replayed sample, advanced in place to k)
         first = self._canvas.end
         if self._coordination is not None:
             now = then.coordination[:first]
             in_sample = then.flags[:first] == _core.IN_SAMPLE
             grew = np.flatnonzero((now != self._coordination) & in_sample)
-            self._canvas.paint_elements(then, grew)
+            self.repainted = self._canvas.paint_elements(then, grew)
         self._canvas.paint_prefix(then, self.ends[k])
         self._coordination = then.coordination.copy()
 
@@ -357,6 +347,18 @@ class Movie:
         for a in self.animated:
             fig.draw_artist(a)
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+class _Asked:
+    """The increments `Sample.replay` goes to, asked one at a time: the frame to show next."""
+
+    k = 0
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> int:
+        return self.k
 
 
 def _new_figure() -> Figure:
@@ -377,7 +379,7 @@ def animate(
     dpi: int = MOVIE_DPI,
     color_by: str = "size",
     extent: tuple[float, float, float, float] | None = None,
-) -> FuncAnimation:
+) -> matplotlib.animation.FuncAnimation:
     """The movie of a compression as a `matplotlib.animation.FuncAnimation` (in a notebook:
     ``HTML(anim.to_jshtml())``; ``anim.save("crush.gif")`` holds every frame in memory: the
     command ``fractalcrush animate`` streams them instead).
@@ -410,7 +412,6 @@ def animate(
     fps = _fps(fps)
     fig = _pyplot_figure()
     movie = Movie(sample, k=k, e0=e0, color_by=color_by, extent=extent, dpi=dpi, figure=fig)
-    fig.set_dpi(dpi)
 
     def update(inc):
         movie.show(int(inc))
@@ -481,7 +482,6 @@ def write(
     sample, k, e0 = _source(sample_or_dir)
     incs = _chosen(sample.history, frames, increments)
     movie = Movie(sample, k=k, e0=e0, color_by=color_by, extent=extent, dpi=dpi)
-    movie.figure.set_dpi(dpi)
     writer = (_GifWriter if suffix == ".gif" else _Mp4Writer)(out, fps)
     bar = None
     if progress:
@@ -499,6 +499,10 @@ def write(
             bar.close()
         writer.close()
     return len(incs)
+
+
+#: The palette index of a GIF frame's pixels that stay as the last frame left them.
+_GIF_UNCHANGED = 255
 
 
 class _GifWriter:
@@ -527,9 +531,12 @@ class _GifWriter:
 
         fixed = [tuple(int(v) for v in c[:3]) for c in movie._lut]
         fixed = list(dict.fromkeys([*fixed, (255, 255, 255), (0, 0, 0)]))[:200]
-        rest = Image.fromarray(rgb).quantize(256 - len(fixed), dither=Image.Dither.NONE)
-        extra = np.asarray(rest.getpalette()[: 3 * (256 - len(fixed))]).reshape(-1, 3)
-        return np.concatenate([np.asarray(fixed), extra]).astype(np.uint8)
+        # (the last entry is kept for "unchanged": see `add`)
+        free = _GIF_UNCHANGED - len(fixed)
+        rest = Image.fromarray(rgb).quantize(free, dither=Image.Dither.NONE)
+        extra = np.asarray(rest.getpalette()[: 3 * free]).reshape(-1, 3)
+        unchanged = np.array([[255, 0, 255]])
+        return np.concatenate([np.asarray(fixed), extra, unchanged]).astype(np.uint8)
 
     def _indices(self, rgb: np.ndarray) -> np.ndarray:
         assert self.palette is not None
@@ -541,7 +548,7 @@ class _GifWriter:
         new = np.unique(codes[~self.known[codes]])
         if len(new):
             colours = np.stack([(new >> 16) & 255, (new >> 8) & 255, new & 255], axis=1)
-            pal = self.palette.astype(np.int64)
+            pal = self.palette[:_GIF_UNCHANGED].astype(np.int64)
             for start in range(0, len(new), 4096):
                 part = colours[start : start + 4096].astype(np.int64)
                 d = ((part[:, None, :] - pal[None, :, :]) ** 2).sum(axis=2)
@@ -572,12 +579,17 @@ class _GifWriter:
                 if len(rows)
                 else (0, 0, 1, 1)
             )
-        part = Image.fromarray(np.ascontiguousarray(index[box[1] : box[3], box[0] : box[2]]))
-        part = part.convert("P") if part.mode != "P" else part
+        crop = index[box[1] : box[3], box[0] : box[2]].copy()
+        params: dict[str, Any] = {"duration": self.duration, "disposal": 1, "optimize": False}
+        if self.previous is not None:
+            # Within the rectangle too, the pixels that stay are left to the last frame
+            # (transparent over it): long runs of one index, which LZW packs to little.
+            same = crop == self.previous[box[1] : box[3], box[0] : box[2]]
+            crop[same] = _GIF_UNCHANGED
+            params["transparency"] = _GIF_UNCHANGED
+        part = Image.fromarray(crop, mode="P")
         part.putpalette(palette)
-        for chunk in GifImagePlugin.getdata(
-            part, offset=box[:2], duration=self.duration, disposal=1, optimize=False
-        ):
+        for chunk in GifImagePlugin.getdata(part, offset=box[:2], **params):
             self.fh.write(chunk)
         self.previous = index
 
