@@ -437,6 +437,7 @@ fn rebuild_tree(engine: &mut Engine, splits: &[u32]) -> Result<()> {
     };
     let scene = crate::tree::Scene {
         grid: tree.grid(),
+        layers: tree.layers(),
         voids: &voids,
         materials: &map,
     };
