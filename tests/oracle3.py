@@ -37,30 +37,40 @@ MAX_COORDINATE = 1 << 20
 
 
 # -- the bisection (the issue's rule) ----------------------------------------------------------
-def kuhn_cube(corner: Point, side: int) -> list[Tet]:
-    """The six Kuhn tetrahedra of the cube ``corner + [0, side]^3``: one per order of the three
-    axes, ``x0 = corner`` and each next vertex one step of `side` along the next axis, so that
-    ``x0–x3`` is the main diagonal. Order: ``itertools.permutations((0, 1, 2))``."""
+def kuhn_cube(corner: Point, side: int, signs: Point = (1, 1, 1)) -> list[Tet]:
+    """The six Kuhn tetrahedra of the cube ``corner + [0, side]^3`` along its main diagonal
+    of direction `signs` (default ``(1, 1, 1)``; ``(1, -1, 1)`` runs from the corner's
+    ``y = side`` end): one per order of the three axes, ``x0`` the diagonal's start and each
+    next vertex one step of `side` along the next axis, so that ``x0–x3`` is the diagonal.
+    Order: ``itertools.permutations((0, 1, 2))``."""
     out = []
+    start = [c + (0 if sg > 0 else side) for c, sg in zip(corner, signs, strict=True)]
     for axes in permutations(range(3)):
-        p = list(corner)
+        p = list(start)
         vs = [tuple(p)]
         for ax in axes:
-            p[ax] += side
+            p[ax] += side * signs[ax]
             vs.append(tuple(p))
         out.append(tuple(vs))
     return out
 
 
-def kuhn_block(grid: tuple[int, int, int], unit: int) -> list[Tet]:
+def kuhn_block(
+    grid: tuple[int, int, int], unit: int, signs: Point = (1, 1, 1), reflected: bool = False
+) -> list[Tet]:
     """The initial grid: ``i × j × k`` cubes of side `unit`, six Kuhn tetrahedra each (tag 3),
-    the block's corner at the origin."""
+    the block's corner at the origin; the cubes' diagonals of direction `signs`, or, if
+    `reflected`, each cube the mirror image of its neighbours (cube ``(a, b, c)`` along
+    ``signs · ((−1)^a, (−1)^b, (−1)^c)``): what three bisections of a Kuhn tetrahedron make
+    of its eight half-size cubes, and so what a block derived from a master by bisection is."""
     i, j, k = grid
     out = []
     for a in range(i):
         for b in range(j):
             for c in range(k):
-                out.extend(kuhn_cube((a * unit, b * unit, c * unit), unit))
+                flip = (-1) ** a, (-1) ** b, (-1) ** c
+                sg = tuple(x * f for x, f in zip(signs, flip, strict=True)) if reflected else signs
+                out.extend(kuhn_cube((a * unit, b * unit, c * unit), unit, sg))  # type: ignore[arg-type]
     return out
 
 
@@ -89,10 +99,16 @@ class Bisection:
     """A sample of tetrahedra kept by this module's own bisection: ``tets`` maps each leaf (its
     ordered vertices) to its size order r."""
 
-    def __init__(self, grid: tuple[int, int, int], unit: int):
+    def __init__(
+        self,
+        grid: tuple[int, int, int],
+        unit: int,
+        signs: Point = (1, 1, 1),
+        reflected: bool = False,
+    ):
         self.grid = grid
         self.unit = unit
-        self.tets: dict[Tet, int] = dict.fromkeys(kuhn_block(grid, unit), 0)
+        self.tets: dict[Tet, int] = dict.fromkeys(kuhn_block(grid, unit, signs, reflected), 0)
 
     @property
     def extent(self) -> tuple[int, int, int]:
@@ -146,7 +162,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def volumes6(v: np.ndarray) -> np.ndarray:
     """Six times the signed volume of each tetrahedron of int64 `v` ``(n, 4, 3)``, exactly."""
     e = v[:, 1:] - v[:, :1]
-    return np.einsum("ij,ij->i", e[:, 0], _cross(e[:, 1], e[:, 2]))
+    return (e[:, 0] * _cross(e[:, 1], e[:, 2])).sum(axis=1)
 
 
 def tiles_block(v: np.ndarray, extent, points: int = 200, seed: int = 0) -> None:
@@ -159,26 +175,27 @@ def tiles_block(v: np.ndarray, extent, points: int = 200, seed: int = 0) -> None
     assert (v >= 0).all() and (v <= ext).all(), "a vertex outside the block"
     assert int(vol.sum()) == 6 * int(np.prod(ext)), "volumes do not sum to the block's"
     rng = np.random.default_rng(seed)
-    # points on a grid 3 times finer than the vertices', odd multiples of 1/3 of a unit mostly
-    # off the faces; those on a face are skipped (they are allowed to be in two)
-    w = 3 * v
-    lo, hi = w.min(axis=1), w.max(axis=1)
-    pts = rng.integers(1, 3 * ext, size=(points, 3))
+    # points on a grid Q times finer than the vertices', mostly off the faces; those on a face
+    # are skipped (they may be in two). Python integers: Q times the coordinates, cubed.
+    q = 1009
+    lo, hi = q * v.min(axis=1), q * v.max(axis=1)
+    pts = rng.integers(1, q * ext, size=(points, 3))
     inside_once = 0
     for p in pts:
         cand = np.flatnonzero(((lo <= p) & (p <= hi)).all(axis=1))
-        t = w[cand]
+        t = q * v[cand].astype(object)
+        p = p.astype(object)
         full = volumes6(t)
         signs = []
-        for q in range(4):
+        for k in range(4):
             u = t.copy()
-            u[:, q] = p
+            u[:, k] = p
             signs.append(np.sign(volumes6(u)) * np.sign(full))
         s = np.stack(signs, axis=1)
         if (s == 0).any(axis=1)[(s >= 0).all(axis=1)].any():
             continue  # on a face (or edge) of a tetrahedron that holds it
         hits = int(((s > 0).all(axis=1)).sum())
-        assert hits == 1, f"point {p / 3} lies in {hits} tetrahedra"
+        assert hits == 1, f"point {p} / {q} lies in {hits} tetrahedra"
         inside_once += 1
     assert inside_once >= points // 2, "too few points off the faces to say anything"
 

@@ -17,12 +17,12 @@ def _refine_all(s: oracle3.Bisection, levels: int) -> None:
             s.split(t)
 
 
-def check_conforming(grid, levels: int, boundary: str) -> None:
+def check_conforming(grid, levels: int, boundary: str, signs=(1, 1, 1), reflected=False):
     """Uniform refinement of Kuhn tetrahedra is conforming at every level: every face meets
     exactly one face or a side, so C = 4 everywhere; the volumes tile the block; the leaves of
     each level are congruent (one of three shapes, by r mod 3), and after 3 levels they are
     Kuhn tetrahedra of the half-size cubes."""
-    s = oracle3.Bisection(grid, 1 << levels)
+    s = oracle3.Bisection(grid, 1 << levels, signs, reflected)
     for level in range(levels + 1):
         v = s.array()
         oracle3.tiles_block(v, s.extent, points=40, seed=level)
@@ -44,6 +44,28 @@ def check_conforming(grid, levels: int, boundary: str) -> None:
 @pytest.mark.parametrize("grid", [(1, 1, 1), (2, 1, 1), (1, 2, 2)])
 def test_uniform_refinement_is_conforming(grid, boundary):
     check_conforming(grid, 6 if grid == (1, 1, 1) else 4, boundary)
+
+
+@pytest.mark.parametrize("signs", [(1, -1, 1), (-1, -1, 1)])
+def test_any_main_diagonal(signs):
+    # the cube's Kuhn tetrahedra along another of its four diagonals: mirror images, as good
+    check_conforming((2, 1, 1), 3, "walls", signs)
+    check_conforming((1, 1, 2), 3, "periodic", signs)
+
+
+@pytest.mark.parametrize("boundary", ["walls", "periodic"])
+def test_a_block_of_mirrored_cubes(boundary):
+    # three bisections of a Kuhn tetrahedron make its eight half-size cubes mirror images of
+    # their neighbours, not translates: a block derived from a master by bisection is that
+    s = oracle3.Bisection((1, 1, 1), 2)
+    for _ in range(3):
+        for t in list(s.tets):
+            s.split(t)
+    expected = oracle3.kuhn_block((2, 2, 2), 1, reflected=True)
+    assert sorted(map(sorted, s.tets)) == sorted(map(sorted, expected))
+    assert sorted(map(sorted, s.tets)) != sorted(map(sorted, oracle3.kuhn_block((2, 2, 2), 1)))
+    # and it is conforming too, on odd blocks across the wrap as well
+    check_conforming((3, 1, 2), 3, boundary, reflected=True)
 
 
 def test_one_cube_and_one_split():
