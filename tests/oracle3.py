@@ -306,8 +306,12 @@ def coordination(v: np.ndarray, extent, boundary: str = "walls") -> np.ndarray:
 
 def neighbour_lists(v: np.ndarray, extent, boundary: str = "walls") -> list[list[int]]:
     """For each tetrahedron, the sorted indices of those it touches, once per contact."""
-    pairs, _ = contacts(v, extent, boundary)
-    out: list[list[int]] = [[] for _ in range(len(v))]
+    return lists_of(contacts(v, extent, boundary)[0], len(v))
+
+
+def lists_of(pairs: np.ndarray, n: int) -> list[list[int]]:
+    """The contacts `pairs` of `contacts` as each of `n` tetrahedra's sorted list."""
+    out: list[list[int]] = [[] for _ in range(n)]
     for a, b in pairs.tolist():
         out[a].append(b)
         out[b].append(a)

@@ -86,14 +86,15 @@ class Oracle:
         extent = tuple(n * unit for n in self.grid)
         if tile:
             oracle3.tiles_block(v, extent, points=60, seed=seed)
-        expected = oracle3.coordination(v, extent, self.boundary)
+        pairs, walls = oracle3.contacts(v, extent, self.boundary)
+        expected = np.bincount(pairs.ravel(), minlength=len(v)) + walls
         got = s.coordination[leaves]
         bad = np.flatnonzero(got != expected)
         assert not len(bad), (
             f"{len(bad)} of {len(leaves)} leaves differ, e.g. element {leaves[bad[0]]}: "
             f"engine {got[bad[0]]}, oracle {expected[bad[0]]}"
         )
-        lists = oracle3.neighbour_lists(v, extent, self.boundary)
+        lists = oracle3.lists_of(pairs, len(v))
         flags = s.flags
         rng = np.random.default_rng(seed)
         for k in rng.choice(len(leaves), size=min(neighbours, len(leaves)), replace=False):
