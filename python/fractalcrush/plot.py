@@ -972,7 +972,8 @@ def _summary(history: History, k: float, e0: float) -> str:
     lines = []
     if p:
         grid = p.get("grid", ("?", "?"))
-        lines.append(f"{grid[0]} × {grid[1]} grid, {_model_text(p)}, seed {p.get('seed', '?')}")
+        sides = " × ".join(str(n) for n in grid)  # i × j, or i × j × k in 3-D
+        lines.append(f"{sides} grid, {_model_text(p)}, seed {p.get('seed', '?')}")
     s0 = _sigma0(history)
     lines += [
         f"{len(history)} increments, σ/σ0 = {history.stress[0] / s0:.3g} to "
