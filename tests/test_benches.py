@@ -111,3 +111,40 @@ def test_large_run_prints_its_tables(tmp_path):
     assert float(cells[2]) > 0 and float(cells[3]) >= float(cells[2])  # whole run ≥ compression
     kept = set(os.listdir(tmp_path / "classes-5e+03"))
     assert {"figure12.png", "figure13.png", "run.json"} <= kept
+
+
+def test_three_d_quick_runs_and_parses(tmp_path):
+    out = tmp_path / "three-d.json"
+    r = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(BENCHES, "three_d.py"),
+            "--seeds",
+            "2",
+            "--grid",
+            "2x2x2",
+            "--tetrahedra",
+            "1500",
+            "--sweep-tetrahedra",
+            "800",
+            "--settle-to",
+            "3000",
+            "--settle-seeds",
+            "1",
+            "--json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    data = json.loads(out.read_text())
+    assert data["seeds"] == 2 and data["paper_scene"]["grid"] == [2, 2, 2]
+    assert len(data["paper_scene"]["D of sections"]) == 6  # three per seed
+    assert len(data["sweep"]) == 11 and {row["a"] for row in data["sweep"]} >= {0.0, 4.0}
+    assert [row["k"] for row in data["void_ratio"]] == [
+        fc.history.DEFAULT_K,
+        fc.history.DEFAULT_K / 10,
+    ]
+    assert "| D (3-D) |" in r.stdout and "### How large a sample must be" in r.stdout

@@ -36,6 +36,7 @@ __all__ = [
     "Section",
     "figure12_sections",
     "section",
+    "sample_fit",
     "section_dimension",
     "slice_sample",
     "write_figure12",
@@ -183,12 +184,20 @@ def slice_sample(sample: Sample, axis: int, fraction: float | None = None) -> Se
 
 def section_dimension(cut: Section | np.ndarray, fit: tuple[int, int] | None = None) -> FractalFit:
     """Fractal dimension of the grains a section cuts: the fit of `History.fractal_dimension`
-    (the same default range, the same `is_fractal` rule) to the cumulative count of the cut
-    tetrahedra by their own size ``d_r ∝ 2^(−r/3)``, with the bound of the plane, D ≤ 2 (the
-    polygons fill the section). `cut` is a `Section` or its counts per size order."""
+    (the same `is_fractal` rule) to the cumulative count of the cut tetrahedra by their own
+    size ``d_r ∝ 2^(−r/3)``, with the bound of the plane, D ≤ 2 (the polygons fill the
+    section). `cut` is a `Section` or its counts per size order. `fit` is the range of size
+    orders, clipped to those the section holds; give the sample's own (`sample_fit`) to set
+    the two side by side. By default the history's: up to the order of ``d10`` by mass, which
+    for the grains of a section (the large ones weigh most) is often too short a range."""
     counts = cut.counts if isinstance(cut, Section) else np.asarray(cut, dtype=np.int64)
     if not counts.any():
         raise ValueError("the section cuts no tetrahedron: no dimension to fit")
+    if fit is not None:
+        present = np.flatnonzero(counts)
+        fit = (max(int(fit[0]), int(present[0])), min(int(fit[1]), int(present[-1])))
+        if fit[0] >= fit[1]:
+            fit = (int(present[0]), int(present[-1]))
     width = len(counts)
     h = History(
         stress=np.zeros(0),
@@ -201,6 +210,16 @@ def section_dimension(cut: Section | np.ndarray, fit: tuple[int, int] | None = N
         parameters={"dimension": 3, "grid": [1, 1, 1]},
     )
     return dataclasses.replace(h.fractal_dimension(-1, fit=fit), embedding=2, grains="tetrahedra")
+
+
+def sample_fit(sample: Sample) -> tuple[int, int] | None:
+    """The size orders ``(r_min, r_max)`` of the 3-D sample's own fractal fit (its history's
+    default), or None before any increment."""
+    h = sample.history
+    if not len(h):
+        return None
+    ff = h.fractal_dimension()
+    return ff.r_min, ff.r_max
 
 
 # -- drawing --------------------------------------------------------------------------------
@@ -225,11 +244,12 @@ def section_pattern(
     orders: tuple[int, int] | None = None,
     linewidth: float | None = None,
     colorbar: bool = True,
+    fit: tuple[int, int] | None = None,
 ) -> Axes:
     """Draw section `cut`: each cut tetrahedron's polygon filled with the colour of its size
     order (one colour per order in `orders`, default those cut), edges in black when there are
     at most `EDGE_LIMIT` of them; the axes in the sample's length unit, equal aspect, titled
-    with the plane, the grains cut and their `section_dimension`."""
+    with the plane, the grains cut and their `section_dimension` (over size orders `fit`)."""
     from matplotlib.collections import PolyCollection
 
     if ax is None:
@@ -259,7 +279,7 @@ def section_pattern(
     ax.set_ylabel(AXES[keep[1]])
     title = f"section {cut.label}: {len(r):,} tetrahedra cut"
     if len(r):
-        ff = section_dimension(cut)
+        ff = section_dimension(cut, fit)
         if ff.is_fractal:
             title += f"\nD = {ff.dimension:.2f} of the grains cut (R² = {ff.r2:.3f})"
         else:
@@ -283,8 +303,9 @@ def figure12_sections(
 ) -> Figure:
     """Figure 12 of a 3-D sample: three orthogonal sections (normal to x, y and z, at
     `fractions` of the block, default its middle moved by `OFF_MIDDLE`), coloured by size
-    order on one scale, each titled with the D of the grains it cuts, the whole with the
-    sample's grid, model and state."""
+    order on one scale, each titled with the D of the grains it cuts over the size orders of
+    the sample's own fit (`sample_fit`), the whole with the sample's grid, model, state and
+    D."""
     from matplotlib.figure import Figure as _Figure
 
     cuts = [slice_sample(sample, a, f) for a, f in enumerate(fractions)]
@@ -295,13 +316,15 @@ def figure12_sections(
         fig = _Figure(figsize=(16.0, 5.6), layout="constrained")
     axes = fig.subplots(1, 3)
     for k, (cut, ax) in enumerate(zip(cuts, axes, strict=True)):
-        section_pattern(cut, ax, cmap=cmap, orders=orders, colorbar=k == 2)
+        section_pattern(cut, ax, cmap=cmap, orders=orders, colorbar=k == 2, fit=sample_fit(sample))
     p = sample.parameters()
     grid = " × ".join(str(n) for n in sample.grid)
     h = sample.history
     state = f"{sample.n_in_sample:,} tetrahedra"
     if len(h):
         state += f", σ/σ₀ = {h.stress[-1] / float(np.max(p['sigma0'])):.3g}"
+        ff = h.fractal_dimension()
+        state += f"; the sample's D = {ff.dimension:.2f}" if ff.is_fractal else "; no fractal range"
     fig.suptitle(
         f"Sections through the fractured tetrahedra at end of analysis\n{grid} grid, "
         f"m = {_plain(p['m'])}, a = {_plain(p['a'])}, {p['strength']} strengths, "
