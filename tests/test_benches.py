@@ -115,29 +115,10 @@ def test_large_run_prints_its_tables(tmp_path):
 
 def test_three_d_quick_runs_and_parses(tmp_path):
     out = tmp_path / "three-d.json"
-    r = subprocess.run(
-        [
-            sys.executable,
-            os.path.join(BENCHES, "three_d.py"),
-            "--seeds",
-            "2",
-            "--grid",
-            "2x2x2",
-            "--tetrahedra",
-            "1500",
-            "--sweep-tetrahedra",
-            "800",
-            "--settle-to",
-            "3000",
-            "--settle-seeds",
-            "1",
-            "--json",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    args = "--seeds 2 --grid 2x2x2 --tetrahedra 1500 --sweep-tetrahedra 800 --settle-to 3000"
+    script = os.path.join(BENCHES, "three_d.py")
+    cmd = [sys.executable, script, *args.split(), "--settle-seeds", "1", "--json", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     data = json.loads(out.read_text())
     assert data["seeds"] == 2 and data["paper_scene"]["grid"] == [2, 2, 2]
