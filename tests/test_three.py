@@ -71,3 +71,18 @@ def test_bad_grids_name_grid_and_the_range():
             Sample(grid=grid)
     with pytest.raises(ValueError, match="dimension"):
         Sample(grid=(2, 2), dimension=3)
+
+
+def test_scene_grids_and_sweep_cells_take_three_sides():
+    import importlib
+
+    from fractalcrush import cli
+
+    sweep = importlib.import_module("fractalcrush.sweep")
+
+    assert cli._grid("5x5x5") == (5, 5, 5) and cli._grid("4x3") == (4, 3)
+    with pytest.raises(Exception, match="5x5x5"):
+        cli._grid("5x5x5x5")
+    assert sweep._cell([5, 5, 5], "grid") == "5x5x5"
+    s = Sample(grid=[2, 2, 2])  # a scene's list
+    assert s.grid == (2, 2, 2)

@@ -82,12 +82,17 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def _grid(text: str) -> tuple[int, int]:
+def _grid(text: str) -> tuple[int, ...]:
+    """``IxJ`` (the plane) or ``IxJxK`` (a block of cubes of tetrahedra)."""
     try:
-        i, j = (int(v) for v in text.lower().split("x"))
+        sides = tuple(int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"grid must look like 5x5, got {text!r}") from None
-    return i, j
+        sides = ()
+    if len(sides) not in (2, 3):
+        raise argparse.ArgumentTypeError(
+            f"grid must look like 5x5 (or 5x5x5 in 3-D), got {text!r}"
+        ) from None
+    return sides
 
 
 def _positions(text: str) -> list[int]:
@@ -171,11 +176,11 @@ def _scene_value(action: argparse.Action, value):
             return _grid(value)
         if (
             isinstance(value, list)
-            and len(value) == 2
+            and len(value) in (2, 3)
             and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
         ):
-            return (value[0], value[1])
-        raise ValueError(f'must be [i, j] or "IxJ", got {value!r}')
+            return tuple(value)
+        raise ValueError(f'must be [i, j] or "IxJ" ([i, j, k] or "IxJxK" in 3-D), got {value!r}')
     if action.choices is not None:
         if not isinstance(value, str) or value not in action.choices:
             raise ValueError(f"must be one of {sorted(action.choices)}, got {value!r}")
@@ -265,6 +270,11 @@ def _scene_materials(path: Path, table: dict, args: argparse.Namespace) -> dict:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise CliError(f"{where}: material {name}: {k} must be a finite number, got {v!r}")
         params[name] = {**defaults, **{k: float(v) for k, v in spec.items()}}
+    if len(args.grid) == 3:
+        raise CliError(
+            f"{where}: material_map gives squares of the plane grid; for the {args.grid} block "
+            "give m, a, sigma0 per initial tetrahedron from Python"
+        )
     i, j = args.grid
     if (
         not isinstance(rows, list)

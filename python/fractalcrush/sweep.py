@@ -266,10 +266,11 @@ def _column(name: str) -> str:
 
 
 def _cell(value, name: str = ""):
-    """A parameter as a table cell: the grid ``[i, j]`` as ``"ixj"``, other lists as JSON."""
+    """A parameter as a table cell: the grid ``[i, j]`` as ``"ixj"`` (``[i, j, k]`` as
+    ``"ixjxk"``), other lists as JSON."""
     if isinstance(value, list):
-        if name == "grid" and len(value) == 2 and all(isinstance(v, int) for v in value):
-            return f"{value[0]}x{value[1]}"
+        if name == "grid" and len(value) in (2, 3) and all(isinstance(v, int) for v in value):
+            return "x".join(str(v) for v in value)
         return json.dumps(value)
     return value
 
