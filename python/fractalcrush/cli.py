@@ -83,13 +83,15 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def _grid(text: str) -> tuple[int, ...]:
-    """``IxJ`` (squares, 2-D) or ``IxJxK`` (a block of cubes, 3-D)."""
+    """``IxJ`` (the plane) or ``IxJxK`` (a block of cubes of tetrahedra)."""
     try:
         sides = tuple(int(v) for v in text.lower().split("x"))
     except ValueError:
         sides = ()
     if len(sides) not in (2, 3):
-        raise argparse.ArgumentTypeError(f"grid must look like 5x5 (or 5x5x5 in 3-D), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"grid must look like 5x5 (or 5x5x5 in 3-D), got {text!r}"
+        ) from None
     return sides
 
 
@@ -178,7 +180,7 @@ def _scene_value(action: argparse.Action, value):
             and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
         ):
             return tuple(value)
-        raise ValueError(f'must be [i, j] or "IxJ" (3-D: [i, j, k] or "IxJxK"), got {value!r}')
+        raise ValueError(f'must be [i, j] or "IxJ" ([i, j, k] or "IxJxK" in 3-D), got {value!r}')
     if action.choices is not None:
         if not isinstance(value, str) or value not in action.choices:
             raise ValueError(f"must be one of {sorted(action.choices)}, got {value!r}")
@@ -268,6 +270,11 @@ def _scene_materials(path: Path, table: dict, args: argparse.Namespace) -> dict:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise CliError(f"{where}: material {name}: {k} must be a finite number, got {v!r}")
         params[name] = {**defaults, **{k: float(v) for k, v in spec.items()}}
+    if len(args.grid) == 3:
+        raise CliError(
+            f"{where}: material_map gives squares of the plane grid; for the {args.grid} block "
+            "give m, a, sigma0 per initial tetrahedron from Python"
+        )
     i, j = args.grid
     if (
         not isinstance(rows, list)
