@@ -313,7 +313,7 @@ def figure12_sections(
     r = np.concatenate(present) if present else np.zeros(1, dtype=np.int64)
     orders = (int(r.min()), int(r.max()))
     if fig is None:
-        fig = _Figure(figsize=(16.0, 5.6), layout="constrained")
+        fig = _Figure(figsize=(16.0, 6.0), layout="constrained")
     axes = fig.subplots(1, 3)
     for k, (cut, ax) in enumerate(zip(cuts, axes, strict=True)):
         section_pattern(cut, ax, cmap=cmap, orders=orders, colorbar=k == 2, fit=sample_fit(sample))
@@ -339,7 +339,7 @@ def write_figure12(sample: Sample, fh: Any, *, fmt: str, dpi: int) -> None:
     writes its Figure 12 for a 3-D grid (a figure outside pyplot; PNG at zlib level 1)."""
     from matplotlib.figure import Figure as _Figure
 
-    fig = _Figure(figsize=(16.0, 5.6), layout="constrained")
+    fig = _Figure(figsize=(16.0, 6.0), layout="constrained")
     figure12_sections(sample, fig=fig)
     extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
     fig.savefig(fh, format=fmt, dpi=dpi, **extra)
