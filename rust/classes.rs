@@ -110,13 +110,21 @@ impl ClassBuckets {
         Ok(())
     }
 
+    /// As [`ClassBuckets::moved_up`], for a rise of `rise` (a 3-D split may raise one
+    /// tetrahedron by two, across both halved faces on a small periodic block).
+    fn moved_up_by(&mut self, tree: &Tree, t: u32, rise: u32) -> Result<()> {
+        let from = Self::key(tree, t) - Key::from(rise);
+        self.classes.entry(from).and_modify(|old| old.live -= 1);
+        self.live -= 1;
+        self.insert(tree, t)
+    }
+
     /// `t`'s co-ordination just rose by one: it leaves class (r, C − 1) (its entry there
     /// goes stale) and joins (r, C).
-    fn moved_up(&mut self, tree: &Tree, t: u32, rise: u32) -> Result<()> {
+    fn moved_up(&mut self, tree: &Tree, t: u32) -> Result<()> {
         let key = Self::key(tree, t);
-        // (C ≥ rise after a rise, so key − rise is the same material and size order at
-        // C − rise)
-        if let Some(old) = self.classes.get_mut(&(key - Key::from(rise))) {
+        // (C ≥ 1 after a rise, so key − 1 is the same material and size order at C − 1)
+        if let Some(old) = self.classes.get_mut(&(key - 1)) {
             old.live -= 1;
         }
         self.live -= 1;
@@ -285,6 +293,23 @@ impl ClassBuckets {
     }
 }
 
+/// The classes of every tetrahedron a 3-D split raised (see [`classes_pass`]), out of line:
+/// the plane never comes here.
+#[inline(never)]
+fn moved_up_all(
+    buckets: &mut ClassBuckets,
+    tree: &Tree,
+    split: &crate::split::Split,
+    selected: &[u32],
+) -> Result<()> {
+    for (x, rise) in split.raised() {
+        if selected.binary_search(&x).is_err() {
+            buckets.moved_up_by(tree, x, rise)?;
+        }
+    }
+    Ok(())
+}
+
 /// One pass with the class sampler: a Binomial(n, q) count per class, then that many members
 /// chosen uniformly; the chosen triangles split at the end of the pass, in index order, as in
 /// the paper's pass. Same distribution of outcomes as [`crate::paper::paper_pass`].
@@ -360,12 +385,15 @@ pub fn classes_pass(
         let tree = sample.tree();
         buckets.insert(tree, split.children.0)?;
         buckets.insert(tree, split.children.1)?;
-        for (x, rise) in split.raised() {
+        if split.also.is_some() {
+            // 3-D: up to two tetrahedra rose, one of them perhaps by two (out of line)
+            moved_up_all(buckets, tree, &split, &selected)?;
+        } else if let Some(x) = split.affected {
             // A triangle selected in this pass has left its list already and splits later
             // (an affected triangle is in the sample, so one found in `selected` is still to
             // come, never one already split).
             if selected.binary_search(&x).is_err() {
-                buckets.moved_up(tree, x, rise)?;
+                buckets.moved_up(tree, x)?;
             }
         }
     }

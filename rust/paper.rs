@@ -235,6 +235,17 @@ fn class_of(tree: &Tree, t: u32) -> Class {
     )
 }
 
+/// Give raised tetrahedron `b` its new code, unless it was made in this pass (out of line:
+/// the plane never comes here).
+#[inline(never)]
+fn recode_raised(sample: &Sample, leaves: &mut LeafList, b: u32, first_new: u32) -> Result<()> {
+    if b < first_new {
+        let code = leaves.code(sample.tree(), b)?;
+        leaves.set(b, code);
+    }
+    Ok(())
+}
+
 /// One pass exactly as the paper: every in-sample triangle is selected with probability
 /// `1 − Ps` at stress `sigma` (one uniform draw each, in index order), and the selected
 /// triangles are fractured at the end of the pass, in index order, co-ordination numbers being
@@ -299,9 +310,13 @@ pub fn paper_pass(
         leaves.set(t, NOT_LEAF);
         // The triangle whose co-ordination rose changes class (one made in this pass gets its
         // code below, with the others made in it).
-        for (a, _) in split.raised().filter(|&(a, _)| a < first_new) {
+        if let Some(a) = split.affected.filter(|&a| a < first_new) {
             let code = leaves.code(sample.tree(), a)?;
             leaves.set(a, code);
+        }
+        if let Some(b) = split.also {
+            // in 3-D a second tetrahedron may rise (recoding is idempotent)
+            recode_raised(sample, leaves, b, first_new)?;
         }
     }
     outcome.fractured = selected.len() as u64;

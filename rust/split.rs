@@ -221,12 +221,7 @@ impl Sample {
             });
         }
         if let Some(solid) = &mut self.solid {
-            let (children, [affected, also]) = solid.split(&mut self.tree, t)?;
-            return Ok(Split {
-                children,
-                affected,
-                also,
-            });
+            return split_solid(solid, &mut self.tree, t);
         }
         let walls = self.wrap.is_none();
         // The affected triangle: across t's hypotenuse, at least as large, in the sample; on a
@@ -284,7 +279,7 @@ impl Sample {
 
     /// The affected triangle's co-ordination rises by one (it now touches both halves of the
     /// split triangle's hypotenuse).
-    #[inline]
+    #[inline(always)]
     fn raise_affected(&mut self, children: (u32, u32), affected: Option<u32>) -> Split {
         if let Some(x) = affected {
             let c = self.tree.coordination_of(x) + 1;
@@ -366,6 +361,19 @@ impl Sample {
             + self.wrap.as_ref().map_or(0, Wrap::heap_bytes)
             + self.solid.as_ref().map_or(0, |s| s.heap_bytes())
     }
+}
+
+/// The split of a tetrahedron ([`crate::kuhn::Solid::split`]), out of line so that the
+/// plane's split, the hot loop of every 2-D run, compiles as it did before the third
+/// dimension (the instruction counts of `benches/splits.rs` are unchanged).
+#[inline(never)]
+fn split_solid(solid: &mut Solid, tree: &mut Tree, t: u32) -> Result<Split> {
+    let (children, [affected, also]) = solid.split(tree, t)?;
+    Ok(Split {
+        children,
+        affected,
+        also,
+    })
 }
 
 /// The paper's search for in-sample leaf `t` (with, on a torus, the contacts across the wrap
