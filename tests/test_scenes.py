@@ -50,7 +50,7 @@ def test_a_bad_scene_is_one_line_and_status_2(tmp_path, capsys):
     for text, said in [
         ("colour = 1\n", "colour"),
         ('boundary = "torus"\n', "boundary"),
-        ("grid = [1, 2, 3]\n", "grid"),
+        ("grid = [1, 2, 3, 4]\n", "grid"),  # ([i, j, k] is a block of cubes)
         ("m = [\n", "not TOML"),
         ("voids = [50]\n", "voids"),
     ]:

@@ -90,7 +90,7 @@ def _grid(text: str) -> tuple[int, ...]:
         sides = ()
     if len(sides) not in (2, 3):
         raise argparse.ArgumentTypeError(
-            f"grid must look like 5x5 (or 5x5x5 in 3-D), got {text!r}"
+            f"grid must look like 5x5, got {text!r} (or 5x5x5 for a block of cubes)"
         ) from None
     return sides
 
