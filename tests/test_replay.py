@@ -275,3 +275,18 @@ def test_damaged_marks_are_refused(kw, name, at, message):
     hostile = {**state, "arrays": {**state["arrays"], name: a}}
     with pytest.raises(fc.SampleFileError, match=message):
         Sample._wrap(_store.engine_from(hostile)).at_increment(39)
+
+
+@pytest.mark.parametrize("boundary", ["walls", "periodic"])
+@pytest.mark.parametrize(
+    "kw", [{"sampler": "classes"}, {"sampler": "paper"}, {"strength": "quenched"}], ids=str
+)
+def test_a_block_of_tetrahedra_comes_back_and_continues(kw: dict, boundary: str) -> None:
+    """The same replay on a 3-D sample (the seam's other side): after increment 20 of 40 equal
+    to a run stopped there, and continued 20 more equal to the original."""
+    kw = dict(kw, grid=(2, 2, 2), boundary=boundary)
+    original = stopped_after(kw, 40)
+    back = original.at_increment(20)
+    assert_same(back, stopped_after(kw, 20))
+    back.compress(increments=20)
+    assert_same(back, original)
