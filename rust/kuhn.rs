@@ -16,8 +16,9 @@
 //! counterpart of the rectangle in the right angle of the master triangle). `3n` passes split
 //! every leaf whose interior overlaps the block's; three bisections of a Kuhn tetrahedron give
 //! eight half-size Kuhn tetrahedra, so after `3n` passes the block is tiled by the six Kuhn
-//! tetrahedra of each unit cube, all cubes subdivided alike along their main diagonal
-//! (translates of one another, meeting face to face: the Freudenthal triangulation). Leaves
+//! tetrahedra of each unit cube, each cube cut along one of its main diagonals, the mirror
+//! image of its neighbours in the faces they share (so they meet face to face; a cube's
+//! opposite faces are cut alike, so neighbours across the periodic sides meet too). Leaves
 //! outside the block are BOUNDARY when they share a face of positive area with it, DISCARDED
 //! otherwise. Why a master and not six roots per cube: one tree with one root keeps every
 //! array, the save format and the size orders exactly as in 2-D. Coordinates are in units of
@@ -25,8 +26,9 @@
 //!
 //! **Co-ordination** is found from the tree, never by comparing coordinates. The uniform
 //! refinements of the Freudenthal triangulation by this bisection are conforming at every
-//! level (Maubach 1995; every bisection here is of the element's unique longest edge, so it is
-//! also invariant under the block's translations, which the periodic boundary uses). So each
+//! level (Maubach 1995; every bisection here is of the element's unique longest edge, so it
+//! commutes with the reflections between neighbouring cubes and with the translations the
+//! periodic boundary uses). So each
 //! face of an element has, across it, the element of the same level that shares the whole
 //! face, or the larger leaf that covers it, or nothing (the master's outside). Which face of
 //! which child inherits which face of the parent follows from the bisection rule alone (the

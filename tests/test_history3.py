@@ -98,3 +98,16 @@ def test_two_dimensions_by_default():
     assert h.dimension == 2
     np.testing.assert_array_equal(h.sizes, np.exp2(-np.arange(3) / 2.0))
     np.testing.assert_array_equal(h.new_surface, h.sizes)
+
+
+def test_the_default_k_is_the_same_grains_in_either_dimension():
+    """Eq. (10)'s default K follows the dimension (`default_k`): a tenth of the plane's for
+    tetrahedra, so the same grains; an explicit K is taken as given."""
+    from fractalcrush.history import DEFAULT_K, DEFAULT_K_3D, default_k
+
+    assert default_k(2) == DEFAULT_K == 5e-4 and default_k(3) == DEFAULT_K_3D == 5e-5
+    h = _history([[1, 0], [0, 1]], [6], grid=(1, 1, 1), stress=[2.0, 4.0])
+    np.testing.assert_array_equal(h.void_ratio(), h.void_ratio(k=DEFAULT_K_3D))
+    assert not np.array_equal(h.void_ratio(), h.void_ratio(k=DEFAULT_K))
+    flat = _history([[1, 0]], [50], grid=(5, 5), dimension=2, stress=[2.0])
+    np.testing.assert_array_equal(flat.void_ratio(), flat.void_ratio(k=DEFAULT_K))

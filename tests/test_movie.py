@@ -323,3 +323,11 @@ def test_explore_redraws_each_new_view_at_full_detail():
 def test_explore_refuses_bad_colouring():
     with pytest.raises(ValueError, match="color_by"):
         plot.explore(Sample(), color_by="order")
+
+
+def test_a_block_of_tetrahedra_is_refused_in_one_line():
+    """A movie draws the plane's Figure 12; a 3-D sample is drawn by its sections."""
+    s = Sample(grid=(1, 1, 1), seed=0)
+    s.compress(increments=3)
+    with pytest.raises(ValueError, match="block of tetrahedra is drawn by its sections"):
+        plot.animate(s)

@@ -181,6 +181,7 @@ def test_run_draws_the_sections(tmp_path):
     assert cli.main([*args, "--figures", "12", "--dpi", "50"]) == 0
     run = json.loads((out / "run.json").read_text())
     assert run["parameters"]["grid"] == [2, 2, 2] and run["parameters"]["dimension"] == 3
+    assert run["derived"]["k"] == 5e-5  # eq. (10)'s default for tetrahedra: the plane's grains
     with Image.open(out / "figure12.png") as im:
         width, height = im.size
     assert width > 2.5 * height  # three sections side by side

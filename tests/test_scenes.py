@@ -65,7 +65,7 @@ def test_a_bad_scene_is_one_line_and_status_2(tmp_path, capsys):
 @pytest.mark.parametrize(
     "text,said",
     [
-        ('grid = "3by4"\n', "grid must look like 5x5 (or 5x5x5 in 3-D), got '3by4'"),
+        ('grid = "3by4"\n', "grid must look like 5x5, got '3by4' (or 5x5x5 for a block of cubes)"),
         ("until_triangles = 3000.5\n", "until_triangles must be an integer, got 3000.5"),
         ("dpi = 100000\n", "dpi must be in [20, 2400] dots per inch, got 100000"),
         ("dpi = 1\n", "dpi must be in [20, 2400]"),

@@ -465,7 +465,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     g = run.add_argument_group("derived quantities (eq. (10))")
     g.add_argument(
-        "--k", type=float, default=None, help="K of eq. (10), unit: sigma0 (default: 0.0005)"
+        "--k",
+        type=float,
+        default=None,
+        help="K of eq. (10), unit: sigma0 (default: 0.0005 for triangles, 0.00005 for tetrahedra, "
+        "the same grains)",
     )
     g.add_argument("--e0", type=float, default=None, help="initial void ratio e0 (default: 0.7)")
     g = run.add_argument_group("output")
@@ -641,7 +645,7 @@ def main(argv: list[str] | None = None) -> int:
 # -- run and resume -------------------------------------------------------------------------
 def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None) -> int:
     from . import __version__
-    from .history import DEFAULT_E0, DEFAULT_K
+    from .history import DEFAULT_E0, default_k
     from .sample import PRESETS, Sample
 
     stop = _stopping_from(args)
@@ -666,7 +670,7 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
     if scene is not None:
         model.update(_scene_materials(args.scene, scene, args))
     derived = {
-        "k": DEFAULT_K if args.k is None else args.k,
+        "k": default_k(len(args.grid)) if args.k is None else args.k,
         "e0": DEFAULT_E0 if args.e0 is None else args.e0,
     }
     try:

@@ -19,6 +19,7 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_K",
+    "DEFAULT_K_3D",
     "DEFAULT_E0",
     "PAPER_SOLID_VOLUME",
     "PAPER_SOLID_VOLUME_3D",
@@ -36,6 +37,18 @@ DEFAULT_E0 = 0.7
 #: a = 4, to about 130,000 triangles) ends at a void ratio of about 0.3, near the bottom of the
 #: range of crushed sands; see ``docs/model.md``.
 DEFAULT_K = 5e-4
+#: Default ``K`` of eq. (10) for a block of tetrahedra: the plane's grains (the same Γ, μ and
+#: ``d0``) have a tenth of the plane's ``K`` there, ``K = √2 Γ / (250 (1 − μ) d0)`` against
+#: ``√2 Γ / (25 (1 − μ) d0)`` (docs/model.md, "Eq. (8) in three dimensions").
+DEFAULT_K_3D = DEFAULT_K / 10
+
+
+def default_k(dimension: int) -> float:
+    """The default ``K`` of eq. (10) (stress unit) for a sample of this dimension: `DEFAULT_K`
+    for triangles, `DEFAULT_K_3D` for tetrahedra, the same grains in both."""
+    return DEFAULT_K_3D if dimension == 3 else DEFAULT_K
+
+
 #: The volume of solids ``V_s`` of eq. (8) that eq. (10) counts new surface against, in units
 #: of ``d0²``: that of the paper's sample, 5 × 5 squares of side ``d0``. A sample's own
 #: ``V_s`` is counted in units of it (`History.solid_volume`), so that the same grains give
@@ -427,7 +440,7 @@ class History:
 
     # -- void ratio (eq. (10)) --------------------------------------------------------------
     def void_ratio(
-        self, k: float = DEFAULT_K, e0: float = DEFAULT_E0, *, initial: bool = False
+        self, k: float | None = None, e0: float = DEFAULT_E0, *, initial: bool = False
     ) -> np.ndarray:
         """Void ratio after every increment by the work equation, eqs. (8)–(10):
         ``e ← e − (K / σ) Σ_r B_r (d_r / d0) / V_s`` per increment, from ``e0``. ``K`` has the
@@ -447,7 +460,11 @@ class History:
 
         Eq. (10) knows no end: crushed far enough (or with a large ``K``) it drives ``e`` below
         0, where a void ratio means nothing. The values are still returned, with a
-        `ModelWarning` saying at which increment and stress (`void_ratio_exhausted`)."""
+        `ModelWarning` saying at which increment and stress (`void_ratio_exhausted`).
+
+        ``k=None`` is the dimension's default (`default_k`: 5·10⁻⁴ σ0 for triangles, a tenth
+        of it for tetrahedra, the same grains)."""
+        k = default_k(self.dimension) if k is None else k
         e = self._void_ratio(k, e0)
         end = _first_negative(e)
         if end is not None:
@@ -461,9 +478,11 @@ class History:
             )
         return np.concatenate([[self._void_start(e0)], e]) if initial else e
 
-    def void_ratio_exhausted(self, k: float = DEFAULT_K, e0: float = DEFAULT_E0) -> int | None:
+    def void_ratio_exhausted(self, k: float | None = None, e0: float = DEFAULT_E0) -> int | None:
         """Index of the first increment after which eq. (10) gives ``e < 0`` for this ``K`` and
-        ``e0`` (its stress is ``stress[i]``), or None if it never does. Warns of nothing."""
+        ``e0`` (its stress is ``stress[i]``), or None if it never does. Warns of nothing.
+        ``k=None`` is the dimension's default (`default_k`)."""
+        k = default_k(self.dimension) if k is None else k
         return _first_negative(self._void_ratio(k, e0))
 
     def _void_ratio(self, k: float, e0: float) -> np.ndarray:

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .history import DEFAULT_E0, DEFAULT_K
+from .history import DEFAULT_E0, default_k
 
 if TYPE_CHECKING:
     import matplotlib.animation
@@ -146,7 +146,7 @@ def _source(sample_or_dir: Any) -> tuple[Sample, float, float]:
     from .sample import Sample
 
     if isinstance(sample_or_dir, Sample):
-        return sample_or_dir, DEFAULT_K, DEFAULT_E0
+        return sample_or_dir, default_k(sample_or_dir.dimension), DEFAULT_E0
     if not isinstance(sample_or_dir, (str, os.PathLike)):
         raise TypeError(
             f"expected a Sample or the folder of a run, got {type(sample_or_dir).__name__}"
@@ -161,9 +161,10 @@ def _source(sample_or_dir: Any) -> tuple[Sample, float, float]:
     run_json = out / "run.json"
     if run_json.is_file():
         derived = json.loads(run_json.read_text()).get("derived", {}) or {}
+    sample = Sample.load(checkpoint)
     return (
-        Sample.load(checkpoint),
-        float(derived.get("k", DEFAULT_K)),
+        sample,
+        float(derived.get("k", default_k(sample.dimension))),
         float(derived.get("e0", DEFAULT_E0)),
     )
 
@@ -180,7 +181,7 @@ class Movie:
         self,
         sample: Sample,
         *,
-        k: float = DEFAULT_K,
+        k: float | None = None,
         e0: float = DEFAULT_E0,
         color_by: str = "size",
         extent: tuple[float, float, float, float] | None = None,
@@ -195,12 +196,18 @@ class Movie:
             raise ValueError(f"dpi must be an integer in [20, 600] dots per inch, got {dpi!r}")
         history = sample.history
         plot._require_increments(history)
+        if sample.dimension == 3:
+            raise ValueError(
+                "a movie draws the plane grid's Figure 12; a block of tetrahedra is drawn by its "
+                "sections (plot.figure12_sections), frame by frame with Sample.replay"
+            )
         self.sample, self.history, self.color_by, self.dpi = sample, history, color_by, dpi
         self.ends = sample.increment_elements()  # E_k: the elements after increment k
         i, j = sample.grid
         self.window = plot._check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
         self.sigma0 = plot._sigma0(history)
         self.x = history.stress / self.sigma0
+        k = default_k(history.dimension) if k is None else k
         self.e = history._void_ratio(k, e0)
         self._lut, mappable, (lo, hi) = _colour_table(sample, color_by)
         self.lo, self.hi = lo, hi

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .history import DEFAULT_E0, DEFAULT_K
+from .history import DEFAULT_E0, default_k
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -1025,10 +1025,11 @@ def void_ratio(
     snapshots: bool = True,
 ) -> Axes:
     """Figure 13(e): void ratio by the work equation, eq. (10) (`History.void_ratio`; ``K``
-    and ``e0`` default to `DEFAULT_K`, `DEFAULT_E0`: the paper's arbitrary e0 = 0.7), against
+    and ``e0`` default to `default_k` of its dimension and `DEFAULT_E0`: the paper's arbitrary
+    e0 = 0.7), against
     the stress (log scale). ``snapshots`` marks the states of panels (a)-(d)."""
     _require_increments(history)
-    k = DEFAULT_K if k is None else k
+    k = default_k(history.dimension) if k is None else k
     e0 = DEFAULT_E0 if e0 is None else e0
     ax = _new_axes(ax)
     x = history.stress / _sigma0(history)
@@ -1144,10 +1145,11 @@ def figure13(
     `history` is a `History`, a `Sample` (its history), or a path: a ``history.npz``
     (`History.load`) or the folder of a run (its ``history.npz``), so that a run's figure can
     be drawn again without re-running it. ``k`` and ``e0`` are eq. (10)'s, for panel (e)
-    (defaults: those saved in the ``history.npz`` read, else `DEFAULT_K`, `DEFAULT_E0`)."""
+    (defaults: those saved in the ``history.npz`` read, else `default_k` of its dimension and
+    `DEFAULT_E0`)."""
     history, saved = _history_of(history)
     _require_increments(history)
-    k = saved.get("k", DEFAULT_K) if k is None else k
+    k = saved.get("k", default_k(history.dimension)) if k is None else k
     e0 = saved.get("e0", DEFAULT_E0) if e0 is None else e0
     if fig is None:
         fig = _pyplot().figure(figsize=FIGURE13_SIZE)

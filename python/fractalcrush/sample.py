@@ -21,7 +21,7 @@ import numpy as np
 
 from . import _core, _store
 from ._core import SampleBusyError
-from .history import DEFAULT_E0, DEFAULT_K, History
+from .history import DEFAULT_E0, History, default_k
 
 __all__ = ["PRESETS", "CapacityWarning", "PassResult", "Sample", "SampleBusyError", "StopReason"]
 
@@ -1023,7 +1023,7 @@ class Sample:
         increments: int | None = None,
         *,
         until_void_ratio: float | None = None,
-        k: float = DEFAULT_K,
+        k: float | None = None,
         e0: float = DEFAULT_E0,
         max_triangles: int | None = None,
         progress: bool = False,
@@ -1049,8 +1049,8 @@ class Sample:
             falls to this value or below (with `k` and `e0`; e.g. 0 to stop where the work
             equation leaves its range). A finite number.
         k, e0 : float
-            ``K`` (stress unit, finite and > 0) and ``e0`` (finite) of eq. (10), for
-            `until_void_ratio` only.
+            ``K`` (stress unit, finite and > 0; None: the dimension's default, `default_k`)
+            and ``e0`` (finite) of eq. (10), for `until_void_ratio` only.
         max_triangles : int, optional
             Memory cap: a pass whose fractures would bring the sample above it is not applied;
             the sample stays intact and ``history.stopped_by == "max_triangles"``. Defaults to
@@ -1098,6 +1098,7 @@ class Sample:
         )
         cap = _optional(_integer, "max_triangles", max_triangles)
         void_rule = _optional(_real, "until_void_ratio", until_void_ratio)
+        k = default_k(self.dimension) if k is None else k
         k, e0 = _real("k", k), _real("e0", e0)
         # (the engine checks the other rules' ranges, before it does anything)
         if void_rule is not None and not math.isfinite(void_rule):
