@@ -161,11 +161,7 @@ impl Engine {
     ) -> R<(Bound<'py, PyArray2<T>>, u64)> {
         let c = self.lock(py)?;
         let tree = c.tree();
-        plane_only(tree)?;
-        let window = extent.map_or_else(
-            || Window::sample(tree),
-            |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
-        );
+        let window = plane_window(tree, extent)?;
         let r = py.allow_threads(|| draw(tree, window)).map_err(to_py)?;
         let arr = Array2::from_shape_vec((r.height, r.width), r.values)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
@@ -173,15 +169,19 @@ impl Engine {
     }
 }
 
-/// The engine's pictures draw the plane grid; a block of tetrahedra is drawn by its planar
-/// sections (`fractalcrush.sections`), so they refuse it rather than draw nonsense.
-fn plane_only(tree: &crate::tree::Tree) -> R<()> {
+/// The window of a picture: `extent`, or the whole grid. The engine's pictures draw the plane
+/// grid; a block of tetrahedra is drawn by its planar sections (`fractalcrush.sections`), so
+/// they refuse it rather than draw nonsense.
+fn plane_window(tree: &crate::tree::Tree, extent: Option<(f64, f64, f64, f64)>) -> R<Window> {
     if tree.dimension() == 3 {
         let why = "the engine's pictures draw the plane grid; a block of tetrahedra is drawn by \
                    its planar sections (fractalcrush.sections)";
         return Err(to_py(Error::WrongState { why: why.into() }));
     }
-    Ok(())
+    Ok(extent.map_or_else(
+        || Window::sample(tree),
+        |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
+    ))
 }
 
 /// An element index from Python (negative ones do not exist).
@@ -628,11 +628,7 @@ impl Engine {
     ) -> R<u64> {
         let c = self.lock(py)?;
         let tree = c.tree();
-        plane_only(tree)?;
-        let window = extent.map_or_else(
-            || Window::sample(tree),
-            |(x0, x1, y0, y1)| Window { x0, x1, y0, y1 },
-        );
+        let window = plane_window(tree, extent)?;
         let (height, width) = keys.as_array().dim();
         let keys = keys.as_slice_mut()?;
         let out = match elements {

@@ -86,3 +86,11 @@ def test_scene_grids_and_sweep_cells_take_three_sides():
     assert sweep._cell([5, 5, 5], "grid") == "5x5x5"
     s = Sample(grid=[2, 2, 2])  # a scene's list
     assert s.grid == (2, 2, 2)
+
+
+def test_the_plane_pictures_refuse_a_block_in_one_line():
+    """raster and edge_coverage draw the plane grid; a block is drawn by its sections."""
+    s = Sample(grid=(1, 1, 1))
+    for draw in (lambda: s.raster(pixels=(8, 8)), lambda: s.edge_coverage(0.5, pixels=(8, 8))):
+        with pytest.raises(RuntimeError, match="drawn by its planar sections"):
+            draw()
