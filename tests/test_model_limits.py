@@ -152,8 +152,10 @@ def test_void_ratio_with_the_initial_state_first():
 @pytest.mark.parametrize("bad", ["1", True, None])
 def test_void_ratio_parameters_are_real_numbers(bad):
     h = Sample(seed=0).compress(until_triangles=500)
-    with pytest.raises(TypeError, match="real number"):
-        h.void_ratio(k=bad)
+    if bad is not None:  # k=None is the dimension's default K (`history.default_k`)
+        with pytest.raises(TypeError, match="real number"):
+            h.void_ratio(k=bad)
     with pytest.raises(TypeError, match="real number"):
         h.void_ratio(e0=bad)
     assert h.void_ratio(k=np.float32(1e-4), e0=np.int64(1))[0] < 1
+    np.testing.assert_array_equal(h.void_ratio(k=None), h.void_ratio(k=5e-4))
