@@ -373,6 +373,10 @@ impl Engine {
     pub fn affected_triangle(&mut self, t: u32) -> Result<Option<u32>> {
         self.sample.affected_triangle(t)
     }
+    /// Every element whose co-ordination rises when `t` splits (two at most, in 3-D).
+    pub fn affected_elements(&mut self, t: u32) -> Result<Vec<u32>> {
+        self.sample.affected_elements(t)
+    }
 
     /// `N(k) = 2(k + z) − 1`: elements needed for `k` triangles, `k` in [1, 2^32].
     pub fn elements_for(&self, k: i64) -> Result<u64> {

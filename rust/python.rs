@@ -497,6 +497,11 @@ impl Engine {
         let t = idx(&c, t)?;
         c.affected_triangle(t).map_err(to_py)
     }
+    fn affected_elements(&self, py: Python<'_>, t: i64) -> R<Vec<u32>> {
+        let mut c = self.lock(py)?;
+        let t = idx(&c, t)?;
+        c.affected_elements(t).map_err(to_py)
+    }
     /// Co-ordination numbers of in-sample triangles by the search (not the stored values).
     fn search_coordination<'py>(
         &self,

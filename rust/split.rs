@@ -341,17 +341,38 @@ impl Sample {
 
     /// The in-sample triangle whose co-ordination rises when `t` splits, by the paper's own
     /// affected-triangle routine (the split uses the shared-walk version); on a torus, the
-    /// one across the wrap when `t`'s hypotenuse lies on a side.
+    /// one across the wrap when `t`'s hypotenuse lies on a side. In three dimensions a split
+    /// can raise two tetrahedra, which one element cannot say: use [`Self::affected_elements`].
     pub fn affected_triangle(&mut self, t: u32) -> Result<Option<u32>> {
         self.tree.check_in_sample(t)?;
-        if let Some(solid) = &mut self.solid {
-            return Ok(solid.affected(&self.tree, t)[0]);
+        if self.solid.is_some() {
+            return Err(crate::error::Error::WrongState {
+                why: "affected_triangle is the plane's one affected triangle; a tetrahedron's \
+                      split can raise two: use affected_elements"
+                    .into(),
+            });
         }
         let inside = search::affected_triangle(&self.tree, t, &mut self.scratch.digits);
         match (&self.wrap, inside) {
             (Some(wrap), None) => wrap.affected(&self.tree, t, &mut self.wrap_scratch),
             _ => Ok(inside),
         }
+    }
+
+    /// Every in-sample element whose co-ordination rises by one when `t` splits, before it
+    /// does: the plane's affected triangle (none or one), or in three dimensions the
+    /// tetrahedra across the two faces the split halves that are at least as large as `t`
+    /// (none, one or two; the same one twice when both faces meet it across a periodic side).
+    pub fn affected_elements(&mut self, t: u32) -> Result<Vec<u32>> {
+        if let Some(solid) = &mut self.solid {
+            self.tree.check_in_sample(t)?;
+            return Ok(solid
+                .affected(&self.tree, t)
+                .into_iter()
+                .flatten()
+                .collect());
+        }
+        Ok(self.affected_triangle(t)?.into_iter().collect())
     }
 
     /// Bytes held by the arrays and the scratch space (capacity), for memory reports.

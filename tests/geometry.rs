@@ -233,6 +233,8 @@ fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize
         // The paper's affected-triangle routine (its own ancestor walk) and the one the split
         // runs (the shared ancestor chain) agree; geometry checks the result below.
         let paper_affected = sample.affected_triangle(t).unwrap();
+        let listed = sample.affected_elements(t).unwrap();
+        assert_eq!(listed, paper_affected.into_iter().collect::<Vec<_>>());
         let split = sample.split(t).unwrap();
         let ((a, b), affected) = (split.children, split.affected);
         assert_eq!(affected, paper_affected);

@@ -39,6 +39,29 @@ def test_splits_keep_co_ordination_and_halve_volume():
     assert all(n in set(leaves.tolist()) for n in s.neighbours(a))
 
 
+@pytest.mark.parametrize("grid", [(3, 2), (2, 2, 1)])
+@pytest.mark.parametrize("boundary", ["walls", "periodic"])
+def test_affected_are_those_whose_co_ordination_rises(grid, boundary):
+    s = Sample(grid=grid, boundary=boundary)
+    rng = np.random.default_rng(4)
+    raised = 0
+    for _ in range(150):
+        leaves = s.leaves()
+        t = int(leaves[rng.integers(len(leaves))])
+        predicted = s.affected(t)
+        before = s.coordination.copy()
+        a, b = s.split(t)
+        after = s.coordination[: len(before)]
+        rose = np.flatnonzero(after != before)
+        rose = rose[rose != t]
+        assert sorted(set(predicted)) == rose.tolist()
+        for e in set(predicted):
+            assert after[e] == before[e] + predicted.count(e)
+        assert len(predicted) <= (1 if len(grid) == 2 else 2)
+        raised += len(predicted)
+    assert raised > 100  # most splits raise someone: the check above is not vacuous
+
+
 @pytest.mark.parametrize(
     "kw",
     [

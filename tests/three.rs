@@ -374,6 +374,11 @@ fn affected_tetrahedra_are_those_whose_count_rises() {
             let leaves = s.tree().leaves().unwrap();
             let t = leaves[rng.random_range(0..leaves.len())];
             let before = s.tree().coordination().unwrap();
+            let mut predicted = s.affected_elements(t).unwrap();
+            assert!(
+                s.affected_triangle(t).is_err(),
+                "one element cannot say two"
+            );
             let split = s.split(t).unwrap();
             let after = s.tree().coordination().unwrap();
             let mut risen: Vec<u32> = (0..before.len() as u32)
@@ -386,6 +391,16 @@ fn affected_tetrahedra_are_those_whose_count_rises() {
                 assert_eq!(after[e as usize], before[e as usize] + rise);
             }
             assert_eq!(risen, raised);
+            let mut expanded: Vec<u32> = split
+                .raised()
+                .flat_map(|(e, rise)| std::iter::repeat_n(e, rise as usize))
+                .collect();
+            expanded.sort();
+            predicted.sort();
+            assert_eq!(
+                predicted, expanded,
+                "affected_elements before the split of {t}"
+            );
         }
     }
 }

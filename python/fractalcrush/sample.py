@@ -800,6 +800,15 @@ class Sample:
         ``coordination[i]`` is their number."""
         return self._engine.neighbours(_index("i", i))[0]
 
+    def affected(self, i: int) -> list[int]:
+        """The in-sample elements whose co-ordination number rises by one when in-sample leaf
+        ``i`` splits, found before it does: in the plane the paper's affected triangle (none
+        or one: the triangle across ``i``'s hypotenuse at least as large as ``i``); in three
+        dimensions the tetrahedra across the two faces the split halves that are at least as
+        large as ``i`` (none, one or two, the same one twice where both faces meet it across a
+        periodic side)."""
+        return self._engine.affected_elements(_index("i", i))
+
     def search_coordination(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
         """Co-ordination numbers of in-sample triangles `indices` (a one-dimensional sequence
         of integers), recomputed by the paper's search (Stages 1-3) rather than read from the
