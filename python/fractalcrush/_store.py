@@ -66,7 +66,7 @@ def _chunks(engine: _core.Engine, name: str, length: int) -> Iterator[np.ndarray
 
 
 def _header(scalars: dict, lengths: list[tuple[str, int]]) -> bytes:
-    from . import __version__
+    from ._core import __version__
 
     specs, offset = [], 0
     for name, n in lengths:

@@ -644,7 +644,7 @@ def main(argv: list[str] | None = None) -> int:
 
 # -- run and resume -------------------------------------------------------------------------
 def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None) -> int:
-    from . import __version__
+    from ._core import __version__
     from .history import DEFAULT_E0, default_k
     from .sample import PRESETS, Sample
 

@@ -247,7 +247,7 @@ def _definition(parameters, seeds, fixed: dict, curves: bool) -> dict:
         raise ValueError(
             f"a sweep needs a stopping rule for compress: one of {', '.join(_STOPPING)}"
         )
-    from . import __version__
+    from ._core import __version__
 
     return {
         "format": _FORMAT,
