@@ -19,7 +19,9 @@
 //! - [`wrap`]: wrap-around boundaries (the discussion's first scene): the contacts across
 //!   the sides of a periodic sample, by walking the arrays from the initial grid's sides.
 //! - [`geometry`]: "Orientation and position": vertices from `P` and `Z` in exact integers.
-//! - [`split`]: the fracture of one triangle, which keeps the stored co-ordination numbers
+//! - [`kuhn`]: the model in three dimensions: Kuhn tetrahedra bisected from one master
+//!   tetrahedron in the same arrays, their initial block, vertices and face neighbours.
+//! - [`split`]: the fracture of one triangle (or, through [`kuhn`], one tetrahedron), which keeps the stored co-ordination numbers
 //!   current through each element's hypotenuse hint and the contacts along the children's
 //!   edges (the search's answers, which the tests check), and the load's walk on every core.
 //! - [`outcome`]: what a pass or an increment did (`B_r` of eq. (9)).

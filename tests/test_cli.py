@@ -220,6 +220,7 @@ def test_a_run_drawn_as_a_picture_releases_its_sample_before_drawing(tmp_path, m
     import weakref
 
     from fractalcrush import cli, plot
+    from fractalcrush.cli import run as run_command
     from fractalcrush.sample import Sample as SampleClass
 
     monkeypatch.setattr(plot, "VECTOR_LIMIT", 1000)
@@ -229,14 +230,14 @@ def test_a_run_drawn_as_a_picture_releases_its_sample_before_drawing(tmp_path, m
         SampleClass, "_attach", lambda self, e: (made.append(weakref.ref(self)), attach(self, e))
     )
     seen = []
-    write = cli._write_figures
+    write = run_command._write_figures
 
     def checked(drawn, *args, **kw):
         gc.collect()
         seen.append((type(drawn).__name__, [r() is None for r in made]))
         return write(drawn, *args, **kw)
 
-    monkeypatch.setattr(cli, "_write_figures", checked)
+    monkeypatch.setattr(run_command, "_write_figures", checked)
     out = tmp_path / "out"
     assert cli.main(["run", "--out", str(out), "--until-triangles", "3000", "--quiet"]) == 0
     assert seen == [("Picture", [True] * len(made))] and made
@@ -452,7 +453,8 @@ def test_a_figure_that_fails_to_draw_is_one_line_and_the_run_not_complete(tmp_pa
 
 _FORK_GUARD = """
 import _thread, sys, threading, time
-from fractalcrush import Sample, cli
+from fractalcrush import Sample
+from fractalcrush.cli import figures as cli
 
 s = Sample(seed=0)
 s.compress(until_triangles=150_000)  # 3*10^5 elements: a load walks them on a pool of threads

@@ -13,6 +13,7 @@ import pytest
 from test_cli import CMD, run
 
 from fractalcrush import cli, plot
+from fractalcrush.cli import run as run_command
 
 SMALL = ["--until-triangles", "4000", "--seed", "2", "--quiet"]
 ARRAYS = ("stress", "n_triangles", "passes", "splits", "hit_max_passes")
@@ -198,13 +199,13 @@ def straight(tmp_path_factory):
 @pytest.mark.parametrize(
     "where",
     [
-        ("cli", "_check_stopping", 1),  # before anything is written
-        ("cli", "_save", 1),  # the initial checkpoint (held)
-        ("cli", "_save", 3),  # a checkpoint during the compression (held by compress)
-        ("cli", "_write_history", 1),  # the outputs (held)
+        ("run", "_check_stopping", 1),  # before anything is written
+        ("run", "_save", 1),  # the initial checkpoint (held)
+        ("run", "_save", 3),  # a checkpoint during the compression (held by compress)
+        ("run", "_write_history", 1),  # the outputs (held)
         ("plot", "figure12", 1),  # drawing (not held: it can take minutes)
         ("plot", "figure13", 1),
-        ("cli", "_write_json", 3),  # the last record
+        ("run", "_write_json", 3),  # the last record
     ],
 )
 def test_ctrl_c_at_any_moment_leaves_a_resumable_folder(
@@ -215,7 +216,7 @@ def test_ctrl_c_at_any_moment_leaves_a_resumable_folder(
     the same result as one never interrupted."""
     module, name, nth = where
     out = tmp_path / "out"
-    interrupt_during(monkeypatch, {"cli": cli, "plot": plot}[module], name, nth)
+    interrupt_during(monkeypatch, {"run": run_command, "plot": plot}[module], name, nth)
     rc = cli.main(["run", "--out", str(out), *SMALL, "--checkpoint-every", "20"])
     assert rc == 130
     line = one_line(capsys.readouterr().err, "fractalcrush: interrupted")

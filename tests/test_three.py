@@ -99,7 +99,7 @@ def test_bad_grids_name_grid_and_the_range():
 def test_scene_grids_and_sweep_cells_take_three_sides():
     import importlib
 
-    from fractalcrush import cli
+    from fractalcrush.cli import options as cli
 
     sweep = importlib.import_module("fractalcrush.sweep")
 

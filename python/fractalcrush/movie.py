@@ -719,7 +719,7 @@ def _positive(text: str) -> int:
 
 def add_parser(sub) -> None:
     """The ``animate`` command on the command line's sub-parsers."""
-    from .cli import _Help
+    from .cli.options import _Help
 
     p = sub.add_parser(
         "animate",
@@ -768,7 +768,7 @@ def _main(args) -> int:
     import time
 
     from ._files import FolderLock
-    from .cli import CHECKPOINT, CliError, _read_run
+    from .cli._common import CHECKPOINT, CliError, _read_run
 
     out: Path = args.dir
     if not out.is_dir():
