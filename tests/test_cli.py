@@ -480,6 +480,43 @@ print("ok")
 """
 
 
+_PRELOAD = """
+import sys, threading
+from fractalcrush import cli
+
+forked, started = [], []
+fork, preload = cli._fork, cli._preload_matplotlib
+cli._fork = lambda *a: forked.append(fork(*a)) or forked[-1]
+cli._preload_matplotlib = lambda: started.append(preload()) or started[-1]
+rc = cli.main(["run", "--out", sys.argv[1], "--until-triangles", "800", "--quiet",
+               "--figures", sys.argv[2]])
+assert rc == 0 and threading.active_count() == 1
+print(len(started), len(forked), all(c is not None for c in forked), sys.getswitchinterval())
+"""
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads by /proc")
+def test_matplotlib_is_imported_beside_the_compression_and_the_child_still_forked(tmp_path):
+    """With figures asked, matplotlib is imported on a thread while the engine compresses;
+    the thread is gone before the figure child is forked (the guard would refuse it), and the
+    interpreter's switch interval is given back. With figures off, no thread is started."""
+    out = {}
+    for figures in ("none", "12", "12,13"):
+        r = subprocess.run(
+            [sys.executable, "-c", _PRELOAD, str(tmp_path / figures), figures],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert r.returncode == 0, r.stderr
+        out[figures] = r.stdout.split()
+    default = str(sys.getswitchinterval())
+    assert out["none"] == ["0", "0", "True", default]
+    assert out["12"] == ["1", "0", "True", default]  # one figure: no child
+    assert out["12,13"][0] == "1" and out["12,13"][2:] == ["True", default]
+    assert int(out["12,13"][1]) >= 1
+
+
 @pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads by /proc")
 def test_figure_child_is_forked_only_without_threads_the_process_did_not_start_with(tmp_path):
     """The command line forks the child that draws Figure 13 only where no thread it does

@@ -920,6 +920,10 @@ def _drive(
     sample = held.pop()
     stop = run["stopping"]
     timings = {"compression_s": 0.0}
+    # matplotlib is imported on a thread while the engine compresses (it releases the GIL),
+    # on the core the compression leaves idle; only when a figure is asked. (A daemon: a
+    # failure or Ctrl-C before the figures ends the process without waiting for it.)
+    preload = _preload_matplotlib() if figures["names"] else None
     derived = run["derived"]
     stopped_by = _reached(sample, stop, derived, extended)
     interrupted = False
@@ -961,6 +965,7 @@ def _drive(
         # already written and the record say the run is not complete until it is done.
         drawn = _figure12_source(sample, figures)
         del sample  # a picture, or a small sample still referred to by `drawn`
+        _end_preload(preload)
         _write_figures(drawn, history, out, figures, **derived)
     timings["figures_s"] = time.perf_counter() - start
     run["timings"] = timings
@@ -1448,6 +1453,57 @@ def _figure12_source(sample, figures: dict):
     return plot.Picture.of(sample, pixels=max(200, round(5.6 * dpi)))
 
 
+def _import_matplotlib() -> None:
+    """Import what drawing a figure needs (matplotlib with its Agg canvas, the figure and the
+    ticker), so that a forked figure child inherits it rather than importing it again."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure
+    import matplotlib.ticker  # noqa: F401
+
+
+def _preload_matplotlib() -> threading.Thread:
+    """A thread importing matplotlib (`_import_matplotlib`) meanwhile. A failed import is
+    left to the drawing, which imports again and reports the failure where it is met."""
+
+    def target() -> None:
+        with contextlib.suppress(BaseException):
+            _import_matplotlib()
+
+    thread = threading.Thread(target=target, name="fractalcrush-import-matplotlib", daemon=True)
+    # The compression takes the GIL back after every increment (to record it): at the
+    # default switch interval (5 ms) each increment would wait that long for the import.
+    thread.switch_interval = sys.getswitchinterval()  # type: ignore[attr-defined]
+    sys.setswitchinterval(_PRELOAD_SWITCH_INTERVAL_S)
+    thread.start()
+    return thread
+
+
+#: The interpreter's switch interval (s) while matplotlib is imported beside the compression.
+_PRELOAD_SWITCH_INTERVAL_S = 0.0002
+
+#: Longest wait, in seconds, for a joined thread to leave the operating system's list of the
+#: process's threads (Python's join returns just before the thread's last C-level steps):
+#: until then the figure child is not forked (see `_fork`).
+_THREAD_EXIT_WAIT_S = 0.5
+
+
+def _end_preload(thread: threading.Thread | None) -> None:
+    """Wait for the import thread to end, and to be gone from the process's threads."""
+    if thread is None:
+        return
+    thread.join()
+    sys.setswitchinterval(thread.switch_interval)  # type: ignore[attr-defined]
+    deadline = time.monotonic() + _THREAD_EXIT_WAIT_S
+    while _THREADS_AT_IMPORT is not None and time.monotonic() < deadline:
+        threads = _os_threads()
+        if threads is None or threads <= _THREADS_AT_IMPORT:
+            return
+        time.sleep(0.001)
+
+
 def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float) -> None:
     """Figures 12 (of `drawn`: a small sample or a `plot.Picture`) and 13 (of the history).
     matplotlib is imported here, and only when a figure is drawn. With both figures asked,
@@ -1456,9 +1512,7 @@ def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float
     back the file's bytes, and this process writes every file, in order."""
     if not len(history):
         return
-    import matplotlib
-
-    matplotlib.use("Agg")
+    _import_matplotlib()  # (before the fork: the child inherits it)
     from . import plot
 
     ext = figures["format"]
