@@ -450,6 +450,35 @@ def test_a_figure_that_fails_to_draw_is_one_line_and_the_run_not_complete(tmp_pa
     assert not list((tmp_path / "out").glob(".figure13*"))  # no temporary file left
 
 
+def test_figure13_is_drawn_whole_where_its_halves_cannot_be_stacked(tmp_path, monkeypatch):
+    """Figure 13 in PNG is drawn as two halves by two forked copies; where one half reaches
+    across the row between them the figure is drawn whole instead: the same file as
+    `plot._write_figure` draws, either way."""
+    import io
+
+    from fractalcrush import cli, plot
+    from fractalcrush.history import History
+
+    threads = cli._os_threads()
+    can_fork = threads is not None and threads <= cli._THREADS_AT_IMPORT
+    files, forked = {}, []
+    fork = cli._fork
+    monkeypatch.setattr(cli, "_fork", lambda *a: forked.append(fork(*a)) or forked[-1])
+    for split in (plot._FIGURE13_SPLIT, 0.0):
+        monkeypatch.setattr(plot, "_FIGURE13_SPLIT", split)
+        out = tmp_path / f"out-{split}"
+        args = ["run", "--out", str(out), "--until-triangles", "800", "--quiet"]
+        assert cli.main([*args, "--figures", "13", "--dpi", "40"]) == 0
+        files[split] = (out / "figure13.png").read_bytes()
+        h = History.load(out / "history.npz")
+        whole = io.BytesIO()
+        plot._write_figure("13", h, whole, fmt="png", dpi=40, k=5e-4, e0=0.7)
+        assert files[split] == whole.getvalue()
+    assert len(set(files.values())) == 1
+    if can_fork:  # (no thread about that the guard does not know: the halves were forked)
+        assert len(forked) == 2 and all(c is not None for c in forked)
+
+
 _FORK_GUARD = """
 import _thread, sys, threading, time
 from fractalcrush import Sample, cli

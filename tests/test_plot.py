@@ -568,6 +568,48 @@ def test_figure13(scene, tmp_path):
     assert (tmp_path / "fig13.png").stat().st_size > 0
 
 
+def _halves(h, dpi):
+    import io
+
+    rows = []
+    for half in (0, 1):
+        buf = io.BytesIO()
+        plot._write_figure("13", h, buf, fmt="png", dpi=dpi, k=5e-4, e0=0.7, half=half)
+        rows.append(np.load(io.BytesIO(buf.getvalue())) if buf.getvalue() else None)
+    return rows
+
+
+@pytest.mark.parametrize("dpi", [40, 120])
+def test_figure13_in_halves_is_the_whole_figure_to_the_byte(scene, dpi):
+    """The command line draws Figure 13 in two halves (two processes): stacked and saved,
+    they are the PNG of the whole figure, byte for byte, and each half meets the row between
+    them nowhere (its rows beyond it are blank)."""
+    import io
+
+    _, h = scene
+    whole = io.BytesIO()
+    plot._write_figure("13", h, whole, fmt="png", dpi=dpi, k=5e-4, e0=0.7)
+    top, bottom = _halves(h, dpi)
+    assert top is not None and bottom is not None
+    assert top.shape[1:] == bottom.shape[1:] and top.shape[2] == 4
+    stacked = io.BytesIO()
+    plot._save_png(np.concatenate([top, bottom]), stacked, dpi)
+    assert stacked.getvalue() == whole.getvalue()
+    # the halves are not blank: each holds its panels' ink
+    for rows in (top, bottom):
+        assert (rows != rows[0, 0]).any(axis=2).mean() > 0.02
+
+
+def test_a_half_of_figure13_drawn_across_the_row_between_them_gives_nothing(scene, monkeypatch):
+    """Where something of a half is drawn beyond the row between the halves (here: the row
+    moved onto the bottom of row 2's panels, across their tick labels), that half gives
+    nothing, and the command line draws the figure whole."""
+    _, h = scene
+    monkeypatch.setattr(plot, "_FIGURE13_SPLIT", 0.0)
+    top, bottom = _halves(h, 40)
+    assert top is None and bottom is not None
+
+
 def test_figure13_passes_k_and_e0_to_the_void_ratio(scene):
     _, h = scene
     fig = plot.figure13(h, k=2e-3, e0=0.9)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import json
 import math
 import os
@@ -1506,10 +1507,13 @@ def _end_preload(thread: threading.Thread | None) -> None:
 
 def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float) -> None:
     """Figures 12 (of `drawn`: a small sample or a `plot.Picture`) and 13 (of the history).
-    matplotlib is imported here, and only when a figure is drawn. With both figures asked,
-    the last is drawn by a forked copy of this process while this one draws the first (the
-    two take about as long, and a machine has two cores more often than one); the copy hands
-    back the file's bytes, and this process writes every file, in order."""
+    matplotlib is imported here (or by `_preload_matplotlib` meanwhile), and only when a
+    figure is drawn. The drawing is shared with forked copies of this process, one per part
+    after the first: Figure 12, and Figure 13 in PNG as its two halves (`plot.FIGURE13_HALVES`,
+    each about as long to draw as Figure 12), so that a machine's two cores share the three;
+    in PDF or SVG Figure 13 is one part. The copies hand back their bytes (a half: its rows
+    of the canvas), and this process writes every file, in order. Where no copy can be forked
+    every figure is drawn here, whole."""
     if not len(history):
         return
     _import_matplotlib()  # (before the fork: the child inherits it)
@@ -1517,29 +1521,61 @@ def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float
 
     ext = figures["format"]
 
-    def draw(name: str, fh) -> None:
+    def draw(part: str, fh) -> None:
+        name, _, half = part.partition(":")
         dpi = figures["dpi"] or DEFAULT_DPI[name]
         source = drawn if name == "12" else history
         if name == "12" and getattr(source, "dimension", 2) == 3:
             from . import sections
 
             return sections.write_figure12(source, fh, fmt=ext, dpi=dpi)
-        plot._write_figure(name, source, fh, fmt=ext, dpi=dpi, k=k, e0=e0)
+        kw = {"half": int(half)} if half else {}
+        plot._write_figure(name, source, fh, fmt=ext, dpi=dpi, k=k, e0=e0, **kw)
 
     names = list(figures["names"])
-    child = _fork(draw, names[-1]) if len(names) > 1 else None
+    halves = ext == "png" and "13" in names
+    parts = [n for n in names if n != "13" or not halves] + (["13:0", "13:1"] if halves else [])
+    children: dict[str, tuple] = {}
     try:
-        for name in names[:-1] if child is not None else names:
-            with _atomic(out / f"figure{name}.{ext}") as fh:
-                draw(name, fh)
-        if child is not None:
-            data = _join(child)
-            child = None
-            with _atomic(out / f"figure{names[-1]}.{ext}") as fh:
-                fh.write(data)
+        for part in parts[1:]:
+            child = _fork(draw, part)
+            if child is None:
+                break
+            children[part] = child
+        split = halves and bool(children)
+        if not split:
+            parts = names  # all here: Figure 13 whole, not drawn twice over in halves
+        rows = {}
+        for part in parts:
+            if part in children:
+                continue
+            if ":" in part:
+                buf = io.BytesIO()
+                draw(part, buf)
+                rows[part] = buf.getvalue()
+            else:
+                with _atomic(out / f"figure{part}.{ext}") as fh:
+                    draw(part, fh)
+        for part in list(children):
+            data = _join(children[part])
+            del children[part]
+            if ":" in part:
+                rows[part] = data
+            else:
+                with _atomic(out / f"figure{part}.{ext}") as fh:
+                    fh.write(data)
     finally:
-        if child is not None:
+        for child in children.values():
             _stop(child)
+    if split:
+        with _atomic(out / f"figure13.{ext}") as fh:
+            if rows["13:0"] and rows["13:1"]:
+                top, bottom = (np.load(io.BytesIO(rows[h])) for h in ("13:0", "13:1"))
+                plot._save_png(
+                    np.concatenate([top, bottom]), fh, figures["dpi"] or DEFAULT_DPI["13"]
+                )
+            else:  # something of one half crossed into the other: drawn whole, here
+                draw("13", fh)
 
 
 def _os_threads() -> frozenset[str] | None:
@@ -1579,8 +1615,6 @@ def _fork(draw, name: str):
         os.close(read)
         status = 0
         try:
-            import io
-
             buf = io.BytesIO()
             draw(name, buf)
             message = b"+" + buf.getvalue()
@@ -1606,7 +1640,7 @@ def _join(child) -> bytes:
         raise KeyboardInterrupt
     if os.waitstatus_to_exitcode(status) != 0 or not message.startswith(b"+"):
         said = message[1:].decode(errors="replace")
-        raise CliError(said or f"drawing Figure {name} failed (status {status})")
+        raise CliError(said or f"drawing Figure {name.partition(':')[0]} failed (status {status})")
     return message[1:]
 
 

@@ -851,14 +851,26 @@ def _figure12_size(kw: dict, raster: bool) -> tuple[float, float]:
 
 
 def _write_figure(
-    name: str, source: Any, fh: Any, *, fmt: str, dpi: int, k: float, e0: float
+    name: str,
+    source: Any,
+    fh: Any,
+    *,
+    fmt: str,
+    dpi: int,
+    k: float,
+    e0: float,
+    half: int | None = None,
 ) -> None:
     """Figure 12 (of `source`: a sample or a `Picture`) or 13 (of `source`, a history) into
     the binary file `fh`, as the command line writes them: in figures outside pyplot (no
     pyplot import, no figure manager to close), Figure 12's edges as one path (`one_path`),
     PNG at zlib level 1 (level 6, PIL's default, took a fifth of Figure 13's save for files
-    5 % smaller)."""
+    5 % smaller). With `half` (0 or 1), half of Figure 13 as `_write_figure13_half` draws
+    it, in rows of its canvas."""
     from matplotlib.figure import Figure as _Figure
+
+    if half is not None:
+        return _write_figure13_half(source, half, fh, dpi=dpi, k=k, e0=e0)
 
     if name == "12":
         raster = isinstance(source, Picture)
@@ -867,8 +879,12 @@ def _write_figure(
     else:
         fig = _Figure(figsize=FIGURE13_SIZE)
         figure13(source, fig=fig, k=k, e0=e0)
-    extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
+    extra = {"pil_kwargs": _PNG} if fmt == "png" else {}
     fig.savefig(fh, format=fmt, dpi=dpi, **extra)
+
+
+#: PIL's options for the command line's PNG files.
+_PNG = {"compress_level": 1}
 
 
 def _figure12_title(sample: Sample, raster: bool) -> str:
@@ -1153,48 +1169,129 @@ def figure13(
     e0 = saved.get("e0", DEFAULT_E0) if e0 is None else e0
     if fig is None:
         fig = _pyplot().figure(figsize=FIGURE13_SIZE)
+    return _figure13_cells(history, fig, k, e0, range(8))
+
+
+#: Figure 13 as two halves, each of which a process can draw alone (`_write_figure13_half`):
+#: the cells of its rows 1-2, with the figure's title, and those of its rows 3-4.
+FIGURE13_HALVES = ((0, 1, 2, 3), (4, 5, 6, 7))
+
+_FIGURE13_TITLES = (
+    "(a) percentage by number larger than d",
+    "(b) log₂(percentage by number larger than d)",
+    "(c) log₂(number larger than d)",
+    "(d) percentage by mass smaller than d",
+    "(e) void ratio",
+    "(f) uniformity coefficient",
+    "(g) log₂(d₁₀/d₀)",
+)
+
+
+def _figure13_cells(history: History, fig: Figure, k: float, e0: float, cells) -> Figure:
+    """The `cells` (0-7, row by row) of Figure 13 on `fig`: 0-6 the panels (a)-(g), 7 the
+    snapshot legend and the summary; the title goes with cell 0. Each cell is drawn as in
+    the whole figure, at its place on the 4 × 2 grid."""
+    cells = set(cells)
     # Fixed margins, not constrained layout: the panels' contents are alike from run to run,
     # and the layout engine measured every tick label twice over, more than half the time
     # Figure 13 took to save. (A figure given with its own layout engine keeps it.)
-    axes = fig.subplots(4, 2, gridspec_kw=_FIGURE13_MARGINS).ravel()
-    percent_larger_by_number(history, axes[0], legend=False)
-    log_percent_larger(history, axes[1], legend=False)
-    log_number_larger(history, axes[2], legend=False)
-    percent_smaller_by_mass(history, axes[3], legend=False)
-    void_ratio(history, axes[4], k=k, e0=e0)
-    uniformity_coefficient(history, axes[5])
-    d10(history, axes[6])
-    fit_lines = [ln for ln in axes[1].get_lines() if ln.get_gid() == _FIT_GID]
-    if fit_lines:
-        _legend(axes[1], "lower left", handles=fit_lines)
-    titles = (
-        "(a) percentage by number larger than d",
-        "(b) log₂(percentage by number larger than d)",
-        "(c) log₂(number larger than d)",
-        "(d) percentage by mass smaller than d",
-        "(e) void ratio",
-        "(f) uniformity coefficient",
-        "(g) log₂(d₁₀/d₀)",
+    grid = fig.add_gridspec(4, 2, **_FIGURE13_MARGINS)
+    axes = {i: fig.add_subplot(grid[i // 2, i % 2]) for i in range(8) if i in cells}
+    panels = (
+        lambda ax: percent_larger_by_number(history, ax, legend=False),
+        lambda ax: log_percent_larger(history, ax, legend=False),
+        lambda ax: log_number_larger(history, ax, legend=False),
+        lambda ax: percent_smaller_by_mass(history, ax, legend=False),
+        lambda ax: void_ratio(history, ax, k=k, e0=e0),
+        lambda ax: uniformity_coefficient(history, ax),
+        lambda ax: d10(history, ax),
     )
-    for ax, title in zip(axes, titles, strict=False):
+    for i, (panel, title) in enumerate(zip(panels, _FIGURE13_TITLES, strict=True)):
+        if i not in axes:
+            continue
+        panel(axes[i])
         # y given: matplotlib then leaves the title where it is, rather than measuring
         # every artist above the axes to lift it clear (a fifth of the save; nothing is)
-        ax.set_title(title, loc="left", fontsize="medium", y=1.0)
-    info = axes[7]
-    info.axis("off")
-    handles, labels = axes[0].get_legend_handles_labels()
-    info.legend(
-        handles,
-        labels,
-        loc="upper left",
-        title=f"snapshots (every {history.snapshot_every} increments, and the last)",
-        frameon=False,
-        ncols=2,
-        fontsize="small",
-    )
-    info.text(0.0, 0.0, _summary(history, k, e0), transform=info.transAxes, va="bottom", ha="left")
-    fig.suptitle("Example of output from the numerical simulation (after Figure 13)", y=0.985)
+        axes[i].set_title(title, loc="left", fontsize="medium", y=1.0)
+    if 1 in axes:
+        fit_lines = [ln for ln in axes[1].get_lines() if ln.get_gid() == _FIT_GID]
+        if fit_lines:
+            _legend(axes[1], "lower left", handles=fit_lines)
+    if 7 in axes:
+        info = axes[7]
+        info.axis("off")
+        info.legend(
+            handles=_snapshot_handles(history),
+            loc="upper left",
+            title=f"snapshots (every {history.snapshot_every} increments, and the last)",
+            frameon=False,
+            ncols=2,
+            fontsize="small",
+        )
+        info.text(
+            0.0, 0.0, _summary(history, k, e0), transform=info.transAxes, va="bottom", ha="left"
+        )
+    if 0 in axes:
+        fig.suptitle("Example of output from the numerical simulation (after Figure 13)", y=0.985)
     return fig
+
+
+def _snapshot_handles(history: History) -> list:
+    """Legend handles of the snapshot curves of panels (a)-(d): each curve's line and marker
+    (as `_percentage_panel` draws them), made without drawing a panel."""
+    from matplotlib.lines import Line2D
+
+    return [
+        Line2D([], [], marker="o", ls="-", color=color, ms=3, lw=1.3, label=label)
+        for _, color, label, _ in _snapshots(history)
+    ]
+
+
+def _figure13_split_row(fig: Figure) -> int:
+    """The pixel row (from the top, at the figure's dpi) between Figure 13's halves, in the
+    gap between row 2's panels and row 3's: below row 2's tick labels and axis labels
+    (about half the gap) and above row 3's titles (a quarter)."""
+    bottoms, tops, _, _ = fig.axes[0].get_subplotspec().get_gridspec().get_grid_positions(fig)
+    y = bottoms[1] - _FIGURE13_SPLIT * (bottoms[1] - tops[2])
+    return int(round(int(fig.bbox.height) * (1.0 - y)))
+
+
+#: Where, from the top of the gap between rows 2 and 3 of Figure 13, its halves meet (a
+#: fraction of the gap). At 120 dpi the gap is 101 pixels; what rows 2 and 3 draw in it
+#: leaves rows 53-76 of it blank, and this is row 65.
+_FIGURE13_SPLIT = 0.64
+
+
+def _write_figure13_half(history: History, half: int, fh: Any, *, dpi: int, k, e0) -> None:
+    """Half `half` (0 or 1: `FIGURE13_HALVES`) of Figure 13 drawn alone at `dpi`: its rows
+    of the canvas (RGBA, ``np.save`` format) into `fh`, or nothing if anything of it was
+    drawn across the row between the halves (the caller then draws the figure whole). Two
+    halves so drawn, stacked, are the whole figure's canvas to the byte: a pixel of one half
+    meets the other's artists nowhere, so its colour is blended from the same draws in the
+    same order (`tests/test_plot.py` checks it)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure as _Figure
+
+    fig = _Figure(figsize=FIGURE13_SIZE, dpi=dpi)
+    _figure13_cells(history, fig, k, e0, FIGURE13_HALVES[half])
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
+    split = _figure13_split_row(fig)
+    mine, other = (rgba[:split], rgba[split:]) if half == 0 else (rgba[split:], rgba[:split])
+    # The background where the other half is: the corner pixel of the other side, which no
+    # cell reaches.
+    background = rgba[-1, -1] if half == 0 else rgba[0, 0]
+    if (other == background).all():
+        np.save(fh, mine, allow_pickle=False)
+
+
+def _save_png(rgba: np.ndarray, fh: Any, dpi: int) -> None:
+    """A canvas (RGBA rows) as a PNG, as `_write_figure`'s ``savefig`` writes it (the same
+    call of `matplotlib.image.imsave`: the same bytes)."""
+    from matplotlib.image import imsave
+
+    imsave(fh, rgba, format="png", origin="upper", dpi=dpi, pil_kwargs=_PNG)
 
 
 # -- parameter studies ----------------------------------------------------------------------
