@@ -3,6 +3,7 @@ its default figures, timed in fresh processes (imports, compression, outputs and
 user meets them), the package as it is now beside the package of an earlier commit.
 
     python benches/main_job.py [--runs 5] [--before REF|none] [-- RUN OPTIONS]
+    python benches/main_job.py --steps [--runs 5]
 
 ``--before REF`` (default: the commit before the main job was made fast) exports that commit's
 ``python/fractalcrush`` with ``git archive`` into a temporary folder and runs it against the
@@ -14,6 +15,13 @@ Prints, for each side, the median over the runs of the wall time and the CPU tim
 system: on a loaded machine the wall time counts waits for a core) of the whole process, and of
 each stage that ``run.json`` records (``timings``: compression, checkpoint, history,
 figures), with the range; then the ratio of the medians.
+
+``--steps`` times instead, in one fresh process and in processor time (which a machine loaded
+by other work inflates less than the wall time), each step of the main job as the command
+line does it, medians (range) of ``--runs``: importing matplotlib, the compression, Figure 12,
+each half of Figure 13, their PNG, and Figure 13 drawn whole (what it replaces). With two
+cores, the wall time of the job is about the start, then the longer of the compression and
+the import, then the figures' three parts shared by the two cores, then the PNG.
 """
 
 from __future__ import annotations
@@ -32,9 +40,10 @@ from pathlib import Path
 
 import fractalcrush
 
-#: The last commit before the main job's drawing was made fast (Figure 13 with constrained
-#: layout and mathtext, Figure 12 as one polygon per triangle, PNG at zlib level 6).
-DEFAULT_BEFORE = "8006625"
+#: The last commit before matplotlib was imported beside the compression and Figure 13 drawn
+#: in two halves by two processes (before it: 8006625, Figure 13 with constrained layout and
+#: mathtext, Figure 12 as one polygon per triangle, PNG at zlib level 6).
+DEFAULT_BEFORE = "2274427"
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -84,14 +93,68 @@ def describe(label: str, runs: list[dict]) -> str:
     return f"{label:>7}: " + ", ".join(cells)
 
 
+_STEPS = """
+import io, json, statistics, sys, time
+
+runs = int(sys.argv[1])
+clock = time.process_time
+from fractalcrush import cli, plot
+
+t = clock()
+cli._import_matplotlib()
+imported = clock() - t
+from fractalcrush import Sample
+import numpy as np
+
+steps = {k: [] for k in ("compression", "figure12", "figure13_half0", "figure13_half1",
+                         "figure13_png", "figure13_whole")}
+for _ in range(runs):
+    s = Sample(seed=0)
+    t = clock()
+    h = s.compress(until_triangles=cli.DEFAULT_UNTIL_TRIANGLES)
+    steps["compression"].append(clock() - t)
+    kw = {"fmt": "png", "k": 5e-4, "e0": 0.7}
+    t = clock()
+    plot._write_figure("12", s, io.BytesIO(), dpi=cli.DEFAULT_DPI["12"], **kw)
+    steps["figure12"].append(clock() - t)
+    rows = []
+    for half in (0, 1):
+        buf = io.BytesIO()
+        t = clock()
+        plot._write_figure("13", h, buf, dpi=cli.DEFAULT_DPI["13"], half=half, **kw)
+        steps[f"figure13_half{half}"].append(clock() - t)
+        rows.append(np.load(io.BytesIO(buf.getvalue())))
+    t = clock()
+    plot._save_png(np.concatenate(rows), io.BytesIO(), cli.DEFAULT_DPI["13"])
+    steps["figure13_png"].append(clock() - t)
+    t = clock()
+    plot._write_figure("13", h, io.BytesIO(), dpi=cli.DEFAULT_DPI["13"], **kw)
+    steps["figure13_whole"].append(clock() - t)
+print(json.dumps({"import_matplotlib": [imported], **steps}))
+"""
+
+
+def steps(runs: int) -> None:
+    """Each step of the main job in processor time, in one fresh process (``--steps``)."""
+    r = subprocess.run(
+        [sys.executable, "-c", _STEPS, str(runs)], check=True, capture_output=True, text=True
+    )
+    print(f"the main job's steps in one process, processor time s, median of {runs} (range):")
+    for k, v in json.loads(r.stdout).items():
+        print(f"  {k:>16}: {statistics.median(v):.3f} ({min(v):.3f}-{max(v):.3f})")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--runs", type=int, default=5, help="fresh processes per side")
     p.add_argument("--before", default=DEFAULT_BEFORE, help="commit to compare with, or none")
+    p.add_argument("--steps", action="store_true", help="time each step in one process")
     p.add_argument("options", nargs="*", help="options of `fractalcrush run` (after --)")
     args = p.parse_args()
     if args.runs < 1:
         p.error("--runs must be at least 1")
+    if args.steps:
+        return steps(args.runs)
     work = Path(tempfile.mkdtemp(prefix="fractalcrush-main-job-"))
     try:
         sides: dict[str, Path | None] = {"now": None}

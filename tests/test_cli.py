@@ -426,6 +426,24 @@ def test_the_main_job_bench_runs_both_sides_and_prints_medians():
     assert "ratio: wall" in lines[-1]
 
 
+def test_the_main_job_bench_times_each_step():
+    bench = os.path.join(os.path.dirname(__file__), "..", "benches", "main_job.py")
+    r = subprocess.run(
+        [sys.executable, bench, "--steps", "--runs", "1"], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    named = [line.split(":")[0].strip() for line in r.stdout.splitlines()[1:]]
+    assert named == [
+        "import_matplotlib",
+        "compression",
+        "figure12",
+        "figure13_half0",
+        "figure13_half1",
+        "figure13_png",
+        "figure13_whole",
+    ]
+
+
 def test_a_figure_that_fails_to_draw_is_one_line_and_the_run_not_complete(tmp_path, capsys):
     """Figure 13 is drawn by a forked child while Figure 12 is drawn here: its failure comes
     back as one line, exit status 2, and run.json says the run is not complete."""
