@@ -19,9 +19,10 @@ figures), with the range; then the ratio of the medians.
 ``--steps`` times instead, in one fresh process and in processor time (which a machine loaded
 by other work inflates less than the wall time), each step of the main job as the command
 line does it, medians (range) of ``--runs``: importing matplotlib, the compression, Figure 12,
-each half of Figure 13, their PNG, and Figure 13 drawn whole (what it replaces). With two
+each half of Figure 13 (drawn and deflated), the joining of their PNG, and Figure 13 drawn
+whole (what it replaces: one process). With two
 cores, the wall time of the job is about the start, then the longer of the compression and
-the import, then the figures' three parts shared by the two cores, then the PNG.
+the import, then the figures' three parts shared by the two cores.
 """
 
 from __future__ import annotations
@@ -104,10 +105,8 @@ t = clock()
 cli._import_matplotlib()
 imported = clock() - t
 from fractalcrush import Sample
-import numpy as np
-
 steps = {k: [] for k in ("compression", "figure12", "figure13_half0", "figure13_half1",
-                         "figure13_png", "figure13_whole")}
+                         "figure13_join", "figure13_whole")}
 for _ in range(runs):
     s = Sample(seed=0)
     t = clock()
@@ -117,16 +116,16 @@ for _ in range(runs):
     t = clock()
     plot._write_figure("12", s, io.BytesIO(), dpi=cli.DEFAULT_DPI["12"], **kw)
     steps["figure12"].append(clock() - t)
-    rows = []
+    pieces = []
     for half in (0, 1):
         buf = io.BytesIO()
         t = clock()
         plot._write_figure("13", h, buf, dpi=cli.DEFAULT_DPI["13"], half=half, **kw)
         steps[f"figure13_half{half}"].append(clock() - t)
-        rows.append(np.load(io.BytesIO(buf.getvalue())))
+        pieces.append(buf.getvalue())
     t = clock()
-    plot._save_png(np.concatenate(rows), io.BytesIO(), cli.DEFAULT_DPI["13"])
-    steps["figure13_png"].append(clock() - t)
+    plot._figure13_png(pieces, cli.DEFAULT_DPI["13"])
+    steps["figure13_join"].append(clock() - t)
     t = clock()
     plot._write_figure("13", h, io.BytesIO(), dpi=cli.DEFAULT_DPI["13"], **kw)
     steps["figure13_whole"].append(clock() - t)

@@ -439,7 +439,7 @@ def test_the_main_job_bench_times_each_step():
         "figure12",
         "figure13_half0",
         "figure13_half1",
-        "figure13_png",
+        "figure13_join",
         "figure13_whole",
     ]
 
@@ -470,8 +470,8 @@ def test_a_figure_that_fails_to_draw_is_one_line_and_the_run_not_complete(tmp_pa
 
 def test_figure13_is_drawn_whole_where_its_halves_cannot_be_stacked(tmp_path, monkeypatch):
     """Figure 13 in PNG is drawn as two halves by two forked copies; where one half reaches
-    across the row between them the figure is drawn whole instead: the same file as
-    `plot._write_figure` draws, either way."""
+    across the row between them the figure is drawn whole instead: the file
+    `plot._write_figure` draws, and the same pixels, either way."""
     import io
 
     from fractalcrush import cli, plot
@@ -492,7 +492,11 @@ def test_figure13_is_drawn_whole_where_its_halves_cannot_be_stacked(tmp_path, mo
         whole = io.BytesIO()
         plot._write_figure("13", h, whole, fmt="png", dpi=40, k=5e-4, e0=0.7)
         assert files[split] == whole.getvalue()
-    assert len(set(files.values())) == 1
+    # (the same pixels; the PNG's stream is cut where the row between the halves is)
+    from PIL import Image
+
+    pixels = [np.asarray(Image.open(io.BytesIO(f))) for f in files.values()]
+    np.testing.assert_array_equal(*pixels)
     if can_fork:  # (no thread about that the guard does not know: the halves were forked)
         assert len(forked) == 2 and all(c is not None for c in forked)
 

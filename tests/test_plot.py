@@ -571,33 +571,67 @@ def test_figure13(scene, tmp_path):
 def _halves(h, dpi):
     import io
 
-    rows = []
+    pieces = []
     for half in (0, 1):
         buf = io.BytesIO()
         plot._write_figure("13", h, buf, fmt="png", dpi=dpi, k=5e-4, e0=0.7, half=half)
-        rows.append(np.load(io.BytesIO(buf.getvalue())) if buf.getvalue() else None)
-    return rows
+        pieces.append(buf.getvalue() or None)
+    return pieces
 
 
 @pytest.mark.parametrize("dpi", [40, 120])
 def test_figure13_in_halves_is_the_whole_figure_to_the_byte(scene, dpi):
-    """The command line draws Figure 13 in two halves (two processes): stacked and saved,
-    they are the PNG of the whole figure, byte for byte, and each half meets the row between
-    them nowhere (its rows beyond it are blank)."""
+    """The command line draws Figure 13 in two halves (two processes), each deflating its
+    own rows: joined, they are the PNG of the figure drawn whole, byte for byte, and that PNG
+    holds the pixels `savefig` draws (read back by PIL, another PNG reader)."""
     import io
+
+    from PIL import Image
 
     _, h = scene
     whole = io.BytesIO()
     plot._write_figure("13", h, whole, fmt="png", dpi=dpi, k=5e-4, e0=0.7)
     top, bottom = _halves(h, dpi)
     assert top is not None and bottom is not None
-    assert top.shape[1:] == bottom.shape[1:] and top.shape[2] == 4
-    stacked = io.BytesIO()
-    plot._save_png(np.concatenate([top, bottom]), stacked, dpi)
-    assert stacked.getvalue() == whole.getvalue()
-    # the halves are not blank: each holds its panels' ink
-    for rows in (top, bottom):
+    assert plot._figure13_png([top, bottom], dpi) == whole.getvalue()
+    saved = io.BytesIO()
+    fig = Figure(figsize=plot.FIGURE13_SIZE)
+    plot.figure13(h, fig=fig, k=5e-4, e0=0.7)
+    fig.savefig(saved, format="png", dpi=dpi)
+    with Image.open(whole) as mine, Image.open(saved) as theirs:
+        assert mine.size == theirs.size and mine.mode == theirs.mode == "RGBA"
+        assert mine.info["dpi"] == theirs.info["dpi"]
+        assert mine.info["Software"] == theirs.info["Software"]
+        ours = np.asarray(mine)
+        np.testing.assert_array_equal(ours, np.asarray(theirs))
+    # each half holds its panels' ink
+    split = plot._FIGURE13_SPLIT
+    assert 0 < split < 1
+    for rows in (ours[: len(ours) // 2], ours[len(ours) // 2 :]):
         assert (rows != rows[0, 0]).any(axis=2).mean() > 0.02
+
+
+def test_pieces_of_a_png_join_into_one_stream():
+    """`_png_piece` deflates rows apart and `_figure13_png` joins them (zlib's Adler-32 of the
+    whole from the pieces' checksums): a PNG of random pixels in three pieces reads back as
+    those pixels."""
+    import io
+    import zlib
+
+    from PIL import Image
+
+    rng = np.random.default_rng(5)
+    rgba = rng.integers(0, 256, size=(37, 23, 4), dtype=np.uint8)
+    pieces = [
+        plot._png_piece(rgba[:10], last=False),
+        plot._png_piece(rgba[10:11], last=False),
+        plot._png_piece(rgba[11:], last=True),
+    ]
+    with Image.open(io.BytesIO(plot._figure13_png(pieces, 72))) as im:
+        np.testing.assert_array_equal(np.asarray(im), rgba)
+        assert im.info["dpi"] == pytest.approx((72, 72), abs=0.01)
+    a, b = rng.bytes(1000), rng.bytes(70_000)
+    assert plot._adler32_combine(zlib.adler32(a), zlib.adler32(b), len(b)) == zlib.adler32(a + b)
 
 
 def test_a_half_of_figure13_drawn_across_the_row_between_them_gives_nothing(scene, monkeypatch):

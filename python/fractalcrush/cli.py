@@ -1511,8 +1511,8 @@ def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float
     figure is drawn. The drawing is shared with forked copies of this process, one per part
     after the first: Figure 12, and Figure 13 in PNG as its two halves (`plot.FIGURE13_HALVES`,
     each about as long to draw as Figure 12), so that a machine's two cores share the three;
-    in PDF or SVG Figure 13 is one part. The copies hand back their bytes (a half: its rows
-    of the canvas), and this process writes every file, in order. Where no copy can be forked
+    in PDF or SVG Figure 13 is one part. The copies hand back their bytes (a half: its piece
+    of the PNG), and this process writes every file, in order. Where no copy can be forked
     every figure is drawn here, whole."""
     if not len(history):
         return
@@ -1570,10 +1570,8 @@ def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float
     if split:
         with _atomic(out / f"figure13.{ext}") as fh:
             if rows["13:0"] and rows["13:1"]:
-                top, bottom = (np.load(io.BytesIO(rows[h])) for h in ("13:0", "13:1"))
-                plot._save_png(
-                    np.concatenate([top, bottom]), fh, figures["dpi"] or DEFAULT_DPI["13"]
-                )
+                pieces = [rows["13:0"], rows["13:1"]]
+                fh.write(plot._figure13_png(pieces, figures["dpi"] or DEFAULT_DPI["13"]))
             else:  # something of one half crossed into the other: drawn whole, here
                 draw("13", fh)
 
