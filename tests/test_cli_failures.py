@@ -203,7 +203,7 @@ def straight(tmp_path_factory):
         ("cli", "_save", 3),  # a checkpoint during the compression (held by compress)
         ("cli", "_write_history", 1),  # the outputs (held)
         ("plot", "figure12", 1),  # drawing (not held: it can take minutes)
-        ("plot", "figure13", 1),
+        ("plot", "_figure13_cells", 1),  # a half of Figure 13, in a forked copy of the run
         ("cli", "_write_json", 3),  # the last record
     ],
 )

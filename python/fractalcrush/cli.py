@@ -674,6 +674,9 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
         "k": default_k(len(args.grid)) if args.k is None else args.k,
         "e0": DEFAULT_E0 if args.e0 is None else args.e0,
     }
+    figures = _figure_choice(args)
+    # matplotlib's import starts here, beside the sample's making and first save too
+    preload = _preload_matplotlib() if figures["names"] else None
     try:
         sample = Sample(
             grid=args.grid,
@@ -719,7 +722,7 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
             _save(sample, out)
         held = [sample]
         del sample  # (held only by `held`, so that `_drive` can release it)
-        return _drive(held, run, out, session, quiet=args.quiet, figures=_figure_choice(args))
+        return _drive(held, run, out, session, quiet=args.quiet, figures=figures, preload=preload)
 
 
 def _resume(args: argparse.Namespace, session: _Session) -> int:
@@ -765,6 +768,9 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             )
             return 0
         _remove_stale(out)
+        figures = _figure_choice(args)
+        # (matplotlib's import beside the load of the checkpoint too)
+        preload = _preload_matplotlib() if figures["names"] else None
         sample = _load(out, run)
         session.out = out
         if extend:
@@ -787,8 +793,9 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             out,
             session,
             quiet=args.quiet,
-            figures=_figure_choice(args),
+            figures=figures,
             extended=extend,
+            preload=preload,
         )
 
 
@@ -912,6 +919,7 @@ def _drive(
     quiet: bool,
     figures: dict,
     extended: bool = False,
+    preload: threading.Thread | None = None,
 ) -> int:
     """Compress the sample (`held`, a list holding only it) to the run's stopping rule,
     checkpointing as asked; write every output. The time of each stage goes into run.json
@@ -921,10 +929,12 @@ def _drive(
     sample = held.pop()
     stop = run["stopping"]
     timings = {"compression_s": 0.0}
-    # matplotlib is imported on a thread while the engine compresses (it releases the GIL),
-    # on the core the compression leaves idle; only when a figure is asked. (A daemon: a
-    # failure or Ctrl-C before the figures ends the process without waiting for it.)
-    preload = _preload_matplotlib() if figures["names"] else None
+    # matplotlib is imported on a thread (`preload`, if the caller has not started it) while
+    # the engine compresses (it releases the GIL), on the core the compression leaves idle;
+    # only when a figure is asked. (A daemon: a failure or Ctrl-C before the figures ends
+    # the process without waiting for it.)
+    if preload is None and figures["names"]:
+        preload = _preload_matplotlib()
     derived = run["derived"]
     stopped_by = _reached(sample, stop, derived, extended)
     interrupted = False
