@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import json
 import os
+import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -851,14 +853,32 @@ def _figure12_size(kw: dict, raster: bool) -> tuple[float, float]:
 
 
 def _write_figure(
-    name: str, source: Any, fh: Any, *, fmt: str, dpi: int, k: float, e0: float
+    name: str,
+    source: Any,
+    fh: Any,
+    *,
+    fmt: str,
+    dpi: int,
+    k: float,
+    e0: float,
+    half: int | None = None,
 ) -> None:
     """Figure 12 (of `source`: a sample or a `Picture`) or 13 (of `source`, a history) into
     the binary file `fh`, as the command line writes them: in figures outside pyplot (no
     pyplot import, no figure manager to close), Figure 12's edges as one path (`one_path`),
     PNG at zlib level 1 (level 6, PIL's default, took a fifth of Figure 13's save for files
-    5 % smaller)."""
+    5 % smaller). With `half` (0 or 1), half of Figure 13 as `_write_figure13_half` draws
+    it, in rows of its canvas."""
     from matplotlib.figure import Figure as _Figure
+
+    if half is not None:
+        return _write_figure13_half(source, half, fh, dpi=dpi, k=k, e0=e0)
+    if name == "13" and fmt == "png":
+        history, saved = _history_of(source)
+        _require_increments(history)
+        k = saved.get("k", default_k(history.dimension)) if k is None else k
+        e0 = saved.get("e0", DEFAULT_E0) if e0 is None else e0
+        return _write_figure13_png(history, fh, dpi=dpi, k=k, e0=e0)
 
     if name == "12":
         raster = isinstance(source, Picture)
@@ -867,8 +887,12 @@ def _write_figure(
     else:
         fig = _Figure(figsize=FIGURE13_SIZE)
         figure13(source, fig=fig, k=k, e0=e0)
-    extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
+    extra = {"pil_kwargs": _PNG} if fmt == "png" else {}
     fig.savefig(fh, format=fmt, dpi=dpi, **extra)
+
+
+#: PIL's options for the command line's PNG files.
+_PNG = {"compress_level": 1}
 
 
 def _figure12_title(sample: Sample, raster: bool) -> str:
@@ -1153,48 +1177,199 @@ def figure13(
     e0 = saved.get("e0", DEFAULT_E0) if e0 is None else e0
     if fig is None:
         fig = _pyplot().figure(figsize=FIGURE13_SIZE)
+    return _figure13_cells(history, fig, k, e0, range(8))
+
+
+#: Figure 13 as two halves, each of which a process can draw alone (`_write_figure13_half`):
+#: the cells of its rows 1-2, with the figure's title, and those of its rows 3-4.
+FIGURE13_HALVES = ((0, 1, 2, 3), (4, 5, 6, 7))
+
+_FIGURE13_TITLES = (
+    "(a) percentage by number larger than d",
+    "(b) log₂(percentage by number larger than d)",
+    "(c) log₂(number larger than d)",
+    "(d) percentage by mass smaller than d",
+    "(e) void ratio",
+    "(f) uniformity coefficient",
+    "(g) log₂(d₁₀/d₀)",
+)
+
+
+def _figure13_cells(history: History, fig: Figure, k: float, e0: float, cells) -> Figure:
+    """The `cells` (0-7, row by row) of Figure 13 on `fig`: 0-6 the panels (a)-(g), 7 the
+    snapshot legend and the summary; the title goes with cell 0. Each cell is drawn as in
+    the whole figure, at its place on the 4 × 2 grid."""
+    cells = set(cells)
     # Fixed margins, not constrained layout: the panels' contents are alike from run to run,
     # and the layout engine measured every tick label twice over, more than half the time
     # Figure 13 took to save. (A figure given with its own layout engine keeps it.)
-    axes = fig.subplots(4, 2, gridspec_kw=_FIGURE13_MARGINS).ravel()
-    percent_larger_by_number(history, axes[0], legend=False)
-    log_percent_larger(history, axes[1], legend=False)
-    log_number_larger(history, axes[2], legend=False)
-    percent_smaller_by_mass(history, axes[3], legend=False)
-    void_ratio(history, axes[4], k=k, e0=e0)
-    uniformity_coefficient(history, axes[5])
-    d10(history, axes[6])
-    fit_lines = [ln for ln in axes[1].get_lines() if ln.get_gid() == _FIT_GID]
-    if fit_lines:
-        _legend(axes[1], "lower left", handles=fit_lines)
-    titles = (
-        "(a) percentage by number larger than d",
-        "(b) log₂(percentage by number larger than d)",
-        "(c) log₂(number larger than d)",
-        "(d) percentage by mass smaller than d",
-        "(e) void ratio",
-        "(f) uniformity coefficient",
-        "(g) log₂(d₁₀/d₀)",
+    grid = fig.add_gridspec(4, 2, **_FIGURE13_MARGINS)
+    axes = {i: fig.add_subplot(grid[i // 2, i % 2]) for i in range(8) if i in cells}
+    panels = (
+        lambda ax: percent_larger_by_number(history, ax, legend=False),
+        lambda ax: log_percent_larger(history, ax, legend=False),
+        lambda ax: log_number_larger(history, ax, legend=False),
+        lambda ax: percent_smaller_by_mass(history, ax, legend=False),
+        lambda ax: void_ratio(history, ax, k=k, e0=e0),
+        lambda ax: uniformity_coefficient(history, ax),
+        lambda ax: d10(history, ax),
     )
-    for ax, title in zip(axes, titles, strict=False):
+    for i, (panel, title) in enumerate(zip(panels, _FIGURE13_TITLES, strict=True)):
+        if i not in axes:
+            continue
+        panel(axes[i])
         # y given: matplotlib then leaves the title where it is, rather than measuring
         # every artist above the axes to lift it clear (a fifth of the save; nothing is)
-        ax.set_title(title, loc="left", fontsize="medium", y=1.0)
-    info = axes[7]
-    info.axis("off")
-    handles, labels = axes[0].get_legend_handles_labels()
-    info.legend(
-        handles,
-        labels,
-        loc="upper left",
-        title=f"snapshots (every {history.snapshot_every} increments, and the last)",
-        frameon=False,
-        ncols=2,
-        fontsize="small",
-    )
-    info.text(0.0, 0.0, _summary(history, k, e0), transform=info.transAxes, va="bottom", ha="left")
-    fig.suptitle("Example of output from the numerical simulation (after Figure 13)", y=0.985)
+        axes[i].set_title(title, loc="left", fontsize="medium", y=1.0)
+    if 1 in axes:
+        fit_lines = [ln for ln in axes[1].get_lines() if ln.get_gid() == _FIT_GID]
+        if fit_lines:
+            _legend(axes[1], "lower left", handles=fit_lines)
+    if 7 in axes:
+        info = axes[7]
+        info.axis("off")
+        info.legend(
+            handles=_snapshot_handles(history),
+            loc="upper left",
+            title=f"snapshots (every {history.snapshot_every} increments, and the last)",
+            frameon=False,
+            ncols=2,
+            fontsize="small",
+        )
+        info.text(
+            0.0, 0.0, _summary(history, k, e0), transform=info.transAxes, va="bottom", ha="left"
+        )
+    if 0 in axes:
+        fig.suptitle("Example of output from the numerical simulation (after Figure 13)", y=0.985)
     return fig
+
+
+def _snapshot_handles(history: History) -> list:
+    """Legend handles of the snapshot curves of panels (a)-(d): each curve's line and marker
+    (as `_percentage_panel` draws them), made without drawing a panel."""
+    from matplotlib.lines import Line2D
+
+    return [
+        Line2D([], [], marker="o", ls="-", color=color, ms=3, lw=1.3, label=label)
+        for _, color, label, _ in _snapshots(history)
+    ]
+
+
+def _figure13_split_row(fig: Figure) -> int:
+    """The pixel row (from the top, at the figure's dpi) between Figure 13's halves, in the
+    gap between row 2's panels and row 3's: below row 2's tick labels and axis labels
+    (about half the gap) and above row 3's titles (a quarter)."""
+    bottoms, tops, _, _ = fig.axes[0].get_subplotspec().get_gridspec().get_grid_positions(fig)
+    y = bottoms[1] - _FIGURE13_SPLIT * (bottoms[1] - tops[2])
+    return int(round(int(fig.bbox.height) * (1.0 - y)))
+
+
+#: Where, from the top of the gap between rows 2 and 3 of Figure 13, its halves meet (a
+#: fraction of the gap). At 120 dpi the gap is 101 pixels; what rows 2 and 3 draw in it
+#: leaves rows 53-76 of it blank, and this is row 65.
+_FIGURE13_SPLIT = 0.64
+
+
+def _figure13_canvas(history: History, cells, *, dpi: int, k, e0) -> tuple[np.ndarray, int]:
+    """The `cells` of Figure 13 drawn at `dpi` with Agg: the canvas (RGBA rows, top first)
+    and the row between the halves (`_figure13_split_row`)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure as _Figure
+
+    fig = _Figure(figsize=FIGURE13_SIZE, dpi=dpi)
+    _figure13_cells(history, fig, k, e0, cells)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba()), _figure13_split_row(fig)
+
+
+def _write_figure13_half(history: History, half: int, fh: Any, *, dpi: int, k, e0) -> None:
+    """Half `half` (0 or 1: `FIGURE13_HALVES`) of Figure 13 drawn alone at `dpi`: its rows
+    of the canvas as a piece of the PNG's image data (`_png_piece`) into `fh`, or nothing if
+    anything of it was drawn across the row between the halves (the caller then draws the
+    figure whole). Two halves so drawn are the whole figure's canvas to the byte: a pixel of
+    one half meets the other's artists nowhere, so its colour is blended from the same draws
+    in the same order; their pieces, put together (`_figure13_png`), are the PNG of the
+    whole figure to the byte (`tests/test_plot.py` checks both)."""
+    rgba, split = _figure13_canvas(history, FIGURE13_HALVES[half], dpi=dpi, k=k, e0=e0)
+    mine, other = (rgba[:split], rgba[split:]) if half == 0 else (rgba[split:], rgba[:split])
+    # The background where the other half is: the corner pixel of the other side, which no
+    # cell reaches.
+    background = rgba[-1, -1] if half == 0 else rgba[0, 0]
+    if (other == background).all():
+        fh.write(_png_piece(mine, last=half == 1))
+
+
+#: A piece of a PNG's image data: the width and height (pixels) of its rows, the Adler-32
+#: and the length of their scanlines, then their deflate data.
+_PIECE = struct.Struct(">IIIQ")
+
+
+def _png_piece(rgba: np.ndarray, *, last: bool) -> bytes:
+    """Rows of an RGBA canvas as PNG scanlines without a filter (type 0), deflated at level
+    1, ending on a byte boundary (a full flush) unless `last`, so that pieces of successive
+    rows, compressed apart, join into one stream. No filter: Figure 13 is flat colour, and
+    its scanlines deflate to 9 % less without one than with PIL's per-line choice, in half
+    the time (``savefig``'s PNG at zlib level 1: 373 against 339 kB, 0.20 against 0.08 s of
+    processor time on the paper's scene at 120 dpi)."""
+    height, width, _ = rgba.shape
+    lines = np.zeros((height, 1 + 4 * width), np.uint8)
+    lines[:, 1:] = rgba.reshape(height, -1)
+    deflate = zlib.compressobj(1, zlib.DEFLATED, -15)
+    data = deflate.compress(lines) + deflate.flush(zlib.Z_FINISH if last else zlib.Z_FULL_FLUSH)
+    return _PIECE.pack(width, height, zlib.adler32(lines), lines.size) + data
+
+
+def _adler32_combine(first: int, second: int, second_length: int) -> int:
+    """The Adler-32 of two byte strings one after the other, from the checksum of each and
+    the length of the second (zlib's ``adler32_combine``, which Python's zlib does not
+    offer)."""
+    base = 65521
+    rem = second_length % base
+    a = ((first & 0xFFFF) + (second & 0xFFFF) + base - 1) % base
+    b = (rem * (first & 0xFFFF) + (first >> 16) + (second >> 16) + base - rem) % base
+    return a | (b << 16)
+
+
+def _figure13_png(pieces: list[bytes], dpi: int) -> bytes:
+    """The PNG of the canvas whose rows `pieces` hold, top first (`_png_piece`, the last
+    with ``last=True``): the chunks ``savefig`` writes (the size, the software, the dpi),
+    one stream of image data."""
+    import matplotlib
+
+    width, height, adler, length, data = 0, 0, 1, 0, []
+    for piece in pieces:
+        w, h, a, n = _PIECE.unpack_from(piece)
+        width, height = w, height + h
+        adler, length = _adler32_combine(adler, a, n), length + n
+        data.append(memoryview(piece)[_PIECE.size :])
+    # zlib's header for deflate with a 32 kB window at the fastest level (CMF 0x78, FLG 0x01)
+    stream = b"".join([b"\x78\x01", *data, struct.pack(">I", adler)])
+    per_metre = int(dpi / 0.0254 + 0.5)
+    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+        )
+
+    return b"".join(
+        [
+            b"\x89PNG\r\n\x1a\n",
+            chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 6, 0, 0, 0)),
+            chunk(b"tEXt", b"Software\x00" + software.encode("latin-1")),
+            chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
+            chunk(b"IDAT", stream),
+            chunk(b"IEND", b""),
+        ]
+    )
+
+
+def _write_figure13_png(history: History, fh: Any, *, dpi: int, k, e0) -> None:
+    """Figure 13 as a PNG drawn whole: the same bytes as its two halves drawn apart."""
+    rgba, split = _figure13_canvas(history, range(8), dpi=dpi, k=k, e0=e0)
+    pieces = [_png_piece(rgba[:split], last=False), _png_piece(rgba[split:], last=True)]
+    fh.write(_figure13_png(pieces, dpi))
 
 
 # -- parameter studies ----------------------------------------------------------------------

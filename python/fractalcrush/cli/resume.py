@@ -20,6 +20,7 @@ from ._common import (
     _Session,
     _write_json,
 )
+from .figures import _preload_matplotlib
 from .options import _figure_choice, _stopping_from
 from .plot import _redraw
 from .run import _check_stopping, _drive
@@ -68,6 +69,9 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             )
             return 0
         _remove_stale(out)
+        figures = _figure_choice(args)
+        # (matplotlib's import beside the load of the checkpoint too)
+        preload = _preload_matplotlib() if figures["names"] else None
         sample = _load(out, run)
         session.out = out
         if extend:
@@ -90,8 +94,9 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             out,
             session,
             quiet=args.quiet,
-            figures=_figure_choice(args),
+            figures=figures,
             extended=extend,
+            preload=preload,
         )
 
 
