@@ -236,21 +236,24 @@ impl ClassBuckets {
                 entries.len()
             )));
         }
+        // The entries' checks on every core for a large tree; should they find anything
+        // wrong, the serial checks below name the first fault, as they always have.
+        let counted = if tree.len() >= crate::split::PARALLEL_FILL_ELEMENTS {
+            live_counts_parallel(tree, classes, entries)?
+        } else {
+            None
+        };
         let mut seen: Vec<u64> = Vec::new();
-        try_grow(&mut seen, tree.len().div_ceil(64))?;
-        seen.resize(tree.len().div_ceil(64), 0);
+        if counted.is_none() {
+            try_grow(&mut seen, tree.len().div_ceil(64))?;
+            seen.resize(tree.len().div_ceil(64), 0);
+        }
         let mut b = ClassBuckets::default();
         let mut previous: Option<Key> = None;
         let mut offset = 0usize;
-        for &[r, c, live, size] in classes {
-            // r below 2^16: a string has at most 65,535 digits
-            let key = match (
-                u8::try_from(r >> 32),
-                u16::try_from(r & 0xffff_ffff),
-                u32::try_from(c),
-            ) {
-                (Ok(k), Ok(r), Ok(c)) => pack(k, u32::from(r), c),
-                _ => return Err(bad(format!("class ({r}, {c}) out of range"))),
+        for (i, &[r, c, live, size]) in classes.iter().enumerate() {
+            let Some(key) = saved_key(r, c) else {
+                return Err(bad(format!("class ({r}, {c}) out of range")));
             };
             if previous.is_some_and(|p| p >= key) {
                 return Err(bad(format!(
@@ -261,8 +264,13 @@ impl ClassBuckets {
             previous = Some(key);
             let list = &entries[offset..offset + size as usize];
             offset += size as usize;
-            let mut count = 0u64;
-            for &t in list {
+            let mut count = counted.as_ref().map_or(0, |n| n[i]);
+            let list_to_check = if counted.is_some() { &[][..] } else { list };
+            for (x, &t) in list_to_check.iter().enumerate() {
+                // (the entries are all over the records: their cache misses overlap so)
+                if let Some(&ahead) = list_to_check.get(x + 16) {
+                    tree.prefetch(ahead);
+                }
                 if (t as usize) >= tree.len() {
                     return Err(bad(format!("entry {t} is not an element of the sample")));
                 }
@@ -492,4 +500,88 @@ pub(crate) fn pick_and_split(
         buckets.compact(tree);
     }
     Ok(outcome)
+}
+
+/// The key of a saved class: `r` holds the material above bit 32 and the size order below
+/// (under 2^16: a string has at most 65,535 digits), `c` the co-ordination; `None` out of
+/// range.
+fn saved_key(r: u64, c: u64) -> Option<Key> {
+    match (
+        u8::try_from(r >> 32),
+        u16::try_from(r & 0xffff_ffff),
+        u32::try_from(c),
+    ) {
+        (Ok(k), Ok(r), Ok(c)) => Some(pack(k, u32::from(r), c)),
+        _ => None,
+    }
+}
+
+/// Entries per task of [`live_counts_parallel`].
+const IMPORT_CHUNK: usize = 1 << 15;
+
+/// The live members of each saved class (entries that are in-sample triangles of its class),
+/// counted on every core ([`crate::split::in_own_pool`]); `None` if anything is wrong that
+/// [`ClassBuckets::import`] refuses (an entry outside the tree, a triangle live twice, a class
+/// out of range, lists longer than the entries), for its serial checks to name. A class's
+/// count does not depend on the order in which its entries are counted.
+fn live_counts_parallel(
+    tree: &Tree,
+    classes: &[[u64; 4]],
+    entries: &[u32],
+) -> Result<Option<Vec<u64>>> {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let mut tasks: Vec<(usize, Key, &[u32])> = Vec::new();
+    let mut offset = 0usize;
+    for (i, &[r, c, _, size]) in classes.iter().enumerate() {
+        let Some(key) = saved_key(r, c) else {
+            return Ok(None);
+        };
+        let end = usize::try_from(size)
+            .ok()
+            .and_then(|n| offset.checked_add(n))
+            .filter(|&e| e <= entries.len());
+        let Some(end) = end else {
+            return Ok(None);
+        };
+        for chunk in entries[offset..end].chunks(IMPORT_CHUNK) {
+            push_grow(&mut tasks, (i, key, chunk), 1024)?;
+        }
+        offset = end;
+    }
+    let mut seen: Vec<AtomicU64> = Vec::new();
+    try_grow(&mut seen, tree.len().div_ceil(64))?;
+    seen.resize_with(tree.len().div_ceil(64), || AtomicU64::new(0));
+    let count = |&(i, key, list): &(usize, Key, &[u32])| -> Option<(usize, u64)> {
+        let mut n = 0u64;
+        for (x, &t) in list.iter().enumerate() {
+            if let Some(&ahead) = list.get(x + 16) {
+                tree.prefetch(ahead);
+            }
+            if (t as usize) >= tree.len() {
+                return None;
+            }
+            if tree.flag(t) == IN_SAMPLE && ClassBuckets::key(tree, t) == key {
+                let bit = 1u64 << (t % 64);
+                if seen[t as usize / 64].fetch_or(bit, Ordering::Relaxed) & bit != 0 {
+                    return None;
+                }
+                n += 1;
+            }
+        }
+        Some((i, n))
+    };
+    let counted: Option<Vec<(usize, u64)>> =
+        crate::split::in_own_pool(|| tasks.par_iter().map(count).collect())
+            .unwrap_or_else(|| tasks.iter().map(count).collect());
+    let Some(counted) = counted else {
+        return Ok(None);
+    };
+    let mut per_class = Vec::new();
+    try_grow(&mut per_class, classes.len())?;
+    per_class.resize(classes.len(), 0u64);
+    for (i, n) in counted {
+        per_class[i] += n;
+    }
+    Ok(Some(per_class))
 }

@@ -471,24 +471,28 @@ fn fill_parallel(tree: &mut Tree, walls: bool) -> Result<()> {
             }
         }
     };
-    // A small tree is walked on this thread alone; a large one on a pool of threads made for
-    // this walk and ended with it (`build_scoped` joins them before it returns), so that no
-    // thread of the engine outlives a load: a process that forks afterwards (the command
-    // line draws a figure so) forks only the threads it knows of.
-    // (Should the threads not start, the walk is done on this one.)
+    // A small tree is walked on this thread alone, a large one on a pool of its own
+    // ([`in_own_pool`]; on this thread should its threads not start).
+    let parallel = || in_own_pool(|| level.par_iter().map(subtree).max());
     let max = if elements < PARALLEL_FILL_ELEMENTS {
         level.iter().map(subtree).max()
     } else {
-        rayon::ThreadPoolBuilder::new()
-            .build_scoped(
-                |thread| thread.run(),
-                |pool| pool.install(|| level.par_iter().map(subtree).max()),
-            )
-            .unwrap_or_else(|_| level.iter().map(subtree).max())
+        parallel().unwrap_or_else(|| level.iter().map(subtree).max())
     }
     .unwrap_or(0);
     tree.raise_max_coordination(max);
     Ok(())
+}
+
+/// `work` on a pool of threads made for it and ended with it (rayon's `build_scoped` joins
+/// them before it returns), so that no thread of the engine outlives a call: a process that
+/// forks afterwards (the command line draws a figure so) forks only the threads it knows of.
+/// `None` if the threads could not be started (the caller then does the work on its own).
+/// Rayon's parallel iterators inside `work` run on this pool, never on a global one.
+pub(crate) fn in_own_pool<R: Send>(work: impl FnOnce() -> R + Send) -> Option<R> {
+    rayon::ThreadPoolBuilder::new()
+        .build_scoped(|thread| thread.run(), |pool| pool.install(work))
+        .ok()
 }
 
 /// Elements below which a load's walk of the tree (the co-ordination numbers and hints) runs

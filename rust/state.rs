@@ -579,8 +579,8 @@ fn check_split_rows(record: &Record, tree: &Tree, splits: &[u32]) -> Result<(usi
     for (k, end) in ends.iter_mut().enumerate() {
         *end += before;
         counts.fill(0);
-        for &t in &splits[from..*end] {
-            let r = tree.size_order(t);
+        for s in from..*end {
+            let r = tree.split_size_order(s);
             match usize::try_from(r).ok().filter(|&r| r < width) {
                 Some(r) => counts[r] += 1,
                 None => return bad(format!("row {k} splits a triangle of size order {r}")),

@@ -118,6 +118,18 @@ pub(crate) struct Node {
 const _: () = assert!(std::mem::size_of::<Node>() == 16 && std::mem::align_of::<Node>() == 4);
 
 impl Node {
+    /// A new child of `parent`, in the sample, co-ordination 0 (and no hint yet).
+    #[inline]
+    fn child(parent: u32, digit: u8, digits: u16, material: u8) -> Node {
+        Node {
+            p: parent,
+            c0: 0,
+            coordination: 0,
+            digits,
+            zf: digit | (IN_SAMPLE << 1),
+            material,
+        }
+    }
     #[inline]
     pub(crate) fn z(&self) -> u8 {
         self.zf & 1
@@ -238,6 +250,41 @@ impl Arrays for Tree {
         Tree::child0(self, t)
     }
 }
+
+/// Bytes of a buffer above which [`advise_huge_pages`] asks for huge pages.
+const HUGE_PAGES_BYTES: usize = 1 << 26;
+
+/// Ask the kernel to back the capacity of `v` with huge pages (2 MB on x86-64) where it can
+/// (Linux's transparent huge pages, `madvise` mode, the common default): a walk that reads
+/// records at random over gigabytes then misses the address translation cache on few of
+/// them instead of on nearly every one. Only for a large buffer not yet touched (its pages
+/// are made huge as they are first written); a hint, with no effect on any result, and
+/// nothing elsewhere.
+pub(crate) fn advise_huge_pages<T>(v: &Vec<T>) {
+    let bytes = v.capacity() * std::mem::size_of::<T>();
+    #[cfg(target_os = "linux")]
+    if bytes >= HUGE_PAGES_BYTES {
+        // madvise wants a page-aligned start: the whole pages inside the buffer.
+        let page = 4096usize;
+        let start = v.as_ptr() as usize;
+        let first = start.next_multiple_of(page);
+        let end = (start + bytes) & !(page - 1);
+        if end > first {
+            // SAFETY: the range lies inside `v`'s allocation; MADV_HUGEPAGE changes how the
+            // kernel backs those pages, never their contents or whether they are mapped.
+            unsafe {
+                libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = bytes;
+}
+
+/// Splits between a prefetch of the element that a replay splits and its split
+/// ([`Tree::from_split_sequence`]): enough for the memory to answer, few enough that the
+/// record is still in cache.
+const REPLAY_AHEAD: usize = 16;
 
 /// The records of a tree as atomic words (four per record, in the order of the record's
 /// fields), so that threads walking disjoint subtrees can each store the co-ordination numbers
@@ -446,22 +493,46 @@ impl Tree {
             ));
         }
         try_grow(&mut tree.nodes, 2 * splits.len())?;
+        advise_huge_pages(&tree.nodes);
+        // What `append_children` and `mark_split` do for each split, in one place: the
+        // capacity is reserved and the indices fit (above), so nothing is checked twice.
+        let refuse =
+            |k: usize, why: String| Err(Error::state("split_sequence", format!("split {k} {why}")));
+        let mut max_digits = tree.max_digits;
         for (k, &t) in splits.iter().enumerate() {
-            if (t as usize) >= tree.nodes.len() || tree.flag(t) != IN_SAMPLE {
-                return Err(Error::state(
-                    "split_sequence",
-                    format!("split {k} names element {t}, which is not an in-sample leaf then"),
-                ));
+            // The elements split are all over the records: ask for one a few splits ahead,
+            // so that its cache miss overlaps this split's work instead of stalling it.
+            if let Some(&ahead) = splits.get(k + REPLAY_AHEAD) {
+                tree.prefetch(ahead);
             }
-            if u32::from(tree.nodes[t as usize].digits) >= MAX_DIGITS {
-                return Err(Error::state(
-                    "split_sequence",
-                    format!("split {k} would make a string longer than {MAX_DIGITS} digits"),
-                ));
+            let first = tree.nodes.len() as u32;
+            let node = match tree.nodes.get_mut(t as usize) {
+                Some(node) if node.f() == IN_SAMPLE => node,
+                _ => {
+                    return refuse(
+                        k,
+                        format!("names element {t}, which is not an in-sample leaf then"),
+                    )
+                }
+            };
+            if u32::from(node.digits) >= MAX_DIGITS {
+                return refuse(
+                    k,
+                    format!("would make a string longer than {MAX_DIGITS} digits"),
+                );
             }
-            tree.append_children(t)?;
-            tree.mark_split(t);
+            let (digits, material) = (node.digits + 1, node.material);
+            // a leaf's hint becomes the split element's (the word the count used)
+            node.coordination = node.c0;
+            node.c0 = first;
+            node.set_f(SPLIT);
+            max_digits = max_digits.max(digits);
+            for digit in 0..2u8 {
+                tree.nodes.push(Node::child(t, digit, digits, material));
+            }
         }
+        tree.max_digits = max_digits;
+        tree.n_in_sample += splits.len() as u64; // each split: one triangle out, two in
         Ok(tree)
     }
 
@@ -576,6 +647,15 @@ impl Tree {
         }
     }
 
+    /// Size order of the element split by split `k` of the sequence, read from its first
+    /// child (one size order smaller by construction), which the tree stores in split order:
+    /// a walk of the sequence reads the records in turn, not the split elements at random.
+    #[inline]
+    pub fn split_size_order(&self, k: usize) -> i64 {
+        let child = &self.nodes[self.initial as usize + 2 * k];
+        i64::from(child.digits) - 1 - i64::from(self.base)
+    }
+
     /// Number of splits since the initial grid.
     pub fn n_splits(&self) -> usize {
         (self.nodes.len() - self.initial as usize) / 2
@@ -599,15 +679,11 @@ impl Tree {
         let digits = self.nodes[t as usize].digits + 1;
         let material = self.nodes[t as usize].material;
         for digit in 0..2u8 {
-            let child = Node {
-                p: t,
-                c0: 0,
-                coordination: 0,
-                digits,
-                zf: digit | (IN_SAMPLE << 1),
-                material,
-            };
-            push_grow(&mut self.nodes, child, 1024)?;
+            push_grow(
+                &mut self.nodes,
+                Node::child(t, digit, digits, material),
+                1024,
+            )?;
         }
         // a leaf's hint becomes the split element's (the word the count used)
         let node = &mut self.nodes[t as usize];

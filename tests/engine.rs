@@ -313,3 +313,75 @@ fn splits_and_passes_only_before_the_compression() {
         Err(Error::WrongState { .. })
     ));
 }
+
+/// A state large enough for a load to share its work out over threads (the co-ordination
+/// walk, the class sampler's lists; `PARALLEL_FILL_ELEMENTS`) restores to the saved state and
+/// continues as the uninterrupted run, and damaged lists are refused naming what the serial
+/// checks name.
+#[test]
+fn a_large_class_sampler_state_restores_on_every_core() {
+    let mode = ("classes", "paper", "increments");
+    let cfg = Config {
+        grid: (5, 5),
+        m: 5.0,
+        a: 4.0,
+        ..config(mode, 0)
+    };
+    let mut whole = Engine::new(&cfg).unwrap();
+    let out = whole.compress_until(&until(150_000), u64::MAX).unwrap();
+    let mut first = Engine::new(&cfg).unwrap();
+    let stop = Stop::new(None, None, Some(out.increments as i64 - 2), None).unwrap();
+    first.compress_until(&stop, u64::MAX).unwrap();
+    assert!(first.tree().len() >= _core::split::PARALLEL_FILL_ELEMENTS);
+    let saved = save(&first);
+    let mut resumed = restore(&saved).unwrap();
+    assert_eq!(save(&resumed), saved);
+    resumed.compress_until(&until(150_000), u64::MAX).unwrap();
+    assert_eq!(save(&resumed), save(&whole));
+
+    let tree = first.tree();
+    let at = |name: &str| saved.1.iter().position(|(n, _)| *n == name).unwrap();
+    let (li, ei) = (at("class_lists"), at("class_entries"));
+    let (ArrayBuf::U64(lists), ArrayBuf::U32(entries)) = (&saved.1[li].1, &saved.1[ei].1) else {
+        panic!("class arrays")
+    };
+    let last = lists.len() / 4 - 1;
+    let from = entries.len() - lists[4 * last + 3] as usize;
+    let live = entries[from..]
+        .iter()
+        .copied()
+        .find(|&t| {
+            tree.flag(t) == IN_SAMPLE
+                && tree.size_order(t) as u64 == lists[4 * last] & 0xffff_ffff
+                && u64::from(tree.coordination_of(t)) == lists[4 * last + 1]
+        })
+        .expect("a live member of the last class");
+    let refused = |edit: &dyn Fn(&mut Vec<u64>, &mut Vec<u32>), why: &str| {
+        let mut s = saved.clone();
+        let (mut l, mut e) = (lists.clone(), entries.clone());
+        edit(&mut l, &mut e);
+        s.1[li].1 = ArrayBuf::U64(l);
+        s.1[ei].1 = ArrayBuf::U32(e);
+        let err = restore(&s).unwrap_err().to_string();
+        assert!(err.contains(why), "{why}: {err}");
+    };
+    refused(
+        &|l, e| {
+            e.push(live);
+            l[4 * last + 3] += 1;
+        },
+        &format!("triangle {live} is live twice"),
+    );
+    refused(
+        &|_, e| e[from] = u32::MAX - 1,
+        &format!("entry {} is not an element of the sample", u32::MAX - 1),
+    );
+    refused(
+        &|l, _| l[2] += 1,
+        &format!(
+            "says {} live members, its list holds {}",
+            lists[2] + 1,
+            lists[2]
+        ),
+    );
+}

@@ -440,9 +440,10 @@ fn hypotenuse_hints_stay_current_after_random_splits() {
     }
 }
 
-/// A load's walk, shared out over the threads by subtrees, stores exactly what one serial
-/// walk down the whole tree finds (every element's co-ordination and hypotenuse hint), and
-/// what the splits kept: on trees large enough to be shared out (2·10^5 triangles, uniform and
+/// A load's replay of the split sequence gives the records the splits made, and its walk,
+/// shared out over the threads by subtrees, stores exactly what one serial walk down the
+/// whole tree finds (every element's co-ordination and hypotenuse hint), and what the splits
+/// kept: on trees large enough to be shared out (2·10^5 triangles, uniform and
 /// graded), walls and wrap-around boundaries.
 #[test]
 fn a_parallel_load_equals_the_serial_walk_and_the_splits() {
@@ -465,6 +466,22 @@ fn a_parallel_load_equals_the_serial_walk_and_the_splits() {
             tree.split_sequence_into(0, &mut splits);
             let loaded =
                 Sample::from_split_sequence(&Scene::grid(5, 5), &splits, boundary, true).unwrap();
+            // the replay's records are the splits' (P, C0, F, the size order, the material)
+            let (a, b) = (loaded.tree(), tree);
+            let whole = |t: &Tree| (t.len(), t.n_in_sample(), t.max_size_order());
+            assert_eq!(whole(a), whole(b));
+            for e in 0..b.len() as u32 {
+                let record = |t: &Tree| {
+                    (
+                        t.parent(e),
+                        t.child0(e),
+                        t.flag(e),
+                        t.size_order(e),
+                        t.material(e),
+                    )
+                };
+                assert_eq!(record(a), record(b), "record of {e}");
+            }
             assert_eq!(
                 loaded.tree().coordination().unwrap(),
                 tree.coordination().unwrap()

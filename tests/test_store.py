@@ -12,6 +12,7 @@ import struct
 import subprocess
 import sys
 import textwrap
+import threading
 
 import numpy as np
 import pytest
@@ -120,6 +121,42 @@ def test_damaged_files_are_rejected(tmp_path):
     other.write_bytes(data[:20] + b"\x07" + data[21:])
     with pytest.raises(fc.SampleFileError, match="version 7"):
         Sample.load(other)
+
+
+@pytest.mark.parametrize("beside", [False, True], ids=["hashed first", "hashed beside"])
+def test_a_corrupted_file_is_refused_as_such_wherever_it_is_hashed(tmp_path, monkeypatch, beside):
+    """A large file's checksum is computed on a thread while the engine rebuilds the sample
+    (here every file's, `CHECKSUM_THREAD_BYTES` = 0): a file that fails it is refused as
+    corrupted whatever the engine made of it, a good one loads as before, and the thread is
+    joined before the load returns or raises."""
+    if beside:
+        monkeypatch.setattr(_store, "CHECKSUM_THREAD_BYTES", 0)
+    s = Sample(seed=9, sampler="classes")
+    s.compress(until_triangles=6000)
+    path = tmp_path / "s.fcs"
+    s.save(path)
+    data = path.read_bytes()
+    threads = set(threading.enumerate())
+    assert_same(s, Sample.load(path))
+    (head_len,) = struct.unpack("<Q", data[len(_store.MAGIC) + 4 : len(_store.MAGIC) + 12])
+    rng = np.random.default_rng(1)
+    # flips in the header and in the arrays (the split sequence, the class lists...), and
+    # cuts: the engine refuses most of these for itself, the checksum must be what is named
+    starts = rng.integers(len(_store.MAGIC) + 12, len(data) - 32, 30)
+    cases = {f"bit flip at {at}": (at, None) for at in starts}
+    cases.update(
+        {f"truncated at {cut}": (None, cut) for cut in rng.integers(head_len, len(data), 10)}
+    )
+    for label, (at, cut) in cases.items():
+        blob = bytearray(data)
+        if at is not None:
+            blob[at] ^= 1 << int(rng.integers(8))
+        bad = tmp_path / "bad"
+        bad.write_bytes(bytes(blob[:cut]))
+        with pytest.raises(fc.SampleFileError, match="checksum mismatch") as caught:
+            Sample.load(bad)
+        assert caught.value.__context__ is None or caught.value.__suppress_context__, label
+    assert set(threading.enumerate()) == threads
 
 
 def test_files_that_are_not_regular_are_refused(tmp_path):

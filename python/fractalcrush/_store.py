@@ -7,10 +7,12 @@ arrays is the engine's (``_core.STATE_ARRAYS``), written once in Rust.
 
 Saving streams: each array is asked of the engine in chunks and written as it comes, so a save
 holds no second copy of the sample. Loading maps the file: the checksum is computed over the
-mapping, every array's place and length is checked against the file's size, and the engine
+mapping (for a large file on a second thread while the engine rebuilds, joined before the load
+returns), every array's place and length is checked against the file's size, and the engine
 reads the arrays in place, rebuilding and checking everything derived from them (see the Rust
-module ``state``). A file that fails any check raises `SampleFileError` naming what is wrong,
-and nothing is built.
+module ``state``). A file that fails any check raises `SampleFileError` naming what is wrong
+(a file that fails its checksum is refused as corrupted, whatever else is wrong with it), and
+nothing is built.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ import os
 import stat
 import struct
 import tempfile
-from collections.abc import Iterable, Iterator
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -142,8 +145,16 @@ def load(path: str | os.PathLike) -> _core.Engine:
         mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
         arrays: dict = {}
         try:
-            scalars, arrays = _parse(mm, where)
-            return _core.Engine.from_state(scalars, arrays)
+            version, head_len = _fixed(mm, where)
+            with _checksum(mm, where) as verify:
+                try:
+                    scalars, arrays = _parse(mm, where, version, head_len)
+                    engine = _core.Engine.from_state(scalars, arrays)
+                except Exception:
+                    verify()  # a corrupted file is refused as such, whatever else failed
+                    raise
+                verify()
+            return engine
         finally:
             arrays.clear()  # the engine copied what it keeps: release the views
             with contextlib.suppress(BufferError):
@@ -151,7 +162,70 @@ def load(path: str | os.PathLike) -> _core.Engine:
                 mm.close()
 
 
-def _parse(data: mmap.mmap, where: str) -> tuple[dict, dict[str, np.ndarray]]:
+#: Bytes of a file below which its checksum is computed before the engine reads it, on the
+#: calling thread; above, on a second thread while the engine rebuilds the sample (both
+#: read the mapping; a thread costs more than it saves on a small file).
+CHECKSUM_THREAD_BYTES = 1 << 24
+
+
+@contextlib.contextmanager
+def _checksum(data: mmap.mmap, where: str) -> Iterator[Callable[[], None]]:
+    """The SHA-256 of everything before the file's last 32 bytes, against them: yields a
+    function that raises `SampleFileError` unless they agree. A large file is hashed on a
+    thread of its own, started here and joined before the block is left (even on an
+    exception: no thread outlives a load), so that the hash, which cannot be split, overlaps
+    the engine's rebuild (which releases the GIL)."""
+    body_end = len(data) - _DIGEST
+    result: dict = {}
+    stop = threading.Event()
+
+    def digest() -> None:
+        h = hashlib.sha256()
+        with memoryview(data) as view:
+            for start in range(0, body_end, _HASH_CHUNK):
+                if stop.is_set():
+                    return
+                h.update(view[start : min(start + _HASH_CHUNK, body_end)])
+        result["ok"] = h.digest() == data[body_end:]
+
+    def verify() -> None:
+        if thread is not None:
+            thread.join()
+        if "error" in result:
+            raise result["error"]
+        if not result.get("ok"):
+            # (from None: what the engine made of a corrupted file is beside the point)
+            raise SampleFileError(
+                f"{where} is corrupted or truncated (checksum mismatch)"
+            ) from None
+
+    def run() -> None:
+        try:
+            digest()
+        except BaseException as e:  # (re-raised by verify on the calling thread)
+            result["error"] = e
+
+    thread: threading.Thread | None = None
+    if body_end < CHECKSUM_THREAD_BYTES:
+        digest()
+        verify()
+    else:
+        thread = threading.Thread(target=run, name="fractalcrush-checksum")
+        thread.start()
+    try:
+        yield verify
+    finally:
+        if thread is not None:
+            stop.set()  # (the block failed or verified: either way, hash no further)
+            thread.join()
+
+
+#: Bytes hashed per call (the GIL is released meanwhile).
+_HASH_CHUNK = 1 << 24
+
+
+def _fixed(data: mmap.mmap, where: str) -> tuple[int, int]:
+    """The magic, the version and the header's length, checked."""
     if data[: len(MAGIC)] != MAGIC:
         raise SampleFileError(f"{where} is not a fractalcrush sample file")
     version, head_len = struct.unpack("<IQ", data[len(MAGIC) : _FIXED])
@@ -160,15 +234,15 @@ def _parse(data: mmap.mmap, where: str) -> tuple[dict, dict[str, np.ndarray]]:
             f"{where} has format version {version}; this fractalcrush reads versions "
             f"{', '.join(map(str, READABLE))}"
         )
-    size = len(data)
-    body_end = size - _DIGEST
-    if head_len > min(_MAX_HEADER, body_end - _FIXED):
+    if head_len > min(_MAX_HEADER, len(data) - _DIGEST - _FIXED):
         raise SampleFileError(f"{where}: header length {head_len} does not fit the file")
-    digest = hashlib.sha256()
-    for start in range(0, body_end, 1 << 24):
-        digest.update(data[start : min(start + (1 << 24), body_end)])
-    if digest.digest() != data[body_end:]:
-        raise SampleFileError(f"{where} is corrupted or truncated (checksum mismatch)")
+    return version, head_len
+
+
+def _parse(
+    data: mmap.mmap, where: str, version: int, head_len: int
+) -> tuple[dict, dict[str, np.ndarray]]:
+    body_end = len(data) - _DIGEST
     try:
         header = json.loads(data[_FIXED : _FIXED + head_len])
     except (ValueError, RecursionError) as e:
