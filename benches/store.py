@@ -2,6 +2,16 @@
 
     python benches/store.py                  # 2·10^6 and 10^7 triangles, quenched 265k, hostile
     python benches/store.py --sizes 2e6 --repeats 3
+    python benches/store.py --cores --sizes 1e7,1e8 --repeats 3 --samples DIR
+
+`--cores` (issue 20): what a second core buys a load and what it does not buy a run. For each
+size one class-sampler sample (seed 0, the paper's scene) is compressed (its wall and
+processor time: the compression runs on one core) and saved, or taken from `--samples DIR`
+if it is there (a 10^8 sample takes minutes to make and 0.9 GB to keep); then it is loaded in
+fresh processes, alternately with every core and with ``RAYON_NUM_THREADS=1``, `--repeats`
+times each: the load's wall and processor time (all threads), its peak resident memory and
+the load average of the machine before and after, since on a shared machine wall times say
+as much about the others as about this.
 
 Each measurement runs in a fresh process. Peak memory is the process's high-water mark
 (VmHWM) reset just before the operation (Linux `clear_refs`), minus its resident size then;
@@ -42,12 +52,13 @@ PROBE = textwrap.dedent(
 )
 
 
-def run(body: str) -> dict:
+def run(body: str, env: dict | None = None) -> dict:
     out = subprocess.run(
         [sys.executable, "-c", PROBE + textwrap.dedent(body)],
         capture_output=True,
         text=True,
         check=True,
+        env=None if env is None else {**os.environ, **env},
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -78,6 +89,72 @@ def load(path: str) -> dict:
                            "heap": s.heap_bytes}}))
         """
     )
+
+
+def compress_once(path: str, n: int) -> dict:
+    """The paper's scene with the class sampler compressed to `n` triangles and saved."""
+    return run(
+        f"""
+        s = Sample(grid=(5, 5), m=5, a=4, seed=0, sampler="classes")
+        c0 = cpu(); t0 = time.perf_counter(); s.compress(until_triangles={n})
+        dt, dc = time.perf_counter() - t0, cpu() - c0
+        t1 = time.perf_counter(); s.save({path!r}); save_s = time.perf_counter() - t1
+        print(json.dumps({{"n": s.n_in_sample, "s": dt, "cpu": dc, "save_s": save_s}}))
+        """
+    )
+
+
+def timed_load(path: str, threads: int | None) -> dict:
+    """One load in a fresh process: wall, processor time, peak RSS, load average around."""
+    env = None if threads is None else {"RAYON_NUM_THREADS": str(threads)}
+    before = os.getloadavg()[0]
+    r = run(
+        f"""
+        c0 = cpu(); t0 = time.perf_counter(); s = Sample.load({path!r})
+        dt, dc = time.perf_counter() - t0, cpu() - c0
+        print(json.dumps({{"s": dt, "cpu": dc, "rss": status("VmHWM"), "n": s.n_in_sample}}))
+        """,
+        env,
+    )
+    return {**r, "loadavg": (before, os.getloadavg()[0])}
+
+
+def cores(sizes: list[int], repeats: int, folder: str) -> None:
+    print("| stage | triangles | wall s | processor s | processor / wall | load average |")
+    print("|---|---|---|---|---|---|")
+    paths = {}
+    for n in sizes:
+        paths[n] = os.path.join(folder, f"classes-seed0-{n}.fcs")
+        if os.path.exists(paths[n]):
+            continue
+        before = os.getloadavg()[0]
+        c = compress_once(paths[n], n)
+        print(
+            f"| compression (one core) | {c['n']:,} | {c['s']:.3g} | {c['cpu']:.3g} | "
+            f"{c['cpu'] / c['s']:.2f} | {before:.1f}-{os.getloadavg()[0]:.1f} |",
+            flush=True,
+        )
+    print(
+        "\n| triangles | threads | load s, each run | median s | processor s, median | "
+        "processor / wall | peak RSS MB | load average |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        runs: dict[str, list[dict]] = {"all": [], "1": []}
+        for _ in range(repeats):
+            for label, threads in (("all", None), ("1", 1)):
+                runs[label].append(timed_load(paths[n], threads))
+        for label, rs in runs.items():
+            wall = statistics.median(r["s"] for r in rs)
+            proc = statistics.median(r["cpu"] for r in rs)
+            each = ", ".join(f"{r['s']:.3g}" for r in rs)
+            avg = [v for r in rs for v in r["loadavg"]]
+            print(
+                f"| {rs[0]['n']:,} | {'every core' if label == 'all' else 1} | {each} | "
+                f"{wall:.3g} | {proc:.3g} | {proc / wall:.2f} | "
+                f"{max(r['rss'] for r in rs) / 2**20:,.0f} | {min(avg):.1f}-{max(avg):.1f} |",
+                flush=True,
+            )
 
 
 def scale(n: int, kind: str, repeats: int, folder: str) -> None:
@@ -175,7 +252,18 @@ def main() -> None:
     p.add_argument("--sizes", default="2e6,1e7", help="triangles, comma-separated")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--no-hostile", action="store_true")
+    p.add_argument("--cores", action="store_true", help="loads on every core and on one")
+    p.add_argument("--samples", help="with --cores: folder of the samples, kept (made if absent)")
     args = p.parse_args()
+    if args.cores:
+        sizes = [int(float(v)) for v in args.sizes.split(",")]
+        if args.samples:
+            os.makedirs(args.samples, exist_ok=True)
+            cores(sizes, args.repeats, args.samples)
+        else:
+            with tempfile.TemporaryDirectory() as folder:
+                cores(sizes, args.repeats, folder)
+        return
     with tempfile.TemporaryDirectory() as folder:
         print(
             "| sampler | triangles | save s | load s (CPU s) | save + load s | sample MB | "
