@@ -648,8 +648,9 @@ impl Tree {
     }
 
     /// Size order of the element split by split `k` of the sequence, read from its first
-    /// child (one size order smaller by construction), which the tree stores in split order:
-    /// a walk of the sequence reads the records in turn, not the split elements at random.
+    /// child (whose size order is one more, by construction), which the tree stores in split
+    /// order: a walk of the sequence reads the records in turn, not the split elements at
+    /// random.
     #[inline]
     pub fn split_size_order(&self, k: usize) -> i64 {
         let child = &self.nodes[self.initial as usize + 2 * k];

@@ -129,3 +129,31 @@ def test_three_d_quick_runs_and_parses(tmp_path):
         fc.history.DEFAULT_K / 10,
     ]
     assert "| D (3-D) |" in r.stdout and "### How large a sample must be" in r.stdout
+
+
+def test_store_cores_prints_loads_on_every_core_and_on_one(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(BENCHES, "store.py"),
+            "--cores",
+            "--sizes",
+            "3000",
+            "--repeats",
+            "1",
+            "--samples",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    rows = [line.split("|")[1:-1] for line in r.stdout.splitlines() if line.startswith("| ")]
+    made = [row for row in rows if row[0].strip() == "compression (one core)"]
+    loads = [row for row in rows if row[1].strip() in ("every core", "1")]
+    assert len(made) == 1 and [row[1].strip() for row in loads] == ["every core", "1"]
+    n = int(made[0][1].replace(",", ""))
+    assert n >= 3000 and all(int(row[0].replace(",", "")) == n for row in loads)
+    assert all(float(row[3]) > 0 and float(row[6].replace(",", "")) > 0 for row in loads)
+    assert (tmp_path / "classes-seed0-3000.fcs").is_file()  # kept for the next call
