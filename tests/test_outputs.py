@@ -13,10 +13,12 @@ DOC = os.path.join(os.path.dirname(__file__), "..", "docs", "outputs.md")
 
 
 def documented(section: str) -> list[str]:
-    """The names in the first column of the table under ``## `section` ``."""
+    """The names in the first column of the table under ``## `section` `` (a file's name) or
+    ``## section`` (a heading in words)."""
     with open(DOC, encoding="utf-8") as fh:
         text = fh.read()
-    body = text.split(f"## `{section}`\n", 1)[1].split("\n## ", 1)[0]
+    heading = f"## {section}\n" if " " in section else f"## `{section}`\n"
+    body = text.split(heading, 1)[1].split("\n## ", 1)[0]
     names = []
     for line in body.splitlines():
         m = re.match(r"\| ([^|]*`[^|]*) \|", line)
@@ -59,7 +61,7 @@ def test_every_npz_key_is_documented(folder):
 
 
 def test_every_file_is_documented(folder):
-    names = set(documented("the files"))
+    names = set(documented("The files"))
     assert set(os.listdir(folder)) <= names and ".fractalcrush.lock" in names
 
 
