@@ -731,11 +731,12 @@ pub(crate) fn check_config(config: &Config) -> Result<(Materials, Vec<u8>, Stepp
     let materials = materials.in_dimension(if config.layers > 0 { 3 } else { 2 });
     let seed = u64::try_from(config.seed)
         .map_err(|_| Error::parameter("seed", "an integer in [0, 2^64 - 1]", config.seed))?;
-    let initial_survival = real("initial_survival", config.initial_survival, 0.0, 1.0, true)?;
-    if initial_survival >= 1.0 {
+    // One range, (0, 1), in one message: at 1 the first stress would be 0.
+    let initial_survival = config.initial_survival;
+    if !(initial_survival > 0.0 && initial_survival < 1.0) {
         return Err(Error::parameter(
             "initial_survival",
-            "a number in (0, 1)",
+            "a finite number in (0, 1)",
             initial_survival,
         ));
     }

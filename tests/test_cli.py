@@ -72,8 +72,10 @@ def test_help_gives_units_and_defaults():
         "--e0",
         "default: 0.02",
         "default: 1.01",
+        "default: 5x5",  # as the option is written, not as a Python tuple
+        "in (0, 1)",  # --initial-survival's range
     ):
-        assert text in r.stdout
+        assert text in " ".join(r.stdout.split())  # (argparse wraps lines anywhere)
 
 
 @pytest.mark.parametrize(

@@ -52,6 +52,11 @@ def snapshot(folder) -> dict:
         (["--until-void-ratio", "0", "--k", "0"], "needs --k > 0"),
         (["--checkpoint-every", "-1"], "--checkpoint-every must be >= 0"),
         (["--m", "0"], "m must be"),
+        (["--e0", "-0.1"], "--e0 must be a finite void ratio >= 0, got -0.1"),
+        # one range for both ends, (0, 1), in the same words
+        (["--initial-survival", "0"], "initial_survival must be a finite number in (0, 1)"),
+        (["--initial-survival", "1"], "initial_survival must be a finite number in (0, 1)"),
+        (["--grid", "1x1x1", "--until-triangles", "6"], "starts with 6 tetrahedra"),
     ],
 )
 def test_impossible_runs_fail_in_one_line_before_writing(tmp_path, args, said):

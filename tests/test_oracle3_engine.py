@@ -194,3 +194,17 @@ def test_run_draws_the_sections(tmp_path):
     assert json.loads((out2 / "run.json").read_text())["parameters"]["grid"] == [2, 1, 1]
     with pytest.raises(SystemExit):
         cli.main(["run", "--grid", "2x2x2x2", "--out", str(tmp_path / "bad")])
+
+
+def test_the_summary_counts_tetrahedra(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert (
+        cli.main(
+            ["run", "--grid", "1x1x1", "--until-triangles", "60", "--out", str(out), "--no-figures"]
+        )
+        == 0
+    )
+    said = capsys.readouterr().out
+    assert " tetrahedra after " in said and " triangles after " not in said
+    assert cli.main(["resume", str(out), "--no-figures"]) == 0
+    assert " tetrahedra after " in capsys.readouterr().err  # "... is finished (...)"

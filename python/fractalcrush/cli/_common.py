@@ -69,8 +69,9 @@ def _check_derived(d: dict) -> None:
     k, e0 = _real("--k", d["k"]), _real("--e0", d["e0"])
     if not (math.isfinite(k) and k >= 0):
         raise CliError(f"--k must be a finite number >= 0, got {d['k']}")
-    if not math.isfinite(e0):
-        raise CliError(f"--e0 must be finite, got {d['e0']}")
+    if not (math.isfinite(e0) and e0 >= 0):
+        # a void ratio is a ratio of volumes: below 0 it means nothing from the start
+        raise CliError(f"--e0 must be a finite void ratio >= 0, got {d['e0']}")
 
 
 def _make_folder(out: Path) -> None:

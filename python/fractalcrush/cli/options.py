@@ -331,9 +331,10 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--grid",
         type=_grid,
-        default=(5, 5),
+        default="5x5",  # (argparse reads a default string with `type`: (5, 5))
         help="squares along x and y, IxJ, each side in [1, 4096]; or IxJxK, a block of cubes "
-        "along x, y and z (the model in 3-D: tetrahedra, Figure 12 as sections)",
+        "along x, y and z, each side in [1, 256] (the model in 3-D: tetrahedra, Figure 12 as "
+        "sections)",
     )
     g.add_argument("--m", type=float, default=5.0, help="Weibull modulus m, in (0, 1000]")
     g.add_argument("--a", type=float, default=4.0, help="co-ordination exponent a, in [0, 100]")
@@ -341,9 +342,12 @@ def _parser() -> argparse.ArgumentParser:
         "--sigma0",
         type=float,
         default=1.0,
-        help="tensile strength of the initial triangles; every stress is in its unit",
+        help="tensile strength of the initial triangles, in [1e-300, 1e300]; every stress is "
+        "in its unit",
     )
-    g.add_argument("--seed", type=int, default=0, help="seed of the random number generator")
+    g.add_argument(
+        "--seed", type=int, default=0, help="seed of the random number generator, in [0, 2^64 - 1]"
+    )
     g.add_argument(
         "--boundary",
         choices=["walls", "periodic"],
@@ -363,21 +367,30 @@ def _parser() -> argparse.ArgumentParser:
         "--initial-survival",
         type=float,
         default=None,
-        help="survival probability of an initial triangle at the first stress (default: 0.98)",
+        help="survival probability of an initial triangle at the first stress, in (0, 1) "
+        "(default: 0.98)",
     )
     g.add_argument(
-        "--factor", type=float, default=None, help="stress ratio per increment (default: 1.01)"
+        "--factor",
+        type=float,
+        default=None,
+        help="stress ratio per increment, in (1, 100] (default: 1.01)",
     )
     g.add_argument(
         "--tolerance",
         type=float,
         default=None,
-        help="passes repeat until fewer than this fraction of triangles fracture (0: none) "
-        "(default: 0.02)",
+        help="passes repeat until fewer than this fraction of triangles fracture, in [0, 1] "
+        "(0: none) (default: 0.02)",
     )
-    g.add_argument("--max-passes", type=int, default=10_000, help="cap on passes per increment")
     g.add_argument(
-        "--snapshot-every", type=int, default=35, help="increments between size distributions"
+        "--max-passes", type=int, default=10_000, help="cap on passes per increment, at least 1"
+    )
+    g.add_argument(
+        "--snapshot-every",
+        type=int,
+        default=35,
+        help="increments between size distributions, at least 1",
     )
     g.add_argument(
         "--sampler",

@@ -42,10 +42,11 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             )
         if run.get("complete") is True and not extend:
             f = run.get("final") or {}
+            three = (run.get("parameters") or {}).get("dimension") == 3
             finished = (
                 f"fractalcrush: {out} is finished (stopped by {f.get('stopped_by', '?')} with "
-                f"{f.get('n_triangles', '?')} triangles after {f.get('increments', '?')} "
-                "increments)"
+                f"{f.get('n_triangles', '?')} {'tetrahedra' if three else 'triangles'} after "
+                f"{f.get('increments', '?')} increments)"
             )
             asked = args.figures != () and any(
                 getattr(args, k) is not None for k in ("figures", "format", "dpi")

@@ -275,7 +275,8 @@ def _check_stopping(sample, stop: dict, derived: dict) -> None:
     done = sample.n_increments
     ut, us, inc = stop["until_triangles"], stop["until_stress"], stop["increments"]
     cap, uv = stop["max_triangles"], stop.get("until_void_ratio")
-    have = f"the sample {'already has' if done else 'starts with'} {n} triangles"
+    grains = "tetrahedra" if sample.dimension == 3 else "triangles"
+    have = f"the sample {'already has' if done else 'starts with'} {n} {grains}"
     if ut is not None:
         if not 0 < ut <= MAX_TRIANGLES:
             raise CliError(f"--until-triangles must be in [1, {MAX_TRIANGLES}], got {ut}")
@@ -371,6 +372,7 @@ def _final_counts(sample, history) -> list[int]:
 
 def _print_summary(described: str, run: dict, out: Path) -> None:
     f = run["final"]
+    grains = "tetrahedra" if run.get("parameters", {}).get("dimension") == 3 else "triangles"
     stress = "-" if f["stress"] is None else f"{f['stress']:.4g}"
     end = f["void_ratio_below_zero"]
     past = (
@@ -385,7 +387,7 @@ def _print_summary(described: str, run: dict, out: Path) -> None:
     )
     print(
         f"{described}\nstopped by {f['stopped_by']} at stress {stress}: "
-        f"{f['n_triangles']:,} triangles after {f['increments']:,} increments "
+        f"{f['n_triangles']:,} {grains} after {f['increments']:,} increments "
         f"({f['passes']:,} passes) in {run['wall_time_s']:.2f} s of compression\n"
         f"outputs written in {rest:.2f} s ({stages})\n"
         f"fractal dimension: {f['fractal_dimension']['text']}\n"
