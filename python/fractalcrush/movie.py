@@ -402,15 +402,22 @@ def animate(
         The increments shown (1 … n, ascending): frame ``f`` is the state after increment
         ``increments[f]``.
     fps : float
-        Frames per second (the interval between frames is ``1000 / fps`` ms).
+        Frames per second, in [0.1, 100] (the interval between frames is ``1000 / fps`` ms).
     dpi : int
-        Dots per inch: a frame is 11 × 5 inches (1100 × 500 pixels at 100 dpi), and the
-        picture of Figure 12 is drawn at the pixels it fills.
+        Dots per inch, in [20, 600]: a frame is 11 × 5 inches (1100 × 500 pixels at 100 dpi),
+        and the picture of Figure 12 is drawn at the pixels it fills.
     color_by : "size" or "coordination"
         Size order ``r`` (one colour per order), or co-ordination ``C`` (log scale; needs
         `Sample.replay`).
     extent : (x0, x1, y0, y1), optional
         The region of Figure 12 (unit: grid of unit area; default the whole sample).
+
+    Returns
+    -------
+    matplotlib.animation.FuncAnimation
+        Its ``movie`` attribute is the `Movie` that draws the frames (``movie.shown``: the
+        increment on show; ``movie.state_text(k)``: what frame ``k`` says). A plane sample
+        only: a block of tetrahedra is a ValueError.
     """
     from matplotlib.animation import FuncAnimation
 

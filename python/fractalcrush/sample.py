@@ -351,27 +351,30 @@ class Sample:
         Co-ordination exponent ``a`` (α of eq. (5)), in [0, 100]: the induced tensile stress is
         ``σ / (C − 2)^a``.
     seed : int
-        Seed of the engine's random number generator (ChaCha8 from the ``rand_chacha`` crate,
-        expanded from this 64-bit value by ``SeedableRng::seed_from_u64``). The same seed gives
+        Seed of the engine's random number generator, in [0, 2^64 − 1] (ChaCha8 from the
+        ``rand_chacha`` crate, expanded from this 64-bit value by
+        ``SeedableRng::seed_from_u64``). The same seed gives
         bit-identical results on every machine.
     sigma0 : float, sequence or array
         Tensile strength ``σ0`` of the initial triangles (stress unit), in [1e-300, 1e300];
         the paper sets it to 1.
     initial_survival : float
-        Survival probability of an initial triangle (``d = d0``, ``C = 3``) at the first stress:
-        ``σ_1 = σ0 (ln(1 / Ps))^(1/m)`` (paper: 0.98, so σ_1 = 0.458228 for m = 5). The paper
-        chose 0.98 so that one of its 50 triangles would be expected to break; for another grid
-        ``1 − 1/(2 i j)`` keeps that meaning (the default stays 0.98 for every grid).
+        Survival probability of an initial triangle (``d = d0``, ``C = 3``) at the first stress,
+        in (0, 1): ``σ_1 = σ0 (ln(1 / Ps))^(1/m)`` (paper: 0.98, so σ_1 = 0.458228 for m = 5).
+        The paper chose 0.98 so that one of its 50 triangles would be expected to break; for
+        another grid ``1 − 1/(2 i j)`` keeps that meaning (the default stays 0.98 for every
+        grid).
     factor : float
         Stress ratio between increments, ``σ ← factor · σ`` (paper: 1.01), in (1, 100].
     tolerance : float
         Passes at one stress repeat until fewer than ``tolerance × (triangles in the sample)``
         fracture in a pass (paper: 0.02); 0 means until a pass with no fracture. In [0, 1].
     max_passes : int
-        Cap on passes per increment; increments that hit it are flagged in the history.
+        Cap on passes per increment, in [1, 2^32 − 1]; increments that hit it are flagged in
+        the history.
     snapshot_every : int
-        Increments between particle-size snapshots of the history (paper: 35, a stress ratio
-        of about sqrt(2)).
+        Increments between particle-size snapshots of the history, in [1, 2^32 − 1] (paper:
+        35, a stress ratio of about sqrt(2)).
     sampler : {"paper", "classes"}
         How a pass selects the triangles that fracture. ``"paper"``: one uniform draw per
         triangle per pass, selected if ``u > Ps`` (the paper's procedure). ``"classes"``: one
