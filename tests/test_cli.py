@@ -57,6 +57,12 @@ def test_run_writes_every_output(tmp_path):
     assert not (out / ".fractalcrush.lock").exists()  # released at the end
 
 
+def test_no_command_names_the_commands():
+    r = run()
+    assert r.returncode == 2
+    assert "required: {run,resume,plot,sweep,animate}" in r.stderr.strip().splitlines()[-1]
+
+
 def test_help_gives_units_and_defaults():
     r = run("run", "--help")
     assert r.returncode == 0

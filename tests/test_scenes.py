@@ -53,6 +53,7 @@ def test_a_bad_scene_is_one_line_and_status_2(tmp_path, capsys):
         ("grid = [1, 2, 3, 4]\n", "grid"),  # ([i, j, k] is a block of cubes)
         ("m = [\n", "not TOML"),
         ("voids = [50]\n", "voids"),
+        ("help = true\n", "sets help, which are not options of run"),
     ]:
         scene = tmp_path / "bad.toml"
         scene.write_text(text)
@@ -80,6 +81,10 @@ def test_a_bad_scene_is_one_line_and_status_2(tmp_path, capsys):
         ("increments = 0\n", "key increments: --increments must be at least 1"),
         ("sigma0 = 1e-300\n", "first stress"),
         ("m = 0\n", "key m: m must be"),
+        (
+            'grid = [2, 1]\nmaterial_map = ["AB"]\n[materials.A]\nm = 5\n[materials.B]\nm = -1\n',
+            "key [materials]: m must be a finite number in (0, 1000], got -1 (initial triangle",
+        ),
         ("a = " + "[" * 5000 + "]" * 5000 + "\n", "nest too deeply"),
         ("\ufeffm = [\n", "is not TOML"),
         (b"m = 5\xff\n", "is not UTF-8 text (byte 5"),
@@ -101,6 +106,23 @@ def test_a_bad_scene_value_is_one_line_naming_file_and_key_before_writing(tmp_pa
     (line,) = r.stderr.strip().splitlines()
     assert line.startswith(f"fractalcrush: error: the scene {scene}") and said in line, line
     assert not out.exists()
+
+
+def test_a_command_line_mistake_is_not_blamed_on_the_scene(tmp_path, capsys):
+    """A scene's one-letter key (a = 4) is not named for an error that only contains the
+    letter ("factor must be a finite number ...")."""
+    scene = tmp_path / "a.toml"
+    scene.write_text("a = 4\nuntil_triangles = 500\n")
+    out = tmp_path / "run"
+    for bad, said in [
+        (["--factor", "0.5"], "fractalcrush: error: factor must be a finite number in (1, 100]"),
+        (["--until-stress", "0.1"], "fractalcrush: error: --until-stress 0.1 is below"),
+    ]:
+        assert main(["run", "--scene", str(scene), "--out", str(out), "--quiet", *bad]) == 2
+        assert capsys.readouterr().err.startswith(said)
+    scene.write_text("a = -1\n")
+    assert main(["run", "--scene", str(scene), "--out", str(out), "--quiet"]) == 2
+    assert "the scene" in capsys.readouterr().err and not out.exists()
 
 
 def test_a_utf8_bom_is_read_as_the_editor_meant(tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from pathlib import Path
 
 from ._common import EXIT_USAGE, FIGURES, FORMATS, STOPPING, CliError
@@ -50,7 +51,7 @@ def _positions(text: str) -> list[int]:
 
 
 #: Options of `run` that a scene file may not set (they say where and how to write, not what).
-_NOT_IN_SCENES = {"command", "scene", "out", "force", "quiet", "no_figures"}
+_NOT_IN_SCENES = {"command", "scene", "out", "force", "quiet", "no_figures", "help"}
 
 
 def _given(argv: list[str] | None) -> set[str]:
@@ -168,10 +169,22 @@ def _in_scene(args: argparse.Namespace, error: Exception) -> CliError:
     when the argument at fault came from the scene."""
     text = " ".join(str(error).split())
     keys = getattr(args, "scene_keys", set())
-    named = sorted(k for k in keys if k in text or k.replace("_", "-") in text)
+    named = sorted(k for k in keys if _names(text, k))
+    if getattr(args, "scene_materials", False) and "(initial triangle" in text:
+        named.append("[materials]")  # the engine names the initial triangle, not the table
     if args.scene is None or not named:
         return error if isinstance(error, CliError) else CliError(text)
     return CliError(f"the scene {args.scene}, key {', '.join(named)}: {text}")
+
+
+def _names(text: str, key: str) -> bool:
+    """Whether `text` names the parameter `key`: as ``key must``, ``key=`` or its option
+    ``--key-name``, not as a letter of another word (a scene's ``a`` is not the "a" of "a
+    finite number")."""
+    flag = re.escape("--" + key.replace("_", "-"))
+    return (
+        re.search(rf"(?<![\w-])(?:{re.escape(key)}(?= must|=)|{flag}(?![\w-]))", text) is not None
+    )
 
 
 #: Keys of a scene file that are not options of `run`: the materials and where they are.
@@ -200,6 +213,7 @@ def _scene_materials(path: Path, table: dict, args: argparse.Namespace) -> dict:
         )
     if rows is None:
         raise CliError(f"{where}: [materials] needs a material_map (one string per row)")
+    args.scene_materials = True
     defaults = {"m": args.m, "a": args.a, "sigma0": args.sigma0}
     params = {}
     for name, spec in materials.items():
@@ -481,6 +495,8 @@ def _parser() -> argparse.ArgumentParser:
     from ..movie import add_parser as add_animate_parser
 
     add_animate_parser(sub)
+    # (so that a bare `fractalcrush` names the commands, not the destination "command")
+    sub.metavar = "{" + ",".join(sub.choices) + "}"
     return p
 
 
