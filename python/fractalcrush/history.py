@@ -90,9 +90,9 @@ class ModelWarning(UserWarning):
 @dataclass(frozen=True)
 class FractalFit:
     """Least-squares fit of ``log N(≥ d) = c − D log d`` over the size orders ``r_min … r_max``
-    (sizes ``d_max = d0 2^(−r_min/2)`` down to ``d_min``). ``dimension`` is ``D``; ``r2`` the
-    coefficient of determination; ``points`` the number of size orders in the fit, of which
-    ``populated`` hold at least one triangle.
+    (sizes ``d_max = d0 2^(−r_min/2)`` down to ``d_min``; ``2^(−r/3)`` in 3-D). ``dimension``
+    is ``D``; ``r2`` the coefficient of determination; ``points`` the number of size orders in
+    the fit, of which ``populated`` hold at least one triangle.
 
     ``is_fractal`` says whether the fit is a fractal dimension at all: False when D falls
     outside ``(0, FRACTAL_MAX_DIMENSION]``, R² is below `FRACTAL_MIN_R2`, or fewer than
@@ -167,7 +167,8 @@ class History:
     initial_counts : ndarray of int64, (R,)
         Triangles per size order before the first increment.
     d0 : float
-        Size of the initial triangles (length unit: the grid has unit area).
+        Size of the initial triangles (length unit: the grid has unit area); of a block of
+        tetrahedra, the side of its cubes, 1.
     snapshot_every : int
         Increments between particle-size snapshots (paper: 35).
     stopped_by : str
@@ -450,7 +451,9 @@ class History:
         new surface of eq. (8) is per volume of solids, so the same grains give the same
         void ratio in a box of any size. The model predicts changes only: ``e0`` is
         arbitrary (paper: 0.7). ``initial=True`` puts ``e0``, the initial state, first
-        (``n + 1`` values, aligned with the rows of `counts`).
+        (``n + 1`` values, aligned with the rows of `counts`). In 3-D ``d_r / d0`` is the area
+        of the new face (`new_surface`) and ``V_s`` the solids' volume in units of 5 × 5 × 5
+        cubes (`solid_volume`).
 
         With explicit voids (a fraction ``f`` of the grid's area, `void_area`) the void ratio
         is the implicit voids of eq. (10) plus the explicit ones, ``f / (1 − f)``, both per

@@ -637,7 +637,8 @@ class Sample:
     @property
     def void_area(self) -> float:
         """Fraction of the grid's area that is explicit voids (each initial triangle is
-        ``1 / (2 i j)`` of it)."""
+        ``1 / (2 i j)`` of it; in 3-D, the block's volume, ``1 / (6 i j k)`` per initial
+        tetrahedron)."""
         return len(self._voids) / _initial_count(self.grid)
 
     @property
@@ -687,7 +688,8 @@ class Sample:
 
     def critical_stress(self, i: int) -> float:
         """Quenched strengths: ``σ_c = σ0 (x* (C−2)^a / (d/d0)²)^(1/m)`` of in-sample triangle
-        ``i`` at its current co-ordination, with its own material's m, a, σ0."""
+        ``i`` at its current co-ordination, with its own material's m, a, σ0 (in 3-D
+        ``σ0 (x* (C−3)^a / (V/V0))^(1/m)``)."""
         sigma_c = self._engine.strength_of(_index("i", i))[1]
         if sigma_c is None:
             raise _core.NotInSampleError(f"element {i} is not an in-sample triangle")
