@@ -57,6 +57,12 @@ def test_run_writes_every_output(tmp_path):
     assert not (out / ".fractalcrush.lock").exists()  # released at the end
 
 
+def test_no_command_names_the_commands():
+    r = run()
+    assert r.returncode == 2
+    assert "required: {run,resume,plot,sweep,animate}" in r.stderr.strip().splitlines()[-1]
+
+
 def test_help_gives_units_and_defaults():
     r = run("run", "--help")
     assert r.returncode == 0
@@ -72,8 +78,10 @@ def test_help_gives_units_and_defaults():
         "--e0",
         "default: 0.02",
         "default: 1.01",
+        "default: 5x5",  # as the option is written, not as a Python tuple
+        "in (0, 1)",  # --initial-survival's range
     ):
-        assert text in r.stdout
+        assert text in " ".join(r.stdout.split())  # (argparse wraps lines anywhere)
 
 
 @pytest.mark.parametrize(

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from pathlib import Path
 
 from ._common import EXIT_USAGE, FIGURES, FORMATS, STOPPING, CliError
@@ -50,7 +51,7 @@ def _positions(text: str) -> list[int]:
 
 
 #: Options of `run` that a scene file may not set (they say where and how to write, not what).
-_NOT_IN_SCENES = {"command", "scene", "out", "force", "quiet", "no_figures"}
+_NOT_IN_SCENES = {"command", "scene", "out", "force", "quiet", "no_figures", "help"}
 
 
 def _given(argv: list[str] | None) -> set[str]:
@@ -168,10 +169,22 @@ def _in_scene(args: argparse.Namespace, error: Exception) -> CliError:
     when the argument at fault came from the scene."""
     text = " ".join(str(error).split())
     keys = getattr(args, "scene_keys", set())
-    named = sorted(k for k in keys if k in text or k.replace("_", "-") in text)
+    named = sorted(k for k in keys if _names(text, k))
+    if getattr(args, "scene_materials", False) and "(initial triangle" in text:
+        named.append("[materials]")  # the engine names the initial triangle, not the table
     if args.scene is None or not named:
         return error if isinstance(error, CliError) else CliError(text)
     return CliError(f"the scene {args.scene}, key {', '.join(named)}: {text}")
+
+
+def _names(text: str, key: str) -> bool:
+    """Whether `text` names the parameter `key`: as ``key must``, ``key=`` or its option
+    ``--key-name``, not as a letter of another word (a scene's ``a`` is not the "a" of "a
+    finite number")."""
+    flag = re.escape("--" + key.replace("_", "-"))
+    return (
+        re.search(rf"(?<![\w-])(?:{re.escape(key)}(?= must|=)|{flag}(?![\w-]))", text) is not None
+    )
 
 
 #: Keys of a scene file that are not options of `run`: the materials and where they are.
@@ -200,6 +213,7 @@ def _scene_materials(path: Path, table: dict, args: argparse.Namespace) -> dict:
         )
     if rows is None:
         raise CliError(f"{where}: [materials] needs a material_map (one string per row)")
+    args.scene_materials = True
     defaults = {"m": args.m, "a": args.a, "sigma0": args.sigma0}
     params = {}
     for name, spec in materials.items():
@@ -331,9 +345,10 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--grid",
         type=_grid,
-        default=(5, 5),
+        default="5x5",  # (argparse reads a default string with `type`: (5, 5))
         help="squares along x and y, IxJ, each side in [1, 4096]; or IxJxK, a block of cubes "
-        "along x, y and z (the model in 3-D: tetrahedra, Figure 12 as sections)",
+        "along x, y and z, each side in [1, 256] (the model in 3-D: tetrahedra, Figure 12 as "
+        "sections)",
     )
     g.add_argument("--m", type=float, default=5.0, help="Weibull modulus m, in (0, 1000]")
     g.add_argument("--a", type=float, default=4.0, help="co-ordination exponent a, in [0, 100]")
@@ -341,9 +356,12 @@ def _parser() -> argparse.ArgumentParser:
         "--sigma0",
         type=float,
         default=1.0,
-        help="tensile strength of the initial triangles; every stress is in its unit",
+        help="tensile strength of the initial triangles, in [1e-300, 1e300]; every stress is "
+        "in its unit",
     )
-    g.add_argument("--seed", type=int, default=0, help="seed of the random number generator")
+    g.add_argument(
+        "--seed", type=int, default=0, help="seed of the random number generator, in [0, 2^64 - 1]"
+    )
     g.add_argument(
         "--boundary",
         choices=["walls", "periodic"],
@@ -363,21 +381,30 @@ def _parser() -> argparse.ArgumentParser:
         "--initial-survival",
         type=float,
         default=None,
-        help="survival probability of an initial triangle at the first stress (default: 0.98)",
+        help="survival probability of an initial triangle at the first stress, in (0, 1) "
+        "(default: 0.98)",
     )
     g.add_argument(
-        "--factor", type=float, default=None, help="stress ratio per increment (default: 1.01)"
+        "--factor",
+        type=float,
+        default=None,
+        help="stress ratio per increment, in (1, 100] (default: 1.01)",
     )
     g.add_argument(
         "--tolerance",
         type=float,
         default=None,
-        help="passes repeat until fewer than this fraction of triangles fracture (0: none) "
-        "(default: 0.02)",
+        help="passes repeat until fewer than this fraction of triangles fracture, in [0, 1] "
+        "(0: none) (default: 0.02)",
     )
-    g.add_argument("--max-passes", type=int, default=10_000, help="cap on passes per increment")
     g.add_argument(
-        "--snapshot-every", type=int, default=35, help="increments between size distributions"
+        "--max-passes", type=int, default=10_000, help="cap on passes per increment, at least 1"
+    )
+    g.add_argument(
+        "--snapshot-every",
+        type=int,
+        default=35,
+        help="increments between size distributions, at least 1",
     )
     g.add_argument(
         "--sampler",
@@ -468,6 +495,8 @@ def _parser() -> argparse.ArgumentParser:
     from ..movie import add_parser as add_animate_parser
 
     add_animate_parser(sub)
+    # (so that a bare `fractalcrush` names the commands, not the destination "command")
+    sub.metavar = "{" + ",".join(sub.choices) + "}"
     return p
 
 
