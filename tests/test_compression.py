@@ -342,6 +342,7 @@ def test_saturated_breakage_stops_at_the_memory_cap():
         ({"until_void_ratio": 0.0, "k": math.inf}, r"k \(K of eq. \(10\)\) must be"),
         ({"until_void_ratio": 0.0, "e0": float("nan")}, "e0 must be a finite number"),
         ({"increments": 1, "e0": -math.inf}, "e0 must be a finite number"),
+        ({"increments": 1, "e0": -0.1}, r"e0 must be a finite number >= 0 \(a void ratio\)"),
         ({"until_stress": float("nan")}, r"until_stress must be a finite number in \[1e-300"),
         ({"until_stress": math.inf}, r"until_stress must be a finite number in \[1e-300"),
         ({"until_stress": -1.0}, r"until_stress must be a finite number in \[1e-300"),

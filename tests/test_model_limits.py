@@ -159,3 +159,12 @@ def test_void_ratio_parameters_are_real_numbers(bad):
         h.void_ratio(e0=bad)
     assert h.void_ratio(k=np.float32(1e-4), e0=np.int64(1))[0] < 1
     np.testing.assert_array_equal(h.void_ratio(k=None), h.void_ratio(k=5e-4))
+
+
+@pytest.mark.parametrize("e0", [-0.1, -math.inf, math.nan, math.inf])
+def test_void_ratio_refuses_an_initial_void_ratio_below_zero_or_not_finite(e0):
+    h = Sample(seed=0).compress(until_triangles=500)
+    with pytest.raises(ValueError, match=r"e0 must be a finite number >= 0 \(a void ratio\)"):
+        h.void_ratio(e0=e0)
+    with pytest.warns(fc.ModelWarning, match="below 0"):  # e0 = 0 is allowed, and warned of
+        assert h.void_ratio(e0=0.0)[0] < 0

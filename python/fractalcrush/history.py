@@ -495,8 +495,8 @@ class History:
             raise TypeError(f"e0 must be a real number, got {e0!r}")
         if not (math.isfinite(k) and k >= 0):
             raise ValueError(f"k (K of eq. (10)) must be a finite number >= 0, got {k!r}")
-        if not math.isfinite(e0):
-            raise ValueError(f"e0 must be finite, got {e0!r}")
+        if not (math.isfinite(e0) and e0 >= 0):
+            raise ValueError(f"e0 must be a finite number >= 0 (a void ratio), got {e0!r}")
         surface = self.splits @ self.new_surface
         return self._void_start(e0) - np.cumsum(k * surface / self.stress) / self.solid_volume
 

@@ -1119,8 +1119,8 @@ class Sample:
             raise ValueError(f"until_void_ratio must be a finite number, got {void_rule!r}")
         if not (math.isfinite(k) and k > 0):
             raise ValueError(f"k (K of eq. (10)) must be a finite number > 0, got {k!r}")
-        if not math.isfinite(e0):
-            raise ValueError(f"e0 must be a finite number, got {e0!r}")
+        if not (math.isfinite(e0) and e0 >= 0):
+            raise ValueError(f"e0 must be a finite number >= 0 (a void ratio), got {e0!r}")
         if not isinstance(progress, (bool, np.bool_)):
             raise TypeError(f"progress must be True or False, got {progress!r}")
         if callback is not None and not callable(callback):

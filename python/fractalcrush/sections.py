@@ -38,6 +38,7 @@ __all__ = [
     "section",
     "sample_fit",
     "section_dimension",
+    "section_pattern",
     "slice_sample",
     "write_figure12",
 ]
