@@ -6,6 +6,7 @@ meanwhile is one consistent state or a `SampleBusyError`."""
 import copy
 import pickle
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -93,6 +94,17 @@ def _snapshots(s: Sample, stop: threading.Event, out: list, busy: list) -> None:
                 busy.append(1)
 
 
+def _until_free(call):
+    """`call()`, tried again for as long as another thread holds the sample (a bounded
+    number of times: a hold that never ends fails the test)."""
+    for _ in range(100_000):
+        try:
+            return call()
+        except fc.SampleBusyError:
+            time.sleep(0)
+    raise AssertionError("the sample stayed held by another thread")
+
+
 def _state(s: Sample) -> tuple:
     sc = s._engine.state_scalars()
     return (
@@ -119,8 +131,10 @@ def test_a_pickle_taken_during_a_compression_is_one_real_state():
     worker.start()
     try:
         for _ in range(60):
-            s.compress(increments=1)
-            taken.append(pickle.dumps(s))  # this thread's own pickles, between increments
+            # A pickle in progress in the worker holds the sample, and a held sample refuses
+            # every other thread's call, this one's compress and pickles too: then try again.
+            _until_free(lambda: s.compress(increments=1))
+            taken.append(_until_free(lambda: pickle.dumps(s)))  # between increments
     finally:
         stop.set()
         worker.join()
