@@ -20,7 +20,7 @@ import pytest
 import fractalcrush as fc
 from fractalcrush import Sample, SweepDefinitionError, read_sweep, summarize_sweep, sweep
 from fractalcrush.cli import main
-from fractalcrush.sweep import _digest, t_quantile
+from fractalcrush.sweep import QUANTITIES, _digest, t_quantile
 
 PARAMS = {"a": [0.0, 4.0], "strength": ["paper", "quenched"]}
 SEEDS = [0, 1, 2]
@@ -394,3 +394,26 @@ def test_a_material_map_beside_a_number_is_swept_as_json_text():
     for value, row in zip([5.0, melange], runs.itertuples(), strict=True):
         h = Sample(m=np.asarray(value), seed=0).compress(until_triangles=1500)
         assert row.n_triangles == h.n_triangles[-1] and row.stress == h.stress[-1]
+
+
+def test_the_interval_of_r2_stays_where_r2_can_be():
+    """The issue: summary.csv reported fit_r2_hi = 1.0135. R² of each fit is at most 1, but
+    mean + t·s/sqrt(n) over few seeds (t = 12.7 for two) is not; the interval is cut to the
+    range the quantity takes: R² in [0, 1], U_c = d60/d10 >= 1."""
+    runs = pd.DataFrame(
+        {
+            "point": [0, 0],
+            "a": [4.0, 4.0],
+            "seed": [0, 1],
+            "stopped_by": ["max_triangles"] * 2,
+            "is_fractal": [True, True],
+            **{q: [1.0, 2.0] for q in QUANTITIES},
+            "fit_r2": [0.999, 0.95],
+            "uniformity_coefficient": [1.01, 3.0],
+        }
+    )
+    s = summarize_sweep(runs, ["a"]).iloc[0]
+    assert s["fit_r2_mean"] == pytest.approx(0.9745) and s["fit_r2_hi"] == 1.0
+    assert 0.0 <= s["fit_r2_lo"] < s["fit_r2_mean"]
+    assert s["uniformity_coefficient_lo"] == 1.0
+    assert s["stress_lo"] < 1.0 < s["stress_hi"]  # (an unbounded quantity keeps its t interval)

@@ -370,3 +370,122 @@ def test_an_unguarded_script_with_threads_fails_before_anything_starts(tmp_path)
     assert last.startswith("RuntimeError: sweep: ") and 'if __name__ == "__main__":' in last
     assert "workers=1" in last and "BrokenProcessPool" not in r.stderr
     assert not out.exists()
+
+
+# -- the definition read back, and a lost worker (issue 28) ---------------------------------------
+def bounded(code: str, timeout: float = 120):
+    """`code` in a fresh interpreter that must end within `timeout` (a hang fails the test
+    instead of holding the suite)."""
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.mark.parametrize("special", ["fifo", "/dev/zero"])
+def test_a_definition_that_is_a_fifo_or_a_device_is_refused_at_once(tmp_path, special):
+    """The issue: a sweep.json that was a FIFO blocked `read_sweep` and `sweep` for ever (a
+    link to /dev/zero read until memory ran out)."""
+    out, _ = stored(tmp_path)
+    definition = out / "sweep.json"
+    definition.unlink()
+    if special == "fifo":
+        os.mkfifo(definition)
+    else:
+        definition.symlink_to(special)
+    for call in ("read_sweep(out)", f"sweep({PARAMS!r}, {SEEDS!r}, workers=1, out=out, **{FIXED!r})"):
+        r = bounded(
+            f"""
+            import pathlib, sys
+            from fractalcrush import read_sweep, sweep
+            out = pathlib.Path({str(out)!r})
+            try:
+                {call}
+            except ValueError as e:
+                print(type(e).__name__, e)
+            """
+        )
+        assert r.returncode == 0 and r.stderr == "", r.stderr
+        assert str(definition) in r.stdout and "not a regular file" in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize(
+    "text,field",
+    [
+        ("{", "not valid JSON"),
+        ("[1]", "an object"),
+        ("{}", "format"),
+        ('{"format": "fractalcrush.sweep", "version": 1}', "swept"),
+        ("swept=5", "swept"),
+        ("points=[1, 2]", "points[0]"),
+        ('points=[{"a": 1}, "b"]', "points[1]"),
+        ('seeds=["x"]', "seeds"),
+        ("seeds=[true]", "seeds"),
+        ('fixed=["until_triangles"]', "fixed"),
+        ('curves="no"', "curves"),
+        ("version=2", "version"),
+    ],
+)
+def test_a_damaged_definition_is_one_error_naming_the_file_and_the_field(tmp_path, text, field):
+    """The issue: `read_sweep` of a damaged sweep.json raised a raw JSONDecodeError,
+    TypeError, KeyError: 'swept' or AttributeError, where `sweep()` named the file."""
+    import json
+
+    from fractalcrush import SweepDefinitionError
+
+    out, _ = stored(tmp_path)
+    path = out / "sweep.json"
+    if "=" in text and not text.startswith("{"):
+        key, value = text.split("=", 1)
+        definition = json.loads(path.read_text())
+        definition[key] = json.loads(value)
+        text = json.dumps(definition)
+    path.write_text(text)
+    for call in (
+        lambda: read_sweep(out),
+        lambda: sweep(PARAMS, SEEDS, workers=1, out=out, **FIXED),
+    ):
+        with pytest.raises(SweepDefinitionError) as said:
+            call()
+        message = str(said.value)
+        assert str(path) in message and field in message and "\n" not in message, message
+
+
+def test_a_killed_pool_worker_is_one_line_and_calling_again_completes(tmp_path):
+    """The issue: a pool worker killed mid-sweep ended it with `BrokenProcessPool`, naming
+    neither the store nor the remedy, and once in 12 tries it hung. A worker is killed (by
+    SIGKILL, from a thread of the sweep's own process) once a batch is stored."""
+    out = tmp_path / "store"
+    seeds = list(range(16))
+    fixed = {"until_triangles": 20_000}
+    r = bounded(
+        f"""
+        import multiprocessing, os, pathlib, signal, threading, time
+        import fractalcrush
+
+        out = pathlib.Path({str(out)!r})
+
+        def kill_a_worker():
+            while not list(out.glob("runs/*.parquet")):
+                time.sleep(0.01)
+            os.kill(multiprocessing.active_children()[0].pid, signal.SIGKILL)
+
+        threading.Thread(target=kill_a_worker, daemon=True).start()
+        fractalcrush.sweep({PARAMS!r}, {seeds!r}, workers=2, out=out, **{fixed!r})
+        """,
+        timeout=300,
+    )
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("RuntimeError: sweep: a worker process"), r.stderr
+    assert str(out) in last and "calling sweep again" in last, last
+    assert "BrokenProcessPool" not in r.stderr and "TerminatedWorkerError" not in r.stderr
+    kept = read_sweep(out)
+    assert 1 <= len(kept) < 2 * len(seeds)
+    ex = CountingExecutor()
+    again = sweep(PARAMS, seeds, executor=ex, out=out, **fixed)
+    assert len(ex.runs) == 2 * len(seeds) - len(kept)
+    whole = sweep(PARAMS, seeds, workers=1, **fixed)
+    pd.testing.assert_frame_equal(table(again), table(whole), check_exact=True)
