@@ -20,7 +20,7 @@ import pytest
 import fractalcrush as fc
 from fractalcrush import Sample, SweepDefinitionError, read_sweep, summarize_sweep, sweep
 from fractalcrush.cli import main
-from fractalcrush.sweep import QUANTITIES, _digest, t_quantile
+from fractalcrush.sweep import QUANTITIES, t_quantile
 
 PARAMS = {"a": [0.0, 4.0], "strength": ["paper", "quenched"]}
 SEEDS = [0, 1, 2]
@@ -136,14 +136,9 @@ def test_resume_runs_only_what_is_missing(tmp_path, serial):
         (p, s) not in lost
         for p, s in zip(table["point"].to_pylist(), table["seed"].to_pylist(), strict=False)
     ]
-    # (re-signed, as the store signs a batch: a batch edited without it is damaged, and all
-    # its runs would run again; see test_sweep_store.py)
-    kept = table.filter(keep)
-    digest = _digest(kept.replace_schema_metadata(None)).encode()
-    pq.write_table(
-        kept.replace_schema_metadata({**kept.schema.metadata, b"fractalcrush.sha256": digest}),
-        files[0],
-    )
+    # (the batch keeps its metadata, the sweep's identity: a batch without it is another
+    # sweep's, and all its runs would run again; see test_sweep_store.py)
+    pq.write_table(table.filter(keep), files[0])
     (out / "runs" / ".00000000000000000000-dead.parquet.tmp").write_bytes(b"PAR1 half")
     resumed = CountingExecutor()
     _same(serial, sweep(PARAMS, SEEDS, executor=resumed, out=out, **FIXED))

@@ -25,10 +25,12 @@ most the runs in flight; when the sweep completes the batches are merged into on
 
 A store belongs to one sweep at a time: ``DIR/.fractalcrush.lock`` (the run folder's lock,
 released by the kernel when its owner dies) refuses a second live sweep into it with a
-`RuntimeError` naming the owner's process. Each batch carries in its Parquet key-value metadata
-the SHA-256 of its content and the identity (SHA-256) of the sweep definition it belongs to; a
-batch that is damaged (a bit flipped, cut short) or another sweep's is reported by a
-`SweepStoreWarning` naming the file, moved aside (``.NAME.damaged``) and its runs run again.
+`RuntimeError` naming the owner's process. Each batch carries Parquet's page checksums (CRC-32
+of each data page, checked on reading) and, in its key-value metadata, the identity (SHA-256)
+of the sweep definition it belongs to; a batch that is damaged (a bit flipped, cut short) or
+another sweep's is reported by a `SweepStoreWarning` naming the file, moved aside
+(``.NAME.damaged``) and its runs run again. A damaged sweep.json is a `SweepDefinitionError`
+naming the file and the field.
 
 The package re-exports `sweep`, `read_sweep`, `summarize_sweep` and `SweepDefinitionError`, so
 ``fractalcrush.sweep`` is the function: ``import fractalcrush.sweep as m`` gives the function
@@ -50,9 +52,10 @@ import time
 import uuid
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import BrokenExecutor
 from pathlib import Path
 
-from ._files import FolderLock, tmp_name
+from ._files import MAX_TEXT_BYTES, FileInputError, FolderLock, read_text, tmp_name
 
 __all__ = ["SweepDefinitionError", "SweepStoreWarning", "read_sweep", "summarize_sweep", "sweep"]
 
@@ -102,6 +105,10 @@ QUANTITIES = (
     "passes",
     "wall_time_s",
 )
+#: The range a quantity of `QUANTITIES` can take, where a t interval over few seeds would leave
+#: it: R² of a least-squares fit is at most 1 (and at least 0 with an intercept), U_c = d60/d10
+#: at least 1.
+BOUNDS = {"fit_r2": (0.0, 1.0), "uniformity_coefficient": (1.0, math.inf)}
 #: `stopped_by` of a run that raised.
 ERROR = "error"
 #: Stopping rules of `Sample.compress`: a sweep needs at least one among its arguments.
@@ -117,7 +124,8 @@ _DEFINITION = "sweep.json"
 
 
 class SweepDefinitionError(ValueError):
-    """A sweep asked to write into a folder holding another sweep's store."""
+    """A sweep asked to write into a folder holding another sweep's store, or a store whose
+    definition (sweep.json) is damaged."""
 
 
 class SweepStoreWarning(UserWarning):
@@ -259,6 +267,59 @@ def _definition(parameters, seeds, fixed: dict, curves: bool) -> dict:
         "fixed": fixed,
         "curves": bool(curves),
     }
+
+
+def _definition_text(definition: dict) -> str:
+    """sweep.json: one key a line, each value compact (a point per few bytes, so that the
+    definitions of large sweeps stay within the reader's limit, `MAX_TEXT_BYTES`)."""
+    lines = (f" {json.dumps(k)}: {json.dumps(v)}" for k, v in definition.items())
+    return "{\n" + ",\n".join(lines) + "\n}\n"
+
+
+def _read_definition(path: Path) -> dict:
+    """The definition in sweep.json, read by the guarded reader (a FIFO, a device or a file
+    above `MAX_TEXT_BYTES` is refused at once) and checked field by field, so that a damaged
+    one is a `SweepDefinitionError` naming the file and the field."""
+    try:
+        stored = json.loads(read_text(path, "the sweep definition"))
+    except FileInputError as e:
+        raise SweepDefinitionError(str(e)) from None
+    except (json.JSONDecodeError, RecursionError) as e:
+        raise SweepDefinitionError(f"{path} is not valid JSON: {e}") from None
+
+    def bad(field: str, want: str):
+        got = stored.get(field, "nothing") if isinstance(stored, dict) else stored
+        return SweepDefinitionError(
+            f"{path} is damaged: {field} must be {want}, got {str(got)[:80]}"
+        )
+
+    if not isinstance(stored, dict):
+        raise bad("the definition", "an object")
+    if stored.get("format") != _FORMAT:
+        raise bad("format", repr(_FORMAT))
+    if stored.get("version") != 1:
+        raise bad("version", "1")
+    for field, kind, want in [
+        ("swept", list, "a list of argument names"),
+        ("points", list, "a non-empty list of objects"),
+        ("seeds", list, "a non-empty list of integers"),
+        ("fixed", dict, "an object"),
+        ("curves", bool, "true or false"),
+    ]:
+        if not isinstance(stored.get(field), kind) or (
+            kind is list and field != "swept" and not stored[field]
+        ):
+            raise bad(field, want)
+    if not all(isinstance(k, str) for k in stored["swept"]):
+        raise bad("swept", "a list of argument names")
+    for i, p in enumerate(stored["points"]):
+        if not isinstance(p, dict):
+            raise SweepDefinitionError(
+                f"{path} is damaged: points[{i}] must be an object, got {str(p)[:80]}"
+            )
+    if not all(isinstance(s, int) and not isinstance(s, bool) for s in stored["seeds"]):
+        raise bad("seeds", "a non-empty list of integers")
+    return stored
 
 
 def _column(name: str) -> str:
@@ -416,10 +477,12 @@ def _run_task(task: tuple) -> dict:
 # -- the store --------------------------------------------------------------------------------
 class _Store:
     """A folder of Parquet files, each one batch, written atomically (temp file, rename) by the
-    one sweep that holds the folder's lock (`_files.FolderLock`). Each batch carries, in its
-    key-value metadata, the SHA-256 of its content and the identity of the sweep it belongs to;
-    a batch that fails either check (a bit flipped on disk, a truncated copy, a batch of another
-    sweep) is reported by a `SweepStoreWarning` naming it, and its runs count as not done."""
+    one sweep that holds the folder's lock (`_files.FolderLock`). Each batch carries Parquet's
+    own page checksums (CRC-32 of every data page, checked on reading) and, in its key-value
+    metadata, the identity of the sweep it belongs to; a batch that fails either check, or
+    whose footer does not parse to this sweep's columns (a bit flipped on disk, a truncated
+    copy, a batch of another sweep), is reported by a `SweepStoreWarning` naming it, and its
+    runs count as not done."""
 
     def __init__(self, out: os.PathLike | str, definition: dict, *, writer: bool = True):
         self.dir = Path(out)
@@ -434,13 +497,9 @@ class _Store:
         temporary files of a writer killed mid-write. Called with the folder's lock held."""
         definition = self.definition
         path = self.dir / _DEFINITION
-        if path.exists():
-            try:
-                stored = json.loads(path.read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError) as e:
-                raise SweepDefinitionError(f"{path} is not valid JSON: {e}") from None
-            if not isinstance(stored, dict) or _canonical(stored) != _canonical(definition):
-                stored = stored if isinstance(stored, dict) else {}
+        if path.exists() or path.is_symlink():
+            stored = _read_definition(path)
+            if _canonical(stored) != _canonical(definition):
                 diff = [
                     k for k in definition if _canonical(stored.get(k)) != _canonical(definition[k])
                 ]
@@ -451,7 +510,14 @@ class _Store:
         else:
             if any(self.dir.glob("runs/*.parquet")):
                 raise SweepDefinitionError(f"{self.dir} holds runs but no {_DEFINITION}")
-            _write_text(path, json.dumps(definition, indent=1) + "\n")
+            text = _definition_text(definition)
+            if len(text.encode()) > MAX_TEXT_BYTES:
+                raise ValueError(
+                    f"the definition of this sweep would be {len(text.encode()):,} bytes of "
+                    f"{_DEFINITION}, more than the {MAX_TEXT_BYTES:,} its reader takes: split "
+                    "it into several sweeps (each with its own out=)"
+                )
+            _write_text(path, text)
         for sub in ("runs", "curves") if definition["curves"] else ("runs",):
             (self.dir / sub).mkdir(exist_ok=True)
             for tmp in (self.dir / sub).glob(".*.tmp"):
@@ -463,7 +529,7 @@ class _Store:
         import pyarrow.parquet as pq
 
         try:
-            table = pq.read_table(path)
+            table = pq.read_table(path, page_checksum_verification=True)
         except Exception as e:  # noqa: BLE001 (ArrowInvalid, OSError, ...: all mean unreadable)
             return self._damaged(path, f"unreadable ({' '.join(str(e).split())[:200]})")
         meta = table.schema.metadata or {}
@@ -472,8 +538,6 @@ class _Store:
         table = table.replace_schema_metadata(None)
         if not table.schema.equals(schema):
             return self._damaged(path, "its columns are not this sweep's")
-        if meta.get(_CHECKSUM_KEY) != _digest(table).encode():
-            return self._damaged(path, "its content does not match its SHA-256 (damaged)")
         return table
 
     def _damaged(self, path: Path, reason: str) -> None:
@@ -522,8 +586,7 @@ class _Store:
         self._write(_rows_table(self.definition, results), self.dir / "runs" / name)
 
     def _write(self, table, path: Path) -> None:
-        meta = {_CHECKSUM_KEY: _digest(table).encode(), _SWEEP_KEY: self.identity.encode()}
-        _write_parquet(table.replace_schema_metadata(meta), path)
+        _write_parquet(table.replace_schema_metadata({_SWEEP_KEY: self.identity.encode()}), path)
 
     def compact(self, kind: str) -> None:
         """Merge the batches into one file (then delete them: if killed in between, the
@@ -538,9 +601,7 @@ class _Store:
                 f.unlink()
 
 
-#: Key-value metadata of every batch: the SHA-256 of its content (`_digest`), and the identity
-#: of the sweep it belongs to (`_identity`).
-_CHECKSUM_KEY = b"fractalcrush.sha256"
+#: Key-value metadata of every batch: the identity of the sweep it belongs to (`_identity`).
 _SWEEP_KEY = b"fractalcrush.sweep"
 
 
@@ -553,26 +614,6 @@ def _canonical(value) -> str:
 def _identity(definition: dict) -> str:
     """The SHA-256 of the definition's canonical JSON: what a batch says it belongs to."""
     return hashlib.sha256(_canonical(definition).encode()).hexdigest()
-
-
-def _digest(table) -> str:
-    """SHA-256 of a table's content, whatever its chunking: per column its name, type, null
-    mask and values (numbers and booleans as their bytes, NaN payloads included; texts as
-    JSON), so that any changed cell, a lost row or a renamed column changes it."""
-    import numpy as np
-    import pyarrow as pa
-
-    h = hashlib.sha256(f"{table.num_rows}".encode())
-    for field, column in zip(table.schema, table.columns, strict=True):
-        h.update(f"\0{field.name}\0{field.type}\0".encode())
-        col = column.combine_chunks()
-        h.update(np.packbits(col.is_null().to_numpy(zero_copy_only=False)).tobytes())
-        if pa.types.is_string(field.type):
-            h.update(json.dumps(col.to_pylist()).encode())
-        else:
-            filled = col.fill_null(False if pa.types.is_boolean(field.type) else 0)
-            h.update(np.ascontiguousarray(filled.to_numpy(zero_copy_only=False)).tobytes())
-    return h.hexdigest()
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -590,7 +631,7 @@ def _write_parquet(table, path: Path) -> None:
 
     tmp = tmp_name(path)
     try:
-        pq.write_table(table, tmp)
+        pq.write_table(table, tmp, write_page_checksum=True)
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
@@ -641,9 +682,9 @@ def read_sweep(out: os.PathLike | str, curves: bool = False):
     finished runs only, ordered by point and seed); with ``curves=True`` a pair ``(runs,
     curves)``, the curves in long format, one row per run and increment."""
     path = Path(out) / _DEFINITION
-    if not path.exists():
+    if not (path.exists() or path.is_symlink()):
         raise FileNotFoundError(f"{out} holds no {_DEFINITION}: not the store of a sweep")
-    store = _Store(out, json.loads(path.read_text()), writer=False)
+    store = _Store(out, _read_definition(path), writer=False)
     runs = _to_pandas(_dedupe(store.read("runs"), "runs"))
     if not curves:
         return runs
@@ -673,6 +714,11 @@ def _capacity(executor, workers: int | None) -> int:
     if _is_dask(executor):
         return max(sum(executor.nthreads().values()), 1)
     return int(getattr(executor, "_max_workers", 0) or os.cpu_count() or 1)
+
+
+class _ExecutorFailed(Exception):
+    """The executor lost runs (a worker killed, a connection lost): not a run's own failure,
+    which is a row."""
 
 
 def _execute(tasks: list[tuple], executor, capacity: int, on_done) -> None:
@@ -708,15 +754,24 @@ def _execute(tasks: list[tuple], executor, capacity: int, on_done) -> None:
                     break
             for fut in batch:
                 in_flight.discard(fut)
-            # A run's own failure is a row already; what raises here is the executor's (a
-            # worker killed, a lost connection): keep what did finish, then let it propagate.
+            # A run's own failure is a row already; what fails here is the executor (a worker
+            # killed, a lost connection): keep what did finish, then say so.
             ok, failed = [], []
             for fut in batch:
                 (failed if fut.cancelled() or fut.exception() is not None else ok).append(fut)
             if ok:
                 on_done([fut.result() for fut in ok])
             if failed:
-                failed[0].result()
+                err = None if failed[0].cancelled() else failed[0].exception()
+                if isinstance(err, BrokenExecutor):  # (loky's TerminatedWorkerError among them)
+                    raise _ExecutorFailed(
+                        "a worker process ended before its run did (killed, or out of memory)"
+                    )
+                raise _ExecutorFailed(
+                    f"the executor failed ({type(err).__name__}: {' '.join(str(err).split())})"
+                    if err is not None
+                    else "the executor cancelled a run"
+                )
             submit()
     finally:
         for fut in in_flight:
@@ -725,7 +780,7 @@ def _execute(tasks: list[tuple], executor, capacity: int, on_done) -> None:
 
 def _watch_parent(parent: int) -> None:
     """Pool-worker initializer: exit once the sweep's process is gone. A SIGKILLed sweep cannot
-    shut its pool down, and its workers would otherwise wait for work for ever (holding the
+    shut its pool down, and loky's workers would otherwise wait for work for ever (holding the
     terminal's pipes and a core's worth of memory)."""
     import threading
 
@@ -737,101 +792,17 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="fractalcrush-watch-parent").start()
 
 
-def _pool(workers: int, method: str = "spawn"):
-    """A process pool for sweeps, its workers started by `method` (`_start_method`), that exit
-    when the sweep's process dies."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+def _pool(workers: int):
+    """The default pool: loky's `ProcessPoolExecutor` of `workers` processes that exit when the
+    sweep's process dies. Loky because its workers are fresh interpreters (safe whatever
+    threads this process holds: a Dask client, a progress bar) that, unlike those of
+    multiprocessing's spawn, do not import the caller's main script: a script that calls the
+    sweep outside ``if __name__ == "__main__":`` is not run again in each worker. A worker that
+    dies fails every pending run at once (`loky.TerminatedWorkerError`), so a sweep never waits
+    for it."""
+    from loky import ProcessPoolExecutor
 
-    pool = ProcessPoolExecutor(
-        workers,
-        mp_context=multiprocessing.get_context(method),
-        initializer=_watch_parent,
-        initargs=(os.getpid(),),
-    )
-    if method == "fork":
-        # A forking pool starts every worker at its first task: do it now, while this process
-        # has no other thread (the progress bar starts one).
-        pool.submit(int).result()
-    return pool
-
-
-def _guarded_call(script: str, line: int) -> bool | None:
-    """Whether `line` of `script` lies in the body of a top-level ``if __name__ == "__main__":``
-    (None if the source cannot be read)."""
-    import ast
-
-    try:
-        tree = ast.parse(Path(script).read_text(), script)
-    except (OSError, SyntaxError, ValueError, UnicodeDecodeError):
-        return None
-
-    def is_main_test(test) -> bool:
-        if not (isinstance(test, ast.Compare) and len(test.ops) == 1):
-            return False
-        sides = [test.left, test.comparators[0]]
-        return isinstance(test.ops[0], ast.Eq) and {ast.dump(v) for v in sides} == {
-            ast.dump(ast.Name("__name__", ast.Load())),
-            ast.dump(ast.Constant("__main__")),
-        }
-
-    for stmt in tree.body:
-        if stmt.lineno <= line <= (stmt.end_lineno or stmt.lineno):
-            if isinstance(stmt, ast.If) and is_main_test(stmt.test) and stmt.body:
-                return stmt.body[0].lineno <= line <= (stmt.body[-1].end_lineno or line)
-            return False
-    return False
-
-
-def _unguarded_script() -> str | None:
-    """The script that calls this sweep from its top level outside ``if __name__ ==
-    "__main__":``, or None. A spawned worker imports the caller's main script before it runs
-    anything (that is how multiprocessing finds the functions it is sent), so such a script
-    would start the sweep again in each worker. Interactive sessions, ``python -c`` and
-    notebooks have no script to import."""
-    main = sys.modules.get("__main__")
-    script = getattr(main, "__file__", None)
-    if main is None or not script:
-        return None
-    if getattr(getattr(main, "__spec__", None), "name", "").endswith(".__main__"):
-        return None  # `python -m package`: multiprocessing never runs a package's __main__ again
-    frame = sys._getframe(1)
-    while frame is not None and not (
-        frame.f_globals is main.__dict__ and frame.f_code.co_name == "<module>"
-    ):
-        frame = frame.f_back
-    if frame is None:  # not called from the script's top level (a thread, say): as before
-        return None
-    return None if _guarded_call(script, frame.f_lineno) in (True, None) else script
-
-
-def _start_method() -> str:
-    """How the default pool starts its workers: spawned (a fresh interpreter: safe whatever
-    threads this process holds, a Dask client or a progress bar), unless the caller is a script
-    that calls the sweep outside ``if __name__ == "__main__":``, which each spawned worker would
-    run again (the ``RuntimeError: An attempt has been made to start a new process`` and
-    ``BrokenProcessPool`` of multiprocessing). Such a script gets forked workers (a copy of
-    this process, which runs nothing again) where forking is safe: on Linux, with no other
-    thread running (a thread holding a lock at the fork leaves it held for ever in the child).
-    Anywhere else the sweep is refused in one line naming the fix, before anything is
-    written."""
-    import threading
-
-    script = _unguarded_script()
-    if script is None:
-        return "spawn"
-    if sys.platform.startswith("linux") and threading.active_count() == 1:
-        return "fork"
-    why = (
-        f"{threading.active_count() - 1} other threads are running"
-        if sys.platform.startswith("linux")
-        else f"forking is not safe on {sys.platform}"
-    )
-    raise RuntimeError(
-        f'sweep: {script} calls the sweep outside `if __name__ == "__main__":`, so each '
-        f"worker process would run the script again, and the workers cannot be forked instead "
-        f'({why}): put the sweep under `if __name__ == "__main__":`, or pass workers=1'
-    )
+    return ProcessPoolExecutor(workers, initializer=_watch_parent, initargs=(os.getpid(),))
 
 
 # -- the sweep --------------------------------------------------------------------------------
@@ -859,11 +830,11 @@ def sweep(
         The seeds of every point; each seed fixes its run bit for bit.
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
         Where the runs are executed. Default: serial in this process when ``workers == 1``,
-        else a local process pool of `workers` processes (spawned; they exit if this process
-        is killed). A script that calls the sweep outside ``if __name__ == "__main__":``
-        (which spawned workers would run again) gets forked workers instead, on Linux with no
-        other thread running; elsewhere it is refused with a `RuntimeError` naming the fix,
-        before anything is written. Runs travel as plain dicts and come back as plain dicts
+        else loky's process pool of `workers` fresh interpreters, which exit if this process
+        is killed and do not import the calling script (so a script needs no ``if __name__ ==
+        "__main__":``). A worker lost mid-sweep (killed, out of memory) or a failing executor
+        ends the sweep with a `RuntimeError` saying that the store keeps the finished runs and
+        that calling again completes it. Runs travel as plain dicts and come back as plain dicts
         (nothing of a `Sample` is pickled). A ``ThreadPoolExecutor`` runs in parallel too,
         since the engine releases the GIL during each increment; the Python side of a run (the
         record, the derived quantities) does not, and warnings are caught per process, so the
@@ -909,10 +880,6 @@ def sweep(
     ):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     runs = [(p, s) for p in range(len(definition["points"])) for s in definition["seeds"]]
-    # The pool's start method is settled before the store is made: a sweep that cannot start
-    # its workers says so before it writes anything.
-    pooled = executor is None and (workers or os.cpu_count() or 1) > 1 and len(runs) > 1
-    method = _start_method() if pooled else None
     with contextlib.ExitStack() as held:
         store = None
         if out is not None:
@@ -921,11 +888,11 @@ def sweep(
             # One sweep at a time: a second one into the folder is refused, never interleaved.
             held.enter_context(FolderLock(store.dir, "sweep"))
             store.open()
-        table = _sweep(definition, runs, store, executor, workers, method, progress)
+        table = _sweep(definition, runs, store, executor, workers, progress)
     return table
 
 
-def _sweep(definition: dict, runs: list, store, executor, workers, method, progress):
+def _sweep(definition: dict, runs: list, store, executor, workers, progress):
     """The body of `sweep`, once the store (if any) is held and open."""
     done = store.done() if store is not None else set()
     todo = [
@@ -949,23 +916,32 @@ def _sweep(definition: dict, runs: list, store, executor, workers, method, progr
                 bar.set_postfix(failed=failed, refresh=False)
 
     own = None
+    if executor is None and min(workers or os.cpu_count() or 1, len(todo)) > 1:
+        executor = own = _pool(min(workers or os.cpu_count() or 1, len(todo)))
+    finished = False
     try:
-        if method is not None and len(todo) > 1:
-            own = _pool(min(workers or os.cpu_count() or 1, len(todo)), method)
-            executor = own
         if show and todo:
             from tqdm.auto import tqdm
 
-            # (after the pool's workers are forked: the bar starts a monitor thread)
             bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", desc="sweep")
         if executor is None:
             for task in todo:
                 on_done([_run_task(task)])
         elif todo:
             _execute(todo, executor, _capacity(executor, workers), on_done)
+        finished = True
+    except _ExecutorFailed as e:
+        kept = (
+            f"the store {store.dir} keeps the {len(store.done())} runs that finished, and "
+            "calling sweep again with the same arguments completes it"
+            if store is not None
+            else "nothing was kept (give out=DIR to keep the runs that finish)"
+        )
+        raise RuntimeError(f"sweep: {e}; {kept}") from None
     finally:
         if own is not None:
-            own.shutdown(wait=True, cancel_futures=True)
+            # (after a failure, the runs still in flight are lost anyway: do not wait for them)
+            own.shutdown(wait=True, kill_workers=not finished)
         if bar is not None:
             bar.close()
     if store is not None:
@@ -1018,9 +994,10 @@ def summarize_sweep(runs, parameters: Sequence[str] | None = None, level: float 
     """Mean and `level` confidence interval of the mean across seeds of every quantity
     (`QUANTITIES`) per point: ``q_mean``, ``q_lo``, ``q_hi`` = mean ∓ t · s / sqrt(n), with
     ``t`` Student's quantile for n − 1 degrees of freedom over the n runs where ``q`` is finite
-    (failed runs count in ``n_failed``, not in the mean). ``is_fractal`` becomes the fraction
-    of runs with a fractal range. `parameters` are the columns identifying a point (default:
-    every column before ``seed`` but ``point``)."""
+    (failed runs count in ``n_failed``, not in the mean), cut to the range the quantity takes
+    (`BOUNDS`: with few seeds, R²'s interval would otherwise reach above 1). ``is_fractal``
+    becomes the fraction of runs with a fractal range. `parameters` are the columns identifying
+    a point (default: every column before ``seed`` but ``point``)."""
     import numpy as np
     import pandas as pd
 
@@ -1044,119 +1021,8 @@ def summarize_sweep(runs, parameters: Sequence[str] | None = None, level: float 
                 if n > 1
                 else math.nan
             )
-            rec[f"{q}_mean"], rec[f"{q}_lo"], rec[f"{q}_hi"] = mean, mean - half, mean + half
+            lo, hi = BOUNDS.get(q, (-math.inf, math.inf))
+            rec[f"{q}_mean"] = mean
+            rec[f"{q}_lo"], rec[f"{q}_hi"] = max(mean - half, lo), min(mean + half, hi)
         out.append(rec)
     return pd.DataFrame(out)
-
-
-# -- the command line -------------------------------------------------------------------------
-def _load_study(path: Path) -> dict:
-    """A study file's table, checked: `parameters` and `seeds` present, `seeds` a list or a
-    count (refused above `MAX_RUNS` before any list is made), `curves` a boolean."""
-    import tomllib
-
-    from ._files import read_text
-
-    try:
-        study = tomllib.loads(read_text(path, "the study"))
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{path} is not valid TOML: {e}") from None
-    except RecursionError:
-        raise ValueError(f"{path} is not a study: its arrays or tables nest too deeply") from None
-    for key in ("parameters", "seeds"):
-        if key not in study:
-            raise ValueError(f"{path} names no {key!r}")
-    seeds = study.pop("seeds")
-    if isinstance(seeds, int) and not isinstance(seeds, bool):
-        if not 1 <= seeds <= MAX_RUNS:
-            raise ValueError(f"{path}: seeds = N must be in [1, {MAX_RUNS:,}], got {seeds:,}")
-        seeds = list(range(seeds))  # `seeds = 20`: seeds 0..19
-    elif not isinstance(seeds, list):
-        raise ValueError(f"{path}: seeds must be a list of integers or a count N, got {seeds!r}")
-    study["seeds"] = seeds
-    curves = study.get("curves", False)
-    if not isinstance(curves, bool):
-        raise ValueError(f"{path}: curves must be true or false, got {curves!r}")
-    return study
-
-
-def add_parser(sub) -> None:
-    """Register ``fractalcrush sweep`` on the CLI's subparsers."""
-    p = sub.add_parser(
-        "sweep",
-        help="run a parameter study from a TOML file (fractalcrush.sweep)",
-        description="Run every point of STUDY.toml for every seed and write the runs "
-        "(DIR/runs/*.parquet, resumable), summary.csv (mean and 95 % interval across seeds "
-        "per point) and figure_sweep.png. STUDY.toml names `parameters` (a table of lists: "
-        "their product; or [[parameters]] tables: those points), `seeds` (a list, or N for "
-        "0..N-1), optionally `curves = true`, and any fixed Sample/compress argument at the "
-        "top level, e.g. until_triangles = 100000.",
-    )
-    p.add_argument("study", type=Path, help="the study's TOML file")
-    p.add_argument("--out", type=Path, required=True, help="output folder (and run store)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        help="address of a Dask scheduler (tcp://host:8786) to run on; needs fractalcrush[dask]",
-    )
-    p.add_argument("--no-figure", action="store_true", help="skip figure_sweep.png")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
-
-
-def _main(args) -> int:
-    """``fractalcrush sweep``: run the study, write summary.csv and figure_sweep.png."""
-    study = _load_study(args.study)
-    parameters, seeds = study.pop("parameters"), study.pop("seeds")
-    curves = study.pop("curves", False)
-    client = None
-    if args.scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise RuntimeError('--scheduler needs Dask: pip install "fractalcrush[dask]"') from None
-        client = Client(args.scheduler)
-    try:
-        runs = sweep(
-            parameters,
-            seeds,
-            executor=client,
-            workers=args.workers,
-            out=args.out,
-            curves=curves,
-            progress=False if args.quiet else None,
-            **study,
-        )
-    finally:
-        if client is not None:
-            client.close()
-    swept = [_column(k) for k in _definition(parameters, seeds, study, curves)["swept"]]
-    summary = summarize_sweep(runs, swept)
-    summary.to_csv(args.out / "summary.csv", index=False)
-    failed = int((runs["stopped_by"] == ERROR).sum())
-    if failed == len(runs):
-        # Nothing was measured (and there is nothing to draw): a script or a scheduler must
-        # not take this for a result.
-        print(
-            f"fractalcrush: error: every run of {args.study} failed (the first: "
-            f"{runs['error'].iloc[0]}); the rows are in {args.out}/runs",
-            file=sys.stderr,
-        )
-        return 1
-    if not args.no_figure:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        from . import plot
-
-        fig = plot.figure_sweep(summary, swept)
-        fig.savefig(args.out / "figure_sweep.png", dpi=120)
-        plt.close(fig)
-    if not args.quiet:
-        print(
-            f"{len(runs)} runs ({len(summary)} points x {len(seeds)} seeds), {failed} failed, "
-            f"{runs['wall_time_s'].sum():.1f} s of compression; results in {args.out}/"
-        )
-    return 0

@@ -1,10 +1,10 @@
-"""Command line of fractalcrush: one module per command (`run`, `resume`, `plot`; `sweep`
-and `animate` live beside what they drive, in `fractalcrush.sweep` and `fractalcrush.movie`).
+"""Command line of fractalcrush: one module per command (`run`, `resume`, `plot`, `sweep`;
+`animate` lives beside what it drives, in `fractalcrush.movie`).
 
     fractalcrush run [options]      run a scene (default: the paper's) and write its results
     fractalcrush resume DIR         continue a run from its checkpoint, or extend a finished one
     fractalcrush plot DIR           redraw a run's figures from its files, without re-running
-    fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
+    fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see cli/sweep.py)
     fractalcrush animate DIR --out crush.gif   a movie of a run (fractalcrush.movie)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
                     scene = _apply_scene(args, parser, _given(argv))
                 return _run(args, session, scene)
             if args.command == "sweep":
-                from ..sweep import _main as sweep_main
+                from .sweep import _main as sweep_main
 
                 return sweep_main(args)
             if args.command == "plot":

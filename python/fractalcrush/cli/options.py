@@ -489,7 +489,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     _figure_options(plo, none=False)
     plo.add_argument("--quiet", action="store_true", help="no summary line")
-    from ..sweep import add_parser as add_sweep_parser
+    from .sweep import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
     from ..movie import add_parser as add_animate_parser
