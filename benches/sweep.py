@@ -55,7 +55,7 @@ class Logged(Executor):
     """A process pool of two that logs every run it is given, so the bench can count them."""
 
     def __init__(self, log: Path):
-        self.pool = _pool(2)  # the sweep's own kind of pool (spawned, exits with its parent)
+        self.pool = _pool(2)  # the sweep's own pool (loky, exits with its parent)
         self.log = open(log, "a", buffering=1)  # line-buffered: a kill loses no line
 
     def submit(self, fn, *args, **kwargs):

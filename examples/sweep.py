@@ -7,8 +7,8 @@ the script again runs only what is missing.
 
 from fractalcrush import plot, summarize_sweep, sweep
 
-# The pool starts processes that import this file: the main guard keeps them from starting
-# the study again (the habit of any script that uses multiprocessing).
+# The sweep's own pool (loky) does not import this file, so the guard is not needed for it;
+# it is kept as the habit of any script that starts processes (a Dask LocalCluster needs it).
 if __name__ == "__main__":
     runs = sweep(
         {"a": [0, 2, 4], "m": [2, 5]},

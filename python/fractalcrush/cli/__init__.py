@@ -4,7 +4,7 @@
     fractalcrush run [options]      run a scene (default: the paper's) and write its results
     fractalcrush resume DIR         continue a run from its checkpoint, or extend a finished one
     fractalcrush plot DIR           redraw a run's figures from its files, without re-running
-    fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see cli/sweep.py)
+    fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
     fractalcrush animate DIR --out crush.gif   a movie of a run (fractalcrush.movie)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
