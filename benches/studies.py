@@ -23,8 +23,8 @@ import numpy as np
 import pandas as pd
 
 from fractalcrush import summarize_sweep, sweep
-from fractalcrush.history import FRACTAL_MIN_ORDERS, FRACTAL_MIN_R2
 from fractalcrush.cli.sweep import _load_study
+from fractalcrush.history import FRACTAL_MIN_ORDERS, FRACTAL_MIN_R2
 
 STUDY = Path(__file__).with_name("study_a_m.toml")
 #: U_c below which an array counts as uniform (the README's test of the paper's a = 0 claim;
