@@ -297,7 +297,7 @@ def _read_definition(path: Path) -> dict:
         raise bad("the definition", "an object")
     if stored.get("format") != _FORMAT:
         raise bad("format", repr(_FORMAT))
-    if stored.get("version") != 1:
+    if stored.get("version") != 1 or isinstance(stored.get("version"), bool):
         raise bad("version", "1")
     for field, kind, want in [
         ("swept", list, "a list of argument names"),
