@@ -680,7 +680,9 @@ def _dedupe(table, kind: str):
 def read_sweep(out: os.PathLike | str, curves: bool = False):
     """The table of the sweep stored in folder `out` (what `sweep` returned, without re-running:
     finished runs only, ordered by point and seed); with ``curves=True`` a pair ``(runs,
-    curves)``, the curves in long format, one row per run and increment."""
+    curves)``, the curves in long format, one row per run and increment. A damaged sweep.json
+    (or one that is not a regular file) raises `SweepDefinitionError` naming the file and the
+    field; a damaged batch is skipped with a `SweepStoreWarning` naming it."""
     path = Path(out) / _DEFINITION
     if not (path.exists() or path.is_symlink()):
         raise FileNotFoundError(f"{out} holds no {_DEFINITION}: not the store of a sweep")
