@@ -7,7 +7,8 @@ positions spread evenly over the batch file flips one bit and reads the store ba
 `read_sweep`; counts the reads that are the clean table ("harmless"), that raise ("raised":
 the store blocked), that say the batch is damaged and skip it ("found"), and that return other
 numbers without a word ("wrong"). Then the same for truncations at 20 lengths. Issue 19 saw
-7-14 wrong of ~90 flips before batches were signed.
+7-14 wrong of ~90 flips before batches were signed. ``--flips 7200`` flips a bit in about every
+byte of the batch (docs/guide.md gives what it found).
 """
 
 from __future__ import annotations

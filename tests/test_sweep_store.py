@@ -143,9 +143,9 @@ def test_every_single_bit_flip_of_a_batch_is_found_or_harmless(tmp_path, clean):
             assert (out / "runs" / f".{batch.name}.damaged").exists()
         else:
             assert ran == []  # the flip changed nothing the table holds
-    # most bytes of a small batch are its content or its structure (59 of these 96 were found
-    # by the page checksums, 63 by the SHA-256 of the content they replace: every other flip
-    # reads back the clean table, as the assertion above checks)
+    # most bytes of a small batch are its content or its structure (60 of these 96 were found
+    # by the page checksums and the row count, 63 by the SHA-256 of the content they replaced:
+    # every other flip reads back the clean table, as the assertion above checks)
     assert found > len(positions) // 2, found
 
 

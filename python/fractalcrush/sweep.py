@@ -26,8 +26,8 @@ most the runs in flight; when the sweep completes the batches are merged into on
 A store belongs to one sweep at a time: ``DIR/.fractalcrush.lock`` (the run folder's lock,
 released by the kernel when its owner dies) refuses a second live sweep into it with a
 `RuntimeError` naming the owner's process. Each batch carries Parquet's page checksums (CRC-32
-of each data page, checked on reading) and, in its key-value metadata, the identity (SHA-256)
-of the sweep definition it belongs to; a batch that is damaged (a bit flipped, cut short) or
+of each data page, checked on reading) and, in its key-value metadata, its row count and the
+identity (SHA-256) of the sweep definition it belongs to; a batch that is damaged (a bit flipped, cut short) or
 another sweep's is reported by a `SweepStoreWarning` naming the file, moved aside
 (``.NAME.damaged``) and its runs run again. A damaged sweep.json is a `SweepDefinitionError`
 naming the file and the field.
@@ -479,10 +479,10 @@ class _Store:
     """A folder of Parquet files, each one batch, written atomically (temp file, rename) by the
     one sweep that holds the folder's lock (`_files.FolderLock`). Each batch carries Parquet's
     own page checksums (CRC-32 of every data page, checked on reading) and, in its key-value
-    metadata, the identity of the sweep it belongs to; a batch that fails either check, or
-    whose footer does not parse to this sweep's columns (a bit flipped on disk, a truncated
-    copy, a batch of another sweep), is reported by a `SweepStoreWarning` naming it, and its
-    runs count as not done."""
+    metadata, the identity of the sweep it belongs to and its row count; a batch that fails a
+    check, or whose footer does not parse to this sweep's columns (a bit flipped on disk, a
+    truncated copy, a batch of another sweep), is reported by a `SweepStoreWarning` naming it,
+    and its runs count as not done."""
 
     def __init__(self, out: os.PathLike | str, definition: dict, *, writer: bool = True):
         self.dir = Path(out)
@@ -538,6 +538,10 @@ class _Store:
         table = table.replace_schema_metadata(None)
         if not table.schema.equals(schema):
             return self._damaged(path, "its columns are not this sweep's")
+        if meta.get(_ROWS_KEY) != str(table.num_rows).encode():
+            # (the footer's row counts are outside the page checksums: one flipped bit there
+            # read a batch back as empty, without a word)
+            return self._damaged(path, f"it reads as {table.num_rows} rows, not the count it was written with")
         return table
 
     def _damaged(self, path: Path, reason: str) -> None:
@@ -586,7 +590,8 @@ class _Store:
         self._write(_rows_table(self.definition, results), self.dir / "runs" / name)
 
     def _write(self, table, path: Path) -> None:
-        _write_parquet(table.replace_schema_metadata({_SWEEP_KEY: self.identity.encode()}), path)
+        meta = {_SWEEP_KEY: self.identity.encode(), _ROWS_KEY: str(table.num_rows).encode()}
+        _write_parquet(table.replace_schema_metadata(meta), path)
 
     def compact(self, kind: str) -> None:
         """Merge the batches into one file (then delete them: if killed in between, the
@@ -601,8 +606,10 @@ class _Store:
                 f.unlink()
 
 
-#: Key-value metadata of every batch: the identity of the sweep it belongs to (`_identity`).
+#: Key-value metadata of every batch: the identity of the sweep it belongs to (`_identity`), and
+#: its number of rows.
 _SWEEP_KEY = b"fractalcrush.sweep"
+_ROWS_KEY = b"fractalcrush.rows"
 
 
 def _canonical(value) -> str:
