@@ -136,9 +136,12 @@ def test_resume_runs_only_what_is_missing(tmp_path, serial):
         (p, s) not in lost
         for p, s in zip(table["point"].to_pylist(), table["seed"].to_pylist(), strict=False)
     ]
-    # (the batch keeps its metadata, the sweep's identity: a batch without it is another
-    # sweep's, and all its runs would run again; see test_sweep_store.py)
-    pq.write_table(table.filter(keep), files[0])
+    # (with its metadata, the sweep's identity and the new row count, as the store writes a
+    # batch: a batch without them is damaged, and all its runs would run again; see
+    # test_sweep_store.py)
+    kept = table.filter(keep)
+    rows = {b"fractalcrush.rows": str(kept.num_rows).encode()}
+    pq.write_table(kept.replace_schema_metadata({**kept.schema.metadata, **rows}), files[0])
     (out / "runs" / ".00000000000000000000-dead.parquet.tmp").write_bytes(b"PAR1 half")
     resumed = CountingExecutor()
     _same(serial, sweep(PARAMS, SEEDS, executor=resumed, out=out, **FIXED))
