@@ -27,10 +27,10 @@ A store belongs to one sweep at a time: ``DIR/.fractalcrush.lock`` (the run fold
 released by the kernel when its owner dies) refuses a second live sweep into it with a
 `RuntimeError` naming the owner's process. Each batch carries Parquet's page checksums (CRC-32
 of each data page, checked on reading) and, in its key-value metadata, its row count and the
-identity (SHA-256) of the sweep definition it belongs to; a batch that is damaged (a bit flipped, cut short) or
-another sweep's is reported by a `SweepStoreWarning` naming the file, moved aside
-(``.NAME.damaged``) and its runs run again. A damaged sweep.json is a `SweepDefinitionError`
-naming the file and the field.
+identity (SHA-256) of the sweep definition it belongs to; a batch that is damaged (a bit
+flipped, cut short) or another sweep's is reported by a `SweepStoreWarning` naming the file,
+moved aside (``.NAME.damaged``) and its runs run again. A damaged sweep.json is a
+`SweepDefinitionError` naming the file and the field.
 
 The package re-exports `sweep`, `read_sweep`, `summarize_sweep` and `SweepDefinitionError`, so
 ``fractalcrush.sweep`` is the function: ``import fractalcrush.sweep as m`` gives the function
@@ -517,7 +517,7 @@ class _Store:
                     f"{_DEFINITION}, more than the {MAX_TEXT_BYTES:,} its reader takes: split "
                     "it into several sweeps (each with its own out=)"
                 )
-            _write_text(path, text)
+            _write_atomically(path, lambda tmp: tmp.write_text(text))
         for sub in ("runs", "curves") if definition["curves"] else ("runs",):
             (self.dir / sub).mkdir(exist_ok=True)
             for tmp in (self.dir / sub).glob(".*.tmp"):
@@ -541,7 +541,9 @@ class _Store:
         if meta.get(_ROWS_KEY) != str(table.num_rows).encode():
             # (the footer's row counts are outside the page checksums: one flipped bit there
             # read a batch back as empty, without a word)
-            return self._damaged(path, f"it reads as {table.num_rows} rows, not the count it was written with")
+            return self._damaged(
+                path, f"it reads as {table.num_rows} rows, not the count it was written with"
+            )
         return table
 
     def _damaged(self, path: Path, reason: str) -> None:
@@ -590,8 +592,11 @@ class _Store:
         self._write(_rows_table(self.definition, results), self.dir / "runs" / name)
 
     def _write(self, table, path: Path) -> None:
+        import pyarrow.parquet as pq
+
         meta = {_SWEEP_KEY: self.identity.encode(), _ROWS_KEY: str(table.num_rows).encode()}
-        _write_parquet(table.replace_schema_metadata(meta), path)
+        table = table.replace_schema_metadata(meta)
+        _write_atomically(path, lambda tmp: pq.write_table(table, tmp, write_page_checksum=True))
 
     def compact(self, kind: str) -> None:
         """Merge the batches into one file (then delete them: if killed in between, the
@@ -623,22 +628,12 @@ def _identity(definition: dict) -> str:
     return hashlib.sha256(_canonical(definition).encode()).hexdigest()
 
 
-def _write_text(path: Path, text: str) -> None:
+def _write_atomically(path: Path, write) -> None:
+    """`write` a temporary file beside `path`, then rename it over `path`: a reader, or a sweep
+    killed meanwhile, sees the old file or the whole new one."""
     tmp = tmp_name(path)
     try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-
-
-def _write_parquet(table, path: Path) -> None:
-    import pyarrow.parquet as pq
-
-    tmp = tmp_name(path)
-    try:
-        pq.write_table(table, tmp, write_page_checksum=True)
+        write(tmp)
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
