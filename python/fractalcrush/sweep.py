@@ -920,8 +920,9 @@ def _sweep(definition: dict, runs: list, store, executor, workers, progress):
                 bar.set_postfix(failed=failed, refresh=False)
 
     own = None
-    if executor is None and min(workers or os.cpu_count() or 1, len(todo)) > 1:
-        executor = own = _pool(min(workers or os.cpu_count() or 1, len(todo)))
+    pooled = min(workers or os.cpu_count() or 1, len(todo))
+    if executor is None and pooled > 1:
+        executor = own = _pool(pooled)
     finished = False
     try:
         if show and todo:
@@ -937,7 +938,7 @@ def _sweep(definition: dict, runs: list, store, executor, workers, progress):
     except _ExecutorFailed as e:
         kept = (
             f"the store {store.dir} keeps the {len(store.done())} runs that finished, and "
-            "calling sweep again with the same arguments completes it"
+            "calling sweep again with the same arguments (or the same command) completes it"
             if store is not None
             else "nothing was kept (give out=DIR to keep the runs that finish)"
         )
