@@ -1319,6 +1319,25 @@ class Sample:
             f"({self.n_elements} elements), {self._model_repr()}{kind}, seed={self.seed}{state}>"
         )
 
+    # -- VTK files (the fractalcrush[vtk] extra) --------------------------------------------
+    def to_vtk(self, path: str | os.PathLike) -> None:
+        """Write the grains in the sample to `path`, a binary ``.vtu`` (VTK's unstructured
+        grid, for ParaView): one triangle (a tetrahedron in 3-D) per grain, its points in the
+        units of the figures (the grid of unit area; in 3-D the side of a cube), with cell
+        data ``size_order``, ``coordination``, ``material``, ``increment`` and field data
+        the parameters, ``stress`` (stress unit) and ``TimeValue`` (σ/σ0). Voids and
+        discarded elements are not cells. See `fractalcrush.export`; needs meshio."""
+        from . import export
+
+        export.write_vtu(self, path)
+
+    def to_meshio(self):
+        """The grid `to_vtk` writes, as a new `meshio.Mesh` (``mesh.write("crush.xdmf")``
+        and every format meshio knows; lengths in the units of the figures)."""
+        from . import export
+
+        return export.to_meshio(self)
+
 
 def _progress_bar(show: bool, until_triangles: int | None, increments: int | None):
     if not show:

@@ -6,6 +6,7 @@ and `animate` live beside what they drive, in `fractalcrush.sweep` and `fractalc
     fractalcrush plot DIR           redraw a run's figures from its files, without re-running
     fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
     fractalcrush animate DIR --out crush.gif   a movie of a run (fractalcrush.movie)
+    fractalcrush export DIR --out crush.vtkhdf  a run for ParaView (cli/export.py)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
 fractured triangles; a picture of size orders above 200,000 triangles), ``figure13.png`` (the
@@ -65,6 +66,10 @@ def main(argv: list[str] | None = None) -> int:
                 from ..movie import _main as animate_main
 
                 return animate_main(args)
+            if args.command == "export":
+                from .export import _export
+
+                return _export(args)
             return _resume(args, session)
     except KeyboardInterrupt:
         if session.out is None:

@@ -495,6 +495,9 @@ def _parser() -> argparse.ArgumentParser:
     from ..movie import add_parser as add_animate_parser
 
     add_animate_parser(sub)
+    from .export import add_parser as add_export_parser
+
+    add_export_parser(sub)
     # (so that a bare `fractalcrush` names the commands, not the destination "command")
     sub.metavar = "{" + ",".join(sub.choices) + "}"
     return p
