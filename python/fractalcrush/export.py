@@ -408,7 +408,7 @@ class _VtkHdf:
         ):
             dtype = np.float64 if name == "Values" else np.int64
             self._append(steps, name, np.array([value], dtype=dtype))
-        for name, data in g.cell_data.items():
+        for name in g.cell_data:
             self._append(steps["CellDataOffsets"], name, np.array([totals["cells"]]))
         for name, data in g.field_data.items():
             d = root["FieldData"].get(name)

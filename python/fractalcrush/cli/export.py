@@ -31,7 +31,9 @@ def _increment(text: str) -> int:
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an increment (an integer), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected an increment (an integer), got {text!r}"
+        ) from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"an increment is >= 0, got {v}")
     return v
@@ -127,9 +129,10 @@ def _export(args: argparse.Namespace) -> int:
         except OSError as e:
             raise CliError(f"cannot write {dest}: {e.strerror or e}") from None
     if not args.quiet:
+        last = int(increments[-1])
+        reached = sample.history.stress[last - 1] / export.stress_unit(sample) if last else 0.0
         print(
-            f"fractalcrush: wrote {dest} ({written} frames, σ/σ0 up to "
-            f"{sample.stress / export.stress_unit(sample):.4g}) in "
-            f"{time.perf_counter() - start:.1f} s"
+            f"fractalcrush: wrote {dest} ({written} frames, increments {int(increments[0])} to "
+            f"{last}, σ/σ0 up to {reached:.4g}) in {time.perf_counter() - start:.1f} s"
         )
     return 0
