@@ -8,15 +8,12 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+import vtk
+from vtk.util.numpy_support import vtk_to_numpy
 
 import fractalcrush as fc
 from fractalcrush import cli, export
 from fractalcrush.movie import frame_increments
-
-vtk = pytest.importorskip("vtk")
-meshio = pytest.importorskip("meshio")
-pytest.importorskip("h5py")
-from vtk.util.numpy_support import vtk_to_numpy  # noqa: E402
 
 #: The box the grains tile: the plane's grid has unit area, the block is 3 x 3 x 3 cubes.
 BOX = {2: 1.0, 3: 27.0}
