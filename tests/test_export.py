@@ -122,6 +122,14 @@ def test_the_increment_of_each_grain_is_when_it_was_made(sample, tmp_path):
         np.testing.assert_array_equal(made <= k, [int(i) in then for i in leaves], err_msg=k)
 
 
+@pytest.mark.parametrize("grid", [(5, 5), (1, 1), (7, 3), (3, 3, 3), (2, 3, 4), (1, 1, 1)])
+def test_the_corners_built_down_the_tree_are_the_engines_to_the_last_bit(grid):
+    s = fc.Sample(grid, seed=11)
+    s.compress(until_triangles=4000)
+    leaves = s.leaves().astype(np.int64)
+    np.testing.assert_array_equal(export._leaf_vertices(s, leaves), s.vertices(leaves))
+
+
 def test_to_meshio_is_the_same_grid(sample):
     mesh = sample.to_meshio()
     (block,) = mesh.cells

@@ -115,10 +115,71 @@ def stress_unit(sample: Sample) -> float:
     return float(s0)
 
 
+#: Deepest element `_leaf_vertices` builds exactly: the plane's corners are integers in units
+#: of ``h / 2^50`` to depth 100 (the engine's exact recursion: a corner at depth ``d`` is a
+#: multiple of ``h / 2^⌈(d-1)/2⌉``), and the block's midpoints are exact float64 as deep.
+_TOP_DOWN_DEPTH = 96
+_UNITS = 2.0**50
+
+
+def _leaf_vertices(sample: Sample, leaves: np.ndarray) -> np.ndarray:
+    """`Sample.vertices` of `leaves`, bit for bit, built down the tree in one pass.
+
+    `Sample.vertices` follows each grain's string up from the grain to the master (paper,
+    "Orientation and position"): O(depth) per grain, twice what the compression cost per
+    triangle. A frame needs every leaf, so here each level of the tree is made from the one
+    above: a split of the plane puts the right angle of both children at the midpoint ``M`` of
+    the hypotenuse, ``[M, x0, x1]`` for digit 0 and ``[M, x2, x0]`` for digit 1; a split of
+    the block halves the edge ``x0–xt`` at ``z`` (``t`` the tag of the bisection rule, from
+    the depth), ``[x0, …, z, …, x3]`` with ``z`` in place of ``xt`` and ``[x1, …, xt, z, …,
+    x3]``. In the plane the corners are kept as integers in units of ``h / 2^50`` and scaled
+    once at the end, as the engine's exact recursion does, so the result is the engine's to the
+    last bit; deeper than `_TOP_DOWN_DEPTH` it asks the engine. O(elements) numpy work and
+    the memory of two levels."""
+    dim = sample.dimension
+    master = sample.vertices(np.zeros(1, dtype=np.int64))[0]
+    if dim == 2:
+        h = sample.master_height
+        if not np.array_equal(master, [[0.0, 0.0], [0.0, h], [h, 0.0]]):
+            return sample.vertices(leaves)  # (not the master this construction starts from)
+        master = np.array([[0.0, 0.0], [0.0, _UNITS], [_UNITS, 0.0]])
+    c0, c1 = sample.children0, sample.children1
+    rank = np.full(len(c0), -1, dtype=np.int64)
+    rank[leaves] = np.arange(len(leaves))
+    out = np.empty((len(leaves), dim + 1, dim))
+    level, corners = np.zeros(1, dtype=np.int64), master[None]
+    depth = 1  # of `level` (the master's string is "0")
+    while len(level):
+        r = rank[level]
+        found = r >= 0
+        out[r[found]] = corners[found]
+        split = c0[level] != 0
+        if split.any() and depth >= _TOP_DOWN_DEPTH:
+            return sample.vertices(leaves)
+        v = corners[split]
+        depth += 1
+        if dim == 2:
+            m = (v[:, 1] + v[:, 2]) / 2
+            first = np.stack([m, v[:, 0], v[:, 1]], axis=1)
+            second = np.stack([m, v[:, 2], v[:, 0]], axis=1)
+        else:
+            t = (2, 1, 3)[depth % 3]  # the tag of the parent's split, by its child's depth
+            z = (v[:, 0] + v[:, t]) / 2
+            first = v.copy()
+            first[:, t] = z
+            second = np.concatenate([v[:, 1 : t + 1], z[:, None], v[:, t + 1 :]], axis=1)
+        level = np.concatenate([c0[level][split], c1[level][split]]).astype(np.int64)
+        corners = np.concatenate([first, second])
+    if dim == 2:
+        out *= sample.master_height / _UNITS  # (a power of two times h: exact scaling)
+    return out
+
+
 def _grains(sample: Sample) -> _Grains:
     """The grains in `sample` as cells with their data (one copy of each array)."""
     leaves = sample.leaves().astype(np.int64)
-    vertices = sample.vertices(leaves)  # (n, 3, 2) in the plane, (n, 4, 3) in the block
+    # (n, 3, 2) in the plane, (n, 4, 3) in the block
+    vertices = _leaf_vertices(sample, leaves)
     n, corners, dims = vertices.shape
     if dims == 2:
         xy = vertices
