@@ -33,7 +33,7 @@ nitpick_ignore_regex = [
     (
         r"py:.*",
         r"(np|numpy|npt|pd|pandas|pa|pyarrow|matplotlib|mpl|os|pathlib|typing|collections"
-        r"|concurrent|dask|distributed|threading)(\..*)?",
+        r"|concurrent|dask|distributed|threading|meshio|h5py)(\..*)?",
     ),
     (
         r"py:.*",

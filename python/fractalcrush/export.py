@@ -75,9 +75,10 @@ VTK_TETRA = 10
 #: Rows per chunk of the VTKHDF file's resizable datasets (a chunk of points is 1.5 MB).
 _CHUNK = 1 << 16
 
-#: The version of the VTKHDF specification the file follows (2.0 brought time steps; 2.2 is
-#: the first that says the FieldDataSizes of a time step).
-_VTKHDF_VERSION = (2, 2)
+#: The version of the VTKHDF specification the file follows: 2.0, which brought the time
+#: steps of an UnstructuredGrid, the newest part of the format it uses (the oldest readers
+#: that can read it accept it).
+_VTKHDF_VERSION = (2, 0)
 
 #: The frames of a ``.pvd``: ``increment_000042.vtu`` is the sample after increment 42.
 _FRAME = "increment_{:06d}.vtu"
@@ -227,9 +228,13 @@ def _grains(sample: Sample) -> _Grains:
 def to_meshio(sample: Sample) -> meshio.Mesh:
     """The grains in `sample` as a `meshio.Mesh`: one ``triangle`` or ``tetra`` cell per
     grain, with the cell and field data of this module's description, in the units of the
-    figures. A new mesh holding copies of the arrays (about 100 bytes per triangle)."""
-    meshio = require_extra("meshio")
-    g = _grains(sample)
+    figures. A new mesh holding copies of the arrays (109 bytes per triangle, 141 per
+    tetrahedron). meshio 5.3 writes the field data into some formats and not others (not
+    into a ``.vtu``: `write_vtu` adds it)."""
+    return _mesh(require_extra("meshio"), _grains(sample))
+
+
+def _mesh(meshio, g: _Grains) -> meshio.Mesh:
     kind = "triangle" if g.cell_type == VTK_TRIANGLE else "tetra"
     return meshio.Mesh(
         g.points,
@@ -339,7 +344,8 @@ def _is_frame(name: str) -> bool:
 
 def _increments(sample: Sample, increments: Iterable[int]) -> np.ndarray:
     n = sample.n_increments
-    incs = np.asarray(list(increments))
+    given = list(increments)
+    incs = np.asarray(given)
     if (
         incs.ndim != 1
         or not len(incs)
@@ -350,7 +356,7 @@ def _increments(sample: Sample, increments: Iterable[int]) -> np.ndarray:
     ):
         raise ValueError(
             f"increments must be ascending integers in [0, {n}] (the states after them), "
-            f"got {list(increments) if not isinstance(increments, np.ndarray) else incs!r}"
+            f"got {given!r}"
         )
     return incs.astype(np.int64)
 
@@ -520,15 +526,8 @@ class _Pvd:
         self.frames: list[tuple[float, str]] = []
 
     def add(self, k: int, g: _Grains) -> None:
-        kind = "triangle" if g.cell_type == VTK_TRIANGLE else "tetra"
-        mesh = self.meshio.Mesh(
-            g.points,
-            [(kind, g.cells)],
-            cell_data={name: [v] for name, v in g.cell_data.items()},
-            field_data=g.field_data,
-        )
         name = _FRAME.format(k)
-        _write_vtu_file(self.meshio, mesh, self.tmp / name)
+        _write_vtu_file(self.meshio, _mesh(self.meshio, g), self.tmp / name)
         self.frames.append((g.time, name))
 
     def finish(self) -> None:
