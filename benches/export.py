@@ -21,6 +21,7 @@ import os
 import statistics
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 
 import fractalcrush as fc
@@ -67,16 +68,49 @@ def measure(sampler: str, n: int, repeats: int, folder: Path) -> None:
         print(line)
 
 
+def series_memory(n: int, frames: list[int], folder: Path) -> None:
+    """The peak of the memory numpy and Python allocate (tracemalloc: the frames' arrays;
+    the engine's own arrays are the replayed sample's, one whatever the frames) while
+    `write_series` writes a run into each format, for each count of frames: a stream holds
+    one frame, so the peak does not grow with the frames."""
+    from fractalcrush.movie import frame_increments
+
+    s = fc.Sample((5, 5), m=5.0, a=4.0, seed=0)
+    s.compress(until_triangles=n)
+    print(f"\nmemory of a series of the paper's scene at {s.n_in_sample:,} triangles:")
+    for suffix in export.SERIES_FORMATS:
+        for count in frames:
+            incs = frame_increments(s.history, count)
+            tracemalloc.start()
+            start = time.process_time()
+            export.write_series(s, folder / f"series{suffix}", incs)
+            t = time.process_time() - start
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            print(
+                f"  {suffix:8s} {len(incs):3d} frames: peak {peak / 1e6:7.1f} MB, "
+                f"{t:6.2f} s processor time"
+            )
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--triangles", type=float, default=1e6, help="triangles in the sample")
     p.add_argument("--repeats", type=int, default=3, help="writes of each file (median)")
     p.add_argument("--samplers", default="paper,classes", help="samplers, comma-separated")
+    p.add_argument(
+        "--series-frames",
+        default="1,30",
+        help="frame counts of the series whose memory is measured (none: skip)",
+    )
     args = p.parse_args()
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     with tempfile.TemporaryDirectory() as tmp:
         for sampler in args.samplers.split(","):
             measure(sampler, int(args.triangles), args.repeats, Path(tmp))
+        if args.series_frames != "none":
+            counts = [int(v) for v in args.series_frames.split(",")]
+            series_memory(int(args.triangles), counts, Path(tmp))
     print(f"\nload average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

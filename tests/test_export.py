@@ -169,6 +169,9 @@ def test_a_series_has_its_frames_in_increasing_stress(sample, tmp_path, suffix):
     assert np.all(np.diff(times) > 0)
     for k, grid in zip(incs, grids, strict=True):
         assert field(grid, "increment")[0] == k
+        assert field(grid, "stress")[0] == sample.history.stress[k - 1]
+        np.testing.assert_array_equal(field(grid, "grid"), sample.grid)
+        np.testing.assert_array_equal(field(grid, "materials"), [tuple(sample.materials[0])])
         assert grid.GetNumberOfCells() == sample.at_increment(int(k)).n_in_sample
         np.testing.assert_allclose(sizes(grid, sample.dimension).sum(), BOX[sample.dimension])
     assert_is_sample(grids[-1], sample)

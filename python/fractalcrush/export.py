@@ -420,10 +420,13 @@ def write_series(
 
 
 class _VtkHdf:
-    """A VTKHDF ``UnstructuredGrid`` with time steps, appended one step (one part) at a time
-    to resizable datasets, under a temporary name until `finish`. The layout is the one VTK's
-    own writer (vtkHDFWriter) makes: every step's points, cells and data follow the last
-    step's in flat datasets, and ``Steps`` says where each step starts."""
+    """A VTKHDF ``UnstructuredGrid`` with time steps, under a temporary name until `finish`.
+    The layout is the one VTK's own writer (vtkHDFWriter) makes: every step's points, cells
+    and data follow the last step's in flat datasets, and ``Steps`` says where each step
+    starts. The grains' arrays are appended step by step to resizable datasets (a stream:
+    one frame in memory); the few numbers of each step (its sizes and offsets, its field
+    data) are kept and written at the end, since a write into HDF5 costs about a millisecond
+    whatever its size."""
 
     def __init__(self, path: Path) -> None:
         h5py = require_extra("h5py")
@@ -434,27 +437,30 @@ class _VtkHdf:
         # a fixed-length ASCII string, as VTK's reader expects it
         root.attrs["Type"] = np.bytes_(b"UnstructuredGrid")
         self.root = root
-        self.steps = root.create_group("Steps")
-        self.steps.attrs["NSteps"] = np.int64(0)
         for name in ("CellData", "FieldData", "PointData"):
             root.create_group(name)
+        steps = root.create_group("Steps")
         for name in ("CellDataOffsets", "FieldDataOffsets", "FieldDataSizes", "PointDataOffsets"):
-            self.steps.create_group(name)
-        self.n_steps = 0
+            steps.create_group(name)
+        #: per step, by dataset path under /VTKHDF: one row each
+        self.rows: dict[str, list] = {}
         self.totals = {"points": 0, "cells": 0, "ids": 0}
 
-    def _append(self, group, name: str, data: np.ndarray) -> None:
-        """Append `data` along the first axis of ``group[name]``, made at its first use."""
-        data = np.asarray(data)
-        if name not in group:
-            group.create_dataset(
+    def _keep(self, name: str, value) -> None:
+        self.rows.setdefault(name, []).append(value)
+
+    def _append(self, name: str, data: np.ndarray) -> None:
+        """Append `data` along the first axis of the dataset `name`, made at its first use."""
+        root = self.root
+        if name not in root:
+            root.create_dataset(
                 name,
                 shape=(0, *data.shape[1:]),
                 maxshape=(None, *data.shape[1:]),
                 dtype=data.dtype,
-                chunks=(_CHUNK if data.shape[0] > 1 else 1, *data.shape[1:]),
+                chunks=(_CHUNK, *data.shape[1:]),
             )
-        d = group[name]
+        d = root[name]
         start = d.shape[0]
         d.resize(start + data.shape[0], axis=0)
         if data.shape[0]:
@@ -462,47 +468,48 @@ class _VtkHdf:
 
     def add(self, k: int, g: _Grains) -> None:  # noqa: ARG002
         n, corners = g.cells.shape
-        root, steps = self.root, self.steps
         totals = self.totals
-        # where this step starts, before its arrays are appended
-        for name, value in (
-            ("Values", g.time),
-            ("PartOffsets", self.n_steps),  # one part per step
-            ("NumberOfParts", 1),
-            ("PointOffsets", totals["points"]),
-            ("CellOffsets", totals["cells"]),
-            ("ConnectivityIdOffsets", totals["ids"]),
-        ):
-            dtype = np.float64 if name == "Values" else np.int64
-            self._append(steps, name, np.array([value], dtype=dtype))
+        # where this step starts in the flat datasets (one part per step)
+        self._keep("Steps/Values", g.time)
+        self._keep("Steps/PartOffsets", len(self.rows["Steps/Values"]) - 1)
+        self._keep("Steps/NumberOfParts", 1)
+        self._keep("Steps/PointOffsets", totals["points"])
+        self._keep("Steps/CellOffsets", totals["cells"])
+        self._keep("Steps/ConnectivityIdOffsets", totals["ids"])
         for name in g.cell_data:
-            self._append(steps["CellDataOffsets"], name, np.array([totals["cells"]]))
+            self._keep(f"Steps/CellDataOffsets/{name}", totals["cells"])
         for name, data in g.field_data.items():
-            d = root["FieldData"].get(name)
-            self._append(steps["FieldDataOffsets"], name, np.array([0 if d is None else len(d)]))
+            rows = self.rows.setdefault(f"FieldData/{name}", [])
+            self._keep(f"Steps/FieldDataOffsets/{name}", sum(len(r) for r in rows))
+            rows.append(data)
             # (components, tuples) of this step's array
-            shape = (data.shape[1] if data.ndim == 2 else 1, data.shape[0])
-            self._append(steps["FieldDataSizes"], name, np.array([shape], dtype=np.int64))
-        self._append(root, "NumberOfPoints", np.array([len(g.points)], dtype=np.int64))
-        self._append(root, "NumberOfCells", np.array([n], dtype=np.int64))
-        self._append(root, "NumberOfConnectivityIds", np.array([g.cells.size], dtype=np.int64))
-        self._append(root, "Points", g.points)
+            parts = data.shape[1] if data.ndim == 2 else 1
+            self._keep(f"Steps/FieldDataSizes/{name}", (parts, data.shape[0]))
+        self._keep("NumberOfPoints", len(g.points))
+        self._keep("NumberOfCells", n)
+        self._keep("NumberOfConnectivityIds", g.cells.size)
+        self._append("Points", g.points)
         # Connectivity counts from the step's own points, Offsets from its own cells: n + 1
         # offsets per step, as VTK's writer makes them.
-        self._append(root, "Connectivity", g.cells.reshape(-1))
-        self._append(root, "Offsets", np.arange(0, (n + 1) * corners, corners, dtype=np.int64))
-        self._append(root, "Types", np.full(n, g.cell_type, dtype=np.uint8))
+        self._append("Connectivity", g.cells.reshape(-1))
+        self._append("Offsets", np.arange(0, (n + 1) * corners, corners, dtype=np.int64))
+        self._append("Types", np.full(n, g.cell_type, dtype=np.uint8))
         for name, data in g.cell_data.items():
-            self._append(root["CellData"], name, data)
-        for name, data in g.field_data.items():
-            self._append(root["FieldData"], name, data)
+            self._append(f"CellData/{name}", data)
         totals["points"] += len(g.points)
         totals["cells"] += n
         totals["ids"] += g.cells.size
-        self.n_steps += 1
-        steps.attrs["NSteps"] = np.int64(self.n_steps)
 
     def finish(self) -> None:
+        for name, rows in self.rows.items():
+            if name.startswith("FieldData/"):
+                data = np.concatenate(rows)
+            elif name == "Steps/Values":
+                data = np.array(rows, dtype=np.float64)
+            else:
+                data = np.array(rows, dtype=np.int64)
+            self.root.create_dataset(name, data=data)
+        self.root["Steps"].attrs["NSteps"] = np.int64(len(self.rows.get("Steps/Values", ())))
         self.file.close()
         os.replace(self.tmp, self.path)
 
