@@ -4,6 +4,9 @@ frames of a .pvd), vtkHDFReader for .vtkhdf."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -303,3 +306,18 @@ def test_export_refuses_bad_input_in_one_line_before_writing(run_dir, tmp_path, 
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and said in lines[0], (args, lines)
         assert sorted(p.name for p in tmp_path.rglob("*")) == before, args
+
+
+def test_the_export_bench_runs_and_prints_each_ratio():
+    bench = os.path.join(os.path.dirname(__file__), "..", "benches", "export.py")
+    r = subprocess.run(
+        [sys.executable, bench, "--triangles", "5000", "--repeats", "1", "--series-frames", "1,3"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    ratios = [line for line in r.stdout.splitlines() if "x the compression (target" in line]
+    assert len(ratios) == 4  # .vtu and .vtkhdf, for each sampler
+    memory = [line for line in r.stdout.splitlines() if "frames: peak" in line]
+    assert len(memory) == 4  # 1 and 3 frames, for each format
