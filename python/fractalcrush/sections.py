@@ -10,38 +10,25 @@ d^−(D−1)`` — the dimension of a section is about one less than that of the
 what sets the 2-D model's D beside the 2.5–2.6 measured on crushed materials
 (docs/three-d.md).
 
-Lengths are in the sample's unit (the block's corner at the origin); the drawing functions
-import matplotlib inside them and return an axes or a figure, as `fractalcrush.plot` does.
+Lengths are in the sample's unit (the block's corner at the origin). The drawing of the
+sections (`figure12_sections`, `section_pattern`) lives with the other figures, in
+`fractalcrush.plot`; the names are still reachable here, for code written before it moved.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import textwrap
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .history import FractalFit, History
 
 if TYPE_CHECKING:
-    from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
-
     from .sample import Sample
 
-__all__ = [
-    "AXES",
-    "Section",
-    "figure12_sections",
-    "section",
-    "sample_fit",
-    "section_dimension",
-    "section_pattern",
-    "slice_sample",
-    "write_figure12",
-]
+__all__ = ["AXES", "Section", "sample_fit", "section", "section_dimension", "slice_sample"]
 
 #: Names of the three axes; a section normal to axis ``a`` is drawn in the other two, in order.
 AXES = ("x", "y", "z")
@@ -96,9 +83,10 @@ class Section:
 
     @property
     def label(self) -> str:
-        """E.g. ``"x = 0.500 X"``: the plane as a fraction of the block's extent."""
+        """E.g. ``"x = 0.5 (50.0 % across the block)"``: the plane's position (length unit)
+        and its fraction of the block's extent along the axis."""
         frac = self.position / self.extent[self.axis]
-        return f"{AXES[self.axis]} = {frac:.3f} {AXES[self.axis].upper()}"
+        return f"{AXES[self.axis]} = {self.position:.4g} ({100 * frac:.1f} % across the block)"
 
 
 def section(
@@ -223,128 +211,22 @@ def sample_fit(sample: Sample) -> tuple[int, int] | None:
     return ff.r_min, ff.r_max
 
 
-# -- drawing --------------------------------------------------------------------------------
-def _size_scale(cmap: Any, lo: int, hi: int):
-    import matplotlib
-    from matplotlib.colors import BoundaryNorm
-
-    cm = matplotlib.colormaps[cmap or "turbo"] if not hasattr(cmap, "N") else cmap
-    cm = cm.resampled(hi - lo + 1)
-    return cm, BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), cm.N)
+#: The drawing names that moved to `fractalcrush.plot.sections`.
+_MOVED = ("figure12_sections", "section_pattern", "write_figure12", "EDGE_LIMIT")
 
 
-#: Above this many polygons a section is drawn without edges, which would hide the colours.
-EDGE_LIMIT = 20_000
+def __getattr__(name: str):
+    # (PEP 562) A name of the drawing, which moved up to the figures: found there, with a
+    # warning, so that this module stays below `fractalcrush.plot`.
+    if name in _MOVED:
+        import warnings
 
+        from .plot import sections as drawing
 
-def section_pattern(
-    cut: Section,
-    ax: Axes | None = None,
-    *,
-    cmap: Any = None,
-    orders: tuple[int, int] | None = None,
-    linewidth: float | None = None,
-    colorbar: bool = True,
-    fit: tuple[int, int] | None = None,
-) -> Axes:
-    """Draw section `cut`: each cut tetrahedron's polygon filled with the colour of its size
-    order (one colour per order in `orders`, default those cut), edges in black when there are
-    at most `EDGE_LIMIT` of them; the axes in the sample's length unit, equal aspect, titled
-    with the plane, the grains cut and their `section_dimension` (over size orders `fit`)."""
-    from matplotlib.collections import PolyCollection
-
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        ax = plt.figure(figsize=(6.0, 5.5), layout="constrained").add_subplot()
-    r = cut.size_orders
-    lo, hi = orders if orders is not None else (int(r.min()), int(r.max())) if len(r) else (0, 0)
-    cm, norm = _size_scale(cmap, lo, hi)
-    if linewidth is None:
-        linewidth = 0.0 if len(r) > EDGE_LIMIT else max(0.05, 0.6 / np.sqrt(max(len(r), 1) / 50))
-    coll = PolyCollection(
-        cut.polygons,
-        closed=True,
-        array=r,
-        cmap=cm,
-        norm=norm,
-        edgecolors="black" if linewidth > 0 else "face",
-        linewidths=max(linewidth, 0.0),
-    )
-    ax.add_collection(coll)
-    keep = [a for a in range(3) if a != cut.axis]
-    ax.set_xlim(0.0, cut.extent[keep[0]])
-    ax.set_ylim(0.0, cut.extent[keep[1]])
-    ax.set_aspect("equal")
-    ax.set_xlabel(AXES[keep[0]])
-    ax.set_ylabel(AXES[keep[1]])
-    title = f"section {cut.label}: {len(r):,} tetrahedra cut"
-    if len(r):
-        ff = section_dimension(cut, fit)
-        if ff.is_fractal:
-            title += f"\nD = {ff.dimension:.2f} of the grains cut (R² = {ff.r2:.3f})"
-        else:
-            title += "\n" + textwrap.fill(f"no fractal range: {ff.reason}", 60)
-    ax.set_title(title, fontsize="small")
-    if colorbar:
-        cb = ax.figure.colorbar(coll, ax=ax, shrink=0.85, pad=0.02)
-        cb.set_label("size order r   (d/d₀ = 2^(−r/3))")
-        step = max(1, int(np.ceil((hi - lo + 1) / 12)))
-        cb.set_ticks(np.arange(lo, hi + 1, step))
-        cb.minorticks_off()
-    return ax
-
-
-def figure12_sections(
-    sample: Sample,
-    fig: Figure | None = None,
-    *,
-    fractions: tuple[float | None, float | None, float | None] = (None, None, None),
-    cmap: Any = None,
-) -> Figure:
-    """Figure 12 of a 3-D sample: three orthogonal sections (normal to x, y and z, at
-    `fractions` of the block, default its middle moved by `OFF_MIDDLE`), coloured by size
-    order on one scale, each titled with the D of the grains it cuts over the size orders of
-    the sample's own fit (`sample_fit`), the whole with the sample's grid, model, state and
-    D."""
-    from matplotlib.figure import Figure as _Figure
-
-    cuts = [slice_sample(sample, a, f) for a, f in enumerate(fractions)]
-    present = [c.size_orders for c in cuts if len(c.size_orders)]
-    r = np.concatenate(present) if present else np.zeros(1, dtype=np.int64)
-    orders = (int(r.min()), int(r.max()))
-    if fig is None:
-        fig = _Figure(figsize=(16.0, 6.0), layout="constrained")
-    axes = fig.subplots(1, 3)
-    for k, (cut, ax) in enumerate(zip(cuts, axes, strict=True)):
-        section_pattern(cut, ax, cmap=cmap, orders=orders, colorbar=k == 2, fit=sample_fit(sample))
-    p = sample.parameters()
-    grid = " × ".join(str(n) for n in sample.grid)
-    h = sample.history
-    state = f"{sample.n_in_sample:,} tetrahedra"
-    if len(h):
-        state += f", σ/σ₀ = {h.stress[-1] / float(np.max(p['sigma0'])):.3g}"
-        ff = h.fractal_dimension()
-        state += f"; the sample's D = {ff.dimension:.2f}" if ff.is_fractal else "; no fractal range"
-    fig.suptitle(
-        f"Sections through the fractured tetrahedra at end of analysis\n{grid} grid, "
-        f"m = {_plain(p['m'])}, a = {_plain(p['a'])}, {p['strength']} strengths, "
-        f"seed {sample.seed}: {state}",
-        fontsize="medium",
-    )
-    return fig
-
-
-def write_figure12(sample: Sample, fh: Any, *, fmt: str, dpi: int) -> None:
-    """`figure12_sections` of `sample` into the binary file `fh`, as ``fractalcrush run``
-    writes its Figure 12 for a 3-D grid (a figure outside pyplot; PNG at zlib level 1)."""
-    from matplotlib.figure import Figure as _Figure
-
-    fig = _Figure(figsize=(16.0, 6.0), layout="constrained")
-    figure12_sections(sample, fig=fig)
-    extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
-    fig.savefig(fh, format=fmt, dpi=dpi, **extra)
-
-
-def _plain(x: Any) -> str:
-    return f"{x:g}" if isinstance(x, (int, float)) else "per material"
+        warnings.warn(
+            f"fractalcrush.sections.{name} moved to fractalcrush.plot.sections.{name}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(drawing, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

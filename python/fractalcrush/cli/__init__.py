@@ -1,11 +1,11 @@
-"""Command line of fractalcrush: one module per command (`run`, `resume`, `plot`; `sweep`
-and `animate` live beside what they drive, in `fractalcrush.sweep` and `fractalcrush.movie`).
+"""Command line of fractalcrush: one module per command (`run`, `resume`, `plot`, `animate`;
+`sweep` lives beside what it drives, in `fractalcrush.sweep`).
 
     fractalcrush run [options]      run a scene (default: the paper's) and write its results
     fractalcrush resume DIR         continue a run from its checkpoint, or extend a finished one
     fractalcrush plot DIR           redraw a run's figures from its files, without re-running
     fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
-    fractalcrush animate DIR --out crush.gif   a movie of a run (fractalcrush.movie)
+    fractalcrush animate DIR --out crush.gif   a movie of a run (fractalcrush.plot.movie)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
 fractured triangles; a picture of size orders above 200,000 triangles), ``figure13.png`` (the
@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.command == "plot":
                 return _plot(args)
             if args.command == "animate":
-                from ..movie import _main as animate_main
+                from .animate import _main as animate_main
 
                 return animate_main(args)
             return _resume(args, session)

@@ -492,7 +492,7 @@ def _parser() -> argparse.ArgumentParser:
     from ..sweep import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
-    from ..movie import add_parser as add_animate_parser
+    from .animate import add_parser as add_animate_parser
 
     add_animate_parser(sub)
     # (so that a bare `fractalcrush` names the commands, not the destination "command")

@@ -20,7 +20,7 @@ from ._common import (
     _Session,
     _write_json,
 )
-from .figures import _preload_matplotlib
+from .figures import _check_figures
 from .options import _figure_choice, _stopping_from
 from .plot import _redraw
 from .run import _check_stopping, _drive
@@ -71,8 +71,7 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             return 0
         _remove_stale(out)
         figures = _figure_choice(args)
-        # (matplotlib's import beside the load of the checkpoint too)
-        preload = _preload_matplotlib() if figures["names"] else None
+        _check_figures(figures, len(run.get("parameters", {}).get("grid", (1, 1))))
         sample = _load(out, run)
         session.out = out
         if extend:
@@ -97,7 +96,6 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             quiet=args.quiet,
             figures=figures,
             extended=extend,
-            preload=preload,
         )
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -31,7 +30,7 @@ from ._common import (
     _Session,
     _write_json,
 )
-from .figures import _end_preload, _figure12_source, _preload_matplotlib, _write_figures
+from .figures import _check_figures, _figure12_source, _write_figures
 from .options import _figure_choice, _in_scene, _scene_materials, _stopping_from
 
 
@@ -66,8 +65,7 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
         "e0": DEFAULT_E0 if args.e0 is None else args.e0,
     }
     figures = _figure_choice(args)
-    # matplotlib's import starts here, beside the sample's making and first save too
-    preload = _preload_matplotlib() if figures["names"] else None
+    _check_figures(figures, len(args.grid))  # (a --dpi too large: refused before the work)
     try:
         sample = Sample(
             grid=args.grid,
@@ -113,7 +111,7 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
             _save(sample, out)
         held = [sample]
         del sample  # (held only by `held`, so that `_drive` can release it)
-        return _drive(held, run, out, session, quiet=args.quiet, figures=figures, preload=preload)
+        return _drive(held, run, out, session, quiet=args.quiet, figures=figures)
 
 
 def _drive(
@@ -125,7 +123,6 @@ def _drive(
     quiet: bool,
     figures: dict,
     extended: bool = False,
-    preload: threading.Thread | None = None,
 ) -> int:
     """Compress the sample (`held`, a list holding only it) to the run's stopping rule,
     checkpointing as asked; write every output. The time of each stage goes into run.json
@@ -135,12 +132,6 @@ def _drive(
     sample = held.pop()
     stop = run["stopping"]
     timings = {"compression_s": 0.0}
-    # matplotlib is imported on a thread (`preload`, if the caller has not started it) while
-    # the engine compresses (it releases the GIL), on the core the compression leaves idle;
-    # only when a figure is asked. (A daemon: a failure or Ctrl-C before the figures ends
-    # the process without waiting for it.)
-    if preload is None and figures["names"]:
-        preload = _preload_matplotlib()
     derived = run["derived"]
     stopped_by = _reached(sample, stop, derived, extended)
     interrupted = False
@@ -182,7 +173,6 @@ def _drive(
         # already written and the record say the run is not complete until it is done.
         drawn = _figure12_source(sample, figures)
         del sample  # a picture, or a small sample still referred to by `drawn`
-        _end_preload(preload)
         _write_figures(drawn, history, out, figures, **derived)
     timings["figures_s"] = time.perf_counter() - start
     run["timings"] = timings

@@ -1,8 +1,8 @@
 """Figure 12 to look into: a figure of the sample that the engine draws again, at the pixels
 the axes fill, for whatever region they show, each time the view changes (zoom, pan, or
 ``set_xlim``/``set_ylim``), so that a sample of 10^8 triangles can be followed down to single
-triangles. Works on any matplotlib backend (the picture is made when the axes are drawn), and
-in a notebook with ipympl (``%matplotlib widget``).
+triangles. Works on any matplotlib backend, and in a notebook with ipympl (``%matplotlib
+widget``). A block of tetrahedra is drawn as its sections (`figure12_sections`).
 
 >>> from fractalcrush import Sample, plot
 >>> s = Sample(seed=0)
@@ -17,13 +17,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import _toolkit as tk
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .sample import Sample
-
-__all__ = ["Explorer", "explore"]
+    from ..sample import Sample
 
 #: The picture's side is kept within what `Sample.raster` draws.
 _MAX_SIDE = 8192
@@ -33,18 +33,19 @@ def explore(
     sample: Sample, ax: Axes | None = None, *, color_by: str = "size", cmap: Any = None
 ) -> Figure:
     """Figure 12 of `sample` that redraws from the engine at full detail whenever its view
-    changes: each draw of the axes after a change of their limits or size asks the engine
-    (`Sample.raster`) for the region shown at the axes' own pixels, so a zoom shows what is
-    there, down to single triangles (a pixel holding several shows the finest size order among
-    them). The colour bar is fixed for the whole sample (from the initial order to the finest
-    present, or co-ordination 3 to the largest), and the edges of the initial grid and the
-    voids stay drawn over the picture.
+    changes: each change of the axes' limits, and each draw after a change of their size, asks
+    the engine (`Sample.raster`) for the region shown at the axes' own pixels, so a zoom shows
+    what is there, down to single triangles (a pixel holding several shows the finest size
+    order among them). The colour bar is fixed for the whole sample (from the initial order to
+    the finest present, or co-ordination 3 to the largest), and the edges of the initial grid
+    and the voids stay drawn over the picture.
 
     Parameters
     ----------
     sample : Sample
         Read at each redraw (so a sample compressed further shows its new state at the next
-        change of view; the colour bar keeps the range it was drawn with).
+        change of view; the colour bar keeps the range it was drawn with). A block of
+        tetrahedra is drawn as its three sections (`figure12_sections`), not redrawn.
     ax : Axes, optional
         Draw into these axes (default: a new pyplot figure).
     color_by : "size" or "coordination"
@@ -54,14 +55,16 @@ def explore(
     Returns the figure; ``fig.explorer`` is the `Explorer` (its ``redraws`` counts the
     pictures the engine has drawn, ``window`` and ``pixels`` say what the last one covers).
     A redraw costs what `Sample.raster` costs for the region shown: about 1 s per 10^7
-    triangles in view, plus the pixels.
+    triangles in view, plus the pixels; a zoom, which sets both limits, draws twice.
     """
     if color_by not in ("size", "coordination"):
         raise ValueError(f"color_by must be 'size' or 'coordination', got {color_by!r}")
-    from . import plot
+    if sample.dimension == 3:
+        from .sections import figure12_sections
 
+        return figure12_sections(sample, None if ax is None else ax.figure, cmap=cmap)
     if ax is None:
-        _, ax = plot._pyplot().subplots(figsize=(7.5, 7.0), layout="constrained")
+        _, ax = tk.pyplot().subplots(figsize=(7.5, 7.0), layout="constrained")
     explorer = Explorer(sample, ax, color_by=color_by, cmap=cmap)
     fig = ax.figure
     fig.explorer = explorer  # type: ignore[attr-defined] (keeps the callbacks alive)
@@ -69,66 +72,54 @@ def explore(
 
 
 class Explorer:
-    """The picture of `explore`: an image whose pixels the engine draws again, before the
-    axes are drawn, whenever their view or size has changed since the last picture."""
+    """The picture of `explore`: an image whose pixels the engine draws again whenever the
+    axes' limits change (as matplotlib's own "viewlims" example does), and after a draw that
+    found the axes resized (a layout engine placing them, a window resized)."""
 
     def __init__(self, sample: Sample, ax: Axes, *, color_by: str, cmap: Any = None) -> None:
-        from matplotlib.image import AxesImage
-
-        from . import plot
-        from .movie import _colour_table
-
         self.sample, self.ax, self.color_by = sample, ax, color_by
-        self.lut, mappable, (lo, hi) = _colour_table(sample, color_by, cmap)
+        self.lut, mappable, (lo, hi) = tk.colour_table(sample, color_by, cmap)
         self.redraws = 0
         self.window: tuple[float, float, float, float] | None = None
         self.pixels: tuple[int, int] | None = None
         self.values: np.ndarray | None = None
-        i, j = sample.grid
-        whole = (0.0, i * sample.d0, 0.0, j * sample.d0)
-        explorer = self
-
-        class _EngineImage(AxesImage):
-            def draw(self, renderer):
-                explorer._refresh()
-                super().draw(renderer)
-
-        self.image = _EngineImage(
-            ax, origin="lower", interpolation="nearest", extent=whole, gid="explorer-image"
+        whole = tk.window(sample)
+        self.image = ax.imshow(
+            np.zeros((1, 1, 4), dtype=np.uint8),
+            origin="lower",
+            interpolation="nearest",
+            extent=whole,
+            gid="explorer-image",
         )
-        self.image.set_data(np.zeros((1, 1, 4), dtype=np.uint8))
         # (left out of the layout: between a change of view and the draw that follows it, its
         # old extent reaches far outside the axes, and the layout would shrink them to fit it)
         self.image.set_in_layout(False)
-        ax.add_image(self.image)
-        tri = sample.initial_triangles()
-        if len(tri) <= plot.GRID_EDGE_LIMIT:
-            plot._initial_grid_edges(ax, sample.vertices(tri), 0.4)
-        plot._voids(sample.vertices(sample.void_elements()), ax, "0.25", "black", None)
-        plot._outline_materials(plot._material_outlines(sample), ax)
-        ax.set_xlim(whole[0], whole[1])
-        ax.set_ylim(whole[2], whole[3])
+        tk.grid_edges(ax, tk.sample_grid_edges(sample))
+        tk.voids(ax, sample.vertices(sample.void_elements()))
+        tk.outline_materials(ax, tk.material_regions(sample))
+        tk.plane_axes(ax, whole)
         # The image follows the view, never the other way round.
         ax.set_autoscale_on(False)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x (grid of unit area)")
-        ax.set_ylabel("y (grid of unit area)")
-        label = plot._colour_scale(color_by, cmap, lo, hi)[2]
-        plot._colour_bar(ax, mappable, color_by, label, lo, hi)
+        label = tk.colour_scale(color_by, cmap, lo, hi)[2]
+        tk.colour_bar(ax, mappable, color_by, label, lo, hi)
         ax.set_title(
             f"{sample.n_in_sample:,} triangles: zoom or pan to look closer (each view "
             "drawn by the engine at full detail)",
             fontsize="medium",
         )
-        # A change of the limits marks the picture stale, which asks an interactive figure
-        # for a draw (pyplot's interactive mode, ipympl; the toolbar's zoom and pan ask for
-        # one anyway), and the draw makes the new picture: one per view, however many
-        # limits changed (a zoom sets both), never in the callback itself.
+        self.refresh()
         ax.callbacks.connect("xlim_changed", self._changed)
         ax.callbacks.connect("ylim_changed", self._changed)
+        ax.figure.canvas.mpl_connect("draw_event", self._drawn)
 
     def _changed(self, ax) -> None:  # noqa: ARG002
-        self.image.stale = True
+        self.refresh()
+
+    def _drawn(self, event) -> None:  # noqa: ARG002
+        # The axes' pixels are known for sure only once drawn: a layout engine may have moved
+        # them since the last picture. Drawn again at the new size (once: the size then holds).
+        if self.refresh():
+            self.ax.figure.canvas.draw_idle()
 
     def _view(self) -> tuple[tuple[float, float, float, float], tuple[int, int]]:
         ax = self.ax
@@ -137,15 +128,15 @@ class Explorer:
         size = tuple(int(min(_MAX_SIDE, max(1, round(v)))) for v in (box.width, box.height))
         return (float(x0), float(x1), float(y0), float(y1)), size  # type: ignore[return-value]
 
-    def _refresh(self) -> None:
-        """A new picture from the engine if the view or the axes' size has changed."""
+    def refresh(self) -> bool:
+        """A new picture from the engine if the view or the axes' size has changed since the
+        last; whether one was drawn."""
         window, size = self._view()
         if window == self.window and size == self.pixels:
-            return
+            return False
         values = self.sample.raster(self.color_by, pixels=size, extent=window)
-        rgba = self.lut[np.clip(values, 0, len(self.lut) - 1)]
-        rgba[values < 0] = 0
-        self.image.set_data(rgba)
+        self.image.set_data(tk.coloured(self.lut, values))
         self.image.set_extent(window)
         self.window, self.pixels, self.values = window, size, values
         self.redraws += 1
+        return True
