@@ -5,8 +5,8 @@ user meets them), the package as it is now beside the package of an earlier comm
     python benches/main_job.py [--runs 5] [--before REF|none] [-- RUN OPTIONS]
     python benches/main_job.py --steps [--runs 5]
 
-``--before REF`` (default: the commit before the main job was made fast) exports that commit's
-``python/fractalcrush`` with ``git archive`` into a temporary folder and runs it against the
+``--before REF`` (default: the last commit before the figures were drawn plainly) exports that
+commit's ``python/fractalcrush`` with ``git archive`` into a temporary folder and runs it on the
 installed compiled engine (``_core``), so both sides share one engine and differ only in their
 Python (drawing, imports, outputs); ``--before none`` times the current package alone. The two
 are run alternately, so that a machine loaded by other work slows both alike.
@@ -18,11 +18,8 @@ figures), with the range; then the ratio of the medians.
 
 ``--steps`` times instead, in one fresh process and in processor time (which a machine loaded
 by other work inflates less than the wall time), each step of the main job as the command
-line does it, medians (range) of ``--runs``: importing matplotlib, the compression, Figure 12,
-each half of Figure 13 (drawn and deflated), the joining of their PNG, and Figure 13 drawn
-whole (what it replaces: one process). With two
-cores, the wall time of the job is about the start, then the longer of the compression and
-the import, then the figures' three parts shared by the two cores.
+line does it, one after another in one process, medians (range) of ``--runs``: importing
+matplotlib, the compression, Figure 12 and Figure 13 (drawn and saved as PNG).
 """
 
 from __future__ import annotations
@@ -41,10 +38,10 @@ from pathlib import Path
 
 import fractalcrush
 
-#: The last commit before matplotlib was imported beside the compression and Figure 13 drawn
-#: in two halves by two processes (before it: 8006625, Figure 13 with constrained layout and
-#: mathtext, Figure 12 as one polygon per triangle, PNG at zlib level 6).
-DEFAULT_BEFORE = "2274427"
+#: The last commit whose command line drew its figures with a thread, forked copies and a PNG
+#: writer of its own (Figure 13 in two halves stitched together); from the next the figures are
+#: drawn plainly, one after another in one process.
+DEFAULT_BEFORE = "14655d1"
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -95,42 +92,29 @@ def describe(label: str, runs: list[dict]) -> str:
 
 
 _STEPS = """
-import io, json, statistics, sys, time
+import json, statistics, sys, time, tempfile
+from pathlib import Path
 
 runs = int(sys.argv[1])
 clock = time.process_time
-from fractalcrush import plot
-from fractalcrush.cli import figures
-from fractalcrush.cli._common import DEFAULT_DPI, DEFAULT_UNTIL_TRIANGLES
-
 t = clock()
-figures._import_matplotlib()
+import matplotlib.figure, matplotlib.backends.backend_agg
 imported = clock() - t
 from fractalcrush import Sample
-steps = {k: [] for k in ("compression", "figure12", "figure13_half0", "figure13_half1",
-                         "figure13_join", "figure13_whole")}
+from fractalcrush.cli.figures import _write_figures
+from fractalcrush.cli._common import DEFAULT_UNTIL_TRIANGLES
+
+out = Path(tempfile.mkdtemp())
+steps = {k: [] for k in ("compression", "figure12", "figure13")}
 for _ in range(runs):
     s = Sample(seed=0)
     t = clock()
     h = s.compress(until_triangles=DEFAULT_UNTIL_TRIANGLES)
     steps["compression"].append(clock() - t)
-    kw = {"fmt": "png", "k": 5e-4, "e0": 0.7}
-    t = clock()
-    plot._write_figure("12", s, io.BytesIO(), dpi=DEFAULT_DPI["12"], **kw)
-    steps["figure12"].append(clock() - t)
-    pieces = []
-    for half in (0, 1):
-        buf = io.BytesIO()
+    for name in ("12", "13"):
         t = clock()
-        plot._write_figure("13", h, buf, dpi=DEFAULT_DPI["13"], half=half, **kw)
-        steps[f"figure13_half{half}"].append(clock() - t)
-        pieces.append(buf.getvalue())
-    t = clock()
-    plot._figure13_png(pieces, DEFAULT_DPI["13"])
-    steps["figure13_join"].append(clock() - t)
-    t = clock()
-    plot._write_figure("13", h, io.BytesIO(), dpi=DEFAULT_DPI["13"], **kw)
-    steps["figure13_whole"].append(clock() - t)
+        _write_figures(s, h, out, {"names": (name,), "format": "png", "dpi": None}, 5e-4, 0.7)
+        steps[f"figure{name}"].append(clock() - t)
 print(json.dumps({"import_matplotlib": [imported], **steps}))
 """
 

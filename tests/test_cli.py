@@ -442,154 +442,23 @@ def test_the_main_job_bench_times_each_step():
     )
     assert r.returncode == 0, r.stderr
     named = [line.split(":")[0].strip() for line in r.stdout.splitlines()[1:]]
-    assert named == [
-        "import_matplotlib",
-        "compression",
-        "figure12",
-        "figure13_half0",
-        "figure13_half1",
-        "figure13_join",
-        "figure13_whole",
-    ]
+    assert named == ["import_matplotlib", "compression", "figure12", "figure13"]
 
 
-def test_a_figure_that_fails_to_draw_is_one_line_and_the_run_not_complete(tmp_path, capsys):
-    """Figure 13 is drawn by a forked child while Figure 12 is drawn here: its failure comes
-    back as one line, exit status 2, and run.json says the run is not complete."""
+def test_a_figure_that_fails_to_draw_is_one_line_and_the_run_not_complete(
+    tmp_path, capsys, monkeypatch
+):
+    """Figure 13 is drawn after Figure 12: its failure is one line, exit status 2, and run.json
+    says the run is not complete; Figure 12 is written, and no temporary file is left."""
     from fractalcrush import cli, plot
 
-    real = plot._write_figure
+    def broken(*args, **kw):
+        raise ValueError("the history is\nbroken")
 
-    def broken(name, *args, **kw):
-        if name == "13":
-            raise ValueError("the history is\nbroken")
-        return real(name, *args, **kw)
-
-    plot._write_figure, saved = broken, plot._write_figure
-    try:
-        rc = cli.main(["run", "--out", str(tmp_path / "out"), "--until-triangles", "800"])
-    finally:
-        plot._write_figure = saved
+    monkeypatch.setattr(plot, "figure13", broken)
+    rc = cli.main(["run", "--out", str(tmp_path / "out"), "--until-triangles", "800"])
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["fractalcrush: error: the history is broken"] and rc == 2
     assert json.loads((tmp_path / "out" / "run.json").read_text())["complete"] is False
     assert (tmp_path / "out" / "figure12.png").is_file()
     assert not list((tmp_path / "out").glob(".figure13*"))  # no temporary file left
-
-
-def test_figure13_is_drawn_whole_where_its_halves_cannot_be_stacked(tmp_path, monkeypatch):
-    """Figure 13 in PNG is drawn as two halves by two forked copies; where one half reaches
-    across the row between them the figure is drawn whole instead: the file
-    `plot._write_figure` draws, and the same pixels, either way."""
-    import io
-
-    from fractalcrush import cli, plot
-    from fractalcrush.cli import figures
-    from fractalcrush.history import History
-
-    threads = figures._os_threads()
-    can_fork = threads is not None and threads <= figures._THREADS_AT_IMPORT
-    files, forked = {}, []
-    fork = figures._fork
-    monkeypatch.setattr(figures, "_fork", lambda *a: forked.append(fork(*a)) or forked[-1])
-    for split in (plot._FIGURE13_SPLIT, 0.0):
-        monkeypatch.setattr(plot, "_FIGURE13_SPLIT", split)
-        out = tmp_path / f"out-{split}"
-        args = ["run", "--out", str(out), "--until-triangles", "800", "--quiet"]
-        assert cli.main([*args, "--figures", "13", "--dpi", "40"]) == 0
-        files[split] = (out / "figure13.png").read_bytes()
-        h = History.load(out / "history.npz")
-        whole = io.BytesIO()
-        plot._write_figure("13", h, whole, fmt="png", dpi=40, k=5e-4, e0=0.7)
-        assert files[split] == whole.getvalue()
-    # (the same pixels; the PNG's stream is cut where the row between the halves is)
-    from PIL import Image
-
-    pixels = [np.asarray(Image.open(io.BytesIO(f))) for f in files.values()]
-    np.testing.assert_array_equal(*pixels)
-    if can_fork:  # (no thread about that the guard does not know: the halves were forked)
-        assert len(forked) == 2 and all(c is not None for c in forked)
-
-
-_FORK_GUARD = """
-import _thread, sys, threading, time
-from fractalcrush import Sample
-from fractalcrush.cli import figures as cli
-
-s = Sample(seed=0)
-s.compress(until_triangles=150_000)  # 3*10^5 elements: a load walks them on a pool of threads
-s.save(sys.argv[1])
-Sample.load(sys.argv[1])
-# (a joined thread may show for a moment while the kernel lets it go)
-for _ in range(200):
-    if cli._os_threads() <= cli._THREADS_AT_IMPORT:
-        break
-    time.sleep(0.01)
-assert cli._os_threads() <= cli._THREADS_AT_IMPORT, "a thread of the load outlived it"
-child = cli._fork(lambda name, fh: fh.write(b"drawn " + name.encode()), "13")
-assert child is not None and cli._join(child) == b"drawn 13"
-# A native thread, which `threading` does not count: the guard must not fork beside it.
-started, release = _thread.allocate_lock(), _thread.allocate_lock()
-started.acquire()
-release.acquire()
-_thread.start_new_thread(lambda: (started.release(), release.acquire()), ())
-started.acquire()
-assert threading.active_count() == 1  # (what the guard used to look at alone)
-assert not cli._os_threads() <= cli._THREADS_AT_IMPORT
-assert cli._fork(lambda name, fh: None, "13") is None
-release.release()
-print("ok")
-"""
-
-
-_PRELOAD = """
-import sys, threading
-from fractalcrush import cli
-from fractalcrush.cli import figures, run
-
-forked, started = [], []
-fork, preload = figures._fork, figures._preload_matplotlib
-figures._fork = lambda *a: forked.append(fork(*a)) or forked[-1]
-run._preload_matplotlib = lambda: started.append(preload()) or started[-1]
-rc = cli.main(["run", "--out", sys.argv[1], "--until-triangles", "800", "--quiet",
-               "--figures", sys.argv[2]])
-assert rc == 0 and threading.active_count() == 1
-print(len(started), len(forked), all(c is not None for c in forked), sys.getswitchinterval())
-"""
-
-
-@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads by /proc")
-def test_matplotlib_is_imported_beside_the_compression_and_the_child_still_forked(tmp_path):
-    """With figures asked, matplotlib is imported on a thread while the engine compresses;
-    the thread is gone before the figure child is forked (the guard would refuse it), and the
-    interpreter's switch interval is given back. With figures off, no thread is started."""
-    out = {}
-    for figures in ("none", "12", "12,13"):
-        r = subprocess.run(
-            [sys.executable, "-c", _PRELOAD, str(tmp_path / figures), figures],
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-        assert r.returncode == 0, r.stderr
-        out[figures] = r.stdout.split()
-    default = str(sys.getswitchinterval())
-    assert out["none"] == ["0", "0", "True", default]
-    assert out["12"] == ["1", "0", "True", default]  # one figure: no child
-    assert out["12,13"][0] == "1" and out["12,13"][2:] == ["True", default]
-    assert int(out["12,13"][1]) >= 1
-
-
-@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads by /proc")
-def test_figure_child_is_forked_only_without_threads_the_process_did_not_start_with(tmp_path):
-    """The command line forks the child that draws Figure 13 only where no thread it does
-    not know of might hold a lock: threads are counted by the operating system (native ones,
-    invisible to `threading`, included), and a load ends the threads of its walk before it
-    returns. In a fresh process, so that no other test's threads are about."""
-    r = subprocess.run(
-        [sys.executable, "-c", _FORK_GUARD, str(tmp_path / "s.fcs")],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr

@@ -1,5 +1,5 @@
-"""The movie (fractalcrush.movie, ``fractalcrush animate``) and the explorer
-(fractalcrush.explore): frames painted over the last equal the engine's picture of the sample
+"""The movie (fractalcrush.plot.movie, ``fractalcrush animate``) and the explorer
+(fractalcrush.plot.explorer): frames painted over the last equal the engine's picture of the sample
 as it was, every frame says the stress its marker shows, the colours keep their meaning, the
 GIF and the MP4 read back, and the explorer draws each new view at full detail."""
 
@@ -14,12 +14,8 @@ from matplotlib.animation import FuncAnimation
 from PIL import Image
 
 from fractalcrush import Sample, cli, plot
-from fractalcrush.movie import (
-    MARKER_GID,
-    Movie,
-    frame_increments,
-    write,
-)
+from fractalcrush.plot._toolkit import sigma0
+from fractalcrush.plot.movie import MARKER_GID, Movie, frame_increments, write
 
 SMALL = {"grid": (2, 2), "seed": 3}
 #: Frames of 440 × 200 pixels (11 × 5 inches at 40 dpi): a picture of some 150 pixels a side.
@@ -61,14 +57,17 @@ def test_frames_are_spaced_evenly_in_log_stress(small):
     h = small.history
     n = len(h)
     assert n > 40
-    for frames in (1, 2, 7, 25, n - 1):
+    for frames in (2, 7, 25, n):
         incs = frame_increments(h, frames)
         assert len(incs) == frames
-        assert incs[-1] == n and np.all(np.diff(incs) > 0) and incs[0] >= 1
-    np.testing.assert_array_equal(frame_increments(h, n + 5), np.arange(1, n + 1))
-    # each frame is the first increment to reach its share of log stress (stress rises by
-    # the factor 1.01 or less per increment here, so no two targets meet one increment)
-    incs = frame_increments(h, 10)
+        # the first frame is the grid before any crushing
+        assert incs[-1] == n and np.all(np.diff(incs) > 0) and incs[0] == 0
+    np.testing.assert_array_equal(frame_increments(h, 1), [n])
+    np.testing.assert_array_equal(frame_increments(h, n + 5), np.arange(0, n + 1))
+    # after the first, each frame is the first increment to reach its share of log stress
+    # (stress rises by the factor 1.01 or less per increment here, so no two targets meet
+    # one increment)
+    incs = frame_increments(h, 11)[1:]
     log_s = np.log(h.stress)
     targets = np.linspace(log_s[0], log_s[-1], 10)
     for inc, t in zip(incs[:-1], targets[:-1], strict=True):
@@ -101,9 +100,14 @@ def test_each_frame_painted_over_the_last_is_the_picture_of_that_increment(small
 def test_each_frame_says_what_its_marker_shows(small):
     movie = Movie(small, dpi=DPI)
     h = small.history
-    s0 = plot._sigma0(h)
+    s0 = sigma0(h)
     (marker,) = [ln for ln in movie.curve_ax.get_lines() if ln.get_gid() == MARKER_GID]
-    for k in frame_increments(h, 8):
+    movie.show(0)  # before any crushing: the initial grid, no point on the curve yet
+    assert not len(marker.get_xdata()) and "before any crushing" in movie.state.get_text()
+    np.testing.assert_array_equal(
+        movie._canvas.values("size"), Sample(**SMALL).raster("size", pixels=movie.pixels)
+    )
+    for k in frame_increments(h, 8)[1:]:
         movie.show(int(k))
         x, y = marker.get_data()
         assert len(x) == 1
@@ -287,7 +291,9 @@ def test_explore_redraws_each_new_view_at_full_detail():
     fig.canvas.draw()
     fig.canvas.draw()  # (the constrained layout settles: the axes may shrink by a pixel)
     drawn = ex.redraws
-    assert drawn in (1, 2)
+    assert drawn in (2, 3)  # at making, then at the laid-out axes' pixels
+    box = ax.get_window_extent()
+    assert ex.pixels == (round(box.width), round(box.height))
     np.testing.assert_array_equal(ex.values, s.raster("size", pixels=ex.pixels, extent=ex.window))
     cbar_limits = fig.axes[-1].get_ylim()
     fig.canvas.draw()
@@ -300,7 +306,10 @@ def test_explore_redraws_each_new_view_at_full_detail():
     ax.set_xlim(cx - side, cx + side)
     ax.set_ylim(cy - side, cy + side)
     fig.canvas.draw()
-    assert ex.redraws == drawn + 1  # one picture for the two limits set
+    # a picture for each limit set, and one more if the layout then resized the axes (their
+    # tick labels changed): the last is the view at the axes' own pixels
+    assert drawn + 2 <= ex.redraws <= drawn + 3
+    drawn = ex.redraws
     box = ax.get_window_extent()
     assert ex.pixels == (round(box.width), round(box.height))
     assert ex.window == pytest.approx((cx - side, cx + side, cy - side, cy + side))
@@ -316,7 +325,7 @@ def test_explore_redraws_each_new_view_at_full_detail():
     # a pan: drawn again
     ax.set_xlim(cx, cx + 2 * side)
     fig.canvas.draw()
-    assert ex.redraws == drawn + 2
+    assert drawn + 1 <= ex.redraws <= drawn + 2
     np.testing.assert_array_equal(ex.values, s.raster("size", pixels=ex.pixels, extent=ex.window))
 
 
@@ -331,3 +340,55 @@ def test_a_block_of_tetrahedra_is_refused_in_one_line():
     s.compress(increments=3)
     with pytest.raises(ValueError, match="block of tetrahedra is drawn by its sections"):
         plot.animate(s)
+
+
+def test_a_movie_into_a_folder_is_refused_before_any_frame(tmp_path, small, monkeypatch):
+    """``--out m.gif`` that is a folder failed after the whole movie, leaving ``m.gif.part``:
+    now refused before a frame is drawn, nothing left behind."""
+    (tmp_path / "m.gif").mkdir()
+    drawn = []
+    monkeypatch.setattr(Movie, "frame", lambda self: drawn.append(1))
+    with pytest.raises(ValueError, match="is a folder"):
+        write(small, tmp_path / "m.gif", frames=3, dpi=DPI)
+    with pytest.raises(ValueError, match="not a folder"):
+        write(small, tmp_path / "none" / "m.gif", frames=3, dpi=DPI)
+    assert drawn == [] and sorted(p.name for p in tmp_path.iterdir()) == ["m.gif"]
+
+
+def test_a_run_json_that_is_a_fifo_is_refused_not_waited_on(tmp_path, run_dir):
+    import os
+    import shutil
+    import signal
+
+    folder = tmp_path / "run"
+    folder.mkdir()
+    shutil.copy(run_dir / "checkpoint.fcs", folder)
+    os.mkfifo(folder / "run.json")
+    signal.alarm(20)  # (a hang fails the test rather than stopping the suite)
+    try:
+        with pytest.raises(ValueError, match="not a regular file"):
+            plot.animate(folder, frames=2, dpi=30)
+    finally:
+        signal.alarm(0)
+
+
+def test_gif_and_mp4_are_written_by_the_libraries(tmp_path, small, monkeypatch):
+    """The GIF is Pillow's ``save_all``, the MP4 imageio-ffmpeg's ``write_frames``."""
+    from PIL import Image as PILImage
+
+    calls = []
+    real_save = PILImage.Image.save
+    monkeypatch.setattr(
+        PILImage.Image,
+        "save",
+        lambda self, *a, **k: calls.append(("save", k.get("save_all"))) or real_save(self, *a, **k),
+    )
+    real_write = imageio_ffmpeg.write_frames
+    monkeypatch.setattr(
+        imageio_ffmpeg,
+        "write_frames",
+        lambda *a, **k: calls.append(("write_frames", a[1])) or real_write(*a, **k),
+    )
+    write(small, tmp_path / "a.gif", frames=2, dpi=DPI)
+    write(small, tmp_path / "a.mp4", frames=2, dpi=DPI)
+    assert calls == [("save", True), ("write_frames", (440, 200))]

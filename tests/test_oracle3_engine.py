@@ -11,6 +11,7 @@ import oracle3
 import pytest
 
 from fractalcrush import Sample, cli, sections
+from fractalcrush.plot import figure12_sections
 
 #: Flag of an in-sample element (F[] of the paper's arrays).
 IN_SAMPLE = 1
@@ -166,7 +167,7 @@ def test_sections_of_a_compression():
         assert len(cut.indices) == straddle.sum() > 0
         ff = sections.section_dimension(cut)
         assert ff.embedding == 2 and ff.grains == "tetrahedra"
-    fig = sections.figure12_sections(s)
+    fig = figure12_sections(s)
     assert len(fig.axes) == 4  # three sections and one colour bar
     assert "3 × 2 × 2 grid" in fig.get_suptitle()
     with pytest.raises(ValueError, match="fraction must be in"):

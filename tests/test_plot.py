@@ -12,6 +12,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from fractalcrush import Sample, plot
+from fractalcrush.plot import _toolkit as tk
+from fractalcrush.plot import sweep_figure
 
 
 @pytest.fixture(scope="module")
@@ -130,31 +132,36 @@ def test_figure12(scene, tmp_path):
 
 # -- Figure 12's edges drawn by the engine into a PNG -----------------------------------------
 def _figure12_png(s, dpi, **kw):
-    """Figure 12 as the command line draws it (one path), a PNG at `dpi`, as RGB levels."""
+    """Figure 12 as the command line draws it (one path), a PNG at `dpi`, as RGB levels, and
+    the artist that drew the edges."""
     import io
 
     from PIL import Image
 
-    fig = Figure(figsize=(7.0, 7.0), layout="constrained")
+    fig = Figure(figsize=(7.0, 7.0), dpi=dpi, layout="constrained")
     plot.figure12(s, fig=fig, one_path=True, **kw)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    (coll,) = (c for c in fig.axes[0].collections if c.get_gid() == "triangle-edges")
+    ax = fig.axes[0]
+    (edges,) = (a for a in ax.collections + ax.get_images() if a.get_gid() == "triangle-edges")
     with Image.open(buf) as im:
-        return np.asarray(im.convert("RGB")).astype(np.int16), coll
+        return np.asarray(im.convert("RGB")).astype(np.int16), edges
 
 
 @pytest.mark.parametrize("dpi", [60, 150])
 def test_figure12_png_of_the_engine_matches_the_strokes(scene, dpi):
-    """The PNG drawn from the engine's ink of the edges against Agg's stroking of the same
-    path, per channel over the whole figure: mean within 1 level, 99 % of the pixels within
-    16, under 1 % off by more (measured 0.06-0.7 mean on 2·10^3-1.3·10^5 triangles at 72-600
-    dpi). The picture was drawn (no path was ever made), the vectors were not."""
+    """The PNG drawn from the engine's ink of the edges (an image on the fixed axes) against
+    Agg's stroking of the same path, per channel over the whole figure: mean within 1 level,
+    99 % of the pixels within 16, under 1 % off by more (measured 0.06-0.7 mean on
+    2·10^3-1.3·10^5 triangles at 72-600 dpi)."""
+    from matplotlib.collections import PathCollection
+    from matplotlib.image import AxesImage
+
     s, _ = scene
-    picture, coll = _figure12_png(s, dpi)
-    assert coll._lazy_paths is not None  # the picture drew it: the path was never needed
-    vectors, coll = _figure12_png(s, dpi, engine_picture=False)
-    assert coll._lazy_paths is None
+    picture, edges = _figure12_png(s, dpi, engine_picture=True)
+    assert isinstance(edges, AxesImage)
+    vectors, edges = _figure12_png(s, dpi)
+    assert isinstance(edges, PathCollection)
     d = np.abs(picture - vectors)
     assert d.mean() < 1.0, d.mean()
     assert np.percentile(d, 99) <= 16
@@ -163,6 +170,8 @@ def test_figure12_png_of_the_engine_matches_the_strokes(scene, dpi):
 
 
 def test_figure12_keeps_its_vectors_in_pdf_svg_and_wide_lines(scene, monkeypatch, tmp_path):
+    from matplotlib.collections import PathCollection
+
     s, _ = scene
     calls = []
     real = Sample.edge_coverage
@@ -175,9 +184,9 @@ def test_figure12_keeps_its_vectors_in_pdf_svg_and_wide_lines(scene, monkeypatch
         assert b"/Subtype /Image" not in data and b"<image" not in data
     # 1.2 pt at 72 dpi: 1.2 pixels, wider than the picture draws
     assert 1.2 > plot.PICTURE_LINE_LIMIT
-    _, coll = _figure12_png(s, 72, linewidth=1.2)
-    assert calls == [] and coll._lazy_paths is None
-    _figure12_png(s, 72, linewidth=1.0)
+    _, edges = _figure12_png(s, 72, linewidth=1.2, engine_picture=True)
+    assert calls == [] and isinstance(edges, PathCollection)
+    _figure12_png(s, 72, linewidth=1.0, engine_picture=True)
     assert calls == [1]
 
 
@@ -346,10 +355,12 @@ def test_a_picture_draws_as_its_sample(scene):
 
 def test_figure12_chooses_the_raster_above_the_vector_limit(scene, monkeypatch):
     s, _ = scene
-    monkeypatch.setattr(plot, "VECTOR_LIMIT", s.n_in_sample - 1)
+    from fractalcrush.plot import pattern
+
+    monkeypatch.setattr(pattern, "VECTOR_LIMIT", s.n_in_sample - 1)
     fig = plot.figure12(s)
     assert fig.axes[0].get_images() and len(fig.axes) == 2
-    monkeypatch.setattr(plot, "VECTOR_LIMIT", s.n_in_sample)
+    monkeypatch.setattr(pattern, "VECTOR_LIMIT", s.n_in_sample)
     fig = plot.figure12(s)
     assert not fig.axes[0].get_images() and len(fig.axes) == 1
 
@@ -568,82 +579,6 @@ def test_figure13(scene, tmp_path):
     assert (tmp_path / "fig13.png").stat().st_size > 0
 
 
-def _halves(h, dpi):
-    import io
-
-    pieces = []
-    for half in (0, 1):
-        buf = io.BytesIO()
-        plot._write_figure("13", h, buf, fmt="png", dpi=dpi, k=5e-4, e0=0.7, half=half)
-        pieces.append(buf.getvalue() or None)
-    return pieces
-
-
-@pytest.mark.parametrize("dpi", [40, 120])
-def test_figure13_in_halves_is_the_whole_figure_to_the_byte(scene, dpi):
-    """The command line draws Figure 13 in two halves (two processes), each deflating its
-    own rows: joined, they are the PNG of the figure drawn whole, byte for byte, and that PNG
-    holds the pixels `savefig` draws (read back by PIL, another PNG reader)."""
-    import io
-
-    from PIL import Image
-
-    _, h = scene
-    whole = io.BytesIO()
-    plot._write_figure("13", h, whole, fmt="png", dpi=dpi, k=5e-4, e0=0.7)
-    top, bottom = _halves(h, dpi)
-    assert top is not None and bottom is not None
-    assert plot._figure13_png([top, bottom], dpi) == whole.getvalue()
-    saved = io.BytesIO()
-    fig = Figure(figsize=plot.FIGURE13_SIZE)
-    plot.figure13(h, fig=fig, k=5e-4, e0=0.7)
-    fig.savefig(saved, format="png", dpi=dpi)
-    with Image.open(whole) as mine, Image.open(saved) as theirs:
-        assert mine.size == theirs.size and mine.mode == theirs.mode == "RGBA"
-        assert mine.info["dpi"] == theirs.info["dpi"]
-        assert mine.info["Software"] == theirs.info["Software"]
-        ours = np.asarray(mine)
-        np.testing.assert_array_equal(ours, np.asarray(theirs))
-    # each half holds its panels' ink
-    split = plot._FIGURE13_SPLIT
-    assert 0 < split < 1
-    for rows in (ours[: len(ours) // 2], ours[len(ours) // 2 :]):
-        assert (rows != rows[0, 0]).any(axis=2).mean() > 0.02
-
-
-def test_pieces_of_a_png_join_into_one_stream():
-    """`_png_piece` deflates rows apart and `_figure13_png` joins them (zlib's Adler-32 of the
-    whole from the pieces' checksums): a PNG of random pixels in three pieces reads back as
-    those pixels."""
-    import io
-    import zlib
-
-    from PIL import Image
-
-    rng = np.random.default_rng(5)
-    rgba = rng.integers(0, 256, size=(37, 23, 4), dtype=np.uint8)
-    pieces = [
-        plot._png_piece(rgba[:10], last=False),
-        plot._png_piece(rgba[10:11], last=False),
-        plot._png_piece(rgba[11:], last=True),
-    ]
-    with Image.open(io.BytesIO(plot._figure13_png(pieces, 72))) as im:
-        np.testing.assert_array_equal(np.asarray(im), rgba)
-        assert im.info["dpi"] == pytest.approx((72, 72), abs=0.01)
-    a, b = rng.bytes(1000), rng.bytes(70_000)
-    assert plot._adler32_combine(zlib.adler32(a), zlib.adler32(b), len(b)) == zlib.adler32(a + b)
-
-
-def test_a_half_of_figure13_drawn_across_the_row_between_them_gives_nothing(scene, monkeypatch):
-    """Where something of a half is drawn beyond the row between the halves (here: the row
-    moved onto the bottom of row 2's panels, across their tick labels), that half gives
-    nothing, and the command line draws the figure whole."""
-    _, h = scene
-    monkeypatch.setattr(plot, "_FIGURE13_SPLIT", 0.0)
-    top, bottom = _halves(h, 40)
-    assert top is None and bottom is not None
-
-
 def test_figure13_passes_k_and_e0_to_the_void_ratio(scene):
     _, h = scene
     fig = plot.figure13(h, k=2e-3, e0=0.9)
@@ -755,8 +690,8 @@ def test_figure_sweep_has_distinct_colours_readable_legends_and_a_title(small_sw
         small = matplotlib.font_manager.FontProperties(size="small").get_size_in_points()
         assert all(t.get_fontsize() >= small for t in legend.get_texts())
     # many lines: still one colour each (tab20, then a sampled map with markers)
-    assert len({to_hex(c) for c in plot._sweep_colors(14)}) == 14
-    assert len({to_hex(c) for c in plot._sweep_colors(40)}) == 40
+    assert len({to_hex(c) for c in sweep_figure._sweep_colors(14)}) == 14
+    assert len({to_hex(c) for c in sweep_figure._sweep_colors(40)}) == 40
 
 
 def test_figure12_of_a_melange_keys_each_material(tmp_path):
@@ -776,20 +711,20 @@ def test_figure12_of_a_melange_keys_each_material(tmp_path):
         rendered(fig)
     # with voids, the positions of material_map still name the right triangles
     v = Sample(grid=(2, 2), m=[5.0] * 4 + [9.0] * 4, voids=[1, 6], seed=3)
-    verts, which = plot._initial_by_position(v)
+    verts, which = tk.initial_by_position(v)
     fresh = Sample(grid=(2, 2))
     np.testing.assert_allclose(verts, fresh.vertices(fresh.leaves()))
     assert which.tolist() == [0, -1, 0, 0, 1, 1, -1, 1]
     fig.savefig(tmp_path / "melange.png")
     # one initial triangle each: each outline is that triangle's perimeter, (2 + √2) d0
     s = Sample(grid=(1, 1), m=[5.0, 9.0], seed=0)
-    for label, segments in plot._material_outlines(s):
+    for label, segments, _ in tk.material_regions(s):
         length = sum(np.hypot(*(sg[1] - sg[0])) for sg in segments)
         assert length == pytest.approx((2 + np.sqrt(2)) * s.d0), label
     # the union of two triangles of one material: the square's 4 sides, not the diagonal
     s = Sample(grid=(2, 1), m=[5.0, 9.0, 5.0, 9.0], seed=0)  # positions 0, 2: one square
-    regions = plot._material_outlines(s)
-    assert [len(segments) for _, segments in regions] == [4, 4]
+    regions = tk.material_regions(s)
+    assert [len(segments) for _, segments, _ in regions] == [4, 4]
     # one material: no outline, no legend
     ax = plot.figure12(Sample(seed=0)).axes[0]
     assert ax.get_legend() is None
@@ -809,6 +744,89 @@ def test_one_path_draws_every_edge_once_in_one_path(scene):
     assert any(isinstance(c, PolyCollection) for c in ax.collections)
 
 
-def test_log_axes_are_labelled_without_mathtext():
-    assert plot._power_of_ten(1e-3) == "10⁻³" and plot._power_of_ten(1.0) == "1"
-    assert plot._power_of_ten(100.0) == "10²" and plot._power_of_ten(0.5) == "0.5"
+def test_log_axes_are_labelled_in_plain_numbers():
+    """One form at every tick of a log axis: ``0.05, 0.1, 0.2`` (not ``0.05, 10⁻¹, 0.2``, or
+    ``2×10⁰``), and no mathtext."""
+    from fractalcrush.plot._toolkit import plain_number
+
+    assert [plain_number(x) for x in (0.05, 0.1, 0.2, 1.0, 20.0, 1e-5)] == [
+        "0.05",
+        "0.1",
+        "0.2",
+        "1",
+        "20",
+        "0.00001",
+    ]
+
+
+# -- what a newcomer met (issue 28) ---------------------------------------------------------
+def test_figure_sweep_title_fits_and_log_axes_read_as_plain_numbers(small_sweep):
+    """The title is wrapped to the figure's width (it was cut at both ends with one column),
+    and a log axis labels its ticks ``2, 3, 6`` (not ``2×10⁰, 3×10⁰, 6×10⁰``)."""
+    from fractalcrush import summarize_sweep
+
+    _, runs = small_sweep
+    for parameters in (["a"], ["a", "m"]):
+        fig = plot.figure_sweep(summarize_sweep(runs, parameters), parameters)
+        fig.canvas.draw()
+        (title,) = [t for t in fig.texts if t.get_text() == fig.get_suptitle()]
+        box = title.get_window_extent()
+        assert 0 <= box.x0 and box.x1 <= fig.bbox.width, (box, fig.bbox)
+        for i, (_, _, log) in enumerate(plot.SWEEP_PANELS):
+            if not log:
+                continue
+            ax = fig.axes[i * len(parameters)]
+            texts = [t.get_text() for t in ax.get_yticklabels(which="both") if t.get_text()]
+            assert texts and all(float(t) > 0 for t in texts), texts
+        plt.close(fig)
+
+
+def test_a_scenes_material_names_are_kept_in_the_files_order():
+    """Named as the scene names them (A, B), listed in the scene's order, not renumbered in
+    the order the materials first appear on the grid."""
+    # B's triangles come first on the grid: Sample.materials lists (9, 1) before (5, 4)
+    s = Sample(grid=(2, 2), m=[9.0] * 4 + [5.0] * 4, a=[1.0] * 4 + [4.0] * 4, seed=3)
+    s.compress(until_triangles=600)
+    names = {"A": (5.0, 4.0, 1.0), "B": (9.0, 1.0, 1.0)}
+    for drawn in (s, plot.Picture.of(s, material_names=names)):
+        kw = {"material_names": names} if drawn is s else {}
+        ax = plot.figure12(drawn, **kw).axes[0]
+        texts = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert texts == ["material A: m = 5, a = 4", "material B: m = 9, a = 1"]
+    with pytest.raises(ValueError, match="material_names names no material"):
+        plot.figure12(s, material_names={"A": (5.0, 4.0, 1.0)})
+
+
+def test_a_figures_pixels_are_bounded_before_drawing(tmp_path, capsys):
+    """``--dpi 2400`` on a run would make a 26,400 × 36,000-pixel Figure 13 (5.7 GB): refused
+    in one line naming --dpi and the largest allowed, before anything is compressed."""
+    from fractalcrush import cli
+    from fractalcrush.plot._toolkit import check_pixels
+
+    out = tmp_path / "out"
+    args = ["--until-triangles", "300", "--figures", "13", "--dpi", "2400"]
+    rc = cli.main(["run", "--out", str(out), *args])
+    err = capsys.readouterr().err
+    assert rc == cli.EXIT_USAGE and err.count("\n") == 1
+    assert "--dpi = 2400" in err and "at most" in err and "Figure 13" in err
+    assert not (out / "checkpoint.fcs").exists()  # refused before the compression
+    largest = int(err.split("at most ")[1].split()[0])
+    check_pixels(plot.FIGURE13_SIZE, largest, "Figure 13")  # the largest allowed passes
+    with pytest.raises(ValueError, match="dpi = 1200"):
+        check_pixels(plot.FIGURE13_SIZE, 1200, "Figure 13")
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="needs FIFOs")
+def test_a_sweep_json_that_is_a_fifo_is_refused_not_waited_on(tmp_path):
+    import os
+    import signal
+
+    store = tmp_path / "store"
+    store.mkdir()
+    os.mkfifo(store / "sweep.json")
+    signal.alarm(20)  # (a hang fails the test rather than stopping the suite)
+    try:
+        with pytest.raises(ValueError, match="not a regular file"):
+            plot.figure_sweep(store)
+    finally:
+        signal.alarm(0)

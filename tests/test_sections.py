@@ -7,6 +7,7 @@ import oracle3
 import pytest
 
 from fractalcrush import sections
+from fractalcrush.plot import section_pattern
 
 
 def _mesh(grid=(2, 1, 1), splits=600, seed=0):
@@ -67,7 +68,7 @@ def test_the_dimension_of_a_section():
 def test_drawing_a_section():
     v, r, extent = _mesh()
     cut = sections.section(v, r, 2, (0.5 + sections.OFF_MIDDLE) * extent[2])
-    ax = sections.section_pattern(cut)
+    ax = section_pattern(cut)
     (coll,) = ax.collections
     assert len(coll.get_paths()) == len(cut.indices)
     assert ax.get_xlim() == (0.0, 2.0) and ax.get_ylim() == (0.0, 1.0)
@@ -76,3 +77,62 @@ def test_drawing_a_section():
         sections.section(v, r, 3, 0.5)
     with pytest.raises(ValueError, match="shape"):
         sections.section(v[:, :3], r, 0, 0.5)
+
+
+# -- the drawing, as a newcomer reads it (issue 28) ------------------------------------------
+@pytest.fixture(scope="module")
+def block():
+    from fractalcrush import Sample
+
+    s = Sample(grid=(2, 2, 2), seed=0)
+    s.compress(until_triangles=3000)
+    return s
+
+
+def test_figure12_and_explore_of_a_block_draw_its_sections(block):
+    """`plot.figure12` and `plot.explore` of a 3-D sample draw its three sections (they
+    raised ``too many values to unpack``)."""
+    import matplotlib.pyplot as plt
+
+    from fractalcrush import plot
+
+    for fig in (plot.figure12(block), plot.explore(block)):
+        assert "Sections through the fractured tetrahedra" in fig.get_suptitle()
+        titles = [ax.get_title() for ax in fig.axes[:3]]
+        assert all("tetrahedra cut" in t for t in titles)
+        fig.canvas.draw()
+        plt.close(fig)
+
+
+def test_a_section_title_says_where_the_plane_is(block):
+    """``x = 1 (50.0 % across the block)``: its place in the length unit and across the block,
+    not ``x = 0.500 X``."""
+    for axis, name in enumerate("xyz"):
+        cut = sections.slice_sample(block, axis)
+        assert cut.label == f"{name} = {cut.position:.4g} (50.0 % across the block)"
+        assert f"section {cut.label}" in section_pattern(cut).get_title()
+
+
+def test_figure13_of_a_block_speaks_of_tetrahedra_and_labels_sizes_alike(block):
+    """Figure 13's summary counts tetrahedra (not triangles); a size axis labels every tick
+    in one form (``0.05, 0.1, 0.2``, never ``10⁻¹`` beside plain numbers)."""
+    import matplotlib.pyplot as plt
+
+    from fractalcrush import plot
+
+    fig = plot.figure13(block.history)
+    summary = fig.axes[7].texts[0].get_text()
+    assert "tetrahedra at the end" in summary and "triangles" not in summary
+    fig.canvas.draw()
+    for ax in (fig.axes[0], fig.axes[3]):
+        labels = [t.get_text() for t in ax.get_xticklabels() if t.get_text()]
+        assert labels and not any("10" in t and not t.replace(".", "").isdigit() for t in labels)
+        assert all(float(t) > 0 for t in labels)  # each a plain number
+    plt.close(fig)
+
+
+def test_the_old_names_of_the_drawing_still_answer_with_a_warning():
+    from fractalcrush import plot
+
+    with pytest.warns(DeprecationWarning, match="moved to fractalcrush.plot.sections"):
+        assert sections.figure12_sections is plot.figure12_sections

@@ -144,8 +144,9 @@ def read_run_folder(folder: str | os.PathLike) -> tuple[Sample, float, float]:
     derived: dict = {}
     run_json = out / "run.json"
     if run_json.exists():
+        text = read_text(run_json, "the run's record")
         try:
-            derived = json.loads(read_text(run_json, "the run's record")).get("derived") or {}
+            derived = json.loads(text).get("derived") or {}
         except (ValueError, AttributeError):
             raise ValueError(f"{run_json} is not a run's record (JSON with 'derived')") from None
     sample = Sample.load(checkpoint)

@@ -42,14 +42,14 @@ def _sweep_of(source: Any, parameters) -> tuple[Any, list[str]]:
         path = Path(source)
         if path.is_dir():
             definition = path / "sweep.json"
-            if not definition.is_file():
+            if not definition.exists():
                 raise FileNotFoundError(f"{path} holds no sweep.json: not the store of a sweep")
+            # (through the guarded reader, before the store is read: a FIFO or a device in
+            # its place is refused, not waited on)
+            text = read_text(definition, "the sweep's definition")
             if parameters is None:
-                # (through the guarded reader: a FIFO in its place must not hang)
-                text = read_text(definition, "the sweep's definition")
                 try:
-                    swept = json.loads(text).get("swept", [])
-                    parameters = [_column(k) for k in swept]
+                    parameters = [_column(k) for k in json.loads(text).get("swept", [])]
                 except (ValueError, AttributeError, TypeError):
                     raise ValueError(f"{definition} is not a sweep's definition") from None
             source = read_sweep(path)
