@@ -211,7 +211,7 @@ def test_a_vector_format_above_the_vector_limit_says_it_embeds_a_picture(
 ):
     from fractalcrush import cli, plot
 
-    monkeypatch.setattr(plot, "VECTOR_LIMIT", 1000)
+    monkeypatch.setattr(plot.pattern, "VECTOR_LIMIT", 1000)
     out = tmp_path / "out"
     args = ["--until-triangles", "3000", "--quiet", "--format", "pdf", "--figures", "12"]
     assert cli.main(["run", "--out", str(out), *args]) == 0
@@ -231,7 +231,7 @@ def test_a_run_drawn_as_a_picture_releases_its_sample_before_drawing(tmp_path, m
     from fractalcrush.cli import run as run_command
     from fractalcrush.sample import Sample as SampleClass
 
-    monkeypatch.setattr(plot, "VECTOR_LIMIT", 1000)
+    monkeypatch.setattr(plot.pattern, "VECTOR_LIMIT", 1000)
     made = []
     attach = SampleClass._attach
     monkeypatch.setattr(

@@ -209,7 +209,7 @@ def straight(tmp_path_factory):
         ("run", "_save", 3),  # a checkpoint during the compression (held by compress)
         ("run", "_write_history", 1),  # the outputs (held)
         ("plot", "figure12", 1),  # drawing (not held: it can take minutes)
-        ("plot", "_figure13_cells", 1),  # a half of Figure 13, in a forked copy of the run
+        ("plot", "figure13", 1),  # drawing Figure 13, after Figure 12 is written
         ("run", "_write_json", 3),  # the last record
     ],
 )
