@@ -29,7 +29,8 @@ from fractalcrush import Sample, plot
 
 def png(sample: Sample, dpi: int, **kw) -> tuple[np.ndarray, float]:
     start = time.process_time()
-    fig = Figure(figsize=(7.0, 7.0), layout="constrained")
+    # (at the dpi it is saved at: the engine's picture is made at the figure's dpi)
+    fig = Figure(figsize=(7.0, 7.0), dpi=dpi, layout="constrained")
     plot.figure12(sample, fig=fig, one_path=True, **kw)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
@@ -67,7 +68,7 @@ def main() -> None:
         for _ in range(args.repeats):  # alternated: a load falls on both alike
             vectors, t = png(s, dpi, linewidth=args.linewidth, engine_picture=False)
             times["vectors"].append(t)
-            picture, t = png(s, dpi, linewidth=args.linewidth)
+            picture, t = png(s, dpi, linewidth=args.linewidth, engine_picture=True)
             times["picture"].append(t)
         tv, tp = (statistics.median(v) for v in times.values())
         d = np.abs(vectors.astype(np.int16) - picture.astype(np.int16))

@@ -7,13 +7,14 @@ Runs the paper's scene to ``--triangles`` once (into a temporary run folder), th
 1. per frame, the median and range over the movie's frames (the median of ``--repeats``
    movies, alternated): the engine's painting of the new leaves over the last frame, the
    matplotlib drawing of the changing artists over the kept background, and the GIF's
-   quantisation and encoding; and, for comparison, the same frames with the picture drawn
-   from scratch (`Sample.raster` of the whole sample at the frame's pixels, which is what the
+   palette mapping and Pillow's ``save_all``; and, for comparison, the same frames with the
+   picture drawn from scratch (`Sample.raster` of the whole sample at the frame's pixels, which is what the
    final frame of an incremental movie saves at every frame) and one frame of Figure 12 as
    vectors (one ``PolyCollection`` of 10^5 triangles, the size `plot.VECTOR_LIMIT` allows);
 2. the peak resident memory (``ru_maxrss``) of ``fractalcrush animate`` in fresh processes
-   writing ``--frames`` and four times as many frames, GIF and MP4: a movie streamed into its
-   file holds one frame, so the peak must not grow with the frames.
+   writing ``--frames`` and four times as many frames, GIF and MP4: an MP4 streams one frame
+   at a time; Pillow holds a GIF's frames (a byte a pixel, cropped to what changed) until it
+   writes them.
 
 Prints one table; wall times are of a machine that may be loaded (each median is of
 alternated runs).
@@ -32,26 +33,25 @@ from pathlib import Path
 
 
 def _frames_cost(run: Path, frames: int) -> dict:
-    from fractalcrush.movie import Movie, _GifWriter, _source, frame_increments
+    from fractalcrush.plot import movie as movies
 
-    sample, k, e0 = _source(run)
-    movie = Movie(sample, k=k, e0=e0)
-    incs = frame_increments(sample.history, frames)
-    writer = _GifWriter(run / "bench.gif", 10)
-    paint, draw, encode, total = [], [], [], []
+    sample, k, e0 = movies.read_run_folder(run)
+    movie = movies.Movie(sample, k=k, e0=e0)
+    incs = movies.frame_increments(sample.history, frames)
+    paint, draw, total, rendered = [], [], [], []
     for inc in incs:
         t0 = time.perf_counter()
         movie.show(int(inc))
         t1 = time.perf_counter()
-        rgb = movie.frame()
+        rendered.append(movie.frame())
         t2 = time.perf_counter()
-        writer.add(rgb, movie)
-        t3 = time.perf_counter()
         paint.append(t1 - t0)
         draw.append(t2 - t1)
-        encode.append(t3 - t2)
-        total.append(t3 - t0)
-    writer.close()
+        total.append(t2 - t0)
+    # The GIF of those frames (palette mapping and Pillow's save_all), per frame.
+    t0 = time.perf_counter()
+    movies._write_gif(run / "bench.gif", iter(rendered), 10, movie)
+    encode = [(time.perf_counter() - t0) / len(rendered)]
     # From scratch: the whole picture of the final sample at the frame's pixels, per frame.
     scratch = []
     for _ in range(5):
@@ -62,8 +62,8 @@ def _frames_cost(run: Path, frames: int) -> dict:
     return {
         "show (engine paint + artists)": paint[1:],
         "draw (blit of the changing artists)": draw[1:],
-        "GIF (quantise + encode)": encode[1:],
-        "frame in all": total[1:],
+        "GIF (palette + save_all), per frame": encode,
+        "frame drawn in all": total[1:],
         "first frame (background too)": total[:1],
         "picture from scratch, final sample": scratch,
         "pixels": movie.pixels,
