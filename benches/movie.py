@@ -9,8 +9,9 @@ Runs the paper's scene to ``--triangles`` once (into a temporary run folder), th
    matplotlib drawing of the changing artists over the kept background, and the GIF's
    palette mapping and Pillow's ``save_all``; and, for comparison, the same frames with the
    picture drawn from scratch (`Sample.raster` of the whole sample at the frame's pixels,
-   which is what the final frame of an incremental movie saves at every frame) and one frame of Figure 12 as
-   vectors (one ``PolyCollection`` of 10^5 triangles, the size `plot.VECTOR_LIMIT` allows);
+   which is what the final frame of an incremental movie saves at every frame) and one frame
+   of Figure 12 as vectors (one ``PolyCollection`` of 10^5 triangles, the size
+   `plot.VECTOR_LIMIT` allows);
 2. the peak resident memory (``ru_maxrss``) of ``fractalcrush animate`` in fresh processes
    writing ``--frames`` and four times as many frames, GIF and MP4: an MP4 streams one frame
    at a time; Pillow holds a GIF's frames (a byte a pixel, cropped to what changed) until it
