@@ -1,29 +1,21 @@
 """The crush as a movie: Figure 12 at each chosen increment beside the compression curve (the
 void ratio of Figure 13(e) against log stress) with the current point marked, and the stress,
-the triangle count and the fractal dimension written on each frame. The first frame is the
-grid before any crushing (increment 0).
+the triangle count and the fractal dimension written on each frame; the first frame is the
+grid before any crushing (increment 0). `animate` returns a `FuncAnimation`; `write` writes a
+GIF through Pillow's ``save_all`` or an MP4 through imageio-ffmpeg's ``write_frames``.
 
-`animate` returns the movie as a `matplotlib.animation.FuncAnimation` (for a notebook:
-``HTML(anim.to_jshtml())``); `write` writes a GIF through Pillow's ``save_all`` or an MP4
-through imageio-ffmpeg's ``write_frames`` (the ``fractalcrush[movie]`` extra).
-
-How a frame is drawn. The tree keeps its elements in the order of their splits (each split
-appends its two children), and the record says how many splits each increment made, so the
-sample after increment ``k`` is the prefix of the first ``E_k`` elements. The engine paints
-each frame's new leaves (elements ``E_(k-1) .. E_k``) over the last frame's picture
-(``Engine.paint``, beside `Sample.raster`): the children exactly cover their parent and are
-finer, so they win its pixels, and a frame costs what changed since the last one. Coloured by
-co-ordination, a frame needs the sample as it was then (`Sample.replay`): the triangles whose
-``C`` grew since the last frame are painted again too.
-
-Colours keep their meaning from frame to frame: one colour map and one norm for the whole
-movie, from the final sample's range (size orders only grow, and so does a survivor's ``C``),
-and the colour bar drawn once. Figure 12 is the engine's picture in every frame, whatever the
-triangle count (one ``PolyCollection`` of 10^5 triangles takes about a second to render).
+A frame costs what changed since the last: the tree keeps its elements in the order of their
+splits, so the sample after increment ``k`` is the prefix of its first ``E_k`` elements, and
+the engine paints the new leaves (``E_(k-1) .. E_k``) over the last frame's picture
+(``Engine.paint``, beside `Sample.raster`): children exactly cover their parent and are finer,
+so they win its pixels. Coloured by co-ordination, the sample as it was (`Sample.replay`)
+gives the triangles whose ``C`` grew, painted again. One colour map and one norm serve the
+whole movie (the final sample's range: orders and a survivor's ``C`` only grow).
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -40,16 +32,6 @@ if TYPE_CHECKING:
 
     from ..history import History
     from ..sample import Sample
-
-__all__ = [
-    "DEFAULT_FPS",
-    "DEFAULT_FRAMES",
-    "MOVIE_DPI",
-    "Movie",
-    "animate",
-    "frame_increments",
-    "write",
-]
 
 #: Frames of a movie by default, and frames per second.
 DEFAULT_FRAMES = 60
@@ -214,7 +196,7 @@ class Movie:
         self.figure.set_dpi(dpi)  # (before the layout: the picture's pixels follow from it)
         self._layout(mappable, k, e0)
         self._replay: Any = None
-        self._asked = _Asked()
+        self._asked = 0  # the increment `Sample.replay` goes to next: the frame shown
         self._coordination: np.ndarray | None = None
         #: Coloured by C: the triangles of the last frame painted again because their C grew.
         self.repainted = 0
@@ -314,8 +296,9 @@ class Movie:
         from .. import _core
 
         if self._replay is None:
-            self._replay = iter(self.sample.replay(self._asked))
-        self._asked.k = k
+            # (increments asked one at a time: an endless iterator of the frame to show next)
+            self._replay = iter(self.sample.replay(iter(lambda: self._asked, None)))
+        self._asked = k
         then = next(self._replay)  # (the one replayed sample, advanced in place to k)
         first = self._canvas.end
         if self._coordination is not None:
@@ -342,18 +325,6 @@ class Movie:
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-class _Asked:
-    """The increments `Sample.replay` goes to, asked one at a time: the frame to show next."""
-
-    k = 0
-
-    def __iter__(self):
-        return self
-
-    def __next__(self) -> int:
-        return self.k
-
-
 def animate(
     sample_or_dir: Sample | str | os.PathLike,
     *,
@@ -367,34 +338,16 @@ def animate(
     """The movie of a compression as a `matplotlib.animation.FuncAnimation` (in a notebook:
     ``HTML(anim.to_jshtml())``; ``anim.save("crush.gif")`` holds every frame in memory).
 
-    Parameters
-    ----------
-    sample_or_dir : Sample or path
-        A compressed sample, or the folder of a run (``fractalcrush run --out DIR``): its
-        ``checkpoint.fcs``, and K and e0 of eq. (10) from its ``run.json``.
-    frames : int
-        Frames: the grid before any crushing, then the others spaced evenly in log stress
-        (`frame_increments`); ignored with `increments`.
-    increments : sequence of int, optional
-        The increments shown (0 … n, ascending): frame ``f`` is the state after increment
-        ``increments[f]``.
-    fps : float
-        Frames per second, in [0.1, 100] (the interval between frames is ``1000 / fps`` ms).
-    dpi : int
-        Dots per inch, in [20, 600]: a frame is 11 × 5 inches (1100 × 500 pixels at 100 dpi),
-        and the picture of Figure 12 is drawn at the pixels it fills.
-    color_by : "size" or "coordination"
-        Size order ``r`` (one colour per order), or co-ordination ``C`` (log scale; needs
-        `Sample.replay`).
-    extent : (x0, x1, y0, y1), optional
-        The region of Figure 12 (unit: grid of unit area; default the whole sample).
-
-    Returns
-    -------
-    matplotlib.animation.FuncAnimation
-        Its ``movie`` attribute is the `Movie` that draws the frames (``movie.shown``: the
-        increment on show; ``movie.state_text(k)``: what frame ``k`` says). A plane sample
-        only: a block of tetrahedra is a ValueError.
+    `sample_or_dir` is a compressed plane sample, or the folder of a run (its
+    ``checkpoint.fcs``, and eq. (10)'s K and e0 from its ``run.json``). `frames`: the grid
+    before any crushing, then the rest spaced evenly in log stress (`frame_increments`), unless
+    `increments` (ascending, 0 … n) are given. `fps` in [0.1, 100] frames per second; `dpi` in
+    [20, 600] (a frame is 11 × 5 inches: 1100 × 500 pixels at 100 dpi; Figure 12 is drawn at
+    the pixels it fills). `color_by`: "size" (order ``r``) or "coordination" (``C``, log scale,
+    through `Sample.replay`). `extent`: the region of Figure 12, (x0, x1, y0, y1) in the unit
+    of the grid of unit area. ``anim.movie`` is the `Movie` drawing the frames (``shown``: the
+    increment on show; ``state_text(k)``: what frame ``k`` says). A block of tetrahedra is a
+    ValueError.
     """
     from matplotlib.animation import FuncAnimation
 
@@ -557,28 +510,26 @@ def _imageio_ffmpeg():
 
 
 def _write_mp4(path: Path, frames, fps: float, movie: Movie) -> None:  # noqa: ARG001
-    """imageio-ffmpeg's ``write_frames``: H.264 at quality crf 18, frames padded with white
-    to even sides (which yuv420p needs)."""
-    writer = None
+    """imageio-ffmpeg's ``write_frames``: H.264 at crf 18, frames padded with white to even
+    sides (which yuv420p needs)."""
+    first = next(frames)
+    h, w = first.shape[:2]
+    size = (w + w % 2, h + h % 2)
+    writer = _imageio_ffmpeg().write_frames(
+        str(path),
+        size,
+        fps=fps,
+        codec="libx264",
+        quality=None,
+        macro_block_size=2,
+        ffmpeg_log_level="error",
+        output_params=["-crf", "18", "-movflags", "+faststart", "-f", "mp4"],
+    )
+    writer.send(None)
     try:
-        for rgb in frames:
-            h, w = rgb.shape[:2]
-            if writer is None:
-                size = (w + w % 2, h + h % 2)
-                writer = _imageio_ffmpeg().write_frames(
-                    str(path),
-                    size,
-                    fps=fps,
-                    codec="libx264",
-                    quality=None,
-                    macro_block_size=2,
-                    ffmpeg_log_level="error",
-                    output_params=["-crf", "18", "-movflags", "+faststart", "-f", "mp4"],
-                )
-                writer.send(None)
+        for rgb in itertools.chain([first], frames):
             padded = np.full((size[1], size[0], 3), 255, dtype=np.uint8)
             padded[:h, :w] = rgb
             writer.send(padded)
     finally:
-        if writer is not None:
-            writer.close()
+        writer.close()

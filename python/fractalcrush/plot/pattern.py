@@ -107,55 +107,31 @@ def fracture_pattern(
     material_names: dict | None = None,
     **kwargs: Any,
 ) -> Axes:
-    """The pattern of fractured triangles (the paper's Figure 12) on `ax`.
+    """The pattern of fractured triangles (the paper's Figure 12) on `ax` (default: new axes).
 
-    Up to `VECTOR_LIMIT` triangles (or with ``raster=False``) every in-sample triangle is drawn
-    as one `matplotlib.collections.PolyCollection` straight from `Sample.vertices` (the paths
-    are in the order of `Sample.leaves`). Above it (or with ``raster=True``) the engine draws a
-    picture (`Sample.raster`): each pixel takes the size order (or co-ordination) of the
-    triangle under its centre, a pixel holding triangles finer than itself the finest order
-    among them, shown with `imshow` and a colour bar, the edges of the initial grid overlaid
-    in white; its cost grows with the triangles plus the pixels, about 1 s per 10^7 triangles.
+    Up to `VECTOR_LIMIT` triangles (or with ``raster=False``) every in-sample triangle is one
+    polygon of a `PolyCollection` straight from `Sample.vertices` (in the order of
+    `Sample.leaves`); above it (or with ``raster=True``, or of a `Picture`) the engine's
+    picture (`Sample.raster`, about 1 s per 10^7 triangles): each pixel the size order (or
+    co-ordination) of the triangle under its centre, or the finest order among triangles
+    finer than it, with a colour bar and the initial grid's edges in white. Units: the grid
+    of unit area.
 
-    Parameters
-    ----------
-    sample : Sample or Picture
-        A `Picture` (`Picture.of`) brings its own region, pixels and colouring.
-    ax : Axes, optional
-    color_by : None, "size" or "coordination"
-        None: white faces (the paper's figure; a raster drawing then colours by size). "size":
-        by size order ``r`` (``d/d0 = 2^(−r/2)``), one colour per order. "coordination": by
-        the co-ordination number ``C`` on a log colour scale.
-    cmap : colormap or name, optional
-        Defaults: "turbo" for size, "plasma" for coordination.
-    linewidth, edgecolor, facecolor
-        Vector drawing: edges (black; 0.15 pt, 0.1 pt with `one_path`, or 0.05 pt when
-        coloured) and the face colour used when ``color_by`` is None. Raster drawing:
-        ``linewidth`` is that of the initial grid's edges (0.4 pt).
-    colorbar : bool
-        Add a colour bar when colouring.
-    void_color
-        Face colour of the explicit voids (`Sample.voids`), drawn hatched over the grains.
-    extent : (x0, x1, y0, y1), optional
-        Draw only this region (unit: grid of unit area), at full detail.
-    raster : bool, optional
-        Force the drawing (None: vector up to `VECTOR_LIMIT` triangles, raster above).
-    pixels : int or (width, height), optional
-        Raster size; an int is the longer side (default `RASTER_PIXELS`).
-    one_path : bool
-        Vector drawing with no colouring only: the edges of every triangle as one compound
-        path (a `PathCollection` of one path, no faces), each shared edge drawn once, 0.1 pt
-        wide by default; about 4x faster to render than the collection of triangles.
-    engine_picture : bool
-        With `one_path` only: the edges drawn as the engine's ink of those strokes per pixel
-        (`Sample.edge_coverage`), an image of the axes' pixels at the figure's dpi, where the
-        lines are at most `PICTURE_LINE_LIMIT` pixels wide; for a raster file saved at that
-        dpi with the axes placed (no layout engine left to move them), as `figure12` does.
-    material_names : dict, optional
-        Name → ``(m, a, sigma0)`` of each material (a scene's ``[materials]``): the legend
-        names them so, in this order.
-    **kwargs
-        Passed to `PolyCollection` (vector) or `imshow` (raster).
+    `color_by`: None (white faces, the paper's figure; a picture then colours by size),
+    "size" (order ``r``, ``d/d0 = 2^(−r/2)``, one colour per order; `cmap` default "turbo") or
+    "coordination" (``C`` on a log scale; default "plasma"). `linewidth`, `edgecolor`,
+    `facecolor`: the polygons' (0.15 pt, 0.1 pt with `one_path`, 0.05 pt coloured), or the
+    grid's edges over a picture (0.4 pt). `colorbar`: one when colouring. `void_color`: the
+    explicit voids (`Sample.voids`), hatched over either drawing. `extent`: (x0, x1, y0, y1),
+    a region drawn at full detail. `pixels`: a picture's size (an int: the longer side,
+    default `RASTER_PIXELS`). `one_path` (no colouring): every triangle's edges as one
+    compound path, each shared edge once, about 4x faster to render. `engine_picture` (with
+    `one_path`): those edges as the engine's ink of their strokes per pixel
+    (`Sample.edge_coverage`), an image of the axes' pixels at the figure's dpi, for lines up
+    to `PICTURE_LINE_LIMIT` pixels wide: for a raster file saved at that dpi, with the axes
+    placed (as `figure12` does). `material_names`: name → ``(m, a, sigma0)`` of each material
+    (a scene's ``[materials]``), named and listed so in the legend. `**kwargs` go to the
+    `PolyCollection` or to `imshow`.
     """
     if isinstance(sample, Picture):
         given = {"color_by": color_by, "extent": extent, "pixels": pixels}
