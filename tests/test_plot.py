@@ -830,3 +830,31 @@ def test_a_sweep_json_that_is_a_fifo_is_refused_not_waited_on(tmp_path):
             plot.figure_sweep(store)
     finally:
         signal.alarm(0)
+
+
+def test_the_command_line_names_a_scenes_materials(tmp_path):
+    """``run --scene`` (and ``plot DIR``) name Figure 12's materials as the scene does, from
+    run.json's scene table, in its order (B's squares come first on this grid)."""
+    import json
+
+    from fractalcrush import cli
+    from fractalcrush.cli.figures import _material_names
+
+    scene = tmp_path / "mel.toml"
+    scene.write_text(
+        'grid = [2, 2]\nmaterial_map = ["BA", "AB"]\n'
+        "[materials.A]\nm = 5\na = 4\n[materials.B]\nm = 10\na = 1\n"
+    )
+    out = tmp_path / "out"
+    args = ["--scene", str(scene), "--until-triangles", "600", "--quiet", "--figures", "none"]
+    assert cli.main(["run", "--out", str(out), *args]) == 0
+    s = Sample.load(out / "checkpoint.fcs")
+    assert [tuple(m)[:2] for m in s.materials] == [(10.0, 1.0), (5.0, 4.0)]
+    names = _material_names(s, json.loads((out / "run.json").read_text()))
+    assert names == {"A": (5.0, 4.0, 1.0), "B": (10.0, 1.0, 1.0)}
+    texts = [
+        t.get_text()
+        for t in plot.figure12(s, material_names=names).axes[0].get_legend().get_texts()
+    ]
+    assert texts == ["material A: m = 5, a = 4", "material B: m = 10, a = 1"]
+    assert _material_names(s, {"scene": None}) is None

@@ -33,14 +33,36 @@ def _check_figures(figures: dict, dimension: int = 2) -> None:
             raise CliError(str(e)) from None
 
 
-def _figure12_source(sample, figures: dict):
+def _material_names(sample, run: dict | None) -> dict | None:
+    """Name → (m, a, sigma0) of each material of a scene's ``[materials]`` (run.json's
+    ``scene.table``), in the scene's order, each matched to the one material of the sample
+    that agrees with what the scene gives; None without a scene of materials, or where a
+    name matches none or several."""
+    table = ((run or {}).get("scene") or {}).get("table") or {}
+    materials = table.get("materials") if isinstance(table, dict) else None
+    if not isinstance(materials, dict) or len(sample.materials) < 2:
+        return None
+    names = {}
+    for name, spec in materials.items():
+        if not isinstance(spec, dict):
+            return None
+        fits = [m for m in sample.materials if all(getattr(m, k) == v for k, v in spec.items())]
+        if len(fits) != 1:
+            return None
+        names[name] = tuple(fits[0])
+    return names
+
+
+def _figure12_source(sample, figures: dict, run: dict | None = None):
     """What Figure 12 is drawn from: the sample itself up to `plot.VECTOR_LIMIT` triangles (a
     drawing of every triangle) or in 3-D (its sections), above it a `plot.Picture` of it (no
-    arrays kept), or None when Figure 12 is not asked for."""
+    arrays kept), or None when Figure 12 is not asked for. A scene's material names (from
+    `run`) go into ``figures["material_names"]``."""
     from ..plot import pattern
 
     if "12" not in figures["names"] or not sample.n_increments:
         return None
+    figures["material_names"] = names = _material_names(sample, run)
     if sample.dimension == 3 or sample.n_in_sample <= pattern.VECTOR_LIMIT:
         return sample
     ext = figures["format"]
@@ -53,7 +75,7 @@ def _figure12_source(sample, figures: dict):
             file=sys.stderr,
         )
     # One picture pixel per printed pixel of the axes (about 5.6 inches wide).
-    return pattern.Picture.of(sample, pixels=max(200, round(5.6 * dpi)))
+    return pattern.Picture.of(sample, pixels=max(200, round(5.6 * dpi)), material_names=names)
 
 
 def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float) -> None:
@@ -79,8 +101,10 @@ def _write_figures(drawn, history, out: Path, figures: dict, k: float, e0: float
         elif name == "12":
             picture = isinstance(drawn, plot.Picture)
             fig = Figure(figsize=_FIGURE12_SIZE[picture], dpi=dpi, layout="constrained")
-            vectors = {} if picture else {"one_path": True, "engine_picture": ext == "png"}
-            plot.figure12(drawn, fig=fig, **vectors)
+            kw = {} if picture else {"one_path": True, "engine_picture": ext == "png"}
+            if not picture and figures.get("material_names"):
+                kw["material_names"] = figures["material_names"]
+            plot.figure12(drawn, fig=fig, **kw)
         else:
             fig = Figure(figsize=plot.FIGURE13_SIZE)
             plot.figure13(history, fig=fig, k=k, e0=e0)

@@ -73,7 +73,7 @@ def _redraw(out: Path, run: dict, figures: dict, dest: Path) -> list[str]:
             raise CliError(f"cannot read {out / CHECKPOINT}: {e.strerror or e}") from None
         if history is None:
             history = sample.history
-        drawn = _figure12_source(sample, figures)
+        drawn = _figure12_source(sample, figures, run)
         del sample
     if history is None or not len(history):
         raise CliError(f"the run in {out} has made no increment: there is nothing to draw")

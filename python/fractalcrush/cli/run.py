@@ -171,7 +171,7 @@ def _drive(
     if figures["names"]:
         # Drawing a large sample takes a while, so it stays interruptible; the outputs
         # already written and the record say the run is not complete until it is done.
-        drawn = _figure12_source(sample, figures)
+        drawn = _figure12_source(sample, figures, run)
         del sample  # a picture, or a small sample still referred to by `drawn`
         _write_figures(drawn, history, out, figures, **derived)
     timings["figures_s"] = time.perf_counter() - start
