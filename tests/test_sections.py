@@ -129,10 +129,3 @@ def test_figure13_of_a_block_speaks_of_tetrahedra_and_labels_sizes_alike(block):
         assert labels and not any("10" in t and not t.replace(".", "").isdigit() for t in labels)
         assert all(float(t) > 0 for t in labels)  # each a plain number
     plt.close(fig)
-
-
-def test_the_old_names_of_the_drawing_still_answer_with_a_warning():
-    from fractalcrush import plot
-
-    with pytest.warns(DeprecationWarning, match="moved to fractalcrush.plot.sections"):
-        assert sections.figure12_sections is plot.figure12_sections

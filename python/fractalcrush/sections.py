@@ -12,7 +12,7 @@ what sets the 2-D model's D beside the 2.5–2.6 measured on crushed materials
 
 Lengths are in the sample's unit (the block's corner at the origin). The drawing of the
 sections (`figure12_sections`, `section_pattern`) lives with the other figures, in
-`fractalcrush.plot`; the names are still reachable here, for code written before it moved.
+`fractalcrush.plot`, above this module.
 """
 
 from __future__ import annotations
@@ -209,24 +209,3 @@ def sample_fit(sample: Sample) -> tuple[int, int] | None:
         return None
     ff = h.fractal_dimension()
     return ff.r_min, ff.r_max
-
-
-#: The drawing names that moved to `fractalcrush.plot.sections`.
-_MOVED = ("figure12_sections", "section_pattern", "write_figure12", "EDGE_LIMIT")
-
-
-def __getattr__(name: str):
-    # (PEP 562) A name of the drawing, which moved up to the figures: found there, with a
-    # warning, so that this module stays below `fractalcrush.plot`.
-    if name in _MOVED:
-        import warnings
-
-        from .plot import sections as drawing
-
-        warnings.warn(
-            f"fractalcrush.sections.{name} moved to fractalcrush.plot.sections.{name}",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return getattr(drawing, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,7 +12,6 @@ from pathlib import Path
 from .._files import FolderLock
 from ..plot import movie
 from ._common import CHECKPOINT, CliError, _read_run
-from .options import _Help
 
 
 def _extent(text: str) -> tuple[float, float, float, float]:
@@ -38,13 +37,14 @@ def _positive(text: str) -> int:
     return v
 
 
-def add_parser(sub) -> None:
-    """The ``animate`` command on the command line's sub-parsers."""
+def add_parser(sub, formatter_class) -> None:
+    """The ``animate`` command on the command line's sub-parsers (`formatter_class`: the
+    other commands' help format)."""
     p = sub.add_parser(
         "animate",
         help="a movie of a run's compression (Figure 12 beside the compression curve, one "
         "frame per chosen increment, the first before any crushing), from the run's folder",
-        formatter_class=_Help,
+        formatter_class=formatter_class,
     )
     p.add_argument("dir", type=Path, help="the --out folder of a run")
     p.add_argument(

@@ -11,7 +11,7 @@ from ._common import DEFAULT_DPI, CliError, _atomic
 #: Size of Figure 12 as the command line draws it (inches): one axes, or with a colour bar.
 _FIGURE12_SIZE = {False: (7.0, 7.0), True: (7.5, 7.0)}
 
-#: PIL's options for the command line's PNG files: zlib level 1 (level 6, PIL's default, took
+#: PIL's options for the command line's PNG files: deflate level 1 (level 6, PIL's default, took
 #: a fifth of Figure 13's save for files 5 % smaller).
 _PNG = {"compress_level": 1}
 

@@ -494,7 +494,7 @@ def _parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
     from .animate import add_parser as add_animate_parser
 
-    add_animate_parser(sub)
+    add_animate_parser(sub, _Help)
     # (so that a bare `fractalcrush` names the commands, not the destination "command")
     sub.metavar = "{" + ",".join(sub.choices) + "}"
     return p

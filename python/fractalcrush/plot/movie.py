@@ -293,7 +293,7 @@ class Movie:
     def _paint_replayed(self, k: int) -> None:
         """Coloured by C: the sample as it was after increment ``k`` (`Sample.replay`), its new
         leaves and those whose C grew since the last frame."""
-        from .. import _core
+        from .._core import IN_SAMPLE
 
         if self._replay is None:
             # (increments asked one at a time: an endless iterator of the frame to show next)
@@ -303,7 +303,7 @@ class Movie:
         first = self._canvas.end
         if self._coordination is not None:
             now = then.coordination[:first]
-            in_sample = then.flags[:first] == _core.IN_SAMPLE
+            in_sample = then.flags[:first] == IN_SAMPLE
             grew = np.flatnonzero((now != self._coordination) & in_sample)
             self.repainted = self._canvas.paint_elements(then, grew)
         self._canvas.paint_prefix(then, self.ends[k])

@@ -118,7 +118,7 @@ def figure12_sections(
 def write_figure12(sample: Sample, fh: Any, *, fmt: str, dpi: int) -> None:
     """`figure12_sections` of `sample` into the binary file `fh` (``png``, ``pdf`` or
     ``svg``), as ``fractalcrush run`` writes its Figure 12 for a 3-D grid (a figure outside
-    pyplot; PNG at zlib level 1)."""
+    pyplot; PNG at deflate level 1)."""
     from matplotlib.figure import Figure
 
     tk.check_pixels(SECTIONS_SIZE, dpi, "Figure 12's sections")
