@@ -84,10 +84,8 @@ def add_parser(sub, formatter_class) -> None:
 
 
 def _read_folder(out: Path) -> None:
-    """What `animate` needs of a run folder, checked before anything is drawn: a folder with
-    a run's record (run.json) and its checkpoint."""
-    if not out.is_dir():
-        raise CliError(f"{out}: no such folder" if not out.exists() else f"{out} is a file")
+    """What `animate` needs of a run folder, checked before anything is drawn: a run's record
+    (run.json) and its checkpoint."""
     _read_run(out)
     if not (out / CHECKPOINT).is_file():
         raise CliError(
@@ -105,7 +103,7 @@ def _main(args: argparse.Namespace) -> int:
         raise CliError(f"--{e}") from None
     start = time.perf_counter()
     if not out.is_dir():
-        _read_folder(out)
+        raise CliError(f"{out}: no such folder" if not out.exists() else f"{out} is a file")
     with FolderLock(out, "run"):
         _read_folder(out)
         written = movie.write(
