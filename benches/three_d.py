@@ -25,7 +25,8 @@ import numpy as np
 
 from fractalcrush import Sample
 from fractalcrush.history import DEFAULT_E0, DEFAULT_K
-from fractalcrush.sections import figure12_sections, sample_fit, section_dimension, slice_sample
+from fractalcrush.plot import figure12_sections
+from fractalcrush.sections import sample_fit, section_dimension, slice_sample
 
 
 def _grid(text: str) -> tuple[int, ...]:
