@@ -128,13 +128,9 @@ def sigma0(history: History) -> float:
     return float(s0)
 
 
-def elements(dimension: int, n: int = 2) -> str:
+def elements(dimension: int) -> str:
     """What the grains are called: triangles in the plane, tetrahedra in a block."""
-    return (
-        ("triangle" if dimension == 2 else "tetrahedron")
-        if n == 1
-        else ("triangles" if dimension == 2 else "tetrahedra")
-    )
+    return "triangles" if dimension == 2 else "tetrahedra"
 
 
 def model_text(p: dict) -> str:
