@@ -1,11 +1,11 @@
-"""Command line of fractalcrush: one module per command (`run`, `resume`, `plot`, `sweep`;
-`animate` lives beside what it drives, in `fractalcrush.movie`).
+"""Command line of fractalcrush: one module per command (`run`, `resume`, `plot`, `sweep`,
+`animate`, `export`), beside `options` (the parser), `figures` and `_common`.
 
     fractalcrush run [options]      run a scene (default: the paper's) and write its results
     fractalcrush resume DIR         continue a run from its checkpoint, or extend a finished one
     fractalcrush plot DIR           redraw a run's figures from its files, without re-running
-    fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
-    fractalcrush animate DIR --out crush.gif   a movie of a run (fractalcrush.movie)
+    fractalcrush sweep STUDY.toml   a parameter study (cli/sweep.py over fractalcrush.sweep)
+    fractalcrush animate DIR --out crush.gif   a movie of a run (cli/animate.py)
     fractalcrush export DIR --out crush.vtkhdf  a run for ParaView (cli/export.py)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.command == "plot":
                 return _plot(args)
             if args.command == "animate":
-                from ..movie import _main as animate_main
+                from .animate import _main as animate_main
 
                 return animate_main(args)
             if args.command == "export":

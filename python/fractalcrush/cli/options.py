@@ -492,9 +492,9 @@ def _parser() -> argparse.ArgumentParser:
     from .sweep import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
-    from ..movie import add_parser as add_animate_parser
+    from .animate import add_parser as add_animate_parser
 
-    add_animate_parser(sub)
+    add_animate_parser(sub, _Help)
     from .export import add_parser as add_export_parser
 
     add_export_parser(sub)
