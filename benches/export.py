@@ -73,7 +73,7 @@ def series_memory(n: int, frames: list[int], folder: Path) -> None:
     the engine's own arrays are the replayed sample's, one whatever the frames) while
     `write_series` writes a run into each format, for each count of frames: a stream holds
     one frame, so the peak does not grow with the frames."""
-    from fractalcrush.movie import frame_increments
+    from fractalcrush.plot import frame_increments
 
     s = fc.Sample((5, 5), m=5.0, a=4.0, seed=0)
     s.compress(until_triangles=n)

@@ -16,7 +16,7 @@ from vtk.util.numpy_support import vtk_to_numpy
 
 import fractalcrush as fc
 from fractalcrush import cli, export
-from fractalcrush.movie import frame_increments
+from fractalcrush.plot import frame_increments
 
 #: The box the grains tile: the plane's grid has unit area, the block is 3 x 3 x 3 cubes.
 BOX = {2: 1.0, 3: 27.0}

@@ -379,7 +379,7 @@ def write_series(
         export is replaced whole.
     increments : iterable of int
         Ascending, in ``[0, n_increments]``: the states after them (`Sample.at_increment`;
-        0 is the initial grid, at time 0). `fractalcrush.movie.frame_increments` spaces
+        0 is the initial grid, at time 0). `fractalcrush.plot.frame_increments` spaces
         frames evenly in log stress, as the movie does.
     progress : bool
         A progress bar (tqdm), one step per frame.

@@ -41,7 +41,7 @@ def _increment(text: str) -> int:
 
 def add_parser(sub) -> None:
     """The ``export`` command on the command line's sub-parsers."""
-    from ..movie import DEFAULT_FRAMES
+    from ..plot.movie import DEFAULT_FRAMES
     from .options import _Help
 
     p = sub.add_parser(
@@ -81,7 +81,7 @@ def add_parser(sub) -> None:
 def _export(args: argparse.Namespace) -> int:
     """``fractalcrush export DIR --out FILE``."""
     from .. import export
-    from ..movie import frame_increments
+    from ..plot.movie import frame_increments
     from ..sample import Sample
 
     out: Path = args.dir
