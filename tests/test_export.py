@@ -168,11 +168,14 @@ def test_a_series_has_its_frames_in_increasing_stress(sample, tmp_path, suffix):
     assert export.write_series(sample, path, incs) == 5
     times, grids = series(path)
     unit = export.stress_unit(sample)
-    np.testing.assert_allclose(times, sample.history.stress[incs - 1] / unit, rtol=1e-15)
+    # (the first frame is the grid before any crushing, at stress 0, as the movie's)
+    stress = np.concatenate([[0.0], sample.history.stress])[incs]
+    assert incs[0] == 0
+    np.testing.assert_allclose(times, stress / unit, rtol=1e-15)
     assert np.all(np.diff(times) > 0)
-    for k, grid in zip(incs, grids, strict=True):
+    for k, grid, s in zip(incs, grids, stress, strict=True):
         assert field(grid, "increment")[0] == k
-        assert field(grid, "stress")[0] == sample.history.stress[k - 1]
+        assert field(grid, "stress")[0] == s
         np.testing.assert_array_equal(field(grid, "grid"), sample.grid)
         np.testing.assert_array_equal(field(grid, "materials"), [tuple(sample.materials[0])])
         assert grid.GetNumberOfCells() == sample.at_increment(int(k)).n_in_sample
