@@ -86,6 +86,7 @@ CURVE_COLUMNS = (
     "passes",
     "void_ratio",
     "uniformity_coefficient",
+    "counts",
 )
 #: Quantities summarised across seeds by `summarize_sweep` (D over the runs with a fractal
 #: range only).
@@ -303,6 +304,8 @@ def _schema(definition: dict, curves: bool = False):
     fields.append(pa.field("seed", pa.int64()))
     if curves:
         types = {"increment": pa.int64(), "n_triangles": pa.int64(), "passes": pa.int64()}
+        # (its item named as Parquet names it, so that a batch read back has the same type)
+        types["counts"] = pa.list_(pa.field("element", pa.int64()))
         fields += [pa.field(c, types.get(c, pa.float64())) for c in CURVE_COLUMNS]
         return pa.schema(fields)
     types = {
@@ -396,6 +399,9 @@ def _run(args: dict, point: int, seed: int, curves: bool) -> dict:
                         "passes": np.asarray(h.passes, dtype=np.int64),
                         "void_ratio": np.asarray(e, dtype=np.float64),
                         "uniformity_coefficient": np.asarray(uc, dtype=np.float64),
+                        # triangles per size order after each increment: the grading at any
+                        # stress of the run (fractalcrush.calibrate fits it)
+                        "counts": list(h.counts()[1:]),
                     }
         except Exception as err:  # a failure is a row: the sweep goes on
             row["stopped_by"] = ERROR
@@ -567,7 +573,7 @@ def _digest(table) -> str:
         h.update(f"\0{field.name}\0{field.type}\0".encode())
         col = column.combine_chunks()
         h.update(np.packbits(col.is_null().to_numpy(zero_copy_only=False)).tobytes())
-        if pa.types.is_string(field.type):
+        if pa.types.is_string(field.type) or pa.types.is_list(field.type):
             h.update(json.dumps(col.to_pylist()).encode())
         else:
             filled = col.fill_null(False if pa.types.is_boolean(field.type) else 0)
@@ -879,7 +885,8 @@ def sweep(
         runs (points × seeds), counted before any list is made.
     curves : bool
         Also keep each run's per-increment stress σ, triangles n, passes, void ratio e (eq.
-        (10), K = 5·10^−4 σ0, e0 = 0.7) and U_c; needs `out` (read them with `read_sweep`).
+        (10), K = 5·10^−4 σ0, e0 = 0.7), U_c and triangles per size order (``counts``, a
+        list); needs `out` (read them with `read_sweep`).
     progress : bool, optional
         A tqdm bar over runs, with the ETA from finished runs (default: when stderr is a
         terminal).
