@@ -22,6 +22,7 @@ from ._core import (
     SampleFileError,
     __version__,
 )
+from .calibrate import Calibration, calibrate
 from .history import FractalFit, History, ModelWarning
 from .sample import PRESETS, CapacityWarning, Sample
 from .sweep import SweepDefinitionError, read_sweep, summarize_sweep, sweep
@@ -32,6 +33,7 @@ __all__ = [
     "DISCARDED",
     "IN_SAMPLE",
     "SPLIT",
+    "Calibration",
     "CapacityError",
     "CapacityWarning",
     "FractalFit",
@@ -43,6 +45,7 @@ __all__ = [
     "SampleFileError",
     "SweepDefinitionError",
     "__version__",
+    "calibrate",
     "read_sweep",
     "summarize_sweep",
     "sweep",

@@ -6,6 +6,7 @@ and `animate` live beside what they drive, in `fractalcrush.sweep` and `fractalc
     fractalcrush plot DIR           redraw a run's figures from its files, without re-running
     fractalcrush sweep STUDY.toml   a parameter study (fractalcrush.sweep; see its module)
     fractalcrush animate DIR --out crush.gif   a movie of a run (fractalcrush.movie)
+    fractalcrush calibrate data.csv --out DIR  fit m, a, σ0, K, e0 to a test (cli/calibrate.py)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
 fractured triangles; a picture of size orders above 200,000 triangles), ``figure13.png`` (the
@@ -61,6 +62,10 @@ def main(argv: list[str] | None = None) -> int:
                 return sweep_main(args)
             if args.command == "plot":
                 return _plot(args)
+            if args.command == "calibrate":
+                from .calibrate import _main as calibrate_main
+
+                return calibrate_main(args)
             if args.command == "animate":
                 from ..movie import _main as animate_main
 

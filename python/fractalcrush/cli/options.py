@@ -495,6 +495,9 @@ def _parser() -> argparse.ArgumentParser:
     from ..movie import add_parser as add_animate_parser
 
     add_animate_parser(sub)
+    from .calibrate import add_parser as add_calibrate_parser
+
+    add_calibrate_parser(sub)
     # (so that a bare `fractalcrush` names the commands, not the destination "command")
     sub.metavar = "{" + ",".join(sub.choices) + "}"
     return p
