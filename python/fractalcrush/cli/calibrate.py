@@ -114,8 +114,12 @@ def _table(path: Path, columns: tuple[str, ...]):
 
 def _main(args) -> int:
     """``fractalcrush calibrate``: check everything, run, write DIR's files."""
-    from ..calibrate import _grading, _grid_values, _points, calibrate
+    from ..calibrate import _grading, _grid_values, _points, _scipy_optimize, calibrate
 
+    try:
+        _scipy_optimize()
+    except ImportError as err:
+        raise CliError(str(err)) from None
     stress, void_ratio = _table(args.data, DATA_COLUMNS)
     try:
         _points(stress, void_ratio)
