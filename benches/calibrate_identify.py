@@ -79,9 +79,10 @@ def identification(per_cell, cells) -> list[dict]:
 
 
 def compression_lines(workers: int) -> dict:
-    """Per (m, a) of a = 3 and a = 4 (a = 2 forms no fractal range by 6·10^4 triangles): e at the default K against log10 σ from the increment
-    where a fractal range forms (and holds) to the end, each seed; the line's slope (the
-    compression index C_c = −de/dlog10 σ), R² and the largest departure from it."""
+    """Per (m, a) of a = 3 and a = 4 (a = 2 forms no fractal range by 6·10^4 triangles): e
+    at the default K against log10 σ from the increment where a fractal range forms (and
+    holds) to the end, each seed; the line's slope (the compression index C_c = −de/dlog10 σ),
+    R², the largest departure from it and the quadratic term of a parabola."""
     out = {}
     for a in (3.0, 4.0):
         for m in M:
