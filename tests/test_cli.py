@@ -60,7 +60,8 @@ def test_run_writes_every_output(tmp_path):
 def test_no_command_names_the_commands():
     r = run()
     assert r.returncode == 2
-    assert "required: {run,resume,plot,sweep,animate,calibrate}" in r.stderr.strip().splitlines()[-1]
+    last = r.stderr.strip().splitlines()[-1]
+    assert "required: {run,resume,plot,sweep,animate,calibrate}" in last
 
 
 def test_help_gives_units_and_defaults():

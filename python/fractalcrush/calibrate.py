@@ -831,7 +831,7 @@ def _warn_limits(cal: Calibration, row) -> None:
                 f"runs reach ({cal.sigma0:.4g}): the data's last stress {cal.stress[-1]:.4g} "
                 "is where the runs end; run them further (a larger until_triangles)"
             ),
-            stacklevel=3,
+            stacklevel=4,
         )
     edges = []
     for name in ("m", "a"):
@@ -844,5 +844,5 @@ def _warn_limits(cal: Calibration, row) -> None:
                 f"the best fit sits on the edge of the grid ({', '.join(edges)}): the truth may "
                 "lie beyond it; widen the grid"
             ),
-            stacklevel=3,
+            stacklevel=4,
         )
