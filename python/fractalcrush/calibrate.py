@@ -37,10 +37,13 @@ one (m, a) is within it, the data do not separate them (`Calibration.separated` 
 
 from __future__ import annotations
 
+import contextlib
+import inspect
 import json
 import math
 import os
 import statistics
+import tempfile
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -680,46 +683,32 @@ def calibrate(
     _scipy_optimize()  # a missing extra is said before any run
 
     from .sample import Sample
-    from .sweep import _argument_names, sweep
+    from .sweep import read_sweep, sweep
 
-    sample_args, _ = _argument_names()
+    # The scene's sample, unrun: its dimension and explicit voids fix eq. (10)'s start and K.
+    sample_args = set(inspect.signature(Sample.__init__).parameters) - {"self"}
     reference = Sample(**{k: v for k, v in scene.items() if k in sample_args})
     dimension = reference.dimension
     e_start = DEFAULT_E0 + reference.void_area / (1.0 - reference.void_area)
 
     cells = [(mm, aa) for mm in m_values for aa in a_values]
     parameters = [{"m": mm, "a": aa} for mm, aa in cells]
-    if out is None:
-        import tempfile
-
-        with tempfile.TemporaryDirectory(prefix="fractalcrush-calibrate-") as tmp:
-            runs = sweep(
-                parameters,
-                seeds,
-                executor=executor,
-                workers=workers,
-                out=tmp,
-                curves=True,
-                progress=progress,
-                **scene,
-            )
-            from .sweep import read_sweep
-
-            runs, curves = read_sweep(tmp, curves=True)
-    else:
+    with contextlib.ExitStack() as stack:
+        # The sweep keeps its curves in a store: the caller's (resumable) or a passing one.
+        store = out
+        if store is None:
+            store = stack.enter_context(tempfile.TemporaryDirectory(prefix="fractalcrush-cal-"))
         sweep(
             parameters,
             seeds,
             executor=executor,
             workers=workers,
-            out=out,
+            out=store,
             curves=True,
             progress=progress,
             **scene,
         )
-        from .sweep import read_sweep
-
-        runs, curves = read_sweep(out, curves=True)
+        runs, curves = read_sweep(store, curves=True)
     per_cell = _runs_from_curves(curves, runs, cells, seeds, e_start, default_k(dimension))
     return _fit(s, e, g, d0, cells, per_cell, dimension, level, noise, use, scene, seeds)
 
