@@ -20,13 +20,13 @@ simulated once per seed (through `fractalcrush.sweep`), and then, per (m, a):
   read from the sweep's curves (``e = e0 − (K/σ0) W(σ/σ0)``), and averaged over the seeds;
 - σ0 is found by a one-dimensional search in log σ (a scan, then Brent's bounded method), and
   for each σ0 tried e0 and K by linear least squares (K ≥ 0);
-- the misfit is ``χ² = Σ_j (e_j − ē_j)² / v_j + Σ_k (P_k − P̄_k)² / w_k`` over the measured void
-  ratios and the measured percentages finer by mass (at the last measured stress), with ``v_j =
-  s_e² + var_seeds(e_j) / n_seeds`` and ``w_k = s_P² + var_seeds(P_k) / n_seeds``: the data's
-  residual noise (`noise`, or estimated from the grid's best fit of each alone, see
-  `calibrate`) plus the uncertainty of the seed mean. The grading's weight relative to the
-  curve is therefore ``s_e² / s_P²`` (void ratio² per percent²), reported as
-  `Calibration.grading_weight`.
+- the misfit is ``χ² = Σ_j (e_j − ē_j)² / s_e² + Σ_k (P_k − P̄_k)² / s_P²`` over the measured
+  void ratios and the measured percentages finer by mass (at the last measured stress), ē and
+  P̄ the seed means. ``s_e`` and ``s_P`` are the data's noise (`noise`, or estimated: the
+  grid's best least-squares fit of each alone, but never below the seed spread there, since
+  the data stray from the seed mean at least as one realization of the model does; see
+  `calibrate`). The grading's weight relative to the curve is therefore ``s_e² / s_P²`` (void
+  ratio² per percent²), reported as `Calibration.grading_weight`.
 
 A parameter's interval (`Calibration.interval`) holds every grid value of m, a and every σ0 of
 the scan whose misfit is within ``Δχ² = χ²_1(level)`` (3.84 at 95 %) of the best: the values
@@ -641,7 +641,8 @@ def calibrate(
     noise : (float, float), optional
         The data's residual noise, void ratio and percentage points finer. Default: estimated
         from the grid's best fit of the curve alone (``SSE / (n − 3)``) and of the grading
-        alone (``SSE / (n − 1)``).
+        alone (``SSE / (n − 1)``), each at least the seed spread there (``mean var_seeds ·
+        (1 + 1/n_seeds)``) and `MIN_NOISE`.
     use : {"both", "curve", "grading"}
         Which data the misfit counts (with "grading" the curve still fits K and e0).
     **scene
