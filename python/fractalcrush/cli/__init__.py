@@ -7,6 +7,7 @@
     fractalcrush sweep STUDY.toml   a parameter study (cli/sweep.py over fractalcrush.sweep)
     fractalcrush animate DIR --out crush.gif   a movie of a run (cli/animate.py)
     fractalcrush export DIR --out crush.vtkhdf  a run for ParaView (cli/export.py)
+    fractalcrush calibrate data.csv --out DIR  fit m, a, σ0, K, e0 to a test (cli/calibrate.py)
 
 `run` writes into ``--out`` (default ``./fractalcrush-out``): ``figure12.png`` (pattern of
 fractured triangles; a picture of size orders above 200,000 triangles), ``figure13.png`` (the
@@ -62,6 +63,10 @@ def main(argv: list[str] | None = None) -> int:
                 return sweep_main(args)
             if args.command == "plot":
                 return _plot(args)
+            if args.command == "calibrate":
+                from .calibrate import _main as calibrate_main
+
+                return calibrate_main(args)
             if args.command == "animate":
                 from .animate import _main as animate_main
 

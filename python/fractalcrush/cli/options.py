@@ -498,6 +498,9 @@ def _parser() -> argparse.ArgumentParser:
     from .export import add_parser as add_export_parser
 
     add_export_parser(sub)
+    from .calibrate import add_parser as add_calibrate_parser
+
+    add_calibrate_parser(sub)
     # (so that a bare `fractalcrush` names the commands, not the destination "command")
     sub.metavar = "{" + ",".join(sub.choices) + "}"
     return p

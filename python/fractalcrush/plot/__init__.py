@@ -28,6 +28,7 @@ this package's root.
 """
 
 from ._toolkit import GRID_EDGE_LIMIT, MATERIAL_LEGEND_LIMIT, PIXEL_BUDGET
+from .calibration import figure_calibration
 from .explorer import Explorer, explore
 from .movie import Movie, animate, frame_increments
 from .panels import (
@@ -54,27 +55,28 @@ from .sections import figure12_sections, section_pattern
 from .sweep_figure import SWEEP_PANELS, figure_sweep
 
 __all__ = [
+    "Explorer",
     "FIGURE13_SIZE",
     "GRID_EDGE_LIMIT",
     "MATERIAL_LEGEND_LIMIT",
+    "Movie",
     "PICTURE_LINE_LIMIT",
     "PIXEL_BUDGET",
+    "Picture",
     "RASTER_PIXELS",
     "SNAPSHOT_CMAP",
     "SWEEP_PANELS",
     "VECTOR_LIMIT",
-    "Explorer",
-    "Movie",
-    "Picture",
     "animate",
     "d10",
     "explore",
     "figure12",
     "figure12_sections",
     "figure13",
+    "figure_calibration",
     "figure_sweep",
-    "frame_increments",
     "fracture_pattern",
+    "frame_increments",
     "log_number_larger",
     "log_percent_larger",
     "percent_larger_by_number",
