@@ -133,6 +133,6 @@ def figure_calibration(cal, *, figsize: tuple[float, float] = (13.0, 4.2), stres
 
 
 def _threshold(level: float) -> float:
-    from .calibrate import _delta_chi2
+    from ..calibrate import _delta_chi2
 
     return _delta_chi2(level)
