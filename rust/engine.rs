@@ -1,7 +1,7 @@
 //! The run: one [`Engine`] owns the sample (the paper's arrays, [`crate::split::Sample`]), the
 //! Weibull parameters of eq. (1), the seeded generator, the formulation and the record of the
 //! compression, and exposes the run's verbs: [`Engine::split`], [`Engine::pass`],
-//! [`Engine::increment`] and [`Engine::compress_until`]. Every parameter is checked here,
+//! [`Engine::increment`] and the compression ([`crate::compression`]). Every parameter is checked here,
 //! once; the Python binding only converts types and errors.
 //!
 //! Stress stepping is the paper's (the paragraph after eq. (10)): the first stress is where an
@@ -11,6 +11,7 @@
 //! compression is instead a sequence of events in increasing critical stress (continuous
 //! stepping), or the paper's passes with those fixed strengths (increments).
 
+pub use crate::compression::{Compressed, Compression, Stop, VoidRatioRule};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -20,7 +21,7 @@ use crate::material::Materials;
 use crate::outcome::{IncrementOutcome, PassOutcome};
 use crate::paper::{paper_pass, LeafList};
 use crate::quenched::{batch_increment, Quenched};
-use crate::record::{Marks, Record, Row, StopReason};
+use crate::record::Record;
 use crate::split::{Sample, Split};
 use crate::weibull::{check_stress, Weibull};
 use crate::wrap::Boundary;
@@ -58,7 +59,7 @@ impl Mode {
         }
     }
 
-    fn quenched(&self) -> Option<&Quenched> {
+    pub(crate) fn quenched(&self) -> Option<&Quenched> {
         match self {
             Mode::Events(q) | Mode::Batches(q) => Some(q),
             _ => None,
@@ -135,60 +136,7 @@ pub struct Stepping {
     pub snapshot_every: u32,
 }
 
-/// The stopping rules of one call of [`Engine::compress_until`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stop {
-    /// Stop after the increment at which the sample reaches this many triangles.
-    pub until_triangles: Option<u64>,
-    /// Stop before the first increment whose stress would exceed this.
-    pub until_stress: Option<f64>,
-    /// Stop after this many increments.
-    pub increments: Option<u64>,
-    /// Memory cap: a pass (or event) that would bring the sample above it is not applied.
-    pub max_triangles: u64,
-}
-
-impl Stop {
-    /// Check the rules; `max_triangles` defaults to `max(2 · until_triangles, 10^6)`, or 10^7
-    /// without `until_triangles`.
-    pub fn new(
-        until_triangles: Option<i64>,
-        until_stress: Option<f64>,
-        increments: Option<i64>,
-        max_triangles: Option<i64>,
-    ) -> Result<Stop> {
-        if until_triangles.is_none() && until_stress.is_none() && increments.is_none() {
-            return Err(Error::parameter(
-                "a stopping rule",
-                "given: until_triangles, until_stress or increments",
-                "none",
-            ));
-        }
-        let until_triangles = until_triangles
-            .map(|k| integer("until_triangles", k, 1, MAX_TRIANGLES))
-            .transpose()?;
-        if let Some(s) = until_stress {
-            check_stress("until_stress", s)?;
-        }
-        let increments = increments
-            .map(|k| integer("increments", k, 0, i64::MAX as u64))
-            .transpose()?;
-        let max_triangles = match max_triangles {
-            Some(k) => integer("max_triangles", k, 1, MAX_TRIANGLES)?,
-            None => until_triangles
-                .map_or(10_000_000, |k| (2 * k).max(1_000_000))
-                .min(MAX_TRIANGLES),
-        };
-        Ok(Stop {
-            until_triangles,
-            until_stress,
-            increments,
-            max_triangles,
-        })
-    }
-}
-
-fn integer(name: &'static str, v: i64, lo: u64, hi: u64) -> Result<u64> {
+pub(crate) fn integer(name: &'static str, v: i64, lo: u64, hi: u64) -> Result<u64> {
     match u64::try_from(v) {
         Ok(u) if (lo..=hi).contains(&u) => Ok(u),
         _ => Err(Error::parameter(
@@ -211,15 +159,6 @@ fn real(name: &'static str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<f
             v,
         ))
     }
-}
-
-/// What one call of [`Engine::compress_until`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Compressed {
-    /// Increments recorded by this call (a capped partial one included).
-    pub increments: u64,
-    /// The rule that ended the call, or `None` when its budget of increments ran out first.
-    pub stopped_by: Option<StopReason>,
 }
 
 /// The sample, its model and its run.
@@ -403,7 +342,7 @@ impl Engine {
         Ok(())
     }
 
-    fn guard<T>(&mut self, f: impl FnOnce(&mut Engine) -> Result<T>) -> Result<T> {
+    pub(crate) fn guard<T>(&mut self, f: impl FnOnce(&mut Engine) -> Result<T>) -> Result<T> {
         if self.damaged {
             return Err(Error::Damaged);
         }
@@ -458,7 +397,11 @@ impl Engine {
         self.guard(|e| e.increment_unchecked(sigma, max_triangles))
     }
 
-    fn increment_unchecked(&mut self, sigma: f64, max_triangles: u64) -> Result<IncrementOutcome> {
+    pub(crate) fn increment_unchecked(
+        &mut self,
+        sigma: f64,
+        max_triangles: u64,
+    ) -> Result<IncrementOutcome> {
         let Stepping {
             tolerance,
             max_passes,
@@ -507,173 +450,6 @@ impl Engine {
                 }
             }
         }
-    }
-
-    /// Set what ended the last compression when the caller's own rule ended it (a Ctrl-C, a
-    /// void-ratio rule).
-    pub fn set_stopped_by(&mut self, reason: Option<StopReason>) {
-        if let Some(r) = self.record.as_mut() {
-            r.stopped_by = reason;
-        }
-    }
-
-    /// Apply stress increments, each recorded, until a rule of `stop` holds or `budget`
-    /// increments were made in this call (so that a caller can show progress, save, or stop
-    /// between them). The record starts with the first call; later calls continue it, the
-    /// stress grid and the generator where they stopped, so a run in pieces is bit-identical
-    /// to one in a single call. `stop.increments` counts from this call.
-    pub fn compress_until(&mut self, stop: &Stop, budget: u64) -> Result<Compressed> {
-        if self.damaged {
-            return Err(Error::Damaged);
-        }
-        if self.record.is_none() {
-            let first = self.initial_stress()?;
-            let counts = self.sample.tree().counts_by_order();
-            let mut record = Record::new(first, self.stepping.factor, counts);
-            record.marks = Some(Marks::start(self.mark()));
-            self.record = Some(record);
-        }
-        if let Some(k) = stop.until_triangles {
-            if k > self.sample.tree().n_in_sample() {
-                // Allocate N(k) elements at once rather than growing (paper: the storage for
-                // k triangles is known in advance); the last increment's overshoot grows.
-                self.sample.reserve_for(k.min(stop.max_triangles))?;
-            }
-        }
-        self.check_reachable(stop)?;
-        let mut done = 0u64;
-        let reason = loop {
-            if stop.increments.is_some_and(|k| done >= k) {
-                break Some(StopReason::Increments);
-            }
-            if stop
-                .until_triangles
-                .is_some_and(|k| self.sample.tree().n_in_sample() >= k)
-            {
-                break Some(StopReason::UntilTriangles);
-            }
-            let sigma = self.next_stress()?;
-            if stop.until_stress.is_some_and(|s| sigma > s) {
-                break Some(StopReason::UntilStress);
-            }
-            if done >= budget {
-                break None;
-            }
-            if sigma > crate::weibull::SIGMA_RANGE.1 || !sigma.is_finite() {
-                return Err(Error::StressOverflow {
-                    why: format!(
-                        "the next stress, {sigma:e}, is beyond 1e300: nothing fractures at any \
-                         stress this sample can be given"
-                    ),
-                });
-            }
-            let out = self.guard(|e| e.increment_unchecked(sigma, stop.max_triangles))?;
-            let tree = self.sample.tree();
-            let n = tree.n_in_sample();
-            let continuous = matches!(self.mode, Mode::Events(_));
-            let event_stress = self.event_stress().unwrap_or(sigma);
-            let mark = self.mark();
-            let record = self.record.as_mut().expect("started above");
-            if out.capped {
-                let reached = stop.until_triangles.is_some_and(|k| n >= k);
-                record.capped_at = (!reached).then_some(record.len() as u64);
-                if out.fractured > 0 {
-                    // The passes (or events) before the one that would exceed the cap were
-                    // applied: recorded at the increment's stress (or the last event's) as an
-                    // increment that did not finish; a later call resumes it at that stress.
-                    record.push(Row {
-                        stress: if continuous { event_stress } else { sigma },
-                        n_triangles: n,
-                        passes: u64::from(out.passes),
-                        splits: &out.splits,
-                        hit_max_passes: out.hit_max_passes,
-                        complete: false,
-                        mark,
-                    })?;
-                    done += 1;
-                } else {
-                    record.redrew_after_last(mark);
-                }
-                // (continuous stepping with max_triangles = until_triangles stops at exactly
-                // that many triangles: the target, not the cap)
-                break Some(if reached {
-                    StopReason::UntilTriangles
-                } else {
-                    StopReason::MaxTriangles
-                });
-            }
-            record.push(Row {
-                stress: sigma,
-                n_triangles: n,
-                passes: u64::from(out.passes),
-                splits: &out.splits,
-                hit_max_passes: out.hit_max_passes,
-                complete: true,
-                mark,
-            })?;
-            done += 1;
-            if out.fractured == 0 && self.mode.quenched().is_some() {
-                self.check_next_event(stop, done)?;
-            }
-        };
-        let record = self.record.as_mut().expect("started above");
-        if reason.is_some() {
-            record.stopped_by = reason;
-        }
-        Ok(Compressed {
-            increments: done,
-            stopped_by: reason,
-        })
-    }
-
-    /// A target stress the factor cannot reach in a bounded number of increments, when no
-    /// other rule will stop the run first, is refused before anything is done.
-    fn check_reachable(&self, stop: &Stop) -> Result<()> {
-        let (Some(target), None, None) = (stop.until_stress, stop.until_triangles, stop.increments)
-        else {
-            return Ok(());
-        };
-        let sigma = self.next_stress()?;
-        let steps = libm::log(target / sigma) / libm::log(self.stepping.factor);
-        if steps > MAX_STEPS_TO_PROGRESS {
-            return Err(Error::NoProgress {
-                why: format!(
-                    "until_stress={target:e} is {steps:.3e} increments of factor {} away from \
-                     the next stress {sigma:e}: more than {MAX_STEPS_TO_PROGRESS:e}; raise \
-                     factor",
-                    self.stepping.factor
-                ),
-            });
-        }
-        Ok(())
-    }
-
-    /// With quenched strengths nothing breaks between events: an increment that split nothing
-    /// checks that the next event is reachable, unless another rule stops the run first.
-    fn check_next_event(&mut self, stop: &Stop, done: u64) -> Result<()> {
-        let next = self.next_critical_stress()?;
-        if next > crate::weibull::SIGMA_RANGE.1 {
-            return Err(Error::StressOverflow {
-                why: format!(
-                    "the weakest triangle breaks at a stress of {next:e}, beyond 1e300: no \
-                     triangle of this sample ever breaks"
-                ),
-            });
-        }
-        let sigma = self.next_stress()?;
-        let steps = libm::log(next / sigma) / libm::log(self.stepping.factor);
-        let before_stress = stop.until_stress.is_some_and(|s| s < next);
-        let before_count = stop.increments.is_some_and(|k| (k - done) as f64 <= steps);
-        if steps > MAX_STEPS_TO_PROGRESS && !before_stress && !before_count {
-            return Err(Error::NoProgress {
-                why: format!(
-                    "the next triangle breaks at a stress of {next:e}, {steps:.3e} increments \
-                     of factor {} away: more than {MAX_STEPS_TO_PROGRESS:e}; raise factor",
-                    self.stepping.factor
-                ),
-            });
-        }
-        Ok(())
     }
 }
 

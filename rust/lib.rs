@@ -36,6 +36,7 @@
 //! - [`replay`]: the sample as it was after any increment, from the split sequence.
 
 pub mod classes;
+pub mod compression;
 pub mod engine;
 pub mod error;
 pub mod geometry;

@@ -2,24 +2,24 @@
 //! `fractalcrush.Sample`, which wraps the `Engine` class defined here around
 //! [`crate::engine::Engine`].
 //!
-//! Threads. The engine sits behind a mutex taken by each call, and a thread can *hold* the
-//! sample for a sequence of calls (`hold`/`release`: a compression, a save, a pickle). While
-//! one thread holds it every other thread's call is refused with `SampleBusyError` at once,
-//! and the holder's own calls never are: a call of another thread that was already running
-//! when the hold was taken is waited for, without the GIL. Outside a hold, two threads' calls
-//! take turns (each waits, without the GIL, for the one in progress).
+//! Threads. A sample is used by one thread at a time through pyo3's own borrow checking: a
+//! call that changes it borrows it mutably, one that reads it shares it, and a call that
+//! finds it borrowed otherwise is refused with `SampleBusyError` (mapped in [`busy`]). Every
+//! call holds the GIL from start to end, so that two threads' calls take turns and never meet
+//! one another, except the increments of a compression: they run without the GIL while the
+//! sample is borrowed mutably, and between two of them, while the callbacks run, it is
+//! shared (read and saved by anyone, changed by no one).
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadwriteArray2};
 use pyo3::create_exception;
 use pyo3::exceptions::{
-    PyIndexError, PyMemoryError, PyOverflowError, PyRuntimeError, PyValueError,
+    PyIndexError, PyKeyboardInterrupt, PyMemoryError, PyOverflowError, PyRuntimeError, PyValueError,
 };
 use pyo3::prelude::*;
+use pyo3::pycell::{PyBorrowError, PyBorrowMutError};
 use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
 
 use crate::engine::{Engine as Core, Stop};
@@ -86,83 +86,76 @@ type RecordColumns<'py> = (
     Bound<'py, PyArray1<u64>>,
 );
 
-#[pyclass(module = "fractalcrush._core", frozen)]
+#[pyclass(module = "fractalcrush._core")]
 pub struct Engine {
-    core: Mutex<Core>,
-    /// (the thread holding the sample, how many holds it has taken): 0 holds is free. Taken
-    /// only for a moment, never across a call of the engine.
-    holder: Mutex<(u64, u32)>,
+    core: Core,
 }
 
-/// Numbers for threads, 1, 2, ... in the order they first call an engine (0 is no thread).
-static THREADS: AtomicU64 = AtomicU64::new(1);
-thread_local! {
-    static THREAD: u64 = THREADS.fetch_add(1, Ordering::Relaxed);
+/// The engine's verbs, called on the sample a borrow holds.
+impl std::ops::Deref for Engine {
+    type Target = Core;
+    fn deref(&self) -> &Core {
+        &self.core
+    }
+}
+impl std::ops::DerefMut for Engine {
+    fn deref_mut(&mut self) -> &mut Core {
+        &mut self.core
+    }
 }
 
-fn busy() -> PyErr {
+/// The one place where a refused borrow becomes a Python exception.
+fn busy<E>(_: E) -> PyErr {
     SampleBusyError::new_err(
-        "sample is busy: another thread is compressing, saving or pickling it; wait for it, \
-         or give each thread its own Sample",
+        "sample is busy: another thread is compressing, saving or pickling it, or this is called \
+         from its own callback, which may read and save the sample but not change it; wait \
+         for that call to end, or give each thread its own Sample",
     )
+}
+
+/// The sample, shared with other readers: refused while a call changes it.
+fn read<'py>(slf: &Bound<'py, Engine>) -> R<PyRef<'py, Engine>> {
+    slf.try_borrow().map_err(busy::<PyBorrowError>)
+}
+
+/// The sample, for a call that changes it: refused while another call uses it.
+fn write<'py>(slf: &Bound<'py, Engine>) -> R<PyRefMut<'py, Engine>> {
+    slf.try_borrow_mut().map_err(busy::<PyBorrowMutError>)
+}
+
+/// The sample for a compression's next increment. Its callbacks are over, and no call of this
+/// thread is using it; a call of another thread that shares it (a save that began during a
+/// callback, which runs Python code and so lets the GIL go) is waited for, without the GIL.
+fn write_after_callbacks<'py>(
+    slf: &Bound<'py, Engine>,
+    py: Python<'py>,
+) -> R<PyRefMut<'py, Engine>> {
+    loop {
+        if let Ok(c) = slf.try_borrow_mut() {
+            return Ok(c);
+        }
+        py.allow_threads(|| std::thread::sleep(std::time::Duration::from_micros(200)));
+    }
 }
 
 impl Engine {
     fn wrap(core: Core) -> Engine {
-        Engine {
-            core: Mutex::new(core),
-            holder: Mutex::new((0, 0)),
-        }
-    }
-
-    fn holder(&self) -> MutexGuard<'_, (u64, u32)> {
-        // (a plain pair: a panic elsewhere cannot leave it half-written)
-        self.holder.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// Refused if another thread holds the sample.
-    fn refuse_if_held_elsewhere(&self) -> R<()> {
-        let me = THREAD.with(|t| *t);
-        match *self.holder() {
-            (thread, holds) if holds > 0 && thread != me => Err(busy()),
-            _ => Ok(()),
-        }
-    }
-
-    /// The engine for one call: refused if another thread holds the sample, else taken as
-    /// soon as a call in progress in another thread ends (waited for without the GIL, which
-    /// that call may need to finish).
-    fn lock(&self, py: Python<'_>) -> R<MutexGuard<'_, Core>> {
-        loop {
-            self.refuse_if_held_elsewhere()?;
-            match self.core.try_lock() {
-                Ok(guard) => {
-                    // (a hold taken by another thread while this one waited)
-                    self.refuse_if_held_elsewhere()?;
-                    return Ok(guard);
-                }
-                Err(TryLockError::WouldBlock) => py.allow_threads(|| drop(self.core.lock())),
-                Err(TryLockError::Poisoned(_)) => {
-                    return Err(PyRuntimeError::new_err("the sample failed part-way"))
-                }
-            }
-        }
+        Engine { core }
     }
 }
 
 impl Engine {
-    /// A picture drawn by `draw` of the region `extent` (default the whole sample), without
-    /// the GIL: (height × width array, in-sample triangles met).
+    /// A picture drawn by `draw` of the region `extent` (default the whole sample): (height × width array, in-sample triangles met).
     fn image<'py, T: numpy::Element + Send>(
-        &self,
+        slf: &Bound<'py, Engine>,
         py: Python<'py>,
         extent: Option<(f64, f64, f64, f64)>,
         draw: impl FnOnce(&crate::tree::Tree, Window) -> crate::error::Result<Image<T>> + Send,
     ) -> R<(Bound<'py, PyArray2<T>>, u64)> {
-        let c = self.lock(py)?;
+        let c = read(slf)?;
         let tree = c.tree();
         let window = plane_window(tree, extent)?;
-        let r = py.allow_threads(|| draw(tree, window)).map_err(to_py)?;
+        let r = draw(tree, window).map_err(to_py)?;
         let arr = Array2::from_shape_vec((r.height, r.width), r.values)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok((arr.into_pyarray(py), r.leaves))
@@ -278,30 +271,6 @@ impl Engine {
         Ok(Engine::wrap(core))
     }
 
-    /// Hold the sample for this thread until `release` (holds nest): every other thread's
-    /// call is refused meanwhile. Refused if another thread holds it.
-    fn hold(&self) -> R<()> {
-        let me = THREAD.with(|t| *t);
-        let mut h = self.holder();
-        if h.1 > 0 && h.0 != me {
-            return Err(busy());
-        }
-        *h = (me, h.1 + 1);
-        Ok(())
-    }
-    /// Give back one hold of `hold`.
-    fn release(&self) -> R<()> {
-        let me = THREAD.with(|t| *t);
-        let mut h = self.holder();
-        if h.1 == 0 || h.0 != me {
-            return Err(PyRuntimeError::new_err(
-                "release of a sample this thread does not hold",
-            ));
-        }
-        h.1 -= 1;
-        Ok(())
-    }
-
     /// The record in one call, so that it is one state: ((started, rows, stopped_by,
     /// triangles in the sample), stress, n_triangles, passes, splits (rows × width),
     /// hit_max_passes, initial counts per size order), or None if its first part equals
@@ -309,11 +278,11 @@ impl Engine {
     /// and the sample's counts per size order.
     #[pyo3(signature = (unless=None))]
     fn record_columns<'py>(
-        &self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         unless: Option<RecordKey>,
     ) -> R<Option<RecordColumns<'py>>> {
-        let c = self.lock(py)?;
+        let c = read(slf)?;
         let r = c.record();
         let key = (
             r.is_some(),
@@ -353,9 +322,9 @@ impl Engine {
     }
 
     /// Scalars of the state (parameters, generator, record), as a dict.
-    fn state_scalars<'py>(&self, py: Python<'py>) -> R<Bound<'py, PyDict>> {
+    fn state_scalars<'py>(slf: &Bound<'py, Self>, py: Python<'py>) -> R<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
-        for (k, v) in self.lock(py)?.state_scalars() {
+        for (k, v) in read(slf)?.state_scalars() {
             match v {
                 Scalar::Int(v) => d.set_item(k, v)?,
                 Scalar::Float(v) => d.set_item(k, v)?,
@@ -366,15 +335,19 @@ impl Engine {
         }
         Ok(d)
     }
-    fn state_len(&self, py: Python<'_>, name: &str) -> R<usize> {
-        self.lock(py)?.state_len(name).map_err(to_py)
+    fn state_len(slf: &Bound<'_, Self>, name: &str) -> R<usize> {
+        read(slf)?.state_len(name).map_err(to_py)
     }
-    fn state_chunk(&self, py: Python<'_>, name: &str, start: usize, stop: usize) -> R<PyObject> {
+    fn state_chunk(
+        slf: &Bound<'_, Self>,
+        py: Python<'_>,
+        name: &str,
+        start: usize,
+        stop: usize,
+    ) -> R<PyObject> {
         Ok(array(
             py,
-            self.lock(py)?
-                .state_chunk(name, start, stop)
-                .map_err(to_py)?,
+            read(slf)?.state_chunk(name, start, stop).map_err(to_py)?,
         ))
     }
     #[staticmethod]
@@ -423,8 +396,8 @@ impl Engine {
     }
 
     /// (n, z, master height h, d0) of the grid.
-    fn grid_geometry(&self, py: Python<'_>) -> R<(u32, u32, f64, f64)> {
-        let c = self.lock(py)?;
+    fn grid_geometry(slf: &Bound<'_, Self>) -> R<(u32, u32, f64, f64)> {
+        let c = read(slf)?;
         Ok((
             c.tree().n(),
             c.tree().outside(),
@@ -433,8 +406,8 @@ impl Engine {
         ))
     }
     /// (triangles in the sample, elements, bytes held by arrays and sampler, by the sampler).
-    fn sizes(&self, py: Python<'_>) -> R<(u64, usize, usize, usize)> {
-        let c = self.lock(py)?;
+    fn sizes(slf: &Bound<'_, Self>) -> R<(u64, usize, usize, usize)> {
+        let c = read(slf)?;
         Ok((
             c.tree().n_in_sample(),
             c.tree().len(),
@@ -443,8 +416,8 @@ impl Engine {
         ))
     }
     /// (stress of the next increment, the events' stress or None, increments recorded).
-    fn progress(&self, py: Python<'_>) -> R<(f64, Option<f64>, usize)> {
-        let c = self.lock(py)?;
+    fn progress(slf: &Bound<'_, Self>) -> R<(f64, Option<f64>, usize)> {
+        let c = read(slf)?;
         Ok((
             c.next_stress().map_err(to_py)?,
             c.event_stress(),
@@ -453,8 +426,8 @@ impl Engine {
     }
     /// A per-element array (parents, children0, children1, digits, flags, coordination,
     /// size_orders), or leaves, initial_triangles, or counts_by_order.
-    fn array(&self, py: Python<'_>, name: &str) -> R<PyObject> {
-        let c = self.lock(py)?;
+    fn array(slf: &Bound<'_, Self>, py: Python<'_>, name: &str) -> R<PyObject> {
+        let c = read(slf)?;
         let t = c.tree();
         let b = match name {
             "parents" => t.parents().map(ArrayBuf::U32),
@@ -482,49 +455,48 @@ impl Engine {
         Ok(array(py, b.map_err(to_py)?))
     }
 
-    fn split(&self, py: Python<'_>, t: i64) -> R<(u32, u32)> {
-        let mut c = self.lock(py)?;
+    fn split(slf: &Bound<'_, Self>, t: i64) -> R<(u32, u32)> {
+        let mut c = write(slf)?;
         let t = idx(&c, t)?;
         c.split(t).map(|s| s.children).map_err(to_py)
     }
-    fn neighbours(&self, py: Python<'_>, t: i64) -> R<(Vec<u32>, bool)> {
-        let mut c = self.lock(py)?;
+    fn neighbours(slf: &Bound<'_, Self>, t: i64) -> R<(Vec<u32>, bool)> {
+        let mut c = write(slf)?;
         let t = idx(&c, t)?;
         c.neighbours(t).map_err(to_py)
     }
-    fn affected_triangle(&self, py: Python<'_>, t: i64) -> R<Option<u32>> {
-        let mut c = self.lock(py)?;
+    fn affected_triangle(slf: &Bound<'_, Self>, t: i64) -> R<Option<u32>> {
+        let mut c = write(slf)?;
         let t = idx(&c, t)?;
         c.affected_triangle(t).map_err(to_py)
     }
-    fn affected_elements(&self, py: Python<'_>, t: i64) -> R<Vec<u32>> {
-        let mut c = self.lock(py)?;
+    fn affected_elements(slf: &Bound<'_, Self>, t: i64) -> R<Vec<u32>> {
+        let mut c = write(slf)?;
         let t = idx(&c, t)?;
         c.affected_elements(t).map_err(to_py)
     }
     /// Co-ordination numbers of in-sample triangles by the search (not the stored values).
     fn search_coordination<'py>(
-        &self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         indices: PyReadonlyArray1<'py, i64>,
     ) -> R<Bound<'py, PyArray1<u32>>> {
-        let mut c = self.lock(py)?;
+        let mut c = write(slf)?;
         let idx: Vec<u32> = indices
             .as_slice()?
             .iter()
             .map(|&t| idx(&c, t))
             .collect::<R<_>>()?;
         let core = &mut *c;
-        let out = py.allow_threads(|| {
-            idx.iter()
-                .map(|&t| core.search_coordination(t))
-                .collect::<Result<Vec<u32>, _>>()
-        });
+        let out = idx
+            .iter()
+            .map(|&t| core.search_coordination(t))
+            .collect::<Result<Vec<u32>, _>>();
         Ok(out.map_err(to_py)?.into_pyarray(py))
     }
     /// (binary string, size order r, size d, orientation) of element t.
-    fn element(&self, py: Python<'_>, t: i64) -> R<(String, i64, f64, u8)> {
-        let c = self.lock(py)?;
+    fn element(slf: &Bound<'_, Self>, t: i64) -> R<(String, i64, f64, u8)> {
+        let c = read(slf)?;
         let (t, tree) = (idx(&c, t)?, c.tree());
         let s = tree
             .binary_string(t)
@@ -545,11 +517,11 @@ impl Engine {
     }
     /// Vertices of elements, shape (k, 3, 2): right angle, clockwise and anticlockwise 45°.
     fn vertices<'py>(
-        &self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         indices: PyReadonlyArray1<'py, i64>,
     ) -> R<Bound<'py, PyArray3<f64>>> {
-        let c = self.lock(py)?;
+        let c = read(slf)?;
         let checked: Vec<u32> = indices
             .as_slice()?
             .iter()
@@ -558,33 +530,29 @@ impl Engine {
         let tree = c.tree();
         if tree.dimension() == 3 {
             // Kuhn tetrahedra: (k, 4, 3), [x0, x1, x2, x3] in cube sides
-            let flat: Vec<f64> = py.allow_threads(|| {
-                checked
-                    .iter()
-                    .flat_map(|&t| crate::kuhn::vertices(tree, t))
-                    .flatten()
-                    .collect()
-            });
+            let flat: Vec<f64> = checked
+                .iter()
+                .flat_map(|&t| crate::kuhn::vertices(tree, t))
+                .flatten()
+                .collect();
             let arr = Array3::from_shape_vec((checked.len(), 4, 3), flat)
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;
             return Ok(arr.into_pyarray(py));
         }
-        let flat: Vec<f64> = py.allow_threads(|| {
-            checked
-                .iter()
-                .flat_map(|&t| geometry::vertices(tree, t))
-                .flatten()
-                .collect()
-        });
+        let flat: Vec<f64> = checked
+            .iter()
+            .flat_map(|&t| geometry::vertices(tree, t))
+            .flatten()
+            .collect();
         let arr = Array3::from_shape_vec((checked.len(), 3, 2), flat)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(arr.into_pyarray(py))
     }
-    /// Figure 12 as a picture, without the GIL: (height × width int32 array of the size order
+    /// Figure 12 as a picture: (height × width int32 array of the size order
     /// or co-ordination under each pixel, row 0 at y0, −1 outside the sample; in-sample
     /// triangles met). `extent` = (x0, x1, y0, y1), default the whole sample.
     fn raster<'py>(
-        &self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         quantity: &str,
         width: usize,
@@ -599,77 +567,75 @@ impl Engine {
                 return Err(to_py(e));
             }
         };
-        self.image(py, extent, |tree, window| {
+        Engine::image(slf, py, extent, |tree, window| {
             rasterise(tree, window, width, height, quantity)
         })
     }
-    /// The ink of the triangles' edges, without the GIL: (height × width float32 array of
+    /// The ink of the triangles' edges: (height × width float32 array of
     /// the area of each pixel covered by strokes `line_width` pixels wide along every
     /// in-sample triangle's edges, row 0 at y0; in-sample triangles met).
     fn edge_coverage<'py>(
-        &self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         width: usize,
         height: usize,
         extent: Option<(f64, f64, f64, f64)>,
         line_width: f64,
     ) -> R<(Bound<'py, PyArray2<f32>>, u64)> {
-        self.image(py, extent, |tree, window| {
+        Engine::image(slf, py, extent, |tree, window| {
             edge_coverage(tree, window, width, height, line_width)
         })
     }
     /// Figure 12 painted a few triangles at a time (a movie's frames, each over the last), in
-    /// place on `keys` (height × width uint64, the working keys of `raster`), without the GIL:
+    /// place on `keys` (height × width uint64, the working keys of `raster`):
     /// the leaves of the element prefix `..end` among `first..end`, or, given `elements`, those
     /// in-sample leaves. Returns the triangles painted.
     fn paint(
-        &self,
-        py: Python<'_>,
+        slf: &Bound<'_, Self>,
+
         mut keys: PyReadwriteArray2<'_, u64>,
         extent: Option<(f64, f64, f64, f64)>,
         first: usize,
         end: usize,
         elements: Option<PyReadonlyArray1<'_, i64>>,
     ) -> R<u64> {
-        let c = self.lock(py)?;
+        let c = read(slf)?;
         let tree = c.tree();
         let window = plane_window(tree, extent)?;
         let (height, width) = keys.as_array().dim();
         let keys = keys.as_slice_mut()?;
         let out = match elements {
-            None => {
-                py.allow_threads(|| paint_prefix(tree, window, (width, height), keys, first, end))
-            }
+            None => paint_prefix(tree, window, (width, height), keys, first, end),
             Some(list) => {
                 let checked: Vec<u32> = list
                     .as_slice()?
                     .iter()
                     .map(|&t| idx(&c, t))
                     .collect::<R<_>>()?;
-                py.allow_threads(|| paint_elements(tree, window, (width, height), keys, &checked))
+                paint_elements(tree, window, (width, height), keys, &checked)
             }
         };
         out.map_err(to_py)
     }
     /// (threshold x*, critical stress σ_c or None for a triangle not in the sample): quenched.
-    fn strength_of(&self, py: Python<'_>, t: i64) -> R<(f64, Option<f64>)> {
-        let c = self.lock(py)?;
+    fn strength_of(slf: &Bound<'_, Self>, t: i64) -> R<(f64, Option<f64>)> {
+        let c = read(slf)?;
         let t = idx(&c, t)?;
         let sigma = (c.tree().flag(t) == IN_SAMPLE)
             .then(|| c.critical_stress(t))
             .transpose();
         Ok((c.threshold(t).map_err(to_py)?, sigma.map_err(to_py)?))
     }
-    fn next_critical_stress(&self, py: Python<'_>) -> R<f64> {
-        self.lock(py)?.next_critical_stress().map_err(to_py)
+    fn next_critical_stress(slf: &Bound<'_, Self>) -> R<f64> {
+        write(slf)?.next_critical_stress().map_err(to_py)
     }
     /// (ln Ps, 1 − Ps) of eq. (1) for size order r, co-ordination c and stress σ, in
     /// material k.
-    fn survival(&self, py: Python<'_>, r: i64, c: i64, sigma: f64, k: usize) -> R<(f64, f64)> {
+    fn survival(slf: &Bound<'_, Self>, r: i64, c: i64, sigma: f64, k: usize) -> R<(f64, f64)> {
         crate::weibull::check_stress("stress", sigma).map_err(to_py)?;
         let bad = || to_py(Error::parameter("c", "an integer in [3, 2^32 - 1]", c));
         let c = u32::try_from(c).ok().filter(|&c| c >= 3).ok_or_else(bad)?;
-        let engine = self.lock(py)?;
+        let engine = read(slf)?;
         let list = engine.materials().list();
         let allowed = format!("a material index in [0, {})", list.len());
         let w = *list
@@ -680,29 +646,27 @@ impl Engine {
             w.fracture_probability(r, c, sigma),
         ))
     }
-    fn initial_stress(&self, py: Python<'_>) -> R<f64> {
-        self.lock(py)?.initial_stress().map_err(to_py)
+    fn initial_stress(slf: &Bound<'_, Self>) -> R<f64> {
+        read(slf)?.initial_stress().map_err(to_py)
     }
-    fn elements_for(&self, py: Python<'_>, k: i64) -> R<u64> {
-        self.lock(py)?.elements_for(k).map_err(to_py)
+    fn elements_for(slf: &Bound<'_, Self>, k: i64) -> R<u64> {
+        read(slf)?.elements_for(k).map_err(to_py)
     }
-    fn reserve_for(&self, py: Python<'_>, k: i64) -> R<()> {
-        let mut c = self.lock(py)?;
+    fn reserve_for(slf: &Bound<'_, Self>, k: i64) -> R<()> {
+        let mut c = write(slf)?;
         let core = &mut *c;
-        py.allow_threads(|| core.reserve_for(k)).map_err(to_py)
+        core.reserve_for(k).map_err(to_py)
     }
     /// One pass at stress sigma: (candidates, splits per size order, fractured, capped).
     fn fracture_pass<'py>(
-        &self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         sigma: f64,
         max_triangles: i64,
     ) -> R<(u64, Bound<'py, PyArray1<u64>>, u64, bool)> {
-        let mut c = self.lock(py)?;
+        let mut c = write(slf)?;
         let core = &mut *c;
-        let out = py
-            .allow_threads(|| core.pass(sigma, max_triangles))
-            .map_err(to_py)?;
+        let out = core.pass(sigma, max_triangles).map_err(to_py)?;
         Ok((
             out.candidates,
             out.splits.into_pyarray(py),
@@ -710,78 +674,130 @@ impl Engine {
             out.capped,
         ))
     }
-    /// Up to `budget` recorded increments under the stopping rules, without the GIL: (the
-    /// increments made, the name of the rule that stopped the call or None).
+    /// A whole compression under its stopping rules ([`Stop`]; `until_void_ratio` with eq.
+    /// (10)'s `k` and `e0`), in this one call. Each increment runs without the GIL, the
+    /// sample borrowed mutably (every other call is refused); after each, with the GIL and
+    /// the sample shared (read and saved by anyone, changed by no one), Python's signal
+    /// handlers run and `between()` is called (the callbacks). An exception from either ends
+    /// the compression there, its record consistent; a KeyboardInterrupt records it as
+    /// stopped by "interrupted". Returns (increments made, the rule that stopped it).
+    #[pyo3(signature = (
+        until_triangles, until_stress, increments, until_void_ratio, k, e0, max_triangles,
+        between=None
+    ))]
+    #[allow(clippy::too_many_arguments)]
     fn compress(
-        &self,
+        slf: &Bound<'_, Self>,
         py: Python<'_>,
         until_triangles: Option<i64>,
         until_stress: Option<f64>,
         increments: Option<i64>,
+        until_void_ratio: Option<f64>,
+        k: f64,
+        e0: f64,
         max_triangles: Option<i64>,
-        budget: u64,
-    ) -> R<(u64, Option<&'static str>)> {
-        let stop =
-            Stop::new(until_triangles, until_stress, increments, max_triangles).map_err(to_py)?;
-        let mut c = self.lock(py)?;
-        let core = &mut *c;
-        let out = py
-            .allow_threads(|| core.compress_until(&stop, budget))
-            .map_err(to_py)?;
-        Ok((out.increments, out.stopped_by.map(StopReason::name)))
+        between: Option<Bound<'_, PyAny>>,
+    ) -> R<(u64, &'static str)> {
+        // (K and e0 are checked even without the rule: they are eq. (10)'s, whoever reads them)
+        crate::compression::check_eq10(k, e0).map_err(to_py)?;
+        let rule = until_void_ratio.map(|target| (target, k, e0));
+        let stop = Stop::with_void_ratio(
+            until_triangles,
+            until_stress,
+            increments,
+            rule,
+            max_triangles,
+        )
+        .map_err(to_py)?;
+        let mut run = write(slf)?.start_compression(stop).map_err(to_py)?;
+        loop {
+            let step = {
+                let mut c = write_after_callbacks(slf, py)?;
+                let core = &mut **c;
+                py.allow_threads(|| core.advance(&mut run)).map_err(to_py)?
+            };
+            if step.increments > 0 {
+                let shared = read(slf)?;
+                let called = py.check_signals().and_then(|()| match &between {
+                    Some(f) => f.call0().map(drop),
+                    None => Ok(()),
+                });
+                drop(shared);
+                if let Err(e) = called {
+                    if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+                        let interrupted = Some(StopReason::Interrupted);
+                        write_after_callbacks(slf, py)?.set_stopped_by(interrupted);
+                    }
+                    return Err(e);
+                }
+            }
+            if let Some(reason) = step.stopped_by {
+                return Ok((run.done, reason.name()));
+            }
+        }
     }
-    fn set_stopped_by(&self, py: Python<'_>, name: &str) -> R<()> {
+    /// Record that the last compression was stopped by `name` (a signal that came after its
+    /// last increment).
+    fn set_stopped_by(slf: &Bound<'_, Self>, name: &str) -> R<()> {
         let reason = StopReason::parse(name).map_err(to_py)?;
-        self.lock(py)?.set_stopped_by(reason);
+        write(slf)?.set_stopped_by(reason);
         Ok(())
     }
-    /// A new engine as this one was after increment k, without the GIL.
-    fn at_increment(&self, py: Python<'_>, k: i64) -> R<Engine> {
-        let c = self.lock(py)?;
+    /// `f()` with the sample shared the whole time: no call can change it meanwhile, so
+    /// everything `f` reads of it (a save's chunks, a pickle's arrays) is one state.
+    fn reading(slf: &Bound<'_, Self>, f: &Bound<'_, PyAny>) -> R<PyObject> {
+        let _shared = read(slf)?;
+        f.call0().map(Bound::unbind)
+    }
+    /// Take the state of `other` (a new engine, which gets this one's): refused while any
+    /// call uses this sample, as every change is.
+    fn assign(slf: &Bound<'_, Self>, other: &Bound<'_, Self>) -> R<()> {
+        let mut c = write(slf)?;
+        std::mem::swap(&mut c.core, &mut write(other)?.core);
+        Ok(())
+    }
+    /// A new engine as this one was after increment k.
+    fn at_increment(slf: &Bound<'_, Self>, k: i64) -> R<Engine> {
+        let c = read(slf)?;
         let core = &*c;
-        let out = py.allow_threads(|| core.at_increment(k)).map_err(to_py)?;
+        let out = core.at_increment(k).map_err(to_py)?;
         Ok(Engine::wrap(out))
     }
     /// Where each increment's splits end in the split sequence (entry 0: where the record
     /// starts).
-    fn increment_ends<'py>(&self, py: Python<'py>) -> R<Bound<'py, PyArray1<u64>>> {
-        Ok(self.lock(py)?.increment_ends().into_pyarray(py))
+    fn increment_ends<'py>(
+        slf: &Bound<'py, Self>,
+        py: Python<'py>,
+    ) -> R<Bound<'py, PyArray1<u64>>> {
+        Ok(read(slf)?.increment_ends().into_pyarray(py))
     }
     /// A cursor over this engine's increments and the engine it advances (at increment 0).
-    fn replay(&self, py: Python<'_>) -> R<(Replay, Engine)> {
-        let c = self.lock(py)?;
+    fn replay(slf: &Bound<'_, Self>) -> R<(Replay, Engine)> {
+        let c = read(slf)?;
         let core = &*c;
-        let (cursor, engine) = py
-            .allow_threads(|| crate::replay::Replay::start(core, None))
-            .map_err(to_py)?;
-        Ok((
-            Replay {
-                inner: Mutex::new(cursor),
-            },
-            Engine::wrap(engine),
-        ))
+        let (cursor, engine) = crate::replay::Replay::start(core, None).map_err(to_py)?;
+        Ok((Replay { inner: cursor }, Engine::wrap(engine)))
     }
 }
 
 /// [`crate::replay::Replay`]: advances the engine `Engine.replay` made with it.
-#[pyclass(module = "fractalcrush._core", frozen)]
+#[pyclass(module = "fractalcrush._core")]
 pub struct Replay {
-    inner: Mutex<crate::replay::Replay>,
+    inner: crate::replay::Replay,
 }
 
 #[pymethods]
 impl Replay {
-    /// Bring `engine` to increment k (ascending), without the GIL.
-    fn advance(&self, py: Python<'_>, engine: &Engine, k: i64) -> R<()> {
-        let mut cursor = self.inner.lock().map_err(|_| busy())?;
-        let mut c = engine.lock(py)?;
-        let (cursor, core) = (&mut *cursor, &mut *c);
-        py.allow_threads(|| cursor.advance(core, k)).map_err(to_py)
+    /// Bring `engine` to increment k (ascending).
+    fn advance(slf: &Bound<'_, Self>, engine: &Bound<'_, Engine>, k: i64) -> R<()> {
+        let mut cursor = slf.try_borrow_mut().map_err(busy::<PyBorrowMutError>)?;
+        let mut c = write(engine)?;
+        cursor.inner.advance(&mut c.core, k).map_err(to_py)
     }
     /// Increments replayed so far.
     #[getter]
-    fn at(&self) -> R<usize> {
-        Ok(self.inner.lock().map_err(|_| busy())?.at())
+    fn at(slf: &Bound<'_, Self>) -> R<usize> {
+        Ok(slf.try_borrow().map_err(busy::<PyBorrowError>)?.inner.at())
     }
 }
 

@@ -171,7 +171,9 @@ def test_fracture_pass_only_before_compress():
 
 def test_compress_argument_errors():
     s = Sample()
-    with pytest.raises(ValueError, match="until_triangles, until_stress or increments"):
+    # (every rule named, the void ratio's too: it is the engine's, as the others)
+    rules = "until_triangles, until_stress, increments or until_void_ratio"
+    with pytest.raises(ValueError, match=rules):
         s.compress()
     with pytest.raises(ValueError, match="until_stress"):
         s.compress(until_stress=-1.0)

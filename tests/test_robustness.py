@@ -174,7 +174,8 @@ def test_the_version_is_the_crates():
 # -- signals -----------------------------------------------------------------------------------
 class _SignalDuring:
     """An engine whose `at`-th increment receives signal `sig` while it is being made (the
-    signal sent to this process just as the engine is asked for the increment)."""
+    signal sent to this process just as the engine goes on to that increment: before the
+    compression for the first, else when the callbacks of the one before have returned)."""
 
     def __init__(self, engine, sig: int, at: int) -> None:
         self._engine, self._sig, self._at, self.increments = engine, sig, at, 0
@@ -182,12 +183,17 @@ class _SignalDuring:
     def __getattr__(self, name: str):
         return getattr(self._engine, name)
 
-    def compress(self, *args):
-        if args[-1] == 1:  # (a budget of one increment; 0 only checks the rules)
+    def compress(self, *args, between=None, **kwargs):
+        def signalling_between() -> None:
             self.increments += 1
-            if self.increments == self._at:
+            if between is not None:
+                between()
+            if self.increments == self._at - 1:
                 os.kill(os.getpid(), self._sig)
-        return self._engine.compress(*args)
+
+        if self._at == 1 and self.increments == 0:
+            os.kill(os.getpid(), self._sig)
+        return self._engine.compress(*args, between=signalling_between, **kwargs)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

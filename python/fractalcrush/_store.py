@@ -6,7 +6,8 @@ an offset that is a multiple of 64, and the SHA-256 of everything before it. The
 arrays is the engine's (``_core.STATE_ARRAYS``), written once in Rust.
 
 Saving streams: each array is asked of the engine in chunks and written as it comes, so a save
-holds no second copy of the sample. Loading maps the file: the checksum is computed over the
+holds no second copy of the sample; the whole save (and a pickle's state) is one call of the
+engine (`Engine.reading`), which no call can change meanwhile, so it is one state. Loading maps the file: the checksum is computed over the
 mapping (for a large file on a second thread while the engine rebuilds, joined before the load
 returns), every array's place and length is checked against the file's size, and the engine
 reads the arrays in place, rebuilding and checking everything derived from them (see the Rust
@@ -117,12 +118,16 @@ def _write(path: str | os.PathLike, scalars: dict, arrays: list[tuple[str, int, 
 
 def save(path: str | os.PathLike, engine: _core.Engine) -> None:
     """Write `engine`'s state to `path` atomically, the arrays streamed from the engine in
-    chunks (no second copy of the sample)."""
-    arrays = []
-    for name, _ in _core.STATE_ARRAYS:
-        n = engine.state_len(name)
-        arrays.append((name, n, _chunks(engine, name, n)))
-    _write(path, engine.state_scalars(), arrays)
+    chunks (no second copy of the sample), all in one call of the engine (one state)."""
+
+    def write() -> None:
+        arrays = []
+        for name, _ in _core.STATE_ARRAYS:
+            n = engine.state_len(name)
+            arrays.append((name, n, _chunks(engine, name, n)))
+        _write(path, engine.state_scalars(), arrays)
+
+    engine.reading(write)
 
 
 def write_state(path: str | os.PathLike, state: dict) -> None:
@@ -294,12 +299,17 @@ def _check_version_fields(version: int, arrays: dict, where: str) -> None:
 
 
 def state_of(engine: _core.Engine) -> dict:
-    """The whole state as a dict of plain values and numpy arrays (for pickling)."""
-    arrays = {
-        name: np.concatenate([np.zeros(0, dtype), *_chunks(engine, name, engine.state_len(name))])
-        for name, dtype in _core.STATE_ARRAYS
-    }
-    return {"version": VERSION, "scalars": engine.state_scalars(), "arrays": arrays}
+    """The whole state as a dict of plain values and numpy arrays (for pickling), taken in one
+    call of the engine (one state)."""
+
+    def take() -> dict:
+        arrays = {
+            name: np.concatenate([np.zeros(0, t), *_chunks(engine, name, engine.state_len(name))])
+            for name, t in _core.STATE_ARRAYS
+        }
+        return {"version": VERSION, "scalars": engine.state_scalars(), "arrays": arrays}
+
+    return engine.reading(take)
 
 
 def engine_from(state: dict) -> _core.Engine:

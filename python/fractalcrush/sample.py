@@ -495,30 +495,7 @@ class Sample:
         self._material_map = _read_only(
             engine.state_chunk("material_map", 0, engine.state_len("material_map"))
         )
-        #: The thread running `compress` (its ident), None when none is: what the callback
-        #: may not do (re-enter `compress`, change the sample) is refused by it.
-        self._compressing: int | None = None
         self._history_cache: tuple[tuple, History] | None = None
-
-    @contextlib.contextmanager
-    def _held(self) -> Iterator[None]:
-        """Hold the sample for this thread for the whole block (a compression, a save, a
-        pickle): every other thread's use of it meanwhile raises `SampleBusyError`, and this
-        thread's calls are never refused. `SampleBusyError` if another thread holds it."""
-        self._engine.hold()
-        try:
-            yield
-        finally:
-            self._engine.release()
-
-    def _refuse_in_callback(self, verb: str) -> None:
-        """A compression's callback may read the sample and save it, not change it: the
-        compression is between two of its increments."""
-        if self._compressing is not None and self._compressing == threading.get_ident():
-            raise RuntimeError(
-                f"{verb} called from its own callback while compress() runs: the callback may "
-                "read and save the sample, not change it; call it after compress() returns"
-            )
 
     @classmethod
     def _wrap(cls, engine: _core.Engine) -> Sample:
@@ -777,7 +754,6 @@ class Sample:
 
     def reserve(self, k: int) -> None:
         """Allocate the arrays for ``k`` triangles in the sample at once (``N(k)`` elements)."""
-        self._refuse_in_callback("reserve()")
         self._engine.reserve_for(_integer("k", k))
 
     def leaves(self) -> np.ndarray:
@@ -793,7 +769,6 @@ class Sample:
 
         Only before the first `compress`: the history records every split from then on, and
         a split outside the stress stepping would make it disagree with the sample."""
-        self._refuse_in_callback("split()")
         return self._engine.split(_index("i", i))
 
     def neighbours(self, i: int) -> list[int]:
@@ -954,7 +929,6 @@ class Sample:
         splitting at the end of the pass. If they would bring the sample above
         `max_triangles`, nothing splits and ``capped`` is true. Only before the first
         `compress`, and with ``strength="paper"``."""
-        self._refuse_in_callback("fracture_pass()")
         cand, splits, fractured, capped = self._engine.fracture_pass(
             _real("stress", stress), _integer("max_triangles", max_triangles)
         )
@@ -1075,7 +1049,7 @@ class Sample:
             Called with the sample after every increment, the last included, once it is
             recorded (for checkpoints or progress of one's own). Ctrl-C is held while it runs.
             It may read and save the sample; calling `compress` (or `split`, `reserve`,
-            `fracture_pass`) from it is a RuntimeError.
+            `fracture_pass`) from it is a `SampleBusyError` (a RuntimeError).
 
         Returns
         -------
@@ -1099,79 +1073,49 @@ class Sample:
         CapacityError
             The memory (or the 32-bit indices) cannot hold the sample.
         SampleBusyError
-            Another thread is compressing, saving or pickling this sample. While this call
-            runs it holds the sample: other threads' calls raise `SampleBusyError` (their
-            `history` returns the last one built), and this thread's never do.
-        RuntimeError
-            Called from its own callback.
+            Another thread is compressing, saving or pickling this sample, or this is called
+            from its own callback. While an increment runs, every other call raises
+            `SampleBusyError` (`history` returns the last one built); between two, while the
+            callbacks run, any thread may read or save the sample, none may change it.
         """
-        rules = (
-            _optional(_integer, "until_triangles", until_triangles),
-            _optional(_real, "until_stress", until_stress),
-            _optional(_integer, "increments", increments),
-        )
-        cap = _optional(_integer, "max_triangles", max_triangles)
-        void_rule = _optional(_real, "until_void_ratio", until_void_ratio)
-        k = default_k(self.dimension) if k is None else k
-        k, e0 = _real("k", k), _real("e0", e0)
-        # (the engine checks the other rules' ranges, before it does anything)
-        if void_rule is not None and not math.isfinite(void_rule):
-            raise ValueError(f"until_void_ratio must be a finite number, got {void_rule!r}")
-        if not (math.isfinite(k) and k > 0):
-            raise ValueError(f"k (K of eq. (10)) must be a finite number > 0, got {k!r}")
-        if not (math.isfinite(e0) and e0 >= 0):
-            raise ValueError(f"e0 must be a finite number >= 0 (a void ratio), got {e0!r}")
+        until_triangles = _optional(_integer, "until_triangles", until_triangles)
+        increments = _optional(_integer, "increments", increments)
+        rules = {
+            "until_triangles": until_triangles,
+            "until_stress": _optional(_real, "until_stress", until_stress),
+            "increments": increments,
+            "until_void_ratio": _optional(_real, "until_void_ratio", until_void_ratio),
+            "k": _real("k", default_k(self.dimension) if k is None else k),
+            "e0": _real("e0", e0),
+            "max_triangles": _optional(_integer, "max_triangles", max_triangles),
+        }
         if not isinstance(progress, (bool, np.bool_)):
             raise TypeError(f"progress must be True or False, got {progress!r}")
         if callback is not None and not callable(callback):
             raise TypeError(f"callback must be callable or None, got {callback!r}")
-        if void_rule is None and all(r is None for r in rules):
-            rules = (None, None, None)  # the engine names the missing rule
-        with self._held():
-            self._refuse_in_callback("compress()")
-            self._compressing = threading.get_ident()
-            try:
-                return self._compress(rules, cap, void_rule, k, e0, bool(progress), callback)
-            finally:
-                self._compressing = None
+        # (the engine checks every rule's range before it does anything, and runs the
+        # compression: this is the Python side of what it calls between two increments)
+        bar = _progress_bar(progress, until_triangles, increments)
+        with _signals_held() as signalled:
 
-    def _compress(self, rules, cap, void_rule, k, e0, progress, callback) -> History:
-        engine = self._engine
-        until_triangles, until_stress, increments = rules
-        if void_rule is not None and all(r is None for r in rules):
-            # The void-ratio rule is the caller's: the engine steps without a limit of its own.
-            increments = 2**62
-        bar = None
-        # A SIGINT or SIGTERM at any moment of the call, the last increment's included, ends
-        # it after the increment in progress (and its callback) with KeyboardInterrupt.
-        with _deferred_interrupt() as interrupted:
-            # A call with no budget checks the rules, starts the record, reserves the arrays.
-            done, stopped = engine.compress(until_triangles, until_stress, increments, cap, 0)
-            if void_rule is not None and self._void_ratio_now(k, e0) <= void_rule:
-                stopped = StopReason.UNTIL_VOID_RATIO
-                engine.set_stopped_by(stopped)
-            bar = _progress_bar(progress, until_triangles, increments)
+            def between() -> None:
+                if callback is not None:
+                    callback(self)
+                if bar is not None:
+                    n = self.n_in_sample
+                    bar.update(n - bar.n if until_triangles is not None else 1)
+                    bar.set_postfix(stress=f"{self.next_stress:.4g}", triangles=n)
+                if signalled:  # (a SIGINT or SIGTERM during the increment or its callbacks)
+                    raise KeyboardInterrupt
+
             try:
-                while stopped is None and not interrupted():
-                    left = None if increments is None else increments - done
-                    made, stopped = engine.compress(until_triangles, until_stress, left, cap, 1)
-                    done += made
-                    if made and void_rule is not None and stopped is None:
-                        if self._void_ratio_now(k, e0) <= void_rule:
-                            stopped = StopReason.UNTIL_VOID_RATIO
-                            engine.set_stopped_by(stopped)
-                    if made and callback is not None:
-                        callback(self)  # after every increment, the last included
-                    if bar is not None:
-                        n = self.n_in_sample
-                        bar.update(n - bar.n if until_triangles is not None else made)
-                        bar.set_postfix(stress=f"{self.next_stress:.4g}", triangles=n)
+                _, stopped = self._engine.compress(**rules, between=between)
             finally:
                 if bar is not None:
                     bar.close()
-            if interrupted():
-                stopped = StopReason.INTERRUPTED
-                engine.set_stopped_by(stopped)
+        if signalled:  # (after the last increment's callbacks, or before any increment)
+            self._engine.set_stopped_by(StopReason.INTERRUPTED)
+            raise KeyboardInterrupt
         if stopped == StopReason.MAX_TRIANGLES:
             warnings.warn(
                 CapacityWarning(
@@ -1180,18 +1124,9 @@ class Sample:
                     f"max_triangles; the sample and its history are intact (raise "
                     "max_triangles to go on)"
                 ),
-                stacklevel=3,
+                stacklevel=2,
             )
-        if stopped == StopReason.INTERRUPTED:
-            raise KeyboardInterrupt
         return self._history()
-
-    def _void_ratio_now(self, k: float, e0: float) -> float:
-        """Eq. (10) after the last increment, computed as `History.void_ratio` computes it
-        (so that the rule stops exactly where that curve crosses), without its warning."""
-        h = self._history()
-        e = h._void_ratio(k, e0)
-        return float(e[-1]) if len(e) else h._void_start(e0)
 
     # -- going back: the sample after any increment -----------------------------------------
     def at_increment(self, k: int) -> Sample:
@@ -1250,9 +1185,7 @@ class Sample:
         cursor, engine = self._engine.replay()
         sample = Sample._wrap(engine)
         for k in increments:
-            k = _integer("increments", k)
-            with sample._held():
-                cursor.advance(engine, k)
+            cursor.advance(engine, _integer("increments", k))
             yield sample
 
     def increment_elements(self) -> np.ndarray:
@@ -1272,8 +1205,7 @@ class Sample:
         to a temporary file and renamed, so a crash during a save leaves any previous file
         intact and no second copy of the sample is made. `Sample.load` restores it and a
         compression continued from it is bit-identical to one never interrupted."""
-        with self._held():
-            _store.save(path, self._engine)
+        _store.save(path, self._engine)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Sample:
@@ -1283,19 +1215,18 @@ class Sample:
         return cls._wrap(_store.load(path))
 
     def __getstate__(self) -> dict:
-        """The whole state, taken while this thread holds the sample, so that it is one state
-        (`SampleBusyError` while another thread compresses, saves or pickles it)."""
-        with self._held():
-            return _store.state_of(self._engine)
+        """The whole state, taken in one call of the engine that nothing can change meanwhile,
+        so that it is one state (`SampleBusyError` while an increment of a compression
+        runs)."""
+        return _store.state_of(self._engine)
 
     def __setstate__(self, state: dict) -> None:
         engine = _store.engine_from(state)
         if getattr(self, "_engine", None) is None:  # (unpickling: a new object)
             self._attach(engine)
             return
-        self._refuse_in_callback("__setstate__()")
-        with self._held():  # (refused while another thread uses the sample)
-            self._attach(engine)
+        self._engine.assign(engine)  # (refused while any call uses the sample)
+        self._attach(self._engine)
 
     def __repr__(self) -> str:
         grid = "x".join(str(v) for v in self.grid)
@@ -1331,21 +1262,22 @@ def _progress_bar(show: bool, until_triangles: int | None, increments: int | Non
 
 
 @contextlib.contextmanager
-def _deferred_interrupt() -> Iterator:
-    """Hold SIGINT and SIGTERM while an increment and its record are applied, so that a Ctrl-C
-    or a polite kill never leaves the sample one increment ahead of its history; the caller
-    polls the flag between increments."""
+def _signals_held() -> Iterator[list]:
+    """In the main thread, SIGINT and SIGTERM only noted (in the list yielded) for the length
+    of the block, so that a Ctrl-C or a polite kill never cuts an increment or its callbacks
+    short: the compression stops after the increment in progress. Elsewhere signals are not
+    delivered, and the list stays empty."""
+    signalled: list = []
     if threading.current_thread() is not threading.main_thread():
-        yield lambda: False
+        yield signalled
         return
-    flag = {"hit": False}
 
     def handler(signum, frame):  # noqa: ARG001
-        flag["hit"] = True
+        signalled.append(signum)
 
     previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield lambda: flag["hit"]
+        yield signalled
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
