@@ -413,8 +413,10 @@ def test_the_callback_is_called_after_every_increment_the_last_included(rule):
 
 # -- the void ratio is intensive ---------------------------------------------------------------
 def _per_grid_area(h: History, k: float = 5e-4, e0: float = 0.7) -> np.ndarray:
-    """Eq. (10) as it was: new surface per unit area of the grid, whatever the grains in it."""
-    return e0 - np.cumsum(k * (h.splits @ (h.sizes / h.d0)) / h.stress)
+    """Eq. (10) as it was: new surface per unit area of the grid, whatever the grains in it
+    (summed over the size orders in order, as `History.void_ratio` sums it)."""
+    surface = sum(h.splits[:, r] * d for r, d in enumerate(h.sizes / h.d0))
+    return e0 - np.cumsum(k * surface / h.stress)
 
 
 def test_the_void_ratio_of_the_papers_scene_is_eq10_exactly():
@@ -481,3 +483,44 @@ def test_the_same_grains_give_the_same_void_ratio_in_any_box():
     # the tolerance tells the two counts apart by far
     for box in ((5, 5), (10, 10), (6, 10)):
         assert np.abs(old[box] - old[20, 20]).max() > 0.3, box
+
+
+# -- the void-ratio rule is the engine's, on History's curve -----------------------------------
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"seed": 5},
+        {"seed": 6, "grid": (6, 10), "voids": [3, 40], "sampler": "classes"},
+        {"seed": 7, "strength": "quenched"},
+        {"seed": 8, "grid": (2, 2, 2)},
+    ],
+)
+def test_until_void_ratio_stops_where_the_history_curve_crosses(params):
+    """The engine computes eq. (10) as `History.void_ratio` does, in the same order: a target
+    equal to a value of the curve (a tie, where one rounding apart would stop an increment
+    later) stops at exactly that increment, and one between two values after the second;
+    a run in pieces stops where one call does."""
+    k = 2e-3 if len(params.get("grid", ())) < 3 else 1e-4  # (e stays above 0)
+    h = Sample(**params).compress(increments=60)
+    e = h.void_ratio(k=k)
+    assert np.all(np.diff(e) <= 0) and e[-1] < e[0]  # (a curve that falls)
+    for j in (3, 17, 41):
+        for target in (e[j], np.nextafter(e[j], -1.0)):
+            first = int(np.argmax(e <= target))  # (the first increment at or below it)
+            assert first <= j if target == e[j] else first > j
+            got = Sample(**params).compress(until_void_ratio=target, k=k)
+            assert got.stopped_by == "until_void_ratio"
+            assert len(got) == first + 1, (j, target)
+            np.testing.assert_array_equal(got.void_ratio(k=k), e[: first + 1])
+    # in pieces: five increments, then the rule
+    s = Sample(**params)
+    s.compress(increments=5)
+    # (or at once, if the five reached it)
+    expected = max(5, int(np.argmax(e <= e[17])) + 1)
+    assert len(s.compress(until_void_ratio=e[17], k=k)) == expected
+
+
+def test_until_void_ratio_already_met_stops_before_any_increment():
+    s = Sample(seed=1)
+    h = s.compress(until_void_ratio=0.7, e0=0.7)
+    assert len(h) == 0 and h.stopped_by == "until_void_ratio"

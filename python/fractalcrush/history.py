@@ -497,7 +497,11 @@ class History:
             raise ValueError(f"k (K of eq. (10)) must be a finite number >= 0, got {k!r}")
         if not (math.isfinite(e0) and e0 >= 0):
             raise ValueError(f"e0 must be a finite number >= 0 (a void ratio), got {e0!r}")
-        surface = self.splits @ self.new_surface
+        # Σ_r B_r dS_r summed over r in order (a matrix product's order is the BLAS's), as the
+        # engine's until_void_ratio rule sums it: the rule stops where this curve crosses.
+        surface = np.zeros(len(self))
+        for r, ds in enumerate(self.new_surface):
+            surface += self.splits[:, r] * ds
         return self._void_start(e0) - np.cumsum(k * surface / self.stress) / self.solid_volume
 
     @property

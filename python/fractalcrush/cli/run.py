@@ -1,6 +1,6 @@
-"""``fractalcrush run``: the scene checked before anything is written, the compression
-driven increment by increment (checkpoints, progress, stopping rules), then the history,
-``run.json``, the summary and the figures."""
+"""``fractalcrush run``: the scene checked before anything is written, the compression (one
+`Sample.compress` to the run's stopping rules, with checkpoints and progress in its callback),
+then the history, ``run.json``, the summary and the figures."""
 
 from __future__ import annotations
 
@@ -142,7 +142,10 @@ def _drive(
     if preload is None and figures["names"]:
         preload = _preload_matplotlib()
     derived = run["derived"]
-    stopped_by = _reached(sample, stop, derived, extended)
+    # A run the memory cap stopped is not compressed again unless extended: the engine would
+    # try the refused pass again (drawing random numbers).
+    capped = sample.n_increments > 0 and sample.history.stopped_by == "max_triangles"
+    stopped_by = "max_triangles" if capped and not extended else None
     interrupted = False
     if stopped_by is None:
         start = time.perf_counter()
@@ -196,8 +199,11 @@ def _drive(
 
 
 def _compress(sample, stop: dict, derived: dict, out: Path, every: int, quiet: bool) -> str:
-    """Run `Sample.compress` to `stop`; returns what stopped it."""
-    remaining = None if stop["increments"] is None else stop["increments"] - sample.n_increments
+    """Run `Sample.compress` to the run's stopping rules (the engine's: a rule the run already
+    meets, say after an interrupt in its last increment, stops it before any increment),
+    checkpointing every `every` increments; returns what stopped it."""
+    done = sample.n_increments  # (the run's --increments counts from its start)
+    remaining = None if stop["increments"] is None else max(0, stop["increments"] - done)
     show = not quiet and sys.stderr.isatty()
     bar = _bar(show, sample, stop)
 
@@ -212,54 +218,20 @@ def _compress(sample, stop: dict, derived: dict, out: Path, every: int, quiet: b
                 bar.update(1)
             bar.set_postfix(stress=f"{s.stress:.4g}", triangles=s.n_in_sample)
 
-    callback = after_increment if (every or bar is not None) else None
-    rules = {
-        "until_triangles": stop["until_triangles"],
-        "until_stress": stop["until_stress"],
-        "max_triangles": stop["max_triangles"],
-        "callback": callback,
-    }
+    target = stop.get("until_void_ratio")
     try:
-        target = stop.get("until_void_ratio")
-        if target is None:
-            return sample.compress(increments=remaining, **rules).stopped_by
-        # Sample.compress has no rule on the void ratio, so the run goes one increment per
-        # call and looks at eq. (10) after each. A compression in pieces is bit-identical to
-        # one in a single call (the random stream and the stress grid carry over).
-        while True:
-            if remaining is not None and remaining <= 0:
-                return "increments"
-            h = sample.compress(increments=1, **rules)
-            if h.stopped_by != "increments":
-                return h.stopped_by
-            if remaining is not None:
-                remaining -= 1
-            if h._void_ratio(derived["k"], derived["e0"])[-1] <= target:
-                return "until_void_ratio"
+        return sample.compress(
+            until_triangles=stop["until_triangles"],
+            until_stress=stop["until_stress"],
+            increments=remaining,
+            max_triangles=stop["max_triangles"],
+            callback=after_increment if (every or bar is not None) else None,
+            # (eq. (10)'s K and e0 only for its rule: --k 0 is a run's choice otherwise)
+            **({} if target is None else {"until_void_ratio": target, **derived}),
+        ).stopped_by
     finally:
         if bar is not None:
             bar.close()
-
-
-def _reached(sample, stop: dict, derived: dict, extended: bool) -> str | None:
-    """The rule `sample` already meets (a run interrupted after its last increment, say while
-    its figures were drawn), or None. Such a run is not compressed again: even a call that
-    makes no increment could, at a memory cap, draw random numbers."""
-    if sample.n_increments == 0:
-        return None
-    h = sample.history
-    if stop["until_triangles"] is not None and sample.n_in_sample >= stop["until_triangles"]:
-        return "until_triangles"
-    if stop["until_stress"] is not None and sample.next_stress > stop["until_stress"]:
-        return "until_stress"
-    if stop["increments"] is not None and sample.n_increments >= stop["increments"]:
-        return "increments"
-    target = stop.get("until_void_ratio")
-    if target is not None and h._void_ratio(derived["k"], derived["e0"])[-1] <= target:
-        return "until_void_ratio"
-    if h.stopped_by == "max_triangles" and not extended:
-        return "max_triangles"
-    return None
 
 
 def _bar(show: bool, sample, stop: dict):
@@ -400,7 +372,7 @@ def _print_summary(described: str, run: dict, out: Path) -> None:
     print(
         f"{described}\nstopped by {f['stopped_by']} at stress {stress}: "
         f"{f['n_triangles']:,} {grains} after {f['increments']:,} increments "
-        f"({f['passes']:,} passes) in {run['wall_time_s']:.2f} s of compression\n"
+        f"({f['passes']:,} passes) in {t.get('compression_s', 0.0):.2f} s of compression\n"
         f"outputs written in {rest:.2f} s ({stages})\n"
         f"fractal dimension: {f['fractal_dimension']['text']}\n"
         f"U_c = {f['uniformity_coefficient']:.3g}, void ratio e = {f['void_ratio']:.4g}{past}\n"
