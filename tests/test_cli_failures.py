@@ -318,6 +318,25 @@ def test_resume_extends_a_run_bit_identically(tmp_path, first, then):
         assert ma[key] == mb[key], key
 
 
+def test_the_summary_after_resume_gives_this_calls_compression_time(tmp_path, capsys):
+    """The issue: after `resume`, "in 8.08 s of compression" was the whole run's. Now the
+    summary gives this call's time, and run.json's wall_time_s keeps the whole run's."""
+    out = tmp_path / "out"
+    common = ["--seed", "4", "--no-figures"]
+    assert cli.main(["run", "--out", str(out), "--increments", "20", *common, "--quiet"]) == 0
+    meta = json.loads((out / "run.json").read_text())
+    meta["wall_time_s"] = 5000.0  # (as if the calls before took that long)
+    (out / "run.json").write_text(json.dumps(meta))
+    capsys.readouterr()
+    assert cli.main(["resume", str(out), "--increments", "30", "--no-figures"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    (line,) = [x for x in printed if x.startswith("stopped by increments")]
+    seconds = float(line.split(" in ")[-1].removesuffix(" s of compression"))
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["timings"]["compression_s"] == pytest.approx(seconds, abs=0.01)
+    assert 0 <= seconds < 5000 and meta["wall_time_s"] == pytest.approx(5000 + seconds, abs=0.01)
+
+
 def test_resuming_a_finished_run_changes_nothing(tmp_path, finished):
     out = copy_run(finished, tmp_path / "out")
     before = snapshot(out)

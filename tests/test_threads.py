@@ -1,7 +1,9 @@
-"""A sample shared between threads: the thread that compresses (or saves, or pickles) holds
-the sample for its whole call, so another thread's reader gets `SampleBusyError` (or, for
-`history`, the last record built), never the compressing thread; a pickle or a copy taken
-meanwhile is one consistent state or a `SampleBusyError`."""
+"""A sample shared between threads, through pyo3's borrow checking: while an increment of a
+compression runs (without the GIL) every other call is refused with `SampleBusyError` (for
+`history`, the last record built is returned); between two increments, while the callbacks
+run, the sample is shared: any thread may read, save or pickle it, none may change it; a save
+or a pickle is one call of the engine, so it is one consistent state or a
+`SampleBusyError`."""
 
 import copy
 import pickle
@@ -38,8 +40,8 @@ def _reader(s: Sample, stop: threading.Event, seen: dict) -> None:
 def test_readers_started_by_the_callback_never_fail_the_compression():
     """The issue's case: a callback that starts 4 reader threads calling raster() and
     vertices() made compress itself fail 5 of 5 times, and 21 of 103 at the very end, losing
-    the History. Now the readers are refused while it runs, and the compression finishes
-    every time with its whole record."""
+    the History. Now the readers are refused while an increment runs (and answered between
+    two), and the compression finishes every time with its whole record."""
     for trial in range(5):
         s = Sample(sampler="classes", seed=trial)
         stop = threading.Event()
@@ -131,8 +133,9 @@ def test_a_pickle_taken_during_a_compression_is_one_real_state():
     worker.start()
     try:
         for _ in range(60):
-            # A pickle in progress in the worker holds the sample, and a held sample refuses
-            # every other thread's call, this one's compress and pickles too: then try again.
+            # A pickle in progress in the worker shares the sample (it writes Python objects,
+            # so the GIL goes back and forth): this thread's compress is refused meanwhile,
+            # then tried again.
             _until_free(lambda: s.compress(increments=1))
             taken.append(_until_free(lambda: pickle.dumps(s)))  # between increments
     finally:
@@ -161,7 +164,7 @@ def test_pickling_in_another_thread_during_a_compression_is_refused_not_torn(com
             refused += 1
     worker.join()
     assert refused > 0
-    for p in got:  # taken before the compression held the sample, or after
+    for p in got:  # taken before the compression started, or after (no callback: no pause)
         t = pickle.loads(p)
         assert t.n_increments in (0, s.n_increments)
 
@@ -180,7 +183,8 @@ def test_the_thread_that_compresses_reads_its_own_sample_in_its_callback():
 
 
 def test_two_readers_in_two_threads_wait_for_each_other_rather_than_fail():
-    """Outside a compression, two single calls from two threads take turns."""
+    """Outside a compression, two single calls from two threads take turns (each holds the
+    GIL from start to end)."""
     s = Sample(grid=(40, 40), seed=0)
     s.compress(until_triangles=100_000)
     errors = []
@@ -222,3 +226,57 @@ def test_a_callback_cannot_reenter_compress_or_change_the_sample(verb):
     assert len(refused) == 3
     assert all("from its own callback" in e for e in refused), refused[0]
     assert len(h) == 3 and s.n_increments == 3 and s.seed == 6
+
+
+def test_between_increments_other_threads_read_and_pickle_but_cannot_change_the_sample():
+    """While the callback runs (between two increments) the sample is shared: another
+    thread's reads and pickles answer, with the state after the increment just made, and
+    its changes (split, compress, reserve) are refused; the compression goes on unharmed."""
+    s = Sample(seed=9)
+    seen: dict = {}
+
+    def other_thread(sample) -> None:
+        seen["n"] = sample.n_increments
+        seen["pickled"] = pickle.loads(pickle.dumps(sample)).n_increments
+        for verb, change in (
+            ("split", lambda: sample.split(int(sample.leaves()[0]))),
+            ("compress", lambda: sample.compress(increments=1)),
+            ("reserve", lambda: sample.reserve(10**5)),
+        ):
+            try:
+                change()
+                seen[verb] = "done"
+            except fc.SampleBusyError as e:
+                seen[verb] = str(e)
+
+    def callback(sample) -> None:
+        if sample.n_increments == 2:
+            t = threading.Thread(target=other_thread, args=(sample,))
+            t.start()
+            t.join()
+
+    h = s.compress(increments=4, callback=callback)
+    assert seen["n"] == seen["pickled"] == 2
+    for verb in ("split", "compress", "reserve"):
+        assert seen[verb].startswith("sample is busy"), (verb, seen[verb])
+    assert len(h) == 4 and h.stopped_by == "increments"
+    reference = Sample(seed=9)
+    reference.compress(increments=4)
+    assert _state(s) == _state(reference)
+
+
+def test_a_save_from_the_callback_is_the_state_after_that_increment(tmp_path):
+    """The callback's checkpoint (a save in one call of the engine) loads as the sample
+    after that increment, and continues to the same result."""
+    s = Sample(seed=10, sampler="classes")
+    path = tmp_path / "c.fcs"
+
+    def callback(sample) -> None:
+        if sample.n_increments == 6:
+            sample.save(path)
+
+    s.compress(increments=9, callback=callback)
+    saved = Sample.load(path)
+    assert saved.n_increments == 6
+    saved.compress(increments=3)
+    assert _state(saved) == _state(s)
