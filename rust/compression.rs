@@ -470,3 +470,87 @@ impl Engine {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::Config;
+
+    fn engine(seed: i128) -> Engine {
+        Engine::new(&Config {
+            seed,
+            ..Config::default()
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_compression_advanced_step_by_step_is_the_one_in_one_call() {
+        let stop = Stop::new(Some(6000), None, None, None).unwrap();
+        let mut whole = engine(3);
+        let out = whole.compress_until(&stop, u64::MAX).unwrap();
+        let mut steps = engine(3);
+        let mut run = steps.start_compression(stop).unwrap();
+        let mut calls = 0;
+        let reason = loop {
+            calls += 1;
+            let step = steps.advance(&mut run).unwrap();
+            if let Some(r) = step.stopped_by {
+                break r;
+            }
+        };
+        assert_eq!(reason, StopReason::UntilTriangles);
+        assert_eq!(Some(reason), out.stopped_by);
+        assert_eq!(run.done, out.increments);
+        assert_eq!(calls, out.increments + 1); // (the last call only finds the rule met)
+        assert_eq!(steps.record(), whole.record());
+        assert_eq!(steps.rng(), whole.rng());
+    }
+
+    #[test]
+    fn the_void_ratio_rule_stops_at_the_first_row_at_or_below_its_target() {
+        let rule = |target| Some((target, 2e-3, 0.7));
+        let mut reference = engine(5);
+        let stop = Stop::new(None, None, Some(40), None).unwrap();
+        reference.compress_until(&stop, u64::MAX).unwrap();
+        let record = reference.record().unwrap();
+        let mut curve = VoidRatio::of(
+            &engine(5),
+            VoidRatioRule {
+                target: 0.0,
+                k: 2e-3,
+                e0: 0.7,
+            },
+        );
+        let mut values = Vec::new();
+        for k in 0..record.len() {
+            curve.add(record.row(k), record.stress[k]);
+            values.push(curve.value());
+        }
+        assert!(values[39] < values[0] && values[0] < 0.7);
+        for j in [2, 20, 35] {
+            let first = values.iter().position(|&e| e <= values[j]).unwrap();
+            let mut e = engine(5);
+            let stop = Stop::with_void_ratio(None, None, None, rule(values[j]), None).unwrap();
+            let out = e.compress_until(&stop, u64::MAX).unwrap();
+            assert_eq!(out.stopped_by, Some(StopReason::UntilVoidRatio));
+            assert_eq!(out.increments as usize, first + 1);
+        }
+    }
+
+    #[test]
+    fn no_rule_names_every_rule_and_a_bad_k_is_refused() {
+        let e = Stop::new(None, None, None, None).unwrap_err().to_string();
+        assert!(e.contains("until_triangles, until_stress, increments or until_void_ratio"));
+        let bad = Stop::with_void_ratio(None, None, None, Some((0.5, 0.0, 0.7)), None);
+        assert!(bad
+            .unwrap_err()
+            .to_string()
+            .starts_with("k (K of eq. (10)) must be"));
+        let nan = Stop::with_void_ratio(None, None, None, Some((f64::NAN, 1e-3, 0.7)), None);
+        assert!(nan
+            .unwrap_err()
+            .to_string()
+            .starts_with("until_void_ratio must be"));
+    }
+}

@@ -15,7 +15,7 @@ pub enum StopReason {
     MaxTriangles,
     /// Set by the caller (a Ctrl-C between increments).
     Interrupted,
-    /// Set by the caller (its void-ratio rule, which needs eq. (10)'s K and e0).
+    /// Eq. (10)'s void ratio reached its target ([`crate::compression::VoidRatio`]).
     UntilVoidRatio,
 }
 

@@ -7,13 +7,14 @@ arrays is the engine's (``_core.STATE_ARRAYS``), written once in Rust.
 
 Saving streams: each array is asked of the engine in chunks and written as it comes, so a save
 holds no second copy of the sample; the whole save (and a pickle's state) is one call of the
-engine (`Engine.reading`), which no call can change meanwhile, so it is one state. Loading maps the file: the checksum is computed over the
-mapping (for a large file on a second thread while the engine rebuilds, joined before the load
-returns), every array's place and length is checked against the file's size, and the engine
-reads the arrays in place, rebuilding and checking everything derived from them (see the Rust
-module ``state``). A file that fails any check raises `SampleFileError` naming what is wrong
-(a file that fails its checksum is refused as corrupted, whatever else is wrong with it), and
-nothing is built.
+engine (`Engine.reading`), which no call can change meanwhile, so it is one state.
+
+Loading maps the file: the checksum is computed over the mapping (for a large file on a second
+thread while the engine rebuilds, joined before the load returns), every array's place and
+length is checked against the file's size, and the engine reads the arrays in place, rebuilding
+and checking everything derived from them (see the Rust module ``state``). A file that fails
+any check raises `SampleFileError` naming what is wrong (a file that fails its checksum is
+refused as corrupted, whatever else is wrong with it), and nothing is built.
 """
 
 from __future__ import annotations

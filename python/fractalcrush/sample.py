@@ -1032,9 +1032,10 @@ class Sample:
             them from the sample's first; ``fractalcrush run --increments`` counts from the
             run's start, so that a resume goes on to the same total).
         until_void_ratio : float, optional
-            Stop after the increment at which the void ratio of eq. (10) as
-            `History.void_ratio` computes it, ``e = e0 − Σ (K / σ) Σ_r B_r (d_r / d0) / V_s``,
-            falls to this value or below (with `k` and `e0`; e.g. 0 to stop where the work
+            Stop after the increment at which the void ratio of eq. (10), ``e = e0 − Σ (K /
+            σ) Σ_r B_r (d_r / d0) / V_s`` (computed by the engine with the float operations of
+            `History.void_ratio`, so it stops where that curve crosses), falls to this value
+            or below (with `k` and `e0`; e.g. 0 to stop where the work
             equation leaves its range). A finite number.
         k, e0 : float
             ``K`` (stress unit, finite and > 0; None: the dimension's default, `default_k`)
