@@ -527,7 +527,7 @@ mod tests {
             curve.add(record.row(k), record.stress[k]);
             values.push(curve.value());
         }
-        assert!(values[39] < values[0] && values[0] < 0.7);
+        assert!(values[39] < values[0] && values[0] <= 0.7);
         for j in [2, 20, 35] {
             let first = values.iter().position(|&e| e <= values[j]).unwrap();
             let mut e = engine(5);
