@@ -6,9 +6,10 @@
 //! call that changes it borrows it mutably, one that reads it shares it, and a call that
 //! finds it borrowed otherwise is refused with `SampleBusyError` (mapped in [`busy`]). Every
 //! call holds the GIL from start to end, so that two threads' calls take turns and never meet
-//! one another, except the increments of a compression: they run without the GIL while the
+//! one another, but two: the increments of a compression run without the GIL while the
 //! sample is borrowed mutably, and between two of them, while the callbacks run, it is
-//! shared (read and saved by anyone, changed by no one).
+//! shared (read and saved by anyone, changed by no one); a save or a pickle (`reading`)
+//! shares it while Python writes it out.
 
 use std::collections::BTreeMap;
 
