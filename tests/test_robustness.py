@@ -229,3 +229,144 @@ def test_a_signal_in_the_last_increment_of_a_cli_run_saves_and_exits_130(tmp_pat
     assert cli.main(["resume", str(out), "--quiet", "--no-figures"]) == 0
     meta = json.loads((out / "run.json").read_text())
     assert meta["complete"] is True and meta["final"]["increments"] == 3
+
+
+# -- History.load: every field checked, as Sample.load checks its record (issue 28) ------------
+@pytest.fixture(scope="module")
+def saved_history(tmp_path_factory):
+    """The arrays of a saved history (a 4 × 4 sample to 1,500 triangles), to edit one by one."""
+    s = Sample(grid=(4, 4), seed=3)
+    s.compress(until_triangles=1500)
+    path = tmp_path_factory.mktemp("history") / "history.npz"
+    s.history.save(path)
+    with np.load(path) as npz:
+        return {k: npz[k] for k in npz.files}
+
+
+def write_npz(path, arrays: dict) -> None:
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def nan_at(a, i):
+    a = a.copy()
+    a[i] = np.nan
+    return a
+
+
+@pytest.mark.parametrize(
+    "field,value,said",
+    [
+        ("stress", lambda a: nan_at(a["stress"], 3), "stress must be finite, > 0 and non-decr"),
+        ("stress", lambda a: a["stress"][::-1].copy(), "stress must be finite, > 0 and non-decr"),
+        ("stress", lambda a: a["stress"].astype(np.int64), "stress must be floating point"),
+        ("n_triangles", lambda a: -a["n_triangles"], "n_triangles must be >= 0"),
+        ("passes", lambda a: a["passes"] - 10, "passes must be >= 0"),
+        ("splits", lambda a: -a["splits"], "splits must be >= 0"),
+        (
+            "hit_max_passes",
+            lambda a: np.full(len(a["stress"]), 7),
+            "hit_max_passes must be booleans",
+        ),
+        ("snapshot_every", lambda a: np.array(0), "snapshot_every must be an integer >= 1, got 0"),
+        ("snapshot_every", lambda a: np.array(-3), "snapshot_every must be an integer >= 1"),
+        ("snapshot_every", lambda a: np.array(3.5), "snapshot_every must be an integer, got dtype"),
+        ("parameters", lambda a: np.array("[1]"), "parameters must be a mapping"),
+        ("parameters", lambda a: np.array("{"), "parameters is not JSON text"),
+        ("stopped_by", lambda a: np.array("bogus"), "stopped_by is 'bogus', not one of"),
+        ("stopped_by", lambda a: np.array(3), "stopped_by must be text"),
+        ("d0", lambda a: np.array([0.2, 0.2]), "d0 must be a single value, got shape (2,)"),
+        ("d0", lambda a: np.array(np.inf), "d0 must be a finite size > 0"),
+        ("void_area", lambda a: np.array(1.5), "void_area must be a fraction in [0, 1)"),
+        ("passes", lambda a: a["passes"][:-1], "passes has shape"),
+    ],
+)
+def test_a_history_with_a_field_out_of_range_is_a_value_error_naming_it(
+    tmp_path, saved_history, field, value, said
+):
+    """The issue's NaN or decreasing stress, negative counts, ``hit_max_passes = 7``,
+    ``snapshot_every`` 0 or −3, ``parameters = "[1]"`` (then ``'list' object has no attribute
+    'get'``), ``stopped_by = "bogus"``, a ``d0`` of two values ("only 0-dimensional arrays can
+    be converted to Python scalars"): each a ValueError naming the file and the field."""
+    arrays = dict(saved_history)
+    arrays[field] = value(saved_history)
+    path = tmp_path / "history.npz"
+    write_npz(path, arrays)
+    with pytest.raises(ValueError) as e:
+        fc.History.load(path)
+    assert str(path) in str(e.value) and said in str(e.value), str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_the_saved_history_loads_as_it_was(tmp_path, saved_history):
+    """(The edits above are refused for what they change, not for the rewriting.)"""
+    path = tmp_path / "history.npz"
+    write_npz(path, saved_history)
+    h = fc.History.load(path)
+    np.testing.assert_array_equal(h.stress, saved_history["stress"])
+    assert h.stopped_by == "until_triangles" and h.parameters["grid"] == [4, 4]
+
+
+@pytest.mark.parametrize("keep", [0.1, 0.5, 0.9, 0.999])
+def test_a_truncated_history_is_a_value_error(tmp_path, saved_history, keep):
+    """The issue's ``EOFError`` / ``zipfile.BadZipFile`` where the docs promise ValueError."""
+    path = tmp_path / "history.npz"
+    write_npz(path, saved_history)
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])
+    with pytest.raises(ValueError, match=str(path)):
+        fc.History.load(path)
+
+
+def test_a_sample_file_given_as_a_history_is_refused_in_one_line(tmp_path):
+    s = Sample(grid=(2, 2), seed=1)
+    s.compress(increments=2)
+    s.save(tmp_path / "checkpoint.fcs")
+    with pytest.raises(ValueError) as e:
+        fc.History.load(tmp_path / "checkpoint.fcs")
+    said = str(e.value)
+    assert "is a sample file (.fcs)" in said and "Sample.load" in said
+    assert "allow_pickle" not in said and "\n" not in said
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs on this platform")
+def test_a_fifo_or_a_device_as_a_history_is_refused_without_blocking(tmp_path):
+    fifo = tmp_path / "history.npz"
+    os.mkfifo(fifo)
+    for path in (fifo, "/dev/zero"):
+        with pytest.raises(ValueError, match="not a regular file"):
+            fc.History.load(path)
+
+
+def test_a_history_archive_bomb_is_refused_before_it_unpacks(tmp_path):
+    """The issue's 201 KB archive that grew the process by 191 MB before a shape was
+    checked: here 25 million rows of zeros (200 MB a column) packed into a few hundred KB.
+    Refused from the members' headers, under an address-space cap of 100 MB."""
+    path = tmp_path / "bomb.npz"
+    n = 25_000_000
+    zeros = np.zeros(n)
+    write_npz(
+        path,
+        {
+            "stress": zeros,
+            "n_triangles": zeros.astype(np.int64),
+            "passes": zeros.astype(np.int64),
+            "splits": np.zeros((n, 1), dtype=np.int64),
+            "hit_max_passes": np.zeros(n, dtype=bool),
+            "initial_counts": np.zeros(1, dtype=np.int64),
+            "d0": np.array(0.2),
+        },
+    )
+    del zeros
+    assert path.stat().st_size < 2_000_000
+    out = run_capped(
+        f"""
+        try:
+            fc.History.load({str(path)!r})
+        except ValueError as e:
+            print("refused:", e)
+        """,
+        limit_mb=100,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "refused:" in out.stdout and "unpacks to 200,000,128 bytes" in out.stdout, out.stdout

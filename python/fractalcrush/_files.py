@@ -1,6 +1,8 @@
 """Files the package reads from users and folders it writes into, shared by the run folder (the
-command line) and the sweep store: the folder lock, temporary names, and reading a small text
-file (a scene, a study) that refuses what is not one.
+command line), the history archive and the sweep store: the folder lock, temporary names, and
+the one guarded reader every file the package reads goes through (`read_bytes`, `read_text`):
+regular files only, opened non-blocking, and size-limited, so that a FIFO, a device or a link to
+``/dev/zero`` is refused at once instead of blocking or filling memory.
 
 Everything here raises `FileInputError` (a `ValueError`) or `FolderBusyError` (a
 `RuntimeError`) with one line naming the path, so that callers report it as it is.
@@ -20,6 +22,8 @@ __all__ = [
     "FileInputError",
     "FolderBusyError",
     "FolderLock",
+    "read_bytes",
+    "read_json",
     "read_text",
     "tmp_name",
 ]
@@ -45,40 +49,75 @@ def tmp_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(6)}.tmp")
 
 
-def read_text(path: Path, what: str) -> str:
-    """The text of `path`, a regular file of at most `MAX_TEXT_BYTES` in UTF-8 (a byte-order
-    mark is skipped, as Windows editors write one). `what` names the file in errors ("the
-    scene", "the study"). A FIFO or a device is refused without blocking: the file is opened
-    non-blocking and checked on its descriptor, so it cannot be swapped in between."""
+def read_bytes(path: Path, what: str, *, limit: int, expect: str) -> bytes:
+    """The bytes of `path`, a regular file of at most `limit` bytes. `what` names the file in
+    errors ("the scene", "the run's record"), and `expect` says what was expected there ("a
+    TOML file"). A FIFO or a device is refused without blocking: the file is opened non-blocking
+    and checked on its descriptor (so it cannot be swapped in between), and at most `limit` + 1
+    bytes are ever read, so a file that grows while read is refused too. A missing file is a
+    `FileNotFoundError` (callers say what its absence means); every other failure is a
+    `FileInputError` naming the path."""
     where = f"{what} {path}"
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise
     except OSError as e:
         raise FileInputError(f"cannot read {where}: {e.strerror or e}") from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-            raise FileInputError(f"{where} is {kind}: give a TOML file")
-        if st.st_size > MAX_TEXT_BYTES:
+            raise FileInputError(f"{where} is {kind}: give {expect}")
+        if st.st_size > limit:
             raise FileInputError(
-                f"{where} is {st.st_size:,} bytes: a TOML file of at most {MAX_TEXT_BYTES:,} "
-                "bytes is expected"
+                f"{where} is {st.st_size:,} bytes: {expect} of at most {limit:,} bytes is expected"
             )
         with os.fdopen(fd, "rb", closefd=False) as fh:
-            data = fh.read(MAX_TEXT_BYTES + 1)
+            data = fh.read(min(st.st_size, limit) + 1)  # (+1: one that grew)
     except OSError as e:
         raise FileInputError(f"cannot read {where}: {e.strerror or e}") from None
     finally:
         os.close(fd)
-    if len(data) > MAX_TEXT_BYTES:  # grew while read
-        raise FileInputError(f"{where} is over {MAX_TEXT_BYTES:,} bytes: not a TOML file")
+    if len(data) > limit:  # grew while read
+        raise FileInputError(f"{where} is over {limit:,} bytes: not {expect}")
+    return data
+
+
+def read_text(path: Path, what: str, *, expect: str = "a TOML file") -> str:
+    """The text of `path`, a regular file of at most `MAX_TEXT_BYTES` in UTF-8 (a byte-order
+    mark is skipped, as Windows editors write one), read by `read_bytes`. `what` names the file
+    in errors ("the scene", "the study"), `expect` what it should be ("a TOML file")."""
+    try:
+        data = read_bytes(path, what, limit=MAX_TEXT_BYTES, expect=expect)
+    except FileNotFoundError as e:
+        raise FileInputError(f"cannot read {what} {path}: {e.strerror or e}") from None
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise FileInputError(
-            f"{where} is not UTF-8 text (byte {e.start}: {data[e.start : e.start + 1]!r})"
+            f"{what} {path} is not UTF-8 text (byte {e.start}: {data[e.start : e.start + 1]!r})"
         ) from None
+
+
+#: A run's record (run.json) is a few kilobytes, its scene's material maps included.
+MAX_JSON_BYTES = 1 << 24
+
+
+def read_json(path: Path, what: str) -> dict:
+    """The JSON object in `path` (a run's ``run.json``), read by `read_bytes` (at most
+    `MAX_JSON_BYTES`); anything else there (not JSON, not an object) is a `FileInputError`
+    naming the file. A missing file is a `FileNotFoundError`."""
+    import json
+
+    data = read_bytes(path, what, limit=MAX_JSON_BYTES, expect="a JSON file")
+    try:
+        value = json.loads(data)
+    except (ValueError, RecursionError) as e:  # (JSONDecodeError, UnicodeDecodeError)
+        raise FileInputError(f"{what} {path} is not valid JSON: {e}") from None
+    if not isinstance(value, dict):
+        raise FileInputError(f"{what} {path} holds {type(value).__name__}, not a JSON object")
+    return value
 
 
 def _owner(path: Path) -> str:

@@ -8,14 +8,18 @@ it can be recomputed for other parameters (say another ``K``) without re-running
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
 import warnings
+import zipfile
 from dataclasses import dataclass, field
 from typing import IO
 
 import numpy as np
+
+from ._files import FileInputError, read_bytes
 
 __all__ = [
     "DEFAULT_K",
@@ -215,7 +219,8 @@ class History:
             return "<fractalcrush.History: no increments>"
         return (
             f"<fractalcrush.History: {len(self)} increments, stress {self.stress[0]:.4g} to "
-            f"{self.stress[-1]:.4g}, {self.n_triangles[-1]} triangles, {self.passes.sum()} "
+            f"{self.stress[-1]:.4g}, {self.n_triangles[-1]} "
+            f"{'tetrahedra' if self.dimension == 3 else 'triangles'}, {self.passes.sum()} "
             f"passes, stopped by {self.stopped_by or '-'}>"
         )
 
@@ -262,57 +267,97 @@ class History:
         """Read a history written by `save` (or by ``fractalcrush run``: ``DIR/history.npz``).
         Every field comes back equal to the saved one, arrays with their dtype; a file of an
         older version (without `parameters`, `stopped_by`, `snapshot_every` or `void_area`)
-        gets their defaults. A file that is not such an archive is a ValueError naming what
-        is missing."""
-        name = getattr(path, "name", path)
-        try:
-            npz = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as e:
-            if isinstance(e, FileNotFoundError):
-                raise
-            raise ValueError(f"{name} is not a NumPy archive (.npz) of a history: {e}") from None
-        with npz:
-            if not hasattr(npz, "files"):
-                raise ValueError(f"{name} is a single NumPy array, not the archive of a history")
-            missing = [key for key in _NPZ_REQUIRED if key not in npz.files]
-            if missing:
-                raise ValueError(
-                    f"{name} lacks {', '.join(missing)}: not a history written by History.save"
-                )
-            kind = str(npz["format"]) if "format" in npz.files else _NPZ_FORMAT
-            if kind != _NPZ_FORMAT:
-                raise ValueError(f"{name} is a {kind!r} archive, not a history")
-            version = int(npz["version"]) if "version" in npz.files else 0
-            if version > _NPZ_VERSION:
-                raise ValueError(
-                    f"{name} is a history of format version {version}; this fractalcrush "
-                    f"reads up to {_NPZ_VERSION} (upgrade it)"
-                )
-            a = {key: npz[key] for key in npz.files}
-        splits, initial = a["splits"], a["initial_counts"]
-        n = len(a["stress"])
-        for key in ("n_triangles", "passes", "hit_max_passes"):
-            if a[key].shape != (n,):
-                raise ValueError(f"{name}: {key} has shape {a[key].shape}, stress has {n} rows")
-        if splits.ndim != 2 or splits.shape[0] != n or initial.shape != (splits.shape[1],):
+        gets their defaults.
+
+        Loading is validation, as `Sample.load` checks its record: the file is read by the
+        package's guarded reader (a regular file of at most `MAX_ARCHIVE_BYTES`), each
+        member's shape and size are checked from its header before it is decompressed (no
+        member larger than its shape, none larger than `MAX_ARCHIVE_RATIO` times the
+        archive), and the record must be one a compression writes: stress finite, positive
+        and non-decreasing, counts >= 0, `hit_max_passes` booleans, a known `stopped_by`,
+        `snapshot_every` >= 1, `parameters` a mapping. Anything else (a truncated archive, a
+        sample file, a single array) is a ValueError naming the file and the field."""
+        # (a path is named whole; a file object by its name, if it has one)
+        named = isinstance(path, (str, os.PathLike))
+        name = os.fspath(path) if named else getattr(path, "name", "the history file")
+        arrays = _read_archive(path, name)
+        return cls._checked(arrays, name)
+
+    @classmethod
+    def _checked(cls, a: dict, name) -> History:
+        """The history of the archive's arrays `a`, every field checked (see `load`)."""
+        version = _scalar(a, "version", name, int, 0)
+        kind = _scalar(a, "format", name, str, _NPZ_FORMAT)
+        if kind != _NPZ_FORMAT:
+            raise ValueError(f"{name} is a {kind!r} archive, not a history")
+        if version > _NPZ_VERSION:
             raise ValueError(
-                f"{name}: splits of shape {splits.shape} and initial_counts of shape "
-                f"{initial.shape} do not make a record of {n} increments"
+                f"{name} is a history of format version {version}; this fractalcrush "
+                f"reads up to {_NPZ_VERSION} (upgrade it)"
             )
+        stress, splits = a["stress"], a["splits"]
+        if stress.dtype.kind != "f":
+            raise ValueError(f"{name}: stress must be floating point, got dtype {stress.dtype}")
+        stress = stress.astype(np.float64, copy=False)
+        if stress.size and not (
+            np.all(np.isfinite(stress)) and stress[0] > 0 and np.all(np.diff(stress) >= 0)
+        ):
+            raise ValueError(
+                f"{name}: stress must be finite, > 0 and non-decreasing from one increment to "
+                "the next (a compression never unloads)"
+            )
+        counts = {}
+        for key in ("n_triangles", "passes", "splits", "initial_counts"):
+            v = a[key]
+            if v.dtype.kind not in "iu":
+                raise ValueError(f"{name}: {key} must be integers, got dtype {v.dtype}")
+            if v.size and v.min() < 0:
+                raise ValueError(f"{name}: {key} must be >= 0 (counts), got {v.min()}")
+            counts[key] = v.astype(np.int64)
+        hit = a["hit_max_passes"]
+        if hit.dtype != np.bool_:
+            raise ValueError(f"{name}: hit_max_passes must be booleans, got dtype {hit.dtype}")
+        d0 = _scalar(a, "d0", name, float)
+        if not (math.isfinite(d0) and d0 > 0):
+            raise ValueError(f"{name}: d0 must be a finite size > 0, got {d0!r}")
+        every = _scalar(a, "snapshot_every", name, int, 35)
+        if every < 1:
+            raise ValueError(f"{name}: snapshot_every must be an integer >= 1, got {every}")
+        stopped_by = _scalar(a, "stopped_by", name, str, "")
+        if stopped_by not in STOPPED_BY:
+            raise ValueError(
+                f"{name}: stopped_by is {stopped_by!r}, not one of "
+                f"{', '.join(repr(w) for w in STOPPED_BY)}"
+            )
+        text = _scalar(a, "parameters", name, str, "{}")
+        try:
+            parameters = json.loads(text)
+        except (ValueError, RecursionError):
+            raise ValueError(f"{name}: parameters is not JSON text") from None
+        if not isinstance(parameters, dict):
+            raise ValueError(
+                f"{name}: parameters must be a mapping (JSON object), "
+                f"got {type(parameters).__name__}"
+            )
+        void_area = _scalar(a, "void_area", name, float, 0.0)
+        if not (math.isfinite(void_area) and 0 <= void_area < 1):
+            raise ValueError(f"{name}: void_area must be a fraction in [0, 1), got {void_area!r}")
+        if splits.shape[1] < 1:
+            raise ValueError(f"{name}: splits has no size order (shape {splits.shape})")
         # `__post_init__` pads one order beyond the finest split; the saved arrays have it,
         # so it is taken off here to be put back (the same width, not one more per round).
         return cls(
-            stress=a["stress"],
-            n_triangles=a["n_triangles"],
-            passes=a["passes"],
-            splits=splits[:, :-1],
-            hit_max_passes=a["hit_max_passes"],
-            initial_counts=initial[:-1],
-            d0=float(a["d0"]),
-            snapshot_every=int(a["snapshot_every"]) if "snapshot_every" in a else 35,
-            stopped_by=str(a["stopped_by"]) if "stopped_by" in a else "",
-            parameters=json.loads(str(a["parameters"])) if "parameters" in a else {},
-            void_area=float(a["void_area"]) if "void_area" in a else 0.0,
+            stress=stress,
+            n_triangles=counts["n_triangles"],
+            passes=counts["passes"],
+            splits=counts["splits"][:, :-1],
+            hit_max_passes=hit,
+            initial_counts=counts["initial_counts"][:-1],
+            d0=d0,
+            snapshot_every=every,
+            stopped_by=stopped_by,
+            parameters=parameters,
+            void_area=void_area,
         )
 
     # -- sizes and counts -------------------------------------------------------------------
@@ -614,6 +659,179 @@ _NPZ_REQUIRED = (
     "initial_counts",
     "d0",
 )
+
+
+#: What ``stopped_by`` may say: what ended the last `Sample.compress` call (the strings of
+#: `fractalcrush.StopReason`), or nothing before any.
+STOPPED_BY = (
+    "",
+    "until_triangles",
+    "until_stress",
+    "increments",
+    "max_triangles",
+    "interrupted",
+    "until_void_ratio",
+)
+#: The largest ``history.npz`` read: a record of a million increments over 64 size orders is
+#: about 0.5 GB unpacked, and a fraction of that packed.
+MAX_ARCHIVE_BYTES = 1 << 30
+#: No member unpacks to more than this many times the archive's bytes (plus a megabyte):
+#: a record's columns (a stress that grows, counts of many sizes) pack by a factor of a few
+#: (tests/test_robustness.py measures one); deflate's limit is about 1000, which only a
+#: crafted archive (a "zip bomb") reaches.
+MAX_ARCHIVE_RATIO = 64
+#: The first bytes of a sample file (`Sample.save`), recognised to say so in one line.
+_SAMPLE_MAGIC = b"FRACTALCRUSH SAMPLE\n"
+#: The dtype kinds each member may have (anything else, an object array first of all, is
+#: refused from its header, before it is read).
+_KINDS = {
+    "stress": ("f", "floating point"),
+    "n_triangles": ("iu", "integers"),
+    "passes": ("iu", "integers"),
+    "splits": ("iu", "integers"),
+    "hit_max_passes": ("b", "booleans"),
+    "initial_counts": ("iu", "integers"),
+    "d0": ("fiu", "a number"),
+    "snapshot_every": ("iu", "an integer"),
+    "stopped_by": ("U", "text"),
+    "parameters": ("U", "text (JSON)"),
+    "void_area": ("fiu", "a number"),
+    "format": ("U", "text"),
+    "version": ("iu", "an integer"),
+}
+
+
+def _read_archive(path, name) -> dict[str, np.ndarray]:
+    """The members of the history archive `path` (a file name or a binary file), each checked
+    from its ``.npy`` header (dtype, shape, the size it unpacks to) before it is decompressed,
+    and the record's shapes against each other; raises ValueError naming `name`."""
+    if isinstance(path, (str, os.PathLike)):
+        try:
+            data = read_bytes(
+                path, "the history", limit=MAX_ARCHIVE_BYTES, expect="a history archive (.npz)"
+            )
+        except FileInputError as e:
+            raise ValueError(str(e)) from None
+    else:
+        data = path.read(MAX_ARCHIVE_BYTES + 1)
+        if len(data) > MAX_ARCHIVE_BYTES:
+            raise ValueError(f"{name} is over {MAX_ARCHIVE_BYTES:,} bytes: not a history")
+    if data.startswith(_SAMPLE_MAGIC):
+        raise ValueError(
+            f"{name} is a sample file (.fcs), not a history archive (.npz): read it with "
+            "Sample.load, whose .history is its record"
+        )
+    if data.startswith(b"\x93NUMPY"):
+        raise ValueError(f"{name} is a single NumPy array, not the archive of a history")
+    try:
+        archive = zipfile.ZipFile(io.BytesIO(data))
+        infos = {i.filename.removesuffix(".npy"): i for i in archive.infolist()}
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as e:
+        raise ValueError(
+            f"{name} is not a NumPy archive (.npz) of a history (truncated or damaged: {e})"
+        ) from None
+    missing = [key for key in _NPZ_REQUIRED if key not in infos]
+    if missing:
+        raise ValueError(
+            f"{name} lacks {', '.join(missing)}: not a history written by History.save"
+        )
+    bound = MAX_ARCHIVE_RATIO * len(data) + (1 << 20)
+    headers = {}
+    try:
+        for key, info in infos.items():
+            with archive.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                read_header = {
+                    (1, 0): np.lib.format.read_array_header_1_0,
+                    (2, 0): np.lib.format.read_array_header_2_0,
+                }.get(version)
+                if read_header is None:
+                    raise ValueError(f"{name}: {key} is a .npy of version {version}")
+                shape, _, dtype = read_header(fh)
+                start = fh.tell()
+            kinds = _KINDS.get(key)
+            if dtype.hasobject or (kinds is not None and dtype.kind not in kinds[0]):
+                said = kinds[1] if kinds is not None else "numbers"
+                raise ValueError(f"{name}: {key} must be {said}, got dtype {dtype}")
+            size = math.prod(shape) * dtype.itemsize
+            if info.file_size != start + size or info.file_size > bound:
+                raise ValueError(
+                    f"{name}: {key} unpacks to {info.file_size:,} bytes, which its shape "
+                    f"{shape} and the archive's {len(data):,} bytes do not allow"
+                )
+            headers[key] = shape
+        _check_shapes(headers, name)
+        arrays = {}
+        for key, info in infos.items():
+            with archive.open(info) as fh:
+                arrays[key] = np.lib.format.read_array(fh, allow_pickle=False)
+    except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError) as e:
+        raise ValueError(f"{name}: the archive is truncated or damaged ({e})") from None
+    except ValueError as e:
+        if str(e).startswith(str(name)):
+            raise
+        raise ValueError(f"{name}: the archive is truncated or damaged ({e})") from None
+    return arrays
+
+
+def _check_shapes(shapes: dict[str, tuple], name) -> None:
+    """The record's shapes against each other: one row per increment in every column, the
+    splits' width that of the initial counts, the scalars 0-dimensional."""
+    n = shapes["stress"][0] if len(shapes["stress"]) == 1 else -1
+    if n < 0:
+        raise ValueError(f"{name}: stress has shape {shapes['stress']}, not one row per increment")
+    for key in ("n_triangles", "passes", "hit_max_passes"):
+        if shapes[key] != (n,):
+            raise ValueError(f"{name}: {key} has shape {shapes[key]}, stress has {n} rows")
+    splits, initial = shapes["splits"], shapes["initial_counts"]
+    if len(splits) != 2 or splits[0] != n or initial != (splits[1],):
+        raise ValueError(
+            f"{name}: splits of shape {splits} and initial_counts of shape "
+            f"{initial} do not make a record of {n} increments"
+        )
+    for key in ("d0", "snapshot_every", "stopped_by", "parameters", "void_area", "version"):
+        if key in shapes and shapes[key] != ():
+            raise ValueError(f"{name}: {key} must be a single value, got shape {shapes[key]}")
+
+
+def _scalar(a: dict, key: str, name, kind: type, default=None):
+    """The 0-d member `key` of the archive as a `kind`, or `default` when absent (an older
+    file); a value of another type is a ValueError naming the field."""
+    if key not in a:
+        if default is None:
+            raise ValueError(f"{name} lacks {key}: not a history written by History.save")
+        return default
+    v = a[key]
+    if v.shape != ():
+        raise ValueError(f"{name}: {key} must be a single value, got shape {v.shape}")
+    ok = {str: "U", int: "iu", float: "fiu"}[kind]
+    if v.dtype.kind not in ok:
+        raise ValueError(f"{name}: {key} must be {kind.__name__}, got dtype {v.dtype}")
+    return kind(v.item())
+
+
+def eq10_fields(derived, where) -> dict:
+    """K and e0 of eq. (10) as a run's record holds them (``run.json``'s ``derived``, read from
+    `where`): a mapping of ``k`` and ``e0``, each a finite number >= 0 where given (an empty
+    mapping when there is none). Anything else is a ValueError naming the file and the
+    field."""
+    if derived is None:
+        return {}
+    if not isinstance(derived, dict):
+        raise ValueError(f"{where}: derived must be a mapping of k and e0, got {derived!r}")
+    out = {}
+    for key in ("k", "e0"):
+        if key not in derived:
+            continue
+        v = derived[key]
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, (int, float))
+            or not (math.isfinite(v) and v >= 0)
+        ):
+            raise ValueError(f"{where}: derived.{key} must be a finite number >= 0, got {v!r}")
+        out[key] = float(v)
+    return out
 
 
 def _first_negative(e: np.ndarray) -> int | None:

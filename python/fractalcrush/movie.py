@@ -28,7 +28,6 @@ of a frame (``benches/movie.py`` measures both).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -37,7 +36,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .history import DEFAULT_E0, default_k
+from ._files import read_json
+from .history import DEFAULT_E0, default_k, eq10_fields
 
 if TYPE_CHECKING:
     import matplotlib.animation
@@ -160,7 +160,7 @@ def _source(sample_or_dir: Any) -> tuple[Sample, float, float]:
     derived: dict = {}
     run_json = out / "run.json"
     if run_json.is_file():
-        derived = json.loads(run_json.read_text()).get("derived", {}) or {}
+        derived = eq10_fields(read_json(run_json, "the run's record").get("derived"), run_json)
     sample = Sample.load(checkpoint)
     return (
         sample,
@@ -774,8 +774,7 @@ def _main(args) -> int:
     """``fractalcrush animate DIR --out MOVIE``."""
     import time
 
-    from ._files import FolderLock
-    from .cli._common import CHECKPOINT, CliError, _read_run
+    from .cli._common import CHECKPOINT, CliError, _drawing, _sources
 
     out: Path = args.dir
     if not out.is_dir():
@@ -783,13 +782,8 @@ def _main(args) -> int:
     if args.out.suffix.lower() not in FORMATS:
         raise CliError(f"--out must end in .gif or .mp4, got {str(args.out)!r}")
     start = time.perf_counter()
-    with FolderLock(out, "run"):
-        _read_run(out)  # a run's folder, recorded in full
-        if not (out / CHECKPOINT).is_file():
-            raise CliError(
-                f"{out} holds no {CHECKPOINT}, from which the movie is drawn: finish the run "
-                f"with `fractalcrush resume {out}`"
-            )
+    with _drawing(out, [args.out], "--out") as run:
+        _sources(out, run, {CHECKPOINT: "the movie"})  # of this run, whole
         written = write(
             out,
             args.out,

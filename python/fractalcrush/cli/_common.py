@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .._files import FolderLock, tmp_name
+from .._files import FileInputError, FolderLock, read_bytes, tmp_name
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 CHECKPOINT = "checkpoint.fcs"
 RUN_JSON = "run.json"
+HISTORY = "history.npz"
 LOCK = FolderLock.NAME
 #: The files a run writes (``--force`` removes these, and only these).
 #: Formats of the figures (``--format``).
@@ -65,13 +66,33 @@ def _real(name: str, value) -> float:
     return float(value)
 
 
-def _check_derived(d: dict) -> None:
-    k, e0 = _real("--k", d["k"]), _real("--e0", d["e0"])
+#: The largest initial void ratio ``e0`` of eq. (10) accepted: voids a hundred times the
+#: volume of the solids are no granular material (crushed sands lie near 0.3 to 1), and larger
+#: values only break the figures' axes.
+MAX_E0 = 100.0
+
+
+def _check_derived(d: dict, where: Path | None = None) -> None:
+    """K and e0 of eq. (10), as the options --k and --e0 or, with `where` (the run's
+    run.json), as its fields derived.k and derived.e0 (which then may hold nothing else)."""
+    name = (
+        {"k": "--k", "e0": "--e0"}
+        if where is None
+        else {"k": f"{where}: derived.k", "e0": f"{where}: derived.e0"}
+    )
+    if where is not None:
+        extra = sorted(str(key) for key in d if key not in ("k", "e0"))
+        if extra:
+            raise CliError(
+                f"{where}: derived holds {', '.join(extra)}; a run's record holds only k and e0 "
+                "there (K and e0 of eq. (10))"
+            )
+    k, e0 = _real(name["k"], d["k"]), _real(name["e0"], d["e0"])
     if not (math.isfinite(k) and k >= 0):
-        raise CliError(f"--k must be a finite number >= 0, got {d['k']}")
-    if not (math.isfinite(e0) and e0 >= 0):
+        raise CliError(f"{name['k']} must be a finite number >= 0, got {d['k']}")
+    if not (math.isfinite(e0) and 0 <= e0 <= MAX_E0):
         # a void ratio is a ratio of volumes: below 0 it means nothing from the start
-        raise CliError(f"--e0 must be a finite void ratio >= 0, got {d['e0']}")
+        raise CliError(f"{name['e0']} must be a void ratio in [0, {MAX_E0:g}], got {d['e0']}")
 
 
 def _make_folder(out: Path) -> None:
@@ -113,9 +134,10 @@ def _finished(out: Path) -> bool:
     """Whether `out` holds a run that says it is complete (a record that cannot be read says
     nothing: such a folder is treated as an unfinished run)."""
     try:
-        return json.loads((out / RUN_JSON).read_text()).get("complete") is True
-    except (OSError, ValueError, AttributeError):
+        run = json.loads(read_bytes(out / RUN_JSON, "the run's record", **_RUN_LIMIT))
+    except (OSError, ValueError):
         return False
+    return isinstance(run, dict) and run.get("complete") is True
 
 
 def _remove_stale(out: Path) -> None:
@@ -175,16 +197,25 @@ def _save(sample, out: Path) -> None:
         sample.save(out / CHECKPOINT)
 
 
+#: run.json is a few kilobytes (a scene's material maps make it longer); the guarded reader
+#: refuses anything larger, a FIFO or a device without blocking.
+_RUN_LIMIT = {"limit": 1 << 24, "expect": "a run's record (JSON text)"}
+
+
 def _read_run(out: Path) -> dict:
+    """``run.json`` of the run folder `out`, read by the guarded reader and checked field by
+    field (each failure one line naming the file and the field)."""
     path = out / RUN_JSON
     try:
-        run = json.loads(path.read_text())
+        run = json.loads(read_bytes(path, "the run's record", **_RUN_LIMIT))
     except FileNotFoundError:
         raise CliError(f"{out} holds no {RUN_JSON}: not the output folder of a run") from None
-    except OSError as e:
-        raise CliError(f"cannot read {path}: {e.strerror or e}") from None
+    except FileInputError as e:
+        raise CliError(str(e)) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise CliError(f"{path} is not valid JSON: {e}") from None
+    except RecursionError:
+        raise CliError(f"{path} is not a run's record: its lists nest too deeply") from None
     if not isinstance(run, dict):
         raise CliError(f"{path} is not a run's record")
     missing = [k for k in ("stopping", "checkpoint_every", "derived") if k not in run]
@@ -209,7 +240,7 @@ def _read_run(out: Path) -> dict:
         if not ok:
             raise CliError(f"{path}: stopping.{k} must be a number or null, got {v!r}")
     _check_recorded_ranges(path, run)
-    _check_derived(derived)
+    _check_derived(derived, path)
     return run
 
 
@@ -266,3 +297,82 @@ def _fmt(v) -> str:
     if isinstance(v, (float, np.floating)):
         return repr(float(v))
     return str(int(v))
+
+
+def _check_output(path: Path, option: str) -> None:
+    """`path`, a file a command is about to write, checked before anything is drawn: not a
+    folder, in a folder that exists and can be written (so that a failure comes at once, not
+    after the drawing, and leaves no partial file)."""
+    if path.is_dir():
+        raise CliError(f"{option} {path} is a folder: give the name of a file to write")
+    folder = path.parent
+    if not folder.is_dir():
+        raise CliError(f"{option} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise CliError(f"cannot write {path}: the folder {folder} is not writable")
+
+
+@contextlib.contextmanager
+def _drawing(out: Path, outputs: list[Path], option: str):
+    """The run folder `out`, opened to draw from (``plot DIR``, ``animate DIR``): its
+    ``run.json`` read and checked (yielded), and `outputs`, the files about to be written,
+    checked first (`_check_output`, `option` naming them). The folder's lock is taken only when
+    an output goes into `out` itself: drawing elsewhere writes nothing there, so a run folder
+    that cannot be written (read-only, or another user's) can still be drawn from. The files
+    drawn from are written whole by renames, and `_of_run` refuses those of another run."""
+    if not out.exists():
+        raise CliError(f"{out}: no such folder")
+    if not out.is_dir():
+        raise CliError(f"{out} is a file, not the folder of a run")
+    for path in outputs:
+        _check_output(path, option)
+    here = out.resolve()
+    into_run = any(path.parent.resolve() == here for path in outputs)
+    with FolderLock(out, "run") if into_run else contextlib.nullcontext():
+        yield _read_run(out)
+
+
+def _of_run(path: Path, saved: dict, run: dict, out: Path) -> None:
+    """Refuse `path` (the run's checkpoint or history) if the parameters it holds (`saved`)
+    are not those of the run in ``out/run.json``: a file of another run (another seed, say)
+    would be drawn or continued as this one's. A history written before it held parameters
+    (`saved` empty) says nothing, and is let through."""
+    params = run.get("parameters")
+    if not isinstance(params, dict) or not saved:
+        return
+    saved = json.loads(json.dumps(saved))  # (tuples as lists, as run.json holds them)
+    if params != saved:
+        differ = sorted(k for k in {*params, *saved} if params.get(k) != saved.get(k))
+        raise CliError(
+            f"{path} is not the run of {out / RUN_JSON}: they differ in {', '.join(differ)}"
+        )
+
+
+def _sources(out: Path, run: dict, needs: dict[str, str]):
+    """``(sample, history)`` of the run folder `out`: its ``checkpoint.fcs`` and
+    ``history.npz``, those named in `needs` (file name -> what is drawn from it: "Figure 12",
+    "the movie"; None for one not asked), each loaded and checked to be of the run in `run`
+    (its run.json, `_of_run`), as ``plot DIR`` and ``animate DIR`` draw from them. A missing or
+    damaged file is one line naming it and what needed it."""
+    from ..history import History
+    from ..sample import Sample
+
+    for name, what in needs.items():
+        if not (out / name).is_file():
+            raise CliError(
+                f"{out} holds no {name}, from which {what} is drawn: the run has not written "
+                f"its outputs (finish it with `fractalcrush resume {out}`)"
+            )
+    got: dict[str, object] = {}
+    for name, what in needs.items():
+        path = out / name
+        try:
+            thing = Sample.load(path) if name == CHECKPOINT else History.load(path)
+        except OSError as e:
+            raise CliError(f"cannot read {path}: {e.strerror or e}") from None
+        except ValueError as e:
+            raise CliError(f"cannot draw {what}: {' '.join(str(e).split())}") from None
+        saved = thing.parameters() if isinstance(thing, Sample) else thing.parameters
+        _of_run(path, saved, run, out)
+        got[name] = thing
+    return got.get(CHECKPOINT), got.get(HISTORY)

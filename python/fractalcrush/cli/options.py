@@ -4,6 +4,7 @@ materials applied over them, and the parsers of grids, counts, figure lists and 
 from __future__ import annotations
 
 import argparse
+import difflib
 import math
 import re
 from pathlib import Path
@@ -92,9 +93,16 @@ def _apply_scene(
         k for k in table if k.replace("-", "_") not in actions and k not in _SCENE_ONLY
     )
     if unknown:
+        known = sorted({*actions, *_SCENE_ONLY})
+        # A typo of a key ("unitl_triangles") is named with the key it most resembles.
+        near = {
+            k: difflib.get_close_matches(k.replace("-", "_"), known, n=1, cutoff=0.7)
+            for k in unknown
+        }
+        said = [f"{k} (did you mean {near[k][0]}?)" if near[k] else k for k in unknown]
         raise CliError(
-            f"the scene {path} sets {', '.join(unknown)}, which are not options of run "
-            f"(known: {', '.join(sorted(actions))})"
+            f"the scene {path} sets {', '.join(said)}, which are not options of run "
+            f"(known: {', '.join(known)})"
         )
     applied = set()
     for key, value in table.items():
