@@ -163,6 +163,12 @@ impl Engine {
                 Scalar::Str(r.and_then(|r| r.stopped_by).map_or("", |s| s.name()).into()),
             ),
             ("capped_at", opt(r.and_then(|r| r.capped_at).map(int))),
+            // whether the record keeps its replay marks (version 5 does; a record restored
+            // from a version-4 file and saved again has none, and says so here)
+            (
+                "record_marks",
+                opt(r.map(|r| Scalar::Bool(r.marks.is_some()))),
+            ),
             // the dimension: layers of a block of cubes, 0 for the plane grid
             ("grid_k", int(u64::from(self.tree().layers()))),
         ]
@@ -454,6 +460,9 @@ impl Engine {
                 ))
             }
         };
+        if let Some(r) = record.as_ref() {
+            check_stopping(r, scalars.get("record_marks"))?;
+        }
         engine.record = record;
         check_parts_agree(&mut engine, splits)?;
         Ok(engine)
@@ -519,11 +528,57 @@ fn check_parts_agree(engine: &mut Engine, splits: &[u32]) -> Result<()> {
     check_marks(engine)
 }
 
+/// The cap and the stopping of a restored record against each other and its rows, each a
+/// state no run leaves: a run the memory cap stopped (`stopped_by = max_triangles`) says where
+/// (`capped_at`), at its last row (which the cap cut short) or just after it (the cap refused
+/// the next pass): a cap is that of the last call, so no complete row follows it. A record
+/// that says it keeps no replay marks (`record_marks = false`) holds none.
+fn check_stopping(record: &Record, marks_said: Option<&Scalar>) -> Result<()> {
+    let n = record.len() as u64;
+    if record.stopped_by == Some(StopReason::MaxTriangles) {
+        let Some(c) = record.capped_at else {
+            return Err(Error::state(
+                "capped_at",
+                "null on a run the memory cap stopped (stopped_by = max_triangles)",
+            ));
+        };
+        let cut_short = c + 1 == n && record.complete[c as usize] == 0;
+        if c != n && !cut_short {
+            return Err(Error::state(
+                "capped_at",
+                format!(
+                    "{c} with {} rows after it, on a run the memory cap stopped: the cap is at \
+                     the last row ({}, cut short) or just after it ({n})",
+                    n - c.min(n),
+                    n.saturating_sub(1)
+                ),
+            ));
+        }
+    }
+    // (a record that says it has marks and has none is refused by the file's reader, which
+    // knows the file's version: `_store._check_version_fields`)
+    match (marks_said, record.marks.is_some()) {
+        (Some(Scalar::Bool(false)), true) => Err(Error::state(
+            "record_marks",
+            "false, but the record holds replay marks",
+        )),
+        (None | Some(Scalar::Bool(_) | Scalar::Null), _) => Ok(()),
+        (Some(other), _) => Err(Error::state(
+            "record_marks",
+            format!("a boolean expected, got {other:?}"),
+        )),
+    }
+}
+
 /// The marks of a record ([`crate::record::Marks`]) against the live state: the generator
-/// never goes back (a pass the memory cap refused may have drawn after the last row), the
-/// event stresses are kept exactly for quenched strengths and end at the events' stress.
+/// never goes back, and stands at the last mark unless the memory cap stopped the run (a pass
+/// it refused may have drawn after the last row); the event stresses are kept exactly for
+/// quenched strengths and end at the events' stress.
 fn check_marks(engine: &Engine) -> Result<()> {
-    let Some(marks) = engine.record.as_ref().and_then(|r| r.marks.as_ref()) else {
+    let Some(record) = engine.record.as_ref() else {
+        return Ok(());
+    };
+    let Some(marks) = record.marks.as_ref() else {
         return Ok(());
     };
     let now = u64::try_from(engine.rng.get_word_pos()).unwrap_or(u64::MAX);
@@ -531,6 +586,17 @@ fn check_marks(engine: &Engine) -> Result<()> {
         return Err(Error::state(
             "history_word_pos",
             format!("not increasing up to the generator's position {now}"),
+        ));
+    }
+    let last = marks.word_pos.last().copied().unwrap_or(0);
+    if record.capped_at.is_none() && last != now {
+        // A continuation from here would draw other numbers than the run did.
+        return Err(Error::state(
+            "rng_word_pos",
+            format!(
+                "{now}, past the record's last mark {last}, on a run no memory cap stopped \
+                 (nothing draws after the last increment)"
+            ),
         ));
     }
     match (engine.mode_quenched(), marks.event_stress.last()) {

@@ -34,7 +34,7 @@ def same_history(a, b) -> None:
 
 
 def snapshot(folder) -> dict:
-    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
 
 
 # -- impossible stopping rules: refused before anything is written -----------------------------
@@ -52,7 +52,8 @@ def snapshot(folder) -> dict:
         (["--until-void-ratio", "0", "--k", "0"], "needs --k > 0"),
         (["--checkpoint-every", "-1"], "--checkpoint-every must be >= 0"),
         (["--m", "0"], "m must be"),
-        (["--e0", "-0.1"], "--e0 must be a finite void ratio >= 0, got -0.1"),
+        (["--e0", "-0.1"], "--e0 must be a void ratio in [0, 100], got -0.1"),
+        (["--e0", "1e308"], "--e0 must be a void ratio in [0, 100], got 1e+308"),
         # one range for both ends, (0, 1), in the same words
         (["--initial-survival", "0"], "initial_survival must be a finite number in (0, 1)"),
         (["--initial-survival", "1"], "initial_survival must be a finite number in (0, 1)"),
@@ -483,3 +484,137 @@ def test_an_extension_killed_part_way_resumes_to_its_target(tmp_path):
     ma, mb = (json.loads((p / "run.json").read_text()) for p in (a, b))
     for key in ("stopping", "final", "parameters", "complete"):
         assert ma[key] == mb[key], key
+
+
+# -- plot and animate of a run folder (issue 28) -----------------------------------------------
+def test_special_run_json_is_refused_without_blocking(tmp_path, finished):
+    """The issue's run.json a FIFO (plot, resume and animate blocked for ever) or a link to
+    /dev/zero (animate grew until killed): each a line naming the file, at once."""
+    for i, make in enumerate((os.mkfifo, lambda p: os.symlink("/dev/zero", p))):
+        out = copy_run(finished, tmp_path / f"out{i}")
+        (out / "run.json").unlink()
+        make(out / "run.json")
+        for args in (
+            ["plot", str(out), "--out", str(tmp_path / "figs")],
+            ["resume", str(out)],
+            ["animate", str(out), "--out", str(tmp_path / "m.gif"), "--frames", "2"],
+        ):
+            r = run(*args)
+            said = one_line(r.stderr)
+            assert r.returncode == 2 and f"{out / 'run.json'} is not a regular file" in said
+
+
+def test_the_movie_of_a_folder_reads_run_json_by_the_guarded_reader(tmp_path, finished):
+    from fractalcrush import movie
+
+    out = copy_run(finished, tmp_path / "out")
+    (out / "run.json").unlink()
+    os.symlink("/dev/zero", out / "run.json")
+    with pytest.raises(ValueError, match="not a regular file"):
+        movie.animate(out, frames=2)
+    (out / "run.json").unlink()
+    (out / "run.json").write_text(json.dumps({"derived": [1, 2]}))
+    with pytest.raises(ValueError, match=r"run.json: derived must be a mapping"):
+        movie.animate(out, frames=2)
+
+
+@pytest.fixture(scope="module")
+def other_seed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("other") / "out"
+    r = run("run", "--out", str(out), *SMALL[:-3], "--seed", "5", "--quiet", "--figures", "none")
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.mark.parametrize("name", ["checkpoint.fcs", "history.npz"])
+def test_plot_and_animate_refuse_the_files_of_another_run(tmp_path, finished, other_seed, name):
+    """The issue's checkpoint.fcs or history.npz of another seed, drawn with exit 0 where
+    `resume` refuses: refused as resume refuses, before anything is drawn."""
+    out = copy_run(finished, tmp_path / "out")
+    (out / name).write_bytes((other_seed / name).read_bytes())
+    before = snapshot(out)
+    figures = "12" if name == "checkpoint.fcs" else "13"
+    r = run("plot", str(out), "--figures", figures, "--out", str(tmp_path / "figs"))
+    assert r.returncode == 2
+    assert f"{out / name} is not the run of {out / 'run.json'}: they differ in seed" in one_line(
+        r.stderr
+    )
+    assert not list((tmp_path / "figs").glob("figure*"))
+    if name == "checkpoint.fcs":
+        r = run("animate", str(out), "--out", str(tmp_path / "m.gif"), "--frames", "2")
+        assert r.returncode == 2 and "they differ in seed" in one_line(r.stderr)
+        assert not list(tmp_path.glob("m.gif*"))
+    assert snapshot(out) == before
+
+
+def test_a_run_folder_that_cannot_be_written_is_drawn_elsewhere(tmp_path, finished):
+    """The issue's read-only run folder, which could not be drawn elsewhere (`cannot write
+    DIR/.fractalcrush.lock`). Its lock file cannot be made here (a folder holds its name: the
+    tests may run as root, whom a read-only mode does not stop): drawing elsewhere needs no
+    lock, drawing into the folder still takes it."""
+    out = copy_run(finished, tmp_path / "out")
+    (out / ".fractalcrush.lock").mkdir()
+    before = snapshot(out)
+    r = run("plot", str(out), "--out", str(tmp_path / "figs"), "--figures", "13")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "figs" / "figure13.png").is_file()
+    r = run("animate", str(out), "--out", str(tmp_path / "m.gif"), "--frames", "2", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert snapshot(out) == before
+    r = run("plot", str(out), "--figures", "13")
+    assert r.returncode == 2 and "cannot write" in one_line(r.stderr)
+
+
+def test_outputs_are_checked_before_drawing(tmp_path, finished):
+    """The issue's `--out m.gif` that is a folder, which failed after the whole movie and
+    left m.gif.part: now at once, and nothing is written."""
+    gif = tmp_path / "m.gif"
+    gif.mkdir()
+    r = run("animate", str(finished), "--out", str(gif), "--frames", "40")
+    assert r.returncode == 2 and f"--out {gif} is a folder" in one_line(r.stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.gif"] and not any(gif.iterdir())
+    r = run("animate", str(finished), "--out", str(tmp_path / "no" / "m.gif"))
+    assert r.returncode == 2 and "does not exist" in one_line(r.stderr)
+    figs = tmp_path / "figs"
+    (figs / "figure12.png").mkdir(parents=True)
+    r = run("plot", str(finished), "--out", str(figs))
+    assert r.returncode == 2 and f"--out {figs / 'figure12.png'} is a folder" in one_line(r.stderr)
+    assert not (figs / "figure13.png").exists()
+
+
+@pytest.mark.parametrize(
+    "edit,said",
+    [
+        # the issue's `_write_figures() got an unexpected keyword argument 'zzz'`
+        (lambda m: m["derived"].update(zzz=1), "run.json: derived holds zzz"),
+        # the issue's `arange: cannot compute length`
+        (lambda m: m["derived"].update(e0=1e308), "run.json: derived.e0 must be a void ratio in"),
+        (lambda m: m["derived"].update(k="x"), "run.json: derived.k must be a number"),
+    ],
+)
+def test_a_run_json_field_out_of_range_is_named_by_plot(tmp_path, finished, edit, said):
+    out = copy_run(finished, tmp_path / "out")
+    meta = json.loads((out / "run.json").read_text())
+    edit(meta)
+    (out / "run.json").write_text(json.dumps(meta))
+    for args in (["plot", str(out), "--out", str(tmp_path / "figs")], ["resume", str(out)]):
+        r = run(*args)
+        assert r.returncode == 2 and said in one_line(r.stderr)
+
+
+def test_a_damaged_history_is_one_line_from_plot(tmp_path, finished):
+    """The issue's truncated history.npz: a traceback and exit 1 from `plot DIR`."""
+    out = copy_run(finished, tmp_path / "out")
+    data = (out / "history.npz").read_bytes()
+    (out / "history.npz").write_bytes(data[: len(data) // 2])
+    r = run("plot", str(out), "--figures", "13", "--out", str(tmp_path / "figs"))
+    assert r.returncode == 2
+    assert f"cannot draw Figure 13: {out / 'history.npz'}" in one_line(r.stderr)
+
+
+def test_a_scene_key_typo_is_told_the_key_it_resembles(tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text("unitl_triangles = 5000\n")
+    r = run("run", "--scene", str(scene), "--out", str(tmp_path / "out"))
+    said = one_line(r.stderr)
+    assert r.returncode == 2 and "unitl_triangles (did you mean until_triangles?)" in said

@@ -278,3 +278,58 @@ def test_splits_made_by_hand_before_the_compression_load(tmp_path):
     path = tmp_path / "s.fcs"
     s.save(path)
     assert Sample.load(path).n_in_sample == s.n_in_sample
+
+
+# -- the generator, the cap and the stopping against each other (issue 28) -----------------------
+@pytest.fixture(scope="module")
+def capped():
+    """A run the memory cap stopped mid-increment (its last row cut short)."""
+    s = Sample(m=1000.0, seed=0)
+    with pytest.warns(fc.CapacityWarning):
+        s.compress(until_triangles=10**6, max_triangles=20_000)
+    return _store.state_of(s._engine)
+
+
+def test_a_generator_past_the_last_mark_of_an_uncapped_run_is_refused(tmp_path, paper):
+    """The issue: a position one word past the record's last mark loaded on a run no cap
+    stopped, and its continuation differed from the run's."""
+    last = int(paper["arrays"]["history_word_pos"][-1])
+    assert paper["scalars"]["capped_at"] is None and paper["scalars"]["rng_word_pos"] == last
+    refused(tmp_path, changed(paper, {"rng_word_pos": last + 1}), "rng_word_pos")
+
+
+def test_a_cap_that_disagrees_with_the_stopping_is_refused(tmp_path, paper, capped):
+    n = len(paper["arrays"]["history_stress"])
+    assert capped["scalars"]["stopped_by"] == "max_triangles"
+    # the issue's `stopped_by = "max_triangles"` with `capped_at = null`
+    refused(tmp_path, changed(paper, {"stopped_by": "max_triangles"}), "capped_at")
+    # the issue's `capped_at = null` on a capped run
+    refused(tmp_path, changed(capped, {"capped_at": None}), "capped_at")
+    # the issue's `capped_at = 0` after complete rows, on a capped run
+    assert np.all(paper["arrays"]["history_complete"] == 1) and n > 80
+    refused(tmp_path, changed(paper, {"stopped_by": "max_triangles", "capped_at": 0}), "capped_at")
+    # (the cap just after the last row, the pass after it refused, is a state a run leaves)
+    ok = changed(paper, {"stopped_by": "max_triangles", "capped_at": n})
+    _store.write_state(tmp_path / "ok.fcs", ok)
+    assert Sample.load(tmp_path / "ok.fcs").history.stopped_by == "max_triangles"
+
+
+def test_a_version_5_record_without_its_marks_is_a_damaged_version_5(tmp_path, paper):
+    """The issue: such a file loaded, and `at_increment` then called it "version 4 or
+    older"."""
+    arrays = {k: v[:0] for k, v in paper["arrays"].items() if k in _store._REPLAY}
+    refused(tmp_path, changed(paper, **arrays), "history_word_pos: missing, in a version 5 record")
+
+
+def test_a_version_4_file_saved_again_loads(tmp_path, monkeypatch, paper):
+    """A version-4 file (no marks) loaded and saved again is a version-5 file whose record
+    says it has none (record_marks = false): it loads, as before."""
+    arrays = {k: v for k, v in paper["arrays"].items() if k not in _store._REPLAY}
+    path = tmp_path / "v4.fcs"
+    monkeypatch.setattr(_store, "VERSION", 4)
+    _store.write_state(path, {**paper, "arrays": arrays})
+    monkeypatch.undo()
+    s = Sample.load(path)
+    s.save(tmp_path / "again.fcs")
+    assert _store.state_of(s._engine)["scalars"]["record_marks"] is False
+    assert Sample.load(tmp_path / "again.fcs").n_in_sample == s.n_in_sample

@@ -275,12 +275,24 @@ def _parse(
             )
         view = np.frombuffer(data, dtype=np.dtype(dtype), count=n, offset=start + offset)
         arrays[name] = view.astype(view.dtype.newbyteorder("="), copy=False)
-    _check_version_fields(version, arrays, where)
+    _check_version_fields(version, arrays, where, scalars)
     return scalars, arrays
 
 
-def _check_version_fields(version: int, arrays: dict, where: str) -> None:
-    """Refuse arrays the file's version cannot hold: such a file was written by no version."""
+def _check_version_fields(version: int, arrays: dict, where: str, scalars: dict) -> None:
+    """Refuse arrays the file's version cannot hold, and a record of this version without the
+    marks it keeps: such a file was written by no version. (A record restored from an older
+    file and saved again says it has none: ``record_marks`` false.)"""
+    if (
+        version >= 5  # (the first version to keep the marks)
+        and scalars.get("record") is True
+        and scalars.get("record_marks") is not False
+        and not len(arrays.get("history_word_pos", ()))
+    ):
+        raise SampleFileError(
+            f"{where}: history_word_pos: missing, in a version {version} record, which keeps "
+            "the generator's position after each increment (a damaged file)"
+        )
     for name in _NOT_IN_VERSION.get(version, ()):
         if len(arrays.get(name, ())):
             why = (
@@ -313,5 +325,5 @@ def engine_from(state: dict) -> _core.Engine:
         for name, a in state.get("arrays", {}).items()
         if name in _SCHEMA
     }
-    _check_version_fields(state["version"], arrays, "a pickled sample")
+    _check_version_fields(state["version"], arrays, "a pickled sample", state.get("scalars", {}))
     return _core.Engine.from_state(state.get("scalars", {}), arrays)

@@ -159,7 +159,7 @@ def _source(sample_or_dir: Any) -> tuple[Sample, float, float]:
         )
     derived: dict = {}
     run_json = out / "run.json"
-    if run_json.is_file():
+    if run_json.exists():  # (read, not tested, by the guarded reader: a FIFO is refused)
         derived = eq10_fields(read_json(run_json, "the run's record").get("derived"), run_json)
     sample = Sample.load(checkpoint)
     return (
