@@ -601,6 +601,7 @@ class Sample:
 
     @property
     def seed(self) -> int:
+        """The seed of the generator (ChaCha8) and of quenched strengths: it fixes every draw."""
         return self._params["seed"]
 
     @property
