@@ -370,3 +370,14 @@ def test_a_history_archive_bomb_is_refused_before_it_unpacks(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert "refused:" in out.stdout and "unpacks to 200,000,128 bytes" in out.stdout, out.stdout
+
+
+def test_the_history_of_a_block_counts_tetrahedra():
+    """The issue: the History repr said "triangles" for tetrahedra."""
+    s = Sample(grid=(1, 1, 1), seed=1)
+    s.compress(increments=3)
+    said = repr(s.history)
+    assert f"{s.n_in_sample} tetrahedra" in said and "triangles" not in said
+    s = Sample(grid=(2, 2), seed=1)
+    s.compress(increments=3)
+    assert f"{s.n_in_sample} triangles" in repr(s.history)
