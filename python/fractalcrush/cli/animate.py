@@ -9,9 +9,8 @@ import sys
 import time
 from pathlib import Path
 
-from .._files import FolderLock
 from ..plot import movie
-from ._common import CHECKPOINT, CliError, _read_run
+from ._common import CHECKPOINT, CliError, _drawing, _sources
 
 
 def _extent(text: str) -> tuple[float, float, float, float]:
@@ -83,17 +82,6 @@ def add_parser(sub, formatter_class) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
 
 
-def _read_folder(out: Path) -> None:
-    """What `animate` needs of a run folder, checked before anything is drawn: a run's record
-    (run.json) and its checkpoint."""
-    _read_run(out)
-    if not (out / CHECKPOINT).is_file():
-        raise CliError(
-            f"{out} holds no {CHECKPOINT}, from which the movie is drawn: finish the run "
-            f"with `fractalcrush resume {out}`"
-        )
-
-
 def _main(args: argparse.Namespace) -> int:
     """``fractalcrush animate DIR --out MOVIE``."""
     out: Path = args.dir
@@ -102,10 +90,9 @@ def _main(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise CliError(f"--{e}") from None
     start = time.perf_counter()
-    if not out.is_dir():
-        raise CliError(f"{out}: no such folder" if not out.exists() else f"{out} is a file")
-    with FolderLock(out, "run"):
-        _read_folder(out)
+    # (the run's record and checkpoint checked, and the lock taken only to write into `out`)
+    with _drawing(out, [args.out], "--out") as run:
+        _sources(out, run, {CHECKPOINT: "the movie"})  # of this run, whole
         written = movie.write(
             out,
             args.out,

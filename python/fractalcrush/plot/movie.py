@@ -112,9 +112,8 @@ def read_run_folder(folder: str | os.PathLike) -> tuple[Sample, float, float]:
     """(sample, K, e0) of a run folder: its ``checkpoint.fcs``, and eq. (10)'s K and e0 from
     its ``run.json`` (read through the guarded reader: a FIFO or a device there is refused,
     not waited on)."""
-    import json
-
-    from .._files import read_text
+    from .._files import read_json
+    from ..history import eq10_fields
     from ..sample import Sample
 
     out = Path(folder)
@@ -125,12 +124,8 @@ def read_run_folder(folder: str | os.PathLike) -> tuple[Sample, float, float]:
         )
     derived: dict = {}
     run_json = out / "run.json"
-    if run_json.exists():
-        text = read_text(run_json, "the run's record")
-        try:
-            derived = json.loads(text).get("derived") or {}
-        except (ValueError, AttributeError):
-            raise ValueError(f"{run_json} is not a run's record (JSON with 'derived')") from None
+    if run_json.exists():  # (read, not tested, by the guarded reader: a FIFO is refused)
+        derived = eq10_fields(read_json(run_json, "the run's record").get("derived"), run_json)
     sample = Sample.load(checkpoint)
     k = derived.get("k", default_k(sample.dimension))
     e0 = derived.get("e0", DEFAULT_E0)
