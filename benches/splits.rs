@@ -9,6 +9,13 @@
 //!     cargo bench --bench splits -- --rates 1e5,1e6,1e7 [--repeats 3]
 //!     cargo bench --bench splits -- --load 1e6,1e7 [--repeats 3]
 //!     cargo bench --bench splits -- --compress 1e6,1e7 [--repeats 3]
+//!     cargo bench --bench splits -- --once KIND N     one run, for callgrind's counts
+//!
+//! `--once` runs one piece of work and prints its size, for an instruction count under
+//! `valgrind --tool=callgrind` (which no load on the machine changes): KIND is `split2` (random
+//! leaf splits of the paper's 5 × 5 grid to N triangles), `split3` (of a 3 × 3 × 3 block of
+//! Kuhn tetrahedra, periodic), `compress2` (the paper's compression to N triangles, paper
+//! sampler) or `compress3` (the same on the 3 × 3 × 3 block).
 //!
 //! The second form prints one JSON line per N: the median splits per second of each over the
 //! repeats, the two run alternately so that a load on the machine falls on both, and their
@@ -124,7 +131,8 @@ fn rates(sizes: &[u64], repeats: usize) {
 /// (replay, then the walk that stores every co-ordination number and hint), with rayon's
 /// threads and with one, alternated: medians of wall seconds, one JSON line per size.
 fn loads(sizes: &[u64], repeats: usize) {
-    use _core::tree::{Scene, Tree};
+    use _core::grid;
+    use _core::tree::Scene;
     use _core::wrap::Boundary;
     for &n in sizes {
         let mut s = Sample::new(5, 5).expect("5 x 5 grid");
@@ -144,7 +152,7 @@ fn loads(sizes: &[u64], repeats: usize) {
         let (mut replay, mut all, mut serial) = (vec![], vec![], vec![]);
         for _ in 0..repeats {
             let t0 = Instant::now();
-            black_box(Tree::from_split_sequence(&scene, &splits).expect("replay"));
+            black_box(grid::derive(&scene).and_then(|t| t.replay(&splits)).expect("replay"));
             replay.push(t0.elapsed().as_secs_f64());
             let t0 = Instant::now();
             black_box(
@@ -207,6 +215,45 @@ fn compressions(sizes: &[u64], repeats: usize) {
     }
 }
 
+/// `--once`: one run of `kind` to `n` elements (see the module).
+fn once(kind: &str, n: u64) {
+    use _core::engine::{Config, Engine, Stop};
+    use _core::tree::Scene;
+    use _core::wrap::Boundary;
+    let block = Scene {
+        layers: 3,
+        ..Scene::grid(3, 3)
+    };
+    let grown = match kind {
+        "split2" | "split3" => {
+            let mut s = if kind == "split2" {
+                Sample::new(5, 5).expect("5 x 5 grid")
+            } else {
+                Sample::build(&block, Boundary::Periodic, true).expect("3 x 3 x 3 block")
+            };
+            s.reserve_for(n).expect("capacity");
+            let mut leaves = s.tree().leaves().expect("leaves");
+            grow(&mut leaves, n, |t| {
+                s.split(t).expect("split of an in-sample leaf").children
+            });
+            black_box(&s).tree().n_in_sample()
+        }
+        "compress2" | "compress3" => {
+            let config = Config {
+                grid: if kind == "compress2" { (5, 5) } else { (3, 3) },
+                layers: if kind == "compress2" { 0 } else { 3 },
+                ..Config::default()
+            };
+            let mut e = Engine::new(&config).expect("the scene");
+            let stop = Stop::new(Some(n as i64), None, None, Some(4 * n as i64)).expect("stop");
+            e.compress_until(&stop, u64::MAX).expect("compression");
+            e.tree().n_in_sample()
+        }
+        _ => panic!("--once split2|split3|compress2|compress3 N"),
+    };
+    println!("{{\"kind\": \"{kind}\", \"n_in_sample\": {grown}}}");
+}
+
 fn criterion_benches(c: &mut Criterion) {
     let mut group = c.benchmark_group("random_leaf_splits_to");
     group
@@ -250,6 +297,11 @@ fn main() {
     }
     if let Some(k) = args.iter().position(|a| a == "--compress") {
         compressions(&sizes(k), repeats);
+        return;
+    }
+    if let Some(k) = args.iter().position(|a| a == "--once") {
+        let n = args.get(k + 2).map_or(1e6, |v| v.parse().expect("N like 1e6"));
+        once(args.get(k + 1).map_or("split2", String::as_str), n as u64);
         return;
     }
     if let Some(k) = args.iter().position(|a| a == "--load") {

@@ -44,7 +44,8 @@
 //! one more tetrahedron, and nothing else changes outside the children.
 
 use crate::error::{push_grow, try_grow, Error, Result};
-use crate::tree::{Arrays, Tree, BOUNDARY, DISCARDED, IN_SAMPLE, MASTER, SPLIT};
+use crate::tree::{Arrays, Metric, Tree, BOUNDARY, DISCARDED, IN_SAMPLE, MASTER, SPLIT};
+use crate::wrap::Boundary;
 
 /// Largest side of a block of cubes (`i`, `j` and `k` each).
 pub const MAX_BLOCK_SIDE: u32 = 256;
@@ -419,6 +420,21 @@ fn master_vertices(j: u32, k: u32, n: u32) -> Tet {
     [[0, 0, 0], [l, 0, 0], [l, l, 0], [l, l, l]].map(|p| sub(p, o))
 }
 
+/// `2^(−q/3)` for `q` = 0, 1, 2: a tetrahedron's side after `q` of the three bisections that
+/// halve it.
+const THIRD_STEPS: [f64; 3] = [1.0, 0.793_700_525_984_099_8, 0.629_960_524_947_436_6];
+
+/// The sizes of a block whose master cube is `2^n` cube sides: lengths in cube sides
+/// (`d0 = 1`, the unit of length in 3-D), `h = 2^n`, and `d = d0 · 2^(−r/3)` (`V/V0 = 2^−r`;
+/// exact for `r` a multiple of 3).
+pub fn metric(n: u32) -> Metric {
+    Metric {
+        d0: 1.0,
+        master_height: (2f64).powi(n as i32),
+        steps: &THIRD_STEPS,
+    }
+}
+
 /// Derive the initial grid of `i × j × k` cubes (see the module): the master, `3n` passes,
 /// the flags, co-ordination numbers still 0.
 pub fn derive_grid(i: u32, j: u32, k: u32) -> Result<Tree> {
@@ -432,7 +448,7 @@ pub fn derive_grid(i: u32, j: u32, k: u32) -> Result<Tree> {
         }
     }
     let n = master_exponent(i, j, k);
-    let mut tree = Tree::with_master((i, j), k, 3, n)?;
+    let mut tree = Tree::with_master((i, j), k, 3, n, metric(n))?;
     let hi = [2 * i64::from(i), 2 * i64::from(j), 2 * i64::from(k)];
     // Only the leaves of the last pass are kept with their vertices.
     let mut frontier: Vec<(u32, Tet)> = Vec::new();
@@ -603,6 +619,24 @@ impl Solid {
 
     pub fn walls(&self) -> bool {
         self.walls
+    }
+
+    /// The sample's boundary.
+    pub fn boundary(&self) -> Boundary {
+        if self.walls {
+            Boundary::Walls
+        } else {
+            Boundary::Periodic
+        }
+    }
+
+    /// The co-ordination number of every element (0 for those not in the sample) computed
+    /// now, for a tree whose stored numbers are not kept: a copy that keeps them, filled by
+    /// the walk from the initial grid.
+    pub fn coordination(&self, tree: &Tree) -> Result<Vec<u32>> {
+        let mut tree = tree.clone();
+        self.clone().fill(&mut tree)?;
+        tree.coordination()
     }
 
     /// Bytes held (capacity).

@@ -76,7 +76,7 @@ pub struct SideEdge {
 /// is never anyone's child.
 pub const MASTER: u32 = 0;
 
-/// Largest grid side accepted by [`Tree::new`].
+/// Largest grid side accepted by [`crate::plane::derive_grid`].
 pub const MAX_GRID_SIDE: u32 = 4096;
 
 /// Largest string length (digits, the master's "0" included). `u16` keeps per-element depth in
@@ -189,6 +189,32 @@ pub const HINT_FAR: u32 = MASTER;
 /// the sample's base or left side (never an element: indices stay below `u32::MAX`).
 pub const HINT_SIDE: u32 = u32::MAX;
 
+/// How an element's size follows from its size order `r`, and the master's and the initial
+/// elements' sizes: given by the dimension's derivation of the grid ([`crate::plane`],
+/// [`crate::kuhn`]) when it makes the master, so that the tree evaluates either law without
+/// knowing which. `d(r) = d0 · 2^(−⌊r/p⌋) · steps[r mod p]` with `p = steps.len()` the splits
+/// that halve an element's side (2 for triangles, eq. (4)'s `d = d0 · 2^(−r/2)`; 3 for
+/// tetrahedra, `V/V0 = 2^−r`): exact for `r` a multiple of `p`, one rounding else.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Metric {
+    /// `d0`, the equal side of the initial elements.
+    pub d0: f64,
+    /// `h`, the master's equal side.
+    pub master_height: f64,
+    /// `2^(−q/p)` for `q` in `0..p` (the first is 1).
+    pub steps: &'static [f64],
+}
+
+impl Metric {
+    /// `d(r)`, in the units of [`Metric::d0`].
+    #[inline]
+    pub fn size(&self, r: i64) -> f64 {
+        let p = self.steps.len() as i64;
+        let whole = r.div_euclid(p) as i32;
+        self.d0 * (2f64).powi(-whole) * self.steps[r.rem_euclid(p) as usize]
+    }
+}
+
 /// What a new grid is made of: `i × j` squares, the positions (in the order of
 /// [`Tree::leaves`] on the new grid) of the initial triangles that are voids, and the material
 /// index of each initial triangle by position (empty: all material 0).
@@ -282,7 +308,7 @@ pub(crate) fn advise_huge_pages<T>(v: &Vec<T>) {
 }
 
 /// Splits between a prefetch of the element that a replay splits and its split
-/// ([`Tree::from_split_sequence`]): enough for the memory to answer, few enough that the
+/// ([`Tree::replay`]): enough for the memory to answer, few enough that the
 /// record is still in cache.
 const REPLAY_AHEAD: usize = 16;
 
@@ -359,6 +385,8 @@ pub struct Tree {
     layers: u32,
     /// 2 for the paper's triangles, 3 for Kuhn tetrahedra ([`crate::kuhn`]).
     dimension: u8,
+    /// The sizes of the elements, given by the grid's derivation.
+    metric: Metric,
     /// Smallest `n` with `i + j <= 2^n` (in 3-D `i + j + k <= 2^n`); the grid takes `2n`
     /// passes (`3n` in 3-D).
     n: u32,
@@ -382,79 +410,6 @@ pub struct Tree {
 }
 
 impl Tree {
-    /// Derive the initial `i × j` grid (paper, "Derivation of the initial grid"), with every
-    /// co-ordination number still 0 ([`crate::split::Sample::new`] fills them in).
-    ///
-    /// The master triangle has its right angle at the origin and its equal sides, of length `h`,
-    /// along the axes; the sample is the rectangle `[0, h i / 2^n] × [0, h j / 2^n]` in its
-    /// corner. `2n` passes split every leaf whose interior overlaps the rectangle's. The flags are
-    /// decided with exact integer coordinates in units of `h / 2^n`, in which the rectangle is
-    /// `[0, i] × [0, j]` and every vertex created by the `2n` passes is a lattice point. Every
-    /// allocation is fallible: a grid too large for the memory is an error, not an abort.
-    pub fn new(i: u32, j: u32) -> Result<Tree> {
-        for (name, v) in [("grid columns i", i), ("grid rows j", j)] {
-            if !(1..=MAX_GRID_SIDE).contains(&v) {
-                return Err(Error::parameter(
-                    name,
-                    format!("an integer in [1, {MAX_GRID_SIDE}]"),
-                    v,
-                ));
-            }
-        }
-        let mut n = 0u32;
-        while (1u64 << n) < u64::from(i + j) {
-            n += 1;
-        }
-        let side = 1i32 << n;
-        let mut tree = Tree::with_master((i, j), 0, 2, n)?;
-        // Vertices (right angle R, then A, B counter-clockwise) of each element, used only
-        // here; sides are at most 2^13, so 32-bit coordinates are exact.
-        let mut vertices: Vec<[(i32, i32); 3]> = Vec::new();
-        push_grow(&mut vertices, [(0, 0), (side, 0), (0, side)], 1024)?;
-        let (w, hgt) = (i as i32, j as i32);
-        let overlaps = |v: &[(i32, i32); 3]| triangle_overlaps_rectangle(v, w, hgt);
-        for _pass in 0..2 * n {
-            let end = tree.nodes.len();
-            for t in 0..end {
-                if tree.nodes[t].f() == SPLIT || !overlaps(&vertices[t]) {
-                    continue;
-                }
-                let [r, a, b] = vertices[t];
-                let m = ((a.0 + b.0) / 2, (a.1 + b.1) / 2);
-                debug_assert!((a.0 + b.0) % 2 == 0 && (a.1 + b.1) % 2 == 0);
-                // Digit 0 is the +135° child (M; B, R), digit 1 the −135° child (M; R, A).
-                push_grow(&mut vertices, [m, b, r], 1024)?;
-                push_grow(&mut vertices, [m, r, a], 1024)?;
-                tree.append_children(t as u32)?;
-                tree.nodes[t].set_f(SPLIT);
-            }
-        }
-        for (t, v) in vertices.iter().enumerate() {
-            if tree.nodes[t].f() == SPLIT {
-                continue;
-            }
-            let flag = if overlaps(v) {
-                tree.n_in_sample += 1;
-                IN_SAMPLE
-            } else if touches_top_or_right(v, w, hgt) {
-                tree.outside += 1;
-                BOUNDARY
-            } else {
-                tree.outside += 1;
-                DISCARDED
-            };
-            tree.nodes[t].set_f(flag);
-            if flag == IN_SAMPLE {
-                for side_edge in edges_on_sides(t as u32, v, w, hgt) {
-                    push_grow(&mut tree.side_edges, side_edge, 64)?;
-                }
-            }
-        }
-        tree.initial = tree.nodes.len() as u32;
-        tree.max_digits = tree.nodes.last().map_or(1, |n| n.digits);
-        Ok(tree)
-    }
-
     /// The fewest elements an initial grid of `i × j` can have, `N(2ij) ≥ 4ij − 1` (z ≥ 0):
     /// known without deriving the grid, so a saved state can be checked against its file's
     /// size before the grid is built.
@@ -478,13 +433,19 @@ impl Tree {
         Tree::initial_count_of(self.grid.0, self.grid.1, self.layers)
     }
 
-    /// Rebuild a tree from the initial grid of `i × j` and its split sequence (`splits[k]` is
-    /// the element whose split appended elements `initial + 2k` and `initial + 2k + 1`),
-    /// with co-ordination numbers still 0. Each entry must name an in-sample leaf that exists
-    /// when it is replayed, so no sequence can make a cycle, a duplicate or a child outside
-    /// the sample; anything else is an [`Error::InvalidState`] naming the split.
-    pub fn from_split_sequence(scene: &Scene<'_>, splits: &[u32]) -> Result<Tree> {
-        let mut tree = Tree::scene(scene)?;
+    /// Replay a split sequence on this new grid (`splits[k]` is the element whose split
+    /// appended elements `initial + 2k` and `initial + 2k + 1`), with co-ordination numbers
+    /// still 0. Each entry must name an in-sample leaf that exists when it is replayed, so no
+    /// sequence can make a cycle, a duplicate or a child outside the sample; anything else is
+    /// an [`Error::InvalidState`] naming the split. The grid is derived by its dimension
+    /// ([`crate::grid::derive`]): the replay is the same for both.
+    pub fn replay(self, splits: &[u32]) -> Result<Tree> {
+        let mut tree = self;
+        if tree.nodes.len() != tree.initial as usize {
+            return Err(Error::WrongState {
+                why: "a split sequence is replayed on a new grid only".into(),
+            });
+        }
         let total = u64::from(tree.initial) + 2 * splits.len() as u64;
         if total > u64::from(u32::MAX) {
             return Err(Error::state(
@@ -536,17 +497,11 @@ impl Tree {
         Ok(tree)
     }
 
-    /// The initial grid of a scene: its initial triangles given their materials and those at
-    /// its voids made voids.
-    pub fn scene(scene: &Scene<'_>) -> Result<Tree> {
-        let mut tree = if scene.layers == 0 {
-            Tree::new(scene.grid.0, scene.grid.1)?
-        } else {
-            crate::kuhn::derive_grid(scene.grid.0, scene.grid.1, scene.layers)?
-        };
-        tree.set_materials(scene.materials)?;
-        tree.make_voids(scene.voids)?;
-        Ok(tree)
+    /// Give a new grid its scene's materials and voids ([`Tree::set_materials`],
+    /// [`Tree::make_voids`]), the same in both dimensions.
+    pub fn furnish(&mut self, scene: &Scene<'_>) -> Result<()> {
+        self.set_materials(scene.materials)?;
+        self.make_voids(scene.voids)
     }
 
     /// Give initial triangle `p` (in the order of [`Tree::leaves`] on the new grid, voids not
@@ -639,7 +594,7 @@ impl Tree {
         &self.voids
     }
 
-    /// `splits[k]` of [`Tree::from_split_sequence`] for `k` in `start..start + out.len()`.
+    /// `splits[k]` of [`Tree::replay`] for `k` in `start..start + out.len()`.
     pub fn split_sequence_into(&self, start: usize, out: &mut [u32]) {
         let first = self.initial as usize + 2 * start;
         for (k, slot) in out.iter_mut().enumerate() {
@@ -807,41 +762,27 @@ impl Tree {
         i64::from(self.nodes[t as usize].digits) - i64::from(self.base)
     }
 
-    /// Equal side `d = d0 · 2^(−r/2)` of element `t`, in units where the grid has unit area;
-    /// in 3-D `d = d0 · 2^(−r/3)` (`V/V0 = 2^−r`) in cube sides, `d0 = 1`.
+    /// Equal side `d = d0 · 2^(−r/2)` of element `t` in the plane, in units where the grid has
+    /// unit area; in 3-D `d = d0 · 2^(−r/3)` (`V/V0 = 2^−r`) in cube sides, `d0 = 1`: the
+    /// [`Metric`] the grid's derivation gave.
     pub fn size(&self, t: u32) -> f64 {
-        let r = self.size_order(t);
-        if self.dimension == 3 {
-            // d = d0 · 2^(−r/3), d0 = 1 (the cube's side): exact for r a multiple of 3
-            let third = r.div_euclid(3) as i32;
-            let rest = [1.0, 0.793_700_525_984_099_8, 0.629_960_524_947_436_6];
-            return (2f64).powi(-third) * rest[r.rem_euclid(3) as usize];
-        }
-        // 2^(-r/2) as a power of two times 1 or 1/sqrt(2): exact for even r, one rounding else.
-        let half = r.div_euclid(2) as i32;
-        let base = self.d0() * (2f64).powi(-half);
-        if r.rem_euclid(2) == 1 {
-            base * std::f64::consts::FRAC_1_SQRT_2
-        } else {
-            base
-        }
+        self.metric.size(self.size_order(t))
     }
 
-    /// `h = 2^n / sqrt(i j)`: the master triangle's equal side (its "height" in the paper), for a
-    /// grid of unit area; in 3-D the side `2^n` of the master's cube, in cube sides.
+    /// `h`: the master's equal side (its "height" in the paper; `2^n / sqrt(i j)` for a plane
+    /// grid of unit area, the side `2^n` of the master's cube in 3-D), by the [`Metric`].
     pub fn master_height(&self) -> f64 {
-        if self.dimension == 3 {
-            return (2f64).powi(self.n as i32); // the master's cube side, in cube sides
-        }
-        (2f64).powi(self.n as i32) / (f64::from(self.grid.0) * f64::from(self.grid.1)).sqrt()
+        self.metric.master_height
     }
 
-    /// `d0 = h / 2^n`: the equal side of the initial triangles.
+    /// `d0 = h / 2^n`: the equal side of the initial elements, by the [`Metric`].
     pub fn d0(&self) -> f64 {
-        if self.dimension == 3 {
-            return 1.0; // the side of a cube of the block: the unit of length in 3-D
-        }
-        1.0 / (f64::from(self.grid.0) * f64::from(self.grid.1)).sqrt()
+        self.metric.d0
+    }
+
+    /// How sizes follow from size orders in this tree's dimension.
+    pub fn metric(&self) -> Metric {
+        self.metric
     }
 
     pub fn len(&self) -> usize {
@@ -1015,12 +956,14 @@ impl Tree {
     }
 
     /// A tree holding only the master element: of a plane grid (`dimension` 2, `layers` 0,
-    /// `2n` passes to go) or of a block of `grid × layers` cubes (3, [`crate::kuhn`], `3n`).
+    /// `2n` passes to go, [`crate::plane`]) or of a block of `grid × layers` cubes (3,
+    /// [`crate::kuhn`], `3n`), its elements sized by `metric`.
     pub(crate) fn with_master(
         grid: (u32, u32),
         layers: u32,
         dimension: u8,
         n: u32,
+        metric: Metric,
     ) -> Result<Tree> {
         let mut master = Node {
             digits: 1,
@@ -1033,6 +976,7 @@ impl Tree {
             grid,
             layers,
             dimension,
+            metric,
             n,
             base: dim * n + 1,
             outside: 0,
@@ -1074,6 +1018,11 @@ impl Tree {
         self.nodes[t as usize].set_f(BOUNDARY);
     }
 
+    /// While deriving a plane grid: an edge of an initial in-sample triangle on a side.
+    pub(crate) fn derive_side_edge(&mut self, edge: SideEdge) -> Result<()> {
+        push_grow(&mut self.side_edges, edge, 64)
+    }
+
     /// The derivation of the grid is over: every later element is appended by a split.
     pub(crate) fn derive_done(&mut self) {
         self.initial = self.nodes.len() as u32;
@@ -1090,58 +1039,4 @@ impl Tree {
     pub fn heap_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node>()
     }
-}
-
-/// Interiors of a triangle and of the rectangle `[0, w] × [0, h]` intersect. Both are convex and
-/// every edge of either lies along x, y, x + y or x − y, so they are separated iff their
-/// projections on one of those four axes are (touching counts as separated: no common interior).
-fn triangle_overlaps_rectangle(v: &[(i32, i32); 3], w: i32, h: i32) -> bool {
-    let axes: [fn((i32, i32)) -> i32; 4] = [|p| p.0, |p| p.1, |p| p.0 + p.1, |p| p.0 - p.1];
-    let rect = [(0, w), (0, h), (0, w + h), (-h, w)];
-    axes.iter().zip(rect).all(|(proj, (lo, hi))| {
-        let vals = v.map(proj);
-        let (tmin, tmax) = (*vals.iter().min().unwrap(), *vals.iter().max().unwrap());
-        tmax > lo && tmin < hi
-    })
-}
-
-/// A triangle outside the rectangle has an edge sharing a positive length with its top side
-/// (y = h, 0 ≤ x ≤ w) or right side (x = w, 0 ≤ y ≤ h).
-fn touches_top_or_right(v: &[(i32, i32); 3], w: i32, h: i32) -> bool {
-    (0..3).any(|e| {
-        let (p, q) = (v[e], v[(e + 1) % 3]);
-        let top = p.1 == h && q.1 == h && p.0.max(q.0).min(w) > p.0.min(q.0).max(0);
-        let right = p.0 == w && q.0 == w && p.1.max(q.1).min(h) > p.1.min(q.1).max(0);
-        top || right
-    })
-}
-
-/// The edges of initial triangle `t` (vertices `v` = R, A, B in lattice units) that lie on a
-/// side of the rectangle `[0, w] × [0, h]`: at most two (one vertical leg, one horizontal).
-fn edges_on_sides(
-    t: u32,
-    v: &[(i32, i32); 3],
-    w: i32,
-    h: i32,
-) -> impl Iterator<Item = SideEdge> + '_ {
-    let [r, a, b] = *v;
-    [(EDGE_H, a, b), (EDGE_LA, r, a), (EDGE_LB, r, b)]
-        .into_iter()
-        .filter_map(move |(edge, p, q)| {
-            let (side, along) = if p.0 == q.0 && (p.0 == 0 || p.0 == w) {
-                (if p.0 == 0 { SIDE_LEFT } else { SIDE_RIGHT }, (p.1, q.1))
-            } else if p.1 == q.1 && (p.1 == 0 || p.1 == h) {
-                (if p.1 == 0 { SIDE_BASE } else { SIDE_TOP }, (p.0, q.0))
-            } else {
-                return None;
-            };
-            debug_assert_eq!((along.0 - along.1).abs(), 1, "initial legs are one unit");
-            Some(SideEdge {
-                element: t,
-                side,
-                segment: along.0.min(along.1) as u32,
-                edge,
-                low_start: along.0 < along.1,
-            })
-        })
 }

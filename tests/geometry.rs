@@ -267,7 +267,7 @@ fn run_case(grid: (u32, u32), seed: u64, splits: usize, chain: f64, every: usize
 
 #[test]
 fn initial_grids_have_coordination_three_and_the_papers_z() {
-    let t = Tree::new(5, 5).unwrap();
+    let t = _core::plane::derive_grid(5, 5).unwrap();
     assert!(t
         .leaves()
         .unwrap()
