@@ -152,7 +152,11 @@ fn loads(sizes: &[u64], repeats: usize) {
         let (mut replay, mut all, mut serial) = (vec![], vec![], vec![]);
         for _ in 0..repeats {
             let t0 = Instant::now();
-            black_box(grid::derive(&scene).and_then(|t| t.replay(&splits)).expect("replay"));
+            black_box(
+                grid::derive(&scene)
+                    .and_then(|t| t.replay(&splits))
+                    .expect("replay"),
+            );
             replay.push(t0.elapsed().as_secs_f64());
             let t0 = Instant::now();
             black_box(
@@ -300,7 +304,9 @@ fn main() {
         return;
     }
     if let Some(k) = args.iter().position(|a| a == "--once") {
-        let n = args.get(k + 2).map_or(1e6, |v| v.parse().expect("N like 1e6"));
+        let n = args
+            .get(k + 2)
+            .map_or(1e6, |v| v.parse().expect("N like 1e6"));
         once(args.get(k + 1).map_or("split2", String::as_str), n as u64);
         return;
     }

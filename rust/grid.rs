@@ -76,9 +76,7 @@ pub fn derive(scene: &Scene<'_>) -> Result<Tree> {
 #[derive(Debug, Clone)]
 pub enum Grid {
     Plane(Plane),
-    /// Boxed: the plane's split, which every 2-D run repeats, reads a sample no larger than
-    /// before the third dimension.
-    Block(Box<Solid>),
+    Block(Solid),
 }
 
 impl Grid {
@@ -86,7 +84,7 @@ impl Grid {
     pub fn new(tree: &Tree, boundary: Boundary) -> Result<Grid> {
         Ok(match tree.dimension() {
             2 => Grid::Plane(Plane::new(tree, boundary)?),
-            _ => Grid::Block(Box::new(Solid::new(tree, boundary == Boundary::Periodic)?)),
+            _ => Grid::Block(Solid::new(tree, boundary == Boundary::Periodic)?),
         })
     }
 

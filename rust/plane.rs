@@ -14,8 +14,8 @@ use crate::error::{push_grow, try_grow, Error, Result};
 use crate::pool::{in_own_pool, PARALLEL_FILL_ELEMENTS};
 use crate::search::{self, Scratch};
 use crate::tree::{
-    Arrays, Metric, Shared, SideEdge, Tree, BOUNDARY, DISCARDED, EDGE_H, EDGE_LA, EDGE_LB, IN_SAMPLE,
-    MAX_GRID_SIDE, SIDE_BASE, SIDE_LEFT, SIDE_RIGHT, SIDE_TOP, SPLIT,
+    Arrays, Metric, Shared, SideEdge, Tree, BOUNDARY, DISCARDED, EDGE_H, EDGE_LA, EDGE_LB,
+    IN_SAMPLE, MAX_GRID_SIDE, SIDE_BASE, SIDE_LEFT, SIDE_RIGHT, SIDE_TOP, SPLIT,
 };
 use crate::wrap::{Boundary, Wrap, WrapScratch};
 

@@ -16,4 +16,3 @@ pub fn in_own_pool<R: Send>(work: impl FnOnce() -> R + Send) -> Option<R> {
 /// Elements below which a load's walk of the tree (the co-ordination numbers and hints) runs
 /// on one thread: starting threads would cost more than they save.
 pub const PARALLEL_FILL_ELEMENTS: usize = 1 << 18;
-

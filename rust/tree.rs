@@ -1,13 +1,17 @@
-//! The chronological arrays of the paper's section "Representation of triangles" and the
-//! "Derivation of the initial grid".
+//! The chronological arrays of the paper's section "Representation of triangles", shared by
+//! both dimensions: the paper's triangles and the Kuhn tetrahedra of [`crate::kuhn`] are the
+//! same records of `P`, `C0`, `C1`, `Z`, `F`. What differs between them (the "Derivation of
+//! the initial grid", the geometry of a split, co-ordination) is above, behind
+//! [`crate::grid`]: a grid's derivation builds the tree through the `derive_*` methods and
+//! gives it the [`Metric`] of its sizes, and the tree calls no module of either dimension.
 //!
 //! Element 0 is the master triangle, string "0". Splitting element `t` appends its two children,
 //! digit 0 (the +135° rotation) then digit 1 (−135°), so every child has a higher index than its
 //! parent and `C1[t] = C0[t] + 1`. The search routines rely on the first property.
 //!
 //! The tree stores the co-ordination number of every in-sample leaf but does not compute it:
-//! the search ([`crate::search`]) is a query over the tree, and [`crate::split`], above both,
-//! keeps the stored numbers current. The tree knows nothing of stress.
+//! the search ([`crate::search`]) is a query over the tree, and the grid ([`crate::plane`],
+//! [`crate::kuhn`]), above both, keeps the stored numbers current. The tree knows nothing of stress.
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
