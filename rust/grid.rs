@@ -69,6 +69,18 @@ pub fn derive(scene: &Scene<'_>) -> Result<Tree> {
     Ok(tree)
 }
 
+/// Initial in-sample elements of a grid not yet derived (a saved state is checked against it
+/// before its grid is built): `2 i j` triangles, or `6 i j k` tetrahedra for a block of `k`
+/// layers of cubes ([`Tree::initial_count`] once derived).
+pub fn initial_count(i: u32, j: u32, layers: u32) -> u64 {
+    let cells = u64::from(i) * u64::from(j);
+    if layers == 0 {
+        2 * cells
+    } else {
+        6 * cells * u64::from(layers)
+    }
+}
+
 /// A sample's side of the seam: the plane's part ([`Plane`]: the search's scratch space and
 /// the wrap-around table) or the block's ([`Solid`]: what is across the faces of the initial
 /// tetrahedra, and the split's scratch space). Each verb takes the tree it keeps; the callers
@@ -84,7 +96,7 @@ impl Grid {
     pub fn new(tree: &Tree, boundary: Boundary) -> Result<Grid> {
         Ok(match tree.dimension() {
             2 => Grid::Plane(Plane::new(tree, boundary)?),
-            _ => Grid::Block(Solid::new(tree, boundary == Boundary::Periodic)?),
+            _ => Grid::Block(Solid::new(tree, boundary)?),
         })
     }
 

@@ -600,8 +600,9 @@ pub struct Solid {
 }
 
 impl Solid {
-    /// The table of the initial grid of `tree` (a block of cubes).
-    pub fn new(tree: &Tree, periodic: bool) -> Result<Solid> {
+    /// The table of the initial grid of `tree` (a block of cubes) with `boundary`.
+    pub fn new(tree: &Tree, boundary: Boundary) -> Result<Solid> {
+        let periodic = boundary == Boundary::Periodic;
         let mut initial = Vec::new();
         try_grow(&mut initial, tree.initial_elements() as usize)?;
         initial.resize(tree.initial_elements() as usize, [Across::OUT; 4]);

@@ -339,7 +339,7 @@ impl Engine {
         small("grid_j", 1, 4096)?;
         let (materials, map, stepping, seed) = check_config(&config).map_err(as_state)?;
         let (i, j, layers) = crate::engine::check_grid(&config).map_err(as_state)?;
-        let positions = Tree::initial_count_of(i, j, layers);
+        let positions = crate::grid::initial_count(i, j, layers);
         if !config.material_map.is_empty() && config.material_map.len() as u64 != positions {
             return Err(Error::state(
                 "material_map",

@@ -400,6 +400,8 @@ pub struct Tree {
     outside: u32,
     /// Elements of the initial grid: every later element was appended by a split.
     initial: u32,
+    /// In-sample elements of the initial grid as derived, before any was made a void.
+    initial_count: u64,
     n_in_sample: u64,
     /// Upper bounds on the co-ordination and string length of any in-sample leaf (running
     /// maxima: they never decrease), so a pass can size its table of probabilities.
@@ -414,27 +416,11 @@ pub struct Tree {
 }
 
 impl Tree {
-    /// The fewest elements an initial grid of `i × j` can have, `N(2ij) ≥ 4ij − 1` (z ≥ 0):
-    /// known without deriving the grid, so a saved state can be checked against its file's
-    /// size before the grid is built.
-    pub fn min_initial_elements(i: u32, j: u32) -> u64 {
-        4 * u64::from(i) * u64::from(j) - 1
-    }
-
-    /// Initial in-sample elements of a new grid: `2 i j` triangles, or `6 i j k` tetrahedra
-    /// for a block of `k` layers of cubes.
-    pub fn initial_count_of(i: u32, j: u32, layers: u32) -> u64 {
-        let cells = u64::from(i) * u64::from(j) * u64::from(layers.max(1));
-        if layers == 0 {
-            2 * cells
-        } else {
-            6 * cells
-        }
-    }
-
-    /// Initial in-sample elements of this grid's derivation, voids included.
+    /// Initial in-sample elements of this grid's derivation, voids included (`2 i j`
+    /// triangles or `6 i j k` tetrahedra, [`crate::grid::initial_count`]): counted as the
+    /// derivation flagged them.
     pub fn initial_count(&self) -> u64 {
-        Tree::initial_count_of(self.grid.0, self.grid.1, self.layers)
+        self.initial_count
     }
 
     /// Replay a split sequence on this new grid (`splits[k]` is the element whose split
@@ -985,6 +971,7 @@ impl Tree {
             base: dim * n + 1,
             outside: 0,
             initial: 0,
+            initial_count: 0,
             n_in_sample: 0,
             // every face touches a neighbour or a side: C >= 3 in the plane, 4 in space
             max_coordination: dim + 1,
@@ -1030,6 +1017,7 @@ impl Tree {
     /// The derivation of the grid is over: every later element is appended by a split.
     pub(crate) fn derive_done(&mut self) {
         self.initial = self.nodes.len() as u32;
+        self.initial_count = self.n_in_sample;
         self.max_digits = self.nodes.last().map_or(1, |n| n.digits);
     }
 
