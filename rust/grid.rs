@@ -23,7 +23,8 @@
 //! calls none of them.
 
 use crate::error::{Error, Result};
-use crate::kuhn::{self, Solid};
+use crate::kuhn;
+pub use crate::kuhn::Solid;
 use crate::plane::{self, Plane};
 use crate::tree::{Scene, Tree};
 use crate::wrap::Boundary;

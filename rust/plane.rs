@@ -19,7 +19,8 @@ use crate::tree::{
 };
 use crate::wrap::{Boundary, Wrap, WrapScratch};
 
-/// `2^(−q/2)` for `q` = 0, 1: eq. (4)'s `d = d0 · 2^(−r/2)` ([`Metric`]).
+/// `2^(−q/2)` for `q` = 0, 1: the size `d_r = d0 · 2^(−r/2)` of eq. (9)'s size order `r`
+/// ([`Metric`]).
 const HALF_STEPS: [f64; 2] = [1.0, std::f64::consts::FRAC_1_SQRT_2];
 
 /// The sizes of an `i × j` grid of unit area with its master `2^n` initial legs long:

@@ -89,7 +89,7 @@ impl Sample {
     }
 
     /// The three-dimensional part, for Kuhn tetrahedra (`None` in the plane).
-    pub fn solid(&self) -> Option<&crate::kuhn::Solid> {
+    pub fn solid(&self) -> Option<&grid::Solid> {
         self.grid.solid()
     }
 

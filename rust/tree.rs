@@ -11,7 +11,8 @@
 //!
 //! The tree stores the co-ordination number of every in-sample leaf but does not compute it:
 //! the search ([`crate::search`]) is a query over the tree, and the grid ([`crate::plane`],
-//! [`crate::kuhn`]), above both, keeps the stored numbers current. The tree knows nothing of stress.
+//! [`crate::kuhn`]), above both, keeps the stored numbers current. The tree knows nothing of
+//! stress.
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
@@ -196,9 +197,10 @@ pub const HINT_SIDE: u32 = u32::MAX;
 /// How an element's size follows from its size order `r`, and the master's and the initial
 /// elements' sizes: given by the dimension's derivation of the grid ([`crate::plane`],
 /// [`crate::kuhn`]) when it makes the master, so that the tree evaluates either law without
-/// knowing which. `d(r) = d0 · 2^(−⌊r/p⌋) · steps[r mod p]` with `p = steps.len()` the splits
-/// that halve an element's side (2 for triangles, eq. (4)'s `d = d0 · 2^(−r/2)`; 3 for
-/// tetrahedra, `V/V0 = 2^−r`): exact for `r` a multiple of `p`, one rounding else.
+/// knowing which. The size `d_r` of eq. (9)'s size order `r` is
+/// `d0 · 2^(−⌊r/p⌋) · steps[r mod p]` with `p = steps.len()` the splits that halve an
+/// element's side (2 for triangles, `d_r = d0 · 2^(−r/2)`; 3 for tetrahedra, `V/V0 = 2^−r`):
+/// exact for `r` a multiple of `p`, one rounding else.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Metric {
     /// `d0`, the equal side of the initial elements.
