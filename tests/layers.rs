@@ -15,7 +15,7 @@ fn uses() -> BTreeMap<String, BTreeSet<String>> {
     let mut out = BTreeMap::new();
     for entry in std::fs::read_dir(&dir).expect("rust/") {
         let path = entry.expect("an entry").path();
-        if path.extension().is_none_or(|e| e != "rs") {
+        if path.extension().map_or(true, |e| e != "rs") {
             continue;
         }
         let name = path.file_stem().unwrap().to_string_lossy().into_owned();
