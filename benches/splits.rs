@@ -153,7 +153,7 @@ fn loads(sizes: &[u64], repeats: usize) {
         for _ in 0..repeats {
             let t0 = Instant::now();
             black_box(
-                grid::derive(&scene)
+                grid::derive_grid(&scene)
                     .and_then(|t| t.replay(&splits))
                     .expect("replay"),
             );

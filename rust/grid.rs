@@ -2,7 +2,7 @@
 //! ([`crate::plane`]) or a block of Kuhn tetrahedra ([`crate::kuhn`]), and [`Grid`] is the
 //! one type behind which either sits, as deal.II's `Triangulation<dim>` or DUNE's grid
 //! interface hide theirs. What differs between the two is here and below: the derivation of
-//! the initial grid ([`derive`]) and its sizes (the [`crate::tree::Metric`] it gives the
+//! the initial grid ([`derive_grid`]) and its sizes (the [`crate::tree::Metric`] it gives the
 //! tree: `size(r)`, `d0`, the master's height), the geometry of a split, the neighbours
 //! (co-ordination) and the affected elements, and the walk that gives every leaf its number
 //! on a load. What is the same is above or below: the tree (the paper's arrays `P`, `C0`/`C1`,
@@ -59,7 +59,7 @@ impl Split {
 /// `layers` > 0, `i × j × layers` cubes of six Kuhn tetrahedra), its initial elements given
 /// their materials and those at its voids made voids; co-ordination numbers still 0. The one
 /// place where a scene chooses its dimension.
-pub fn derive(scene: &Scene<'_>) -> Result<Tree> {
+pub fn derive_grid(scene: &Scene<'_>) -> Result<Tree> {
     let (i, j) = scene.grid;
     let mut tree = if scene.layers == 0 {
         plane::derive_grid(i, j)?

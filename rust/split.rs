@@ -53,10 +53,10 @@ impl Sample {
         Sample::build(&scene, boundary, true)
     }
 
-    /// The initial grid of `scene` (see [`grid::derive`]), keeping the co-ordination numbers
+    /// The initial grid of `scene` (see [`grid::derive_grid`]), keeping the co-ordination numbers
     /// or not (`tracking`).
     pub fn build(scene: &Scene<'_>, boundary: Boundary, tracking: bool) -> Result<Sample> {
-        Sample::from_tree(grid::derive(scene)?, boundary, tracking)
+        Sample::from_tree(grid::derive_grid(scene)?, boundary, tracking)
     }
 
     /// A tree replayed from a saved split sequence (see [`Tree::replay`]), its co-ordination
@@ -67,7 +67,7 @@ impl Sample {
         boundary: Boundary,
         tracking: bool,
     ) -> Result<Sample> {
-        let tree = grid::derive(scene)?.replay(splits)?;
+        let tree = grid::derive_grid(scene)?.replay(splits)?;
         Sample::from_tree(tree, boundary, tracking)
     }
 

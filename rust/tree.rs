@@ -430,7 +430,7 @@ impl Tree {
     /// still 0. Each entry must name an in-sample leaf that exists when it is replayed, so no
     /// sequence can make a cycle, a duplicate or a child outside the sample; anything else is
     /// an [`Error::InvalidState`] naming the split. The grid is derived by its dimension
-    /// ([`crate::grid::derive`]): the replay is the same for both.
+    /// ([`crate::grid::derive_grid`]): the replay is the same for both.
     pub fn replay(self, splits: &[u32]) -> Result<Tree> {
         let mut tree = self;
         if tree.nodes.len() != tree.initial as usize {
@@ -489,8 +489,8 @@ impl Tree {
         Ok(tree)
     }
 
-    /// Give a new grid its scene's materials and voids ([`Tree::set_materials`],
-    /// [`Tree::make_voids`]), the same in both dimensions.
+    /// Give a new grid its scene's materials (each initial element's, by position) and voids
+    /// ([`Tree::make_voids`]), the same in both dimensions.
     pub fn furnish(&mut self, scene: &Scene<'_>) -> Result<()> {
         self.set_materials(scene.materials)?;
         self.make_voids(scene.voids)

@@ -104,7 +104,7 @@ fn no_module_circle_and_the_dimensions_behind_the_seam() {
 fn sizes_are_each_dimensions_closed_form() {
     // the plane: d = d0 · 2^(−r/2), d0 = 1 / sqrt(i j), h = 2^n / sqrt(i j)
     for (i, j) in [(5, 5), (1, 4096), (13, 1), (6, 10)] {
-        let tree = grid::derive(&Scene::grid(i, j)).unwrap();
+        let tree = grid::derive_grid(&Scene::grid(i, j)).unwrap();
         let area = (f64::from(i) * f64::from(j)).sqrt();
         assert_eq!(tree.d0().to_bits(), (1.0 / area).to_bits());
         let h = (2f64).powi(tree.n() as i32) / area;
@@ -125,7 +125,7 @@ fn sizes_are_each_dimensions_closed_form() {
             layers: k,
             ..Scene::grid(i, j)
         };
-        let tree = grid::derive(&scene).unwrap();
+        let tree = grid::derive_grid(&scene).unwrap();
         assert_eq!(tree.d0(), 1.0);
         assert_eq!(tree.master_height(), (2f64).powi(tree.n() as i32));
         // 2^(−1/3) and 2^(−2/3), correctly rounded (to 1e−19, as the engine has always had them)
