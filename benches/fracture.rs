@@ -8,7 +8,8 @@
 
 use std::time::Duration;
 
-use _core::engine::{Config, Engine, Stop};
+use _core::compression::Stop;
+use _core::engine::{Config, Engine};
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 
 fn config(sampler: &str, strength: &str) -> Config {

@@ -187,7 +187,8 @@ fn loads(sizes: &[u64], repeats: usize) {
 /// sampler, paper sampler, quenched events), splits per second of thread time, medians over
 /// the repeats (seeds 0, 1, ...), the formulations alternated; one JSON line per size.
 fn compressions(sizes: &[u64], repeats: usize) {
-    use _core::engine::{Config, Engine, Stop};
+    use _core::compression::Stop;
+    use _core::engine::{Config, Engine};
     let modes = [
         ("classes", "paper"),
         ("paper", "paper"),
@@ -221,7 +222,8 @@ fn compressions(sizes: &[u64], repeats: usize) {
 
 /// `--once`: one run of `kind` to `n` elements (see the module).
 fn once(kind: &str, n: u64) {
-    use _core::engine::{Config, Engine, Stop};
+    use _core::compression::Stop;
+    use _core::engine::{Config, Engine};
     use _core::tree::Scene;
     use _core::wrap::Boundary;
     let block = Scene {

@@ -11,7 +11,6 @@
 //! compression is instead a sequence of events in increasing critical stress (continuous
 //! stepping), or the paper's passes with those fixed strengths (increments).
 
-pub use crate::compression::{Compressed, Compression, Stop, VoidRatioRule};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

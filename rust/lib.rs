@@ -69,6 +69,7 @@ pub mod wrap;
 #[cfg(feature = "python")]
 mod python;
 
-pub use engine::{Config, Engine, Stop};
+pub use compression::Stop;
+pub use engine::{Config, Engine};
 pub use error::Error;
 pub use tree::{Flag, Tree};

@@ -23,7 +23,8 @@ use pyo3::prelude::*;
 use pyo3::pycell::{PyBorrowError, PyBorrowMutError};
 use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyString};
 
-use crate::engine::{Engine as Core, Stop};
+use crate::compression::Stop;
+use crate::engine::Engine as Core;
 use crate::error::Error;
 use crate::geometry;
 use crate::raster::{

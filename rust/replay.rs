@@ -493,7 +493,7 @@ fn config_of(source: &Engine) -> Result<Config> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::Stop;
+    use crate::compression::Stop;
     use crate::state::ARRAYS;
 
     /// Every scalar and array of the saved state.

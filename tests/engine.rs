@@ -8,7 +8,8 @@ use std::collections::BTreeMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use _core::engine::{Config, Engine, Stop};
+use _core::compression::Stop;
+use _core::engine::{Config, Engine};
 use _core::error::Error;
 use _core::state::{ArrayBuf, ArrayIn, Scalar, ARRAYS};
 use _core::tree::IN_SAMPLE;

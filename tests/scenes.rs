@@ -8,7 +8,8 @@
 
 use std::collections::HashMap;
 
-use _core::engine::{Config, Engine, Stop};
+use _core::compression::Stop;
+use _core::engine::{Config, Engine};
 use _core::split::Sample;
 use _core::tree::{Scene, Tree, BOUNDARY, DISCARDED, IN_SAMPLE, SPLIT};
 use _core::wrap::Boundary;

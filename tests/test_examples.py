@@ -11,8 +11,9 @@ pages (docs/**/*.md), and the scripts of examples/.
 - ```console blocks (``$ `` marks a command) and ```sh blocks are run line by line with bash,
   ``python -m fractalcrush`` / ``fractalcrush`` by this interpreter, except:
   the set-up commands in `SETUP` (installing, making a venv, cloning, running this test suite:
-  tests/run has done them before this test runs), and a line that carries the visible
-  opt-out comment `OPT_OUT` (a command that needs a cluster or installs a package).
+  tests/run has done them before this test runs). A command shown but not run (one that needs
+  a cluster, or a minute's work) stands in a ```shell-session block (the same highlighting as
+  console, `SHOWN`), so that the page carries no note about this test.
 - A ```text block that follows a python block with nothing but "prints" between them is that
   block's output: what the script prints must be exactly it.
 - The MyST notebook pages (``{code-cell}`` blocks, the tutorial) are executed by the docs
@@ -42,8 +43,9 @@ PAGES = sorted(
 EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
 RUNNABLE = {"python", "toml", "console", "sh", "bash", "shell"}
 
-#: The visible comment that keeps a console line out of this test.
-OPT_OUT = "(not run by tests/test_examples.py"
+#: The language of a block of commands that is shown, not run (Pygments' other name for
+#: console, so the reader sees it alike).
+SHOWN = "shell-session"
 #: Commands that set up the package or run this very suite: done by tests/run before this test.
 SETUP = re.compile(
     r"^\s*(pip |python3? -m pip |python3? -m venv |source |\. |git |cd |bash tests/run"
@@ -104,7 +106,7 @@ def _commands(lang: str, text: str) -> list[str]:
     return [
         re.sub(r"^(python3? -m fractalcrush|fractalcrush)\b", f"{python} -m fractalcrush", ln)
         for ln in lines
-        if OPT_OUT not in ln and not SETUP.match(ln)
+        if not SETUP.match(ln)
     ]
 
 
@@ -193,13 +195,13 @@ def test_example_script_runs(script: Path, started):
 
 
 def test_commands_are_chosen_as_documented():
-    """The selection rules above, on a made-up block: set-up and opted-out lines are left out,
-    the package's commands run by this interpreter."""
+    """The selection rules above, on a made-up block: set-up lines are left out, the
+    package's commands run by this interpreter, and a shown block is not runnable."""
+    assert SHOWN not in RUNNABLE
     text = (
         "$ pip install .\n"
         "$ python -m fractalcrush run --quiet\n"
         "output line\n"
-        "$ fractalcrush sweep s.toml  # (not run by tests/test_examples.py: a cluster)\n"
         "$ fractalcrush plot out\n"
     )
     python = shlex.quote(sys.executable)

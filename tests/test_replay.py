@@ -231,6 +231,9 @@ def test_a_version_4_file_says_what_it_cannot_do(kw, tmp_path, monkeypatch):
     t = old_file(s, tmp_path / "v4.fcs", monkeypatch)
     with pytest.raises(ValueError, match="file of version 4 or older, which kept no generator"):
         t.at_increment(10)
+    # (k = 0 too, as the docstring says: the generator's position at the start is not kept)
+    with pytest.raises(ValueError, match="file of version 4 or older"):
+        t.at_increment(0)
     assert_same(t.at_increment(30), t)
     # compressed further, it still cannot (its first rows have no marks) ...
     t.compress(increments=5)

@@ -460,7 +460,8 @@ fn bad_grids_are_refused_naming_grid() {
 /// the brute force, eq. (1) with `C − 3`, and the record's splits per size order the tree's.
 #[test]
 fn compressions_in_every_formulation_agree_with_geometry() {
-    use _core::engine::{Config, Engine, Stop};
+    use _core::compression::Stop;
+    use _core::engine::{Config, Engine};
     let formulations = [
         ("paper", "paper", "increments"),
         ("classes", "paper", "increments"),

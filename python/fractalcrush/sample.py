@@ -1157,10 +1157,12 @@ class Sample:
         Raises
         ------
         ValueError
-            `k` outside ``[0, n_increments]``; or ``0 < k < n_increments`` where this sample
-            cannot give it exactly, said in the message: its history was loaded from a file of
-            version 4 or older (which kept no generator position per increment), or the class
-            sampler's sample was split by hand before its compression.
+            `k` outside ``[0, n_increments]``; or ``k < n_increments`` (``k = 0``
+            included) where this sample cannot give it exactly, said in the message: its
+            history was loaded from a file of version 4 or older (which kept no generator
+            position per increment, not even the one the compression started from: draws
+            made before it, by `fracture_pass`, leave no trace there), or the class sampler's
+            sample was split by hand before its compression.
         SampleFileError
             The kept marks disagree with the split sequence (a damaged state).
         """
