@@ -321,6 +321,19 @@ def test_a_version_5_record_without_its_marks_is_a_damaged_version_5(tmp_path, p
     refused(tmp_path, changed(paper, **arrays), "history_word_pos: missing, in a version 5 record")
 
 
+def test_a_version_5_file_of_the_writer_before_record_marks_loads(tmp_path, paper):
+    """A version-5 file that does not say whether it keeps marks (written before
+    ``record_marks`` existed, e.g. a version-4 sample saved again) loads as it did, and
+    `at_increment` says why it cannot go back."""
+    arrays = {k: v[:0] for k, v in paper["arrays"].items() if k in _store._REPLAY}
+    old = changed(paper, **arrays)
+    del old["scalars"]["record_marks"]
+    _store.write_state(tmp_path / "old5.fcs", old)
+    s = Sample.load(tmp_path / "old5.fcs")
+    with pytest.raises(ValueError, match="kept no generator position"):
+        s.at_increment(1)
+
+
 def test_a_version_4_file_saved_again_loads(tmp_path, monkeypatch, paper):
     """A version-4 file (no marks) loaded and saved again is a version-5 file whose record
     says it has none (record_marks = false): it loads, as before."""

@@ -286,13 +286,15 @@ def _parse(
 
 
 def _check_version_fields(version: int, arrays: dict, where: str, scalars: dict) -> None:
-    """Refuse arrays the file's version cannot hold, and a record of this version without the
-    marks it keeps: such a file was written by no version. (A record restored from an older
-    file and saved again says it has none: ``record_marks`` false.)"""
+    """Refuse arrays the file's version cannot hold, and a record that says it keeps its
+    replay marks (``record_marks`` true) without them: such a file was written by no version.
+    (A record restored from an older file and saved again says it has none: ``record_marks``
+    false. Files of version 5 written before ``record_marks`` existed do not say: they load
+    as they did, since a version-4 sample saved again by that code is a real one of them.)"""
     if (
         version >= 5  # (the first version to keep the marks)
         and scalars.get("record") is True
-        and scalars.get("record_marks") is not False
+        and scalars.get("record_marks") is True
         and not len(arrays.get("history_word_pos", ()))
     ):
         raise SampleFileError(
