@@ -7,9 +7,8 @@ kill and runs only what is missing.
 >>> list(runs[["a", "seed"]].itertuples(index=False, name=None))
 [(0.0, 0), (0.0, 1), (4.0, 0), (4.0, 1)]
 
-Each run is ``Sample(**sample_args).compress(**compress_args)``; its arguments are split between
-the two by their signatures, so any argument of either can be swept or fixed. A run is a pure
-function of its arguments (the seed fixes the engine's generator), so the table is bit-identical
+Each run is ``Sample(**sample_args).compress(**compress_args)``, the arguments split between the
+two by their signatures. The seed fixes the engine's generator, so the table is bit-identical
 whatever executes it, except for the ``wall_time_s`` column.
 
 The store (``out=DIR``)::
@@ -18,23 +17,21 @@ The store (``out=DIR``)::
     DIR/runs/*.parquet   one row per finished run; one file per batch of results
     DIR/curves/*.parquet with curves=True: one row per increment of every run (long format)
 
-Each batch is written to a hidden temporary file (``.*.tmp``, named by the writer's process and
-a random part, which Parquet readers skip) and renamed, so a SIGKILL at any moment loses at
-most the runs in flight; when the sweep completes the batches are merged into one file.
-`read_sweep` reads a store back.
+Each batch is written to a hidden temporary file (``.*.tmp``, which Parquet readers skip) and
+renamed, so a SIGKILL loses at most the runs in flight; a completed sweep merges its batches
+into one file. `read_sweep` reads a store back.
 
-A store belongs to one sweep at a time: ``DIR/.fractalcrush.lock`` (the run folder's lock,
-released by the kernel when its owner dies) refuses a second live sweep into it with a
-`RuntimeError` naming the owner's process. Each batch carries Parquet's page checksums (CRC-32
-of each data page, checked on reading) and, in its key-value metadata, its row count and the
-identity (SHA-256) of the sweep definition it belongs to; a batch that is damaged (a bit
-flipped, cut short) or another sweep's is reported by a `SweepStoreWarning` naming the file,
-moved aside (``.NAME.damaged``) and its runs run again. A damaged sweep.json is a
-`SweepDefinitionError` naming the file and the field.
+``DIR/.fractalcrush.lock`` (released by the kernel when its owner dies) refuses a second live
+sweep into the store with a `RuntimeError` naming the owner's process. Each batch carries
+Parquet's page checksums (CRC-32 of each data page, checked on reading) and, in its metadata,
+its row count and the SHA-256 of the sweep definition; a batch damaged (a bit flipped, cut
+short) or of another sweep is reported by a `SweepStoreWarning` naming the file, moved aside
+(``.NAME.damaged``) and its runs run again. A damaged sweep.json is a `SweepDefinitionError`
+naming the file and the field.
 
 The package re-exports `sweep`, `read_sweep`, `summarize_sweep` and `SweepDefinitionError`, so
-``fractalcrush.sweep`` is the function: ``import fractalcrush.sweep as m`` gives the function
-too, while ``from fractalcrush.sweep import t_quantile`` reaches this module.
+``import fractalcrush.sweep as m`` gives the function, while ``from fractalcrush.sweep import
+t_quantile`` reaches this module.
 """
 
 from __future__ import annotations
@@ -369,18 +366,9 @@ def _schema(definition: dict, curves: bool = False):
         types["counts"] = pa.list_(pa.field("element", pa.int64()))
         fields += [pa.field(c, types.get(c, pa.float64())) for c in CURVE_COLUMNS]
         return pa.schema(fields)
-    types = {
-        "n_triangles": pa.int64(),
-        "increments": pa.int64(),
-        "passes": pa.int64(),
-        "fit_points": pa.int64(),
-        "intact_initial": pa.int64(),
-        "is_fractal": pa.bool_(),
-        "fit_reason": pa.string(),
-        "stopped_by": pa.string(),
-        "error": pa.string(),
-        "warnings": pa.string(),
-    }
+    counts = ("n_triangles", "increments", "passes", "fit_points", "intact_initial")
+    types = {c: pa.int64() for c in counts} | {"is_fractal": pa.bool_()}
+    types |= {c: pa.string() for c in ("fit_reason", "stopped_by", "error", "warnings")}
     fields += [pa.field(c, types.get(c, pa.float64())) for c in RESULT_COLUMNS]
     return pa.schema(fields)
 
@@ -397,30 +385,23 @@ def _parameter_cells(definition: dict, point: int) -> dict:
 
 
 # -- one run ----------------------------------------------------------------------------------
-def _run(args: dict, point: int, seed: int, curves: bool) -> dict:
-    """Compress one sample and reduce it to a row (and, with `curves`, its curve columns). A run
-    that raises becomes a row with ``stopped_by = "error"`` and the error's text; warnings are
-    recorded in the row, never shown, so every executor gives the same row."""
+def _run(task: tuple) -> dict:
+    """Compress one sample, ``task = (args, point, seed, curves)``, and reduce it to a row (and,
+    with `curves`, its curve columns); module level, so that an executor pickles it by
+    reference. A run that raises becomes a row with ``stopped_by = "error"`` and the error's
+    text; warnings are recorded in the row, never shown, so every executor gives the same row."""
     import numpy as np
 
     from .sample import Sample
 
+    args, point, seed, curves = task
     sample_args, compress_args = _argument_names()
-    row: dict = {"n_triangles": None, "stress": math.nan, "increments": 0, "passes": 0}
-    row.update(
-        fractal_dimension=math.nan,
-        fit_slope=math.nan,
-        fit_r2=math.nan,
-        fit_points=0,
-        is_fractal=False,
-        fit_reason="",
-        uniformity_coefficient=math.nan,
-        void_ratio=math.nan,
-        intact_initial=None,
-        stopped_by=ERROR,
-        error=None,
-        warnings=None,
-    )
+    # The row of a run that failed before measuring anything: missing counts and texts, NaN.
+    row: dict = dict.fromkeys(("n_triangles", "intact_initial", "error", "warnings"))
+    row |= dict.fromkeys(("stress", "fractal_dimension", "fit_slope", "fit_r2"), math.nan)
+    row |= dict.fromkeys(("uniformity_coefficient", "void_ratio"), math.nan)
+    row |= {"increments": 0, "passes": 0, "fit_points": 0, "is_fractal": False, "fit_reason": ""}
+    row["stopped_by"] = ERROR
     curve = None
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
@@ -475,25 +456,16 @@ def _run(args: dict, point: int, seed: int, curves: bool) -> dict:
     return {"point": point, "seed": seed, "row": row, "curve": curve}
 
 
-def _run_task(task: tuple) -> dict:
-    """The function an executor runs: module level, so it pickles by reference."""
-    return _run(*task)
-
-
 # -- the store --------------------------------------------------------------------------------
 class _Store:
-    """A folder of Parquet files, each one batch, written atomically (temp file, rename) by the
-    one sweep that holds the folder's lock (`_files.FolderLock`). Each batch carries Parquet's
-    own page checksums (CRC-32 of every data page, checked on reading) and, in its key-value
-    metadata, the identity of the sweep it belongs to and its row count; a batch that fails a
-    check, or whose footer does not parse to this sweep's columns (a bit flipped on disk, a
-    truncated copy, a batch of another sweep), is reported by a `SweepStoreWarning` naming it,
-    and its runs count as not done."""
+    """The store of the module docstring: a folder of Parquet batches, written atomically by the
+    one sweep that holds the folder's lock; a batch that fails a check counts as not done."""
 
     def __init__(self, out: os.PathLike | str, definition: dict, *, writer: bool = True):
         self.dir = Path(out)
         self.definition = definition
-        self.identity = _identity(definition)
+        #: What a batch says it belongs to: the SHA-256 of the definition.
+        self.identity = hashlib.sha256(_canonical(definition).encode()).hexdigest()
         #: A writer moves a damaged batch aside (so that its runs are run again, once, and the
         #: file kept for a look); a reader only warns.
         self.writer = writer
@@ -617,8 +589,7 @@ class _Store:
                 f.unlink()
 
 
-#: Key-value metadata of every batch: the identity of the sweep it belongs to (`_identity`), and
-#: its number of rows.
+#: Key-value metadata of every batch: the identity of the sweep it belongs to, and its rows.
 _SWEEP_KEY = b"fractalcrush.sweep"
 _ROWS_KEY = b"fractalcrush.rows"
 
@@ -627,11 +598,6 @@ def _canonical(value) -> str:
     """`value` as JSON text with sorted keys: two definitions are the same sweep when their texts
     are equal, so that a NaN parameter (never equal to itself as a float) is the same point."""
     return json.dumps(value, sort_keys=True)
-
-
-def _identity(definition: dict) -> str:
-    """The SHA-256 of the definition's canonical JSON: what a batch says it belongs to."""
-    return hashlib.sha256(_canonical(definition).encode()).hexdigest()
 
 
 def _write_atomically(path: Path, write) -> None:
@@ -742,35 +708,23 @@ def _execute(tasks: list[tuple], executor, capacity: int, on_done) -> None:
     limit = 2 * capacity
 
     def submit() -> None:
-        while len(in_flight) < limit:
-            task = next(pending, None)
-            if task is None:
-                return
-            if dask:
-                fut = executor.submit(_run_task, task, pure=False)
-            else:
-                fut = executor.submit(_run_task, task)
+        for task in itertools.islice(pending, limit - len(in_flight)):
+            fut = executor.submit(_run, task, **({"pure": False} if dask else {}))
             in_flight.add(fut)
             fut.add_done_callback(done.put)
 
     try:
         submit()
         while in_flight:
+            # (this loop is the queue's only consumer: what qsize counts is there to get)
             batch = [done.get()]
-            while True:
-                try:
-                    batch.append(done.get_nowait())
-                except queue.Empty:
-                    break
-            for fut in batch:
-                in_flight.discard(fut)
+            batch += [done.get() for _ in range(done.qsize())]
+            in_flight.difference_update(batch)
             # A run's own failure is a row already; what fails here is the executor (a worker
             # killed, a lost connection): keep what did finish, then say so.
-            ok, failed = [], []
-            for fut in batch:
-                (failed if fut.cancelled() or fut.exception() is not None else ok).append(fut)
-            if ok:
-                on_done([fut.result() for fut in ok])
+            failed = [fut for fut in batch if fut.cancelled() or fut.exception() is not None]
+            if len(failed) < len(batch):
+                on_done([fut.result() for fut in batch if fut not in failed])
             if failed:
                 err = None if failed[0].cancelled() else failed[0].exception()
                 if isinstance(err, BrokenExecutor):  # (loky's TerminatedWorkerError among them)
@@ -804,12 +758,10 @@ def _watch_parent(parent: int) -> None:
 
 def _pool(workers: int):
     """The default pool: loky's `ProcessPoolExecutor` of `workers` processes that exit when the
-    sweep's process dies. Loky because its workers are fresh interpreters (safe whatever
-    threads this process holds: a Dask client, a progress bar) that, unlike those of
-    multiprocessing's spawn, do not import the caller's main script: a script that calls the
-    sweep outside ``if __name__ == "__main__":`` is not run again in each worker. A worker that
-    dies fails every pending run at once (`loky.TerminatedWorkerError`), so a sweep never waits
-    for it."""
+    sweep's process dies. Loky because its workers are fresh interpreters (safe whatever threads
+    this process holds) that, unlike multiprocessing's spawn, do not import the caller's main
+    script (so it needs no main guard), and a worker that dies fails every pending run at once
+    (`loky.TerminatedWorkerError`), so a sweep never waits for it."""
     from loky import ProcessPoolExecutor
 
     return ProcessPoolExecutor(workers, initializer=_watch_parent, initargs=(os.getpid(),))
@@ -841,14 +793,13 @@ def sweep(
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
         Where the runs are executed. Default: serial in this process when ``workers == 1``,
         else loky's process pool of `workers` fresh interpreters, which exit if this process
-        is killed and do not import the calling script (so a script needs no ``if __name__ ==
-        "__main__":``). A worker lost mid-sweep (killed, out of memory) or a failing executor
-        ends the sweep with a `RuntimeError` saying that the store keeps the finished runs and
-        that calling again completes it. Runs travel as plain dicts and come back as plain dicts
-        (nothing of a `Sample` is pickled). A ``ThreadPoolExecutor`` runs in parallel too,
-        since the engine releases the GIL during each increment; the Python side of a run (the
-        record, the derived quantities) does not, and warnings are caught per process, so the
-        ``warnings`` column may mix between concurrent threads.
+        is killed and do not import the calling script (so a script needs no main guard). A
+        worker lost mid-sweep (killed, out of memory) or a failing executor ends the sweep with
+        a `RuntimeError` saying that the store keeps the finished runs and that calling again
+        completes it. Runs travel as plain dicts (nothing of a `Sample` is pickled). A
+        ``ThreadPoolExecutor`` runs in parallel too (the engine releases the GIL during each
+        increment), but warnings are caught per process, so the ``warnings`` column may mix
+        between concurrent threads.
     workers : int, optional
         Processes of the default pool (default: the cores, ``os.cpu_count()``); with an
         `executor`, how many runs it works on at once (default: its workers).
@@ -891,16 +842,14 @@ def sweep(
     ):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     runs = [(p, s) for p in range(len(definition["points"])) for s in definition["seeds"]]
-    with contextlib.ExitStack() as held:
-        store = None
-        if out is not None:
-            store = _Store(out, definition)
-            store.dir.mkdir(parents=True, exist_ok=True)
-            # One sweep at a time: a second one into the folder is refused, never interleaved.
-            held.enter_context(FolderLock(store.dir, "sweep"))
-            store.open()
-        table = _sweep(definition, runs, store, executor, workers, progress)
-    return table
+    if out is None:
+        return _sweep(definition, runs, None, executor, workers, progress)
+    store = _Store(out, definition)
+    store.dir.mkdir(parents=True, exist_ok=True)
+    # One sweep at a time: a second one into the folder is refused, never interleaved.
+    with FolderLock(store.dir, "sweep"):
+        store.open()
+        return _sweep(definition, runs, store, executor, workers, progress)
 
 
 def _sweep(definition: dict, runs: list, store, executor, workers, progress):
@@ -938,7 +887,7 @@ def _sweep(definition: dict, runs: list, store, executor, workers, progress):
             bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", desc="sweep")
         if executor is None:
             for task in todo:
-                on_done([_run_task(task)])
+                on_done([_run(task)])
         elif todo:
             _execute(todo, executor, _capacity(executor, workers), on_done)
         finished = True
