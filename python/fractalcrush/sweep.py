@@ -267,13 +267,6 @@ def _definition(parameters, seeds, fixed: dict, curves: bool) -> dict:
     }
 
 
-def _definition_text(definition: dict) -> str:
-    """sweep.json: one key a line, each value compact (a point per few bytes, so that the
-    definitions of large sweeps stay within the reader's limit, `MAX_TEXT_BYTES`)."""
-    lines = (f" {json.dumps(k)}: {json.dumps(v)}" for k, v in definition.items())
-    return "{\n" + ",\n".join(lines) + "\n}\n"
-
-
 def _read_definition(path: Path) -> dict:
     """The definition in sweep.json, read by the guarded reader (a FIFO, a device or a file
     above `MAX_TEXT_BYTES` is refused at once) and checked field by field, so that a damaged
@@ -293,29 +286,28 @@ def _read_definition(path: Path) -> dict:
 
     if not isinstance(stored, dict):
         raise bad("the definition", "an object")
-    if stored.get("format") != _FORMAT:
-        raise bad("format", repr(_FORMAT))
-    if stored.get("version") != 1 or isinstance(stored.get("version"), bool):
-        raise bad("version", "1")
-    for field, kind, want in [
-        ("swept", list, "a list of argument names"),
-        ("points", list, "a non-empty list of objects"),
-        ("seeds", list, "a non-empty list of integers"),
-        ("fixed", dict, "an object"),
-        ("curves", bool, "true or false"),
+
+    def integer(v) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    for field, good, want in [
+        ("format", lambda v: v == _FORMAT, repr(_FORMAT)),
+        ("version", lambda v: v == 1 and not isinstance(v, bool), "1"),
+        ("swept", lambda v: isinstance(v, list), "a list of argument names"),
+        ("points", lambda v: isinstance(v, list) and v, "a non-empty list of objects"),
+        ("seeds", lambda v: isinstance(v, list) and v, "a non-empty list of integers"),
+        ("fixed", lambda v: isinstance(v, dict), "an object"),
+        ("curves", lambda v: isinstance(v, bool), "true or false"),
+        ("swept", lambda v: all(isinstance(k, str) for k in v), "a list of argument names"),
     ]:
-        if not isinstance(stored.get(field), kind) or (
-            kind is list and field != "swept" and not stored[field]
-        ):
+        if not good(stored.get(field)):
             raise bad(field, want)
-    if not all(isinstance(k, str) for k in stored["swept"]):
-        raise bad("swept", "a list of argument names")
     for i, p in enumerate(stored["points"]):
         if not isinstance(p, dict):
             raise SweepDefinitionError(
                 f"{path} is damaged: points[{i}] must be an object, got {str(p)[:80]}"
             )
-    if not all(isinstance(s, int) and not isinstance(s, bool) for s in stored["seeds"]):
+    if not all(integer(s) for s in stored["seeds"]):
         raise bad("seeds", "a non-empty list of integers")
     return stored
 
@@ -488,7 +480,10 @@ class _Store:
         else:
             if any(self.dir.glob("runs/*.parquet")):
                 raise SweepDefinitionError(f"{self.dir} holds runs but no {_DEFINITION}")
-            text = _definition_text(definition)
+            # One key a line, each value compact (a point per few bytes, so that the definitions
+            # of large sweeps stay within the reader's limit, `MAX_TEXT_BYTES`).
+            lines = (f" {json.dumps(k)}: {json.dumps(v)}" for k, v in definition.items())
+            text = "{\n" + ",\n".join(lines) + "\n}\n"
             if len(text.encode()) > MAX_TEXT_BYTES:
                 raise ValueError(
                     f"the definition of this sweep would be {len(text.encode()):,} bytes of "
@@ -679,30 +674,24 @@ def _to_pandas(table):
 
 
 # -- executors --------------------------------------------------------------------------------
-def _is_dask(executor) -> bool:
-    return type(executor).__module__.split(".")[0] == "distributed"
-
-
-def _capacity(executor, workers: int | None) -> int:
-    """Runs an executor works on at once (to keep it busy without queueing the whole sweep)."""
-    if workers:
-        return workers
-    if _is_dask(executor):
-        return max(sum(executor.nthreads().values()), 1)
-    return int(getattr(executor, "_max_workers", 0) or os.cpu_count() or 1)
-
-
 class _ExecutorFailed(Exception):
     """The executor lost runs (a worker killed, a connection lost): not a run's own failure,
     which is a row."""
 
 
-def _execute(tasks: list[tuple], executor, capacity: int, on_done) -> None:
-    """Submit `tasks`, keeping at most 2 × `capacity` in flight (a run killed in flight is all
-    a kill can lose), and hand results to `on_done` in batches: whatever finished while the
-    last batch was being handled."""
+def _execute(tasks: list[tuple], executor, workers: int | None, on_done) -> None:
+    """Submit `tasks`, keeping at most twice as many in flight as the executor works on at once
+    (`workers`, or its own workers: busy, without queueing the whole sweep, so that a run killed
+    in flight is all a kill can lose), and hand results to `on_done` in batches: whatever
+    finished while the last batch was being handled."""
     done: queue.Queue = queue.Queue()
-    dask = _is_dask(executor)
+    dask = type(executor).__module__.split(".")[0] == "distributed"
+    if workers:
+        capacity = workers
+    elif dask:
+        capacity = max(sum(executor.nthreads().values()), 1)
+    else:
+        capacity = int(getattr(executor, "_max_workers", 0) or os.cpu_count() or 1)
     pending = iter(tasks)
     in_flight: set = set()
     limit = 2 * capacity
@@ -842,77 +831,69 @@ def sweep(
     ):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     runs = [(p, s) for p in range(len(definition["points"])) for s in definition["seeds"]]
-    if out is None:
-        return _sweep(definition, runs, None, executor, workers, progress)
-    store = _Store(out, definition)
-    store.dir.mkdir(parents=True, exist_ok=True)
-    # One sweep at a time: a second one into the folder is refused, never interleaved.
-    with FolderLock(store.dir, "sweep"):
-        store.open()
-        return _sweep(definition, runs, store, executor, workers, progress)
-
-
-def _sweep(definition: dict, runs: list, store, executor, workers, progress):
-    """The body of `sweep`, once the store (if any) is held and open."""
-    done = store.done() if store is not None else set()
-    todo = [
-        ({**definition["points"][p], **definition["fixed"]}, p, s, definition["curves"])
-        for p, s in runs
-        if (p, s) not in done
-    ]
-    results: list[dict] = []
-    show = sys.stderr.isatty() if progress is None else bool(progress)
-    bar = None
-
-    def on_done(batch: list[dict]) -> None:
-        if store is not None:
-            store.append(batch)
-        else:
-            results.extend(batch)
-        if bar is not None:
-            bar.update(len(batch))
-            failed = sum(r["row"]["stopped_by"] == ERROR for r in batch)
-            if failed:
-                bar.set_postfix(failed=failed, refresh=False)
-
-    own = None
-    pooled = min(workers or os.cpu_count() or 1, len(todo))
-    if executor is None and pooled > 1:
-        executor = own = _pool(pooled)
-    finished = False
-    try:
-        if show and todo:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", desc="sweep")
-        if executor is None:
-            for task in todo:
-                on_done([_run(task)])
-        elif todo:
-            _execute(todo, executor, _capacity(executor, workers), on_done)
-        finished = True
-    except _ExecutorFailed as e:
-        kept = (
-            f"the store {store.dir} keeps the {len(store.done())} runs that finished, and "
-            "calling sweep again with the same arguments (or the same command) completes it"
-            if store is not None
-            else "nothing was kept (give out=DIR to keep the runs that finish)"
-        )
-        raise RuntimeError(f"sweep: {e}; {kept}") from None
-    finally:
-        if own is not None:
-            # (after a failure, the runs still in flight are lost anyway: do not wait for them)
-            own.shutdown(wait=True, kill_workers=not finished)
-        if bar is not None:
-            bar.close()
+    store = None if out is None else _Store(out, definition)
     if store is not None:
-        store.compact("runs")
-        if definition["curves"]:
-            store.compact("curves")
-        table = _dedupe(store.read("runs"), "runs")
-    else:
-        table = _dedupe(_rows_table(definition, results), "runs")
-    return _to_pandas(table)
+        store.dir.mkdir(parents=True, exist_ok=True)
+    # One sweep at a time: a second one into the folder is refused, never interleaved.
+    with contextlib.nullcontext() if store is None else FolderLock(store.dir, "sweep"):
+        if store is not None:
+            store.open()
+        done = store.done() if store is not None else set()
+        todo = [
+            ({**definition["points"][p], **definition["fixed"]}, p, s, definition["curves"])
+            for p, s in runs
+            if (p, s) not in done
+        ]
+        results: list[dict] = []
+        show = sys.stderr.isatty() if progress is None else bool(progress)
+        bar = None
+
+        def on_done(batch: list[dict]) -> None:
+            if store is not None:
+                store.append(batch)
+            else:
+                results.extend(batch)
+            if bar is not None:
+                bar.update(len(batch))
+                failed = sum(r["row"]["stopped_by"] == ERROR for r in batch)
+                if failed:
+                    bar.set_postfix(failed=failed, refresh=False)
+
+        own = None
+        pooled = min(workers or os.cpu_count() or 1, len(todo))
+        if executor is None and pooled > 1:
+            executor = own = _pool(pooled)
+        finished = False
+        try:
+            if show and todo:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", desc="sweep")
+            if executor is None:
+                for task in todo:
+                    on_done([_run(task)])
+            elif todo:
+                _execute(todo, executor, workers, on_done)
+            finished = True
+        except _ExecutorFailed as e:
+            kept = (
+                f"the store {store.dir} keeps the {len(store.done())} runs that finished, and "
+                "calling sweep again with the same arguments (or the same command) completes it"
+                if store is not None
+                else "nothing was kept (give out=DIR to keep the runs that finish)"
+            )
+            raise RuntimeError(f"sweep: {e}; {kept}") from None
+        finally:
+            if own is not None:
+                # (after a failure, the runs still in flight are lost anyway: do not wait for them)
+                own.shutdown(wait=True, kill_workers=not finished)
+            if bar is not None:
+                bar.close()
+        if store is None:
+            return _to_pandas(_dedupe(_rows_table(definition, results), "runs"))
+        for kind in ("runs", "curves") if definition["curves"] else ("runs",):
+            store.compact(kind)
+        return _to_pandas(_dedupe(store.read("runs"), "runs"))
 
 
 # -- summaries --------------------------------------------------------------------------------

@@ -3,6 +3,7 @@ TOML file, written as its run store, ``summary.csv`` and ``figure_sweep.png``.""
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import tomllib
 from pathlib import Path
@@ -66,27 +67,24 @@ def _main(args) -> int:
     study = _load_study(args.study)
     parameters, seeds = study.pop("parameters"), study.pop("seeds")
     curves = study.pop("curves", False)
-    client = None
+    client = contextlib.nullcontext()  # (a Client closes itself at the end of its `with`)
     if args.scheduler:
         try:
             from distributed import Client
         except ImportError:
             raise RuntimeError('--scheduler needs Dask: pip install "fractalcrush[dask]"') from None
         client = Client(args.scheduler)
-    try:
+    with client as executor:
         runs = sweep(
             parameters,
             seeds,
-            executor=client,
+            executor=executor,
             workers=args.workers,
             out=args.out,
             curves=curves,
             progress=False if args.quiet else None,
             **study,
         )
-    finally:
-        if client is not None:
-            client.close()
     swept = [_column(k) for k in _definition(parameters, seeds, study, curves)["swept"]]
     summary = summarize_sweep(runs, swept)
     summary.to_csv(args.out / "summary.csv", index=False)
