@@ -352,17 +352,14 @@ def _schema(definition: dict, curves: bool = False):
     for name in names:
         fields.append(pa.field(_column(name), types[_kind(definition, name)]))
     fields.append(pa.field("seed", pa.int64()))
-    if curves:
-        types = {"increment": pa.int64(), "n_triangles": pa.int64(), "passes": pa.int64()}
-        # (its item named as Parquet names it, so that a batch read back has the same type)
-        types["counts"] = pa.list_(pa.field("element", pa.int64()))
-        fields += [pa.field(c, types.get(c, pa.float64())) for c in CURVE_COLUMNS]
-        return pa.schema(fields)
-    counts = ("n_triangles", "increments", "passes", "fit_points", "intact_initial")
-    types = {c: pa.int64() for c in counts} | {"is_fractal": pa.bool_()}
+    # The columns of runs and curves, float64 but these (a name in both has one type in both)
+    ints = ("increment", "increments", "n_triangles", "passes", "fit_points", "intact_initial")
+    types = {c: pa.int64() for c in ints} | {"is_fractal": pa.bool_()}
     types |= {c: pa.string() for c in ("fit_reason", "stopped_by", "error", "warnings")}
-    fields += [pa.field(c, types.get(c, pa.float64())) for c in RESULT_COLUMNS]
-    return pa.schema(fields)
+    # (counts' item named as Parquet names it, so that a batch read back has the same type)
+    types["counts"] = pa.list_(pa.field("element", pa.int64()))
+    columns = CURVE_COLUMNS if curves else RESULT_COLUMNS
+    return pa.schema(fields + [pa.field(c, types.get(c, pa.float64())) for c in columns])
 
 
 def _parameter_cells(definition: dict, point: int) -> dict:
