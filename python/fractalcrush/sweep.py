@@ -194,17 +194,14 @@ def _definition(parameters, seeds, fixed: dict, curves: bool) -> dict:
             v = parameters[k]
             if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
                 raise TypeError(f"parameters[{k!r}] must be a list of values, got {v!r}")
-        # The size of the product, from the lengths alone, before any list is built.
+        # Each list counted before it is made, and the product before any point is.
         values = []
         for k in names:
-            n = _count(parameters[k], f"parameters[{k!r}]")
-            v = (
-                list(parameters[k])
-                if n is not None
-                else list(itertools.islice(parameters[k], MAX_RUNS + 1))
-            )
-            _count(v, f"parameters[{k!r}]")
-            values.append(v)
+            v, where = parameters[k], f"parameters[{k!r}]"
+            if _count(v, where) is None:
+                v = list(itertools.islice(v, MAX_RUNS + 1))  # (a generator, listed up to a limit)
+                _count(v, where)
+            values.append(list(v))
         _too_many(math.prod(len(v) for v in values), max(n_seeds or 1, 1))
         values = [_plain(v, f"parameters[{k!r}]") for k, v in zip(names, values, strict=True)]
         points = [dict(zip(names, combo, strict=False)) for combo in itertools.product(*values)]
@@ -234,9 +231,7 @@ def _definition(parameters, seeds, fixed: dict, curves: bool) -> dict:
     fixed = {k: _plain(v, f"{k}=") for k, v in fixed.items()}
     sample_args, compress_args = _argument_names()
     known = (sample_args | compress_args) - {"seed"}
-    swept: list[str] = []
-    for p in points:
-        swept += [k for k in p if k not in swept]
+    swept = list(dict.fromkeys(k for p in points for k in p))
     for k in swept + list(fixed):
         if k == "seed":
             raise ValueError("seed is not a parameter of a sweep: give the seeds as `seeds`")
