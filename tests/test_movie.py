@@ -86,15 +86,13 @@ def test_each_frame_painted_over_the_last_is_the_picture_of_that_increment(small
         movie.show(int(k))
         replay.compress(increments=int(k) - replay.n_increments)
         want = replay.raster("size", pixels=movie.pixels)
-        got = movie._canvas.values("size")
+        got = movie.values
         np.testing.assert_array_equal(got, want, err_msg=f"increment {k}")
     # and an earlier increment starts the picture again rather than painting over
     movie.show(int(incs[1]))
     again = Sample(**SMALL)
     again.compress(increments=int(incs[1]))
-    np.testing.assert_array_equal(
-        movie._canvas.values("size"), again.raster("size", pixels=movie.pixels)
-    )
+    np.testing.assert_array_equal(movie.values, again.raster("size", pixels=movie.pixels))
 
 
 def test_each_frame_says_what_its_marker_shows(small):
@@ -104,9 +102,7 @@ def test_each_frame_says_what_its_marker_shows(small):
     (marker,) = [ln for ln in movie.curve_ax.get_lines() if ln.get_gid() == MARKER_GID]
     movie.show(0)  # before any crushing: the initial grid, no point on the curve yet
     assert not len(marker.get_xdata()) and "before any crushing" in movie.state.get_text()
-    np.testing.assert_array_equal(
-        movie._canvas.values("size"), Sample(**SMALL).raster("size", pixels=movie.pixels)
-    )
+    np.testing.assert_array_equal(movie.values, Sample(**SMALL).raster("size", pixels=movie.pixels))
     for k in frame_increments(h, 8)[1:]:
         movie.show(int(k))
         x, y = marker.get_data()
@@ -132,7 +128,7 @@ def test_the_colours_keep_their_meaning(small):
         movie.frame()
         assert cbar.get_ylim() == limits
         np.testing.assert_array_equal(movie._lut, lut)
-        values = movie._canvas.values("size")
+        values = movie.values
         rgba = movie.image.get_array()
         inside = values >= 0
         # order r has colour lut[r] in every frame, though the early frames hold few orders
@@ -275,7 +271,7 @@ def test_coloured_by_coordination_each_frame_is_the_picture_of_that_increment(sm
         repainted += movie.repainted
         replay.compress(increments=int(k) - replay.n_increments)
         want = replay.raster("coordination", pixels=movie.pixels)
-        np.testing.assert_array_equal(movie._canvas.values("coordination"), want)
+        np.testing.assert_array_equal(movie.values, want)
     assert repainted > 0  # old triangles whose C grew were painted again
     assert movie.lo == 3 and movie.hi == small.coordination[small.leaves()].max()
 

@@ -74,49 +74,19 @@ def frame_increments(history: History, frames: int = DEFAULT_FRAMES) -> np.ndarr
     return np.concatenate([[0], chosen.astype(np.int64) + 1])
 
 
-class _Canvas:
-    """Figure 12's picture of one window painted frame over frame by the engine: the working
-    keys of `Sample.raster` (uint64 per pixel, row 0 at the base), kept between frames."""
-
-    def __init__(self, window: tuple, size: tuple[int, int]) -> None:
-        self.window = tuple(float(v) for v in window)
-        self.keys = np.zeros((size[1], size[0]), dtype=np.uint64)
-        self.end = 0  # elements painted so far: the prefix ..end
-
-    def paint_prefix(self, sample: Sample, end: int) -> int:
-        """The leaves of the prefix ``..end`` made since the last call (``sample``: the final
-        sample, or the sample as it was then)."""
-        painted = sample._engine.paint(self.keys, self.window, self.end, int(end), None)
-        self.end = int(end)
-        return painted
-
-    def paint_elements(self, sample: Sample, elements: np.ndarray) -> int:
-        if len(elements) == 0:
-            return 0
-        return sample._engine.paint(
-            self.keys, self.window, 0, 0, np.ascontiguousarray(elements, dtype=np.int64)
-        )
-
-    def values(self, color_by: str) -> np.ndarray:
-        """What `Sample.raster` returns: the size order (or C) per pixel, −1 where none."""
-        k = self.keys
-        if color_by == "size":
-            v = (k >> np.uint64(32)).astype(np.int64) - 1
-        else:
-            v = (k & np.uint64(0xFFFF_FFFF)).astype(np.int64)
-            v[k == 0] = -1
-        return v.astype(np.int32)
-
-
-def read_run_folder(folder: str | os.PathLike) -> tuple[Sample, float, float]:
+def read_run_folder(folder: Sample | str | os.PathLike) -> tuple[Sample, float, float]:
     """(sample, K, e0) of a run folder: its ``checkpoint.fcs``, and eq. (10)'s K and e0 from
     its ``run.json`` (read through the guarded reader: a FIFO or a device there is refused,
-    not waited on)."""
+    not waited on). A `Sample` is taken as it is, with the default K and e0."""
     import json
 
     from .._files import read_text
     from ..sample import Sample
 
+    if isinstance(folder, Sample):
+        return folder, default_k(folder.dimension), DEFAULT_E0
+    if not isinstance(folder, (str, os.PathLike)):
+        raise TypeError(f"expected a Sample or the folder of a run, got {type(folder).__name__}")
     out = Path(folder)
     checkpoint = out / "checkpoint.fcs"
     if not checkpoint.is_file():
@@ -135,18 +105,6 @@ def read_run_folder(folder: str | os.PathLike) -> tuple[Sample, float, float]:
     k = derived.get("k", default_k(sample.dimension))
     e0 = derived.get("e0", DEFAULT_E0)
     return sample, float(k), float(e0)
-
-
-def _source(sample_or_dir: Any) -> tuple[Sample, float, float]:
-    from ..sample import Sample
-
-    if isinstance(sample_or_dir, Sample):
-        return sample_or_dir, default_k(sample_or_dir.dimension), DEFAULT_E0
-    if not isinstance(sample_or_dir, (str, os.PathLike)):
-        raise TypeError(
-            f"expected a Sample or the folder of a run, got {type(sample_or_dir).__name__}"
-        )
-    return read_run_folder(sample_or_dir)
 
 
 class Movie:
@@ -195,9 +153,8 @@ class Movie:
         self.figure = figure
         self.figure.set_dpi(dpi)  # (before the layout: the picture's pixels follow from it)
         self._layout(mappable, k, e0)
-        self._replay: Any = None
+        self._restart()
         self._asked = 0  # the increment `Sample.replay` goes to next: the frame shown
-        self._coordination: np.ndarray | None = None
         #: Coloured by C: the triangles of the last frame painted again because their C grew.
         self.repainted = 0
         self.shown: int | None = None
@@ -243,7 +200,6 @@ class Movie:
         fig.set_layout_engine("none")
         box = ax.get_window_extent()
         self.pixels = (max(1, round(box.width)), max(1, round(box.height)))
-        self._canvas = _Canvas(self.window, self.pixels)
         # What changes from frame to frame, and what lies over it in the picture's axes
         # (the grid's edges, the voids, the outlines, the spines): drawn over a background
         # rendered once (blitting), the rest of the figure being the same in every frame.
@@ -254,6 +210,20 @@ class Movie:
         for a in self.animated:
             a.set_animated(True)
         self._background = None
+
+    def _restart(self) -> None:
+        """Back to the initial grid: the engine's working keys of `Sample.raster` (uint64 per
+        pixel, row 0 at the base), painted frame over frame, and no replay."""
+        self._keys = np.zeros((self.pixels[1], self.pixels[0]), dtype=np.uint64)
+        self._end = 0  # elements painted so far: the prefix ..end
+        self._replay: Any = None
+        self._coordination: np.ndarray | None = None
+
+    def _paint_prefix(self, sample: Sample, end: int) -> None:
+        """The leaves of the prefix ``..end`` made since the last call (``sample``: the final
+        sample, or the sample as it was then)."""
+        sample._engine.paint(self._keys, self.window, self._end, int(end), None)
+        self._end = int(end)
 
     # -- one frame ---------------------------------------------------------------------------
     def state_text(self, k: int) -> str:
@@ -277,14 +247,18 @@ class Movie:
             raise ValueError(f"increment must be an integer in [0, {n}], got {k!r}")
         k = int(k)
         if self.shown is not None and k < self.shown:
-            self._canvas = _Canvas(self.window, self.pixels)
-            self._replay = None
-            self._coordination = None
+            self._restart()
+        # what `Sample.raster` returns: the size order (or C) per pixel, −1 where none
+        keys = self._keys
         if self.color_by == "size":
-            self._canvas.paint_prefix(self.sample, self.ends[k])
+            self._paint_prefix(self.sample, self.ends[k])
+            values = (keys >> np.uint64(32)).astype(np.int64) - 1
         else:
             self._paint_replayed(k)
-        self.image.set_data(tk.coloured(self._lut, self._canvas.values(self.color_by)))
+            values = (keys & np.uint64(0xFFFF_FFFF)).astype(np.int64)
+            values[keys == 0] = -1
+        self.values = values  # (the frame's raster, as `Sample.raster` gives it)
+        self.image.set_data(tk.coloured(self._lut, values))
         self.path.set_data(self.x[:k], self.e[:k])
         self.marker.set_data(self.x[max(k - 1, 0) : k], self.e[max(k - 1, 0) : k])
         self.state.set_text(self.state_text(k))
@@ -300,13 +274,16 @@ class Movie:
             self._replay = iter(self.sample.replay(iter(lambda: self._asked, None)))
         self._asked = k
         then = next(self._replay)  # (the one replayed sample, advanced in place to k)
-        first = self._canvas.end
+        first = self._end
         if self._coordination is not None:
             now = then.coordination[:first]
             in_sample = then.flags[:first] == IN_SAMPLE
             grew = np.flatnonzero((now != self._coordination) & in_sample)
-            self.repainted = self._canvas.paint_elements(then, grew)
-        self._canvas.paint_prefix(then, self.ends[k])
+            if len(grew):
+                self.repainted = then._engine.paint(self._keys, self.window, 0, 0, grew)
+            else:
+                self.repainted = 0
+        self._paint_prefix(then, self.ends[k])
         self._coordination = then.coordination.copy()
 
     def frame(self) -> np.ndarray:
@@ -351,7 +328,7 @@ def animate(
     """
     from matplotlib.animation import FuncAnimation
 
-    sample, k, e0 = _source(sample_or_dir)
+    sample, k, e0 = read_run_folder(sample_or_dir)
     incs = _chosen(sample.history, frames, increments)
     fps = _fps(fps)
     fig = tk.pyplot().figure(figsize=MOVIE_SIZE)
@@ -435,7 +412,7 @@ def write(
     fps = _fps(fps)
     if out.suffix.lower() == ".mp4":
         _imageio_ffmpeg()  # before the work, not after it
-    sample, k, e0 = _source(sample_or_dir)
+    sample, k, e0 = read_run_folder(sample_or_dir)
     incs = _chosen(sample.history, frames, increments)
     movie = Movie(sample, k=k, e0=e0, color_by=color_by, extent=extent, dpi=dpi)
     bar = None
@@ -453,7 +430,10 @@ def write(
 
     tmp = tmp_name(out)
     try:
-        (_write_gif if out.suffix.lower() == ".gif" else _write_mp4)(tmp, rendered(), fps, movie)
+        if out.suffix.lower() == ".gif":
+            _write_gif(tmp, rendered(), fps, movie._lut)
+        else:
+            _write_mp4(tmp, rendered(), fps)
         os.replace(tmp, out)
     finally:
         if bar is not None:
@@ -462,7 +442,7 @@ def write(
     return len(incs)
 
 
-def _write_gif(path: Path, frames, fps: float, movie: Movie) -> None:
+def _write_gif(path: Path, frames, fps: float, lut: np.ndarray) -> None:
     """Pillow's ``save_all`` on palette frames: the palette holds the colour map's colours,
     white and black exactly, and the first frame's other colours (text, curves) by Pillow's
     quantiser; each pixel takes its own colour's index, or the nearest (anti-aliasing)."""
@@ -470,9 +450,7 @@ def _write_gif(path: Path, frames, fps: float, movie: Movie) -> None:
 
     first = next(frames)
     fixed = list(
-        dict.fromkeys(
-            [tuple(int(v) for v in c[:3]) for c in movie._lut] + [(255, 255, 255), (0, 0, 0)]
-        )
+        dict.fromkeys([tuple(int(v) for v in c[:3]) for c in lut] + [(255, 255, 255), (0, 0, 0)])
     )[:200]
     extra = Image.fromarray(first).quantize(256 - len(fixed), dither=Image.Dither.NONE)
     rest = np.asarray(extra.getpalette()[: 3 * (256 - len(fixed))]).reshape(-1, 3)
@@ -509,7 +487,7 @@ def _imageio_ffmpeg():
     return imageio_ffmpeg
 
 
-def _write_mp4(path: Path, frames, fps: float, movie: Movie) -> None:  # noqa: ARG001
+def _write_mp4(path: Path, frames, fps: float) -> None:
     """imageio-ffmpeg's ``write_frames``: H.264 at crf 18, frames padded with white to even
     sides (which yuv420p needs)."""
     first = next(frames)
