@@ -145,14 +145,6 @@ def section(
     )
 
 
-def _block_extent(sample: Sample, vertices: np.ndarray) -> tuple[float, float, float]:
-    """The block's extent from the initial grid's vertices: the largest coordinate of the
-    leaves' vertices along each axis (the corner is at the origin, and the leaves fill it)."""
-    if sample.dimension != 3:
-        raise ValueError(f"sections are of a 3-D sample (grid=(i, j, k)); got {sample.grid}")
-    return tuple(float(x) for x in vertices.max(axis=(0, 1)))  # type: ignore[return-value]
-
-
 def slice_sample(sample: Sample, axis: int, fraction: float | None = None) -> Section:
     """The section of 3-D `sample` normal to `axis` (0, 1, 2 or ``"x"``, ``"y"``, ``"z"``) at
     `fraction` of the block's extent (in (0, 1); default the middle moved by `OFF_MIDDLE`, off
@@ -165,8 +157,11 @@ def slice_sample(sample: Sample, axis: int, fraction: float | None = None) -> Se
         fraction = 0.5 + OFF_MIDDLE
     if not 0.0 < float(fraction) < 1.0:
         raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
+    if sample.dimension != 3:
+        raise ValueError(f"sections are of a 3-D sample (grid=(i, j, k)); got {sample.grid}")
     v = sample.vertices()
-    extent = _block_extent(sample, v)
+    # the block's corner is at the origin and the leaves fill it
+    extent = tuple(float(x) for x in v.max(axis=(0, 1)))
     r = sample.size_orders[sample.leaves().astype(np.int64)]
     return section(v, r, axis, float(fraction) * extent[axis], extent)
 

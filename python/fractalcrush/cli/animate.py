@@ -83,17 +83,6 @@ def add_parser(sub, formatter_class) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
 
 
-def _read_folder(out: Path) -> None:
-    """What `animate` needs of a run folder, checked before anything is drawn: a run's record
-    (run.json) and its checkpoint."""
-    _read_run(out)
-    if not (out / CHECKPOINT).is_file():
-        raise CliError(
-            f"{out} holds no {CHECKPOINT}, from which the movie is drawn: finish the run "
-            f"with `fractalcrush resume {out}`"
-        )
-
-
 def _main(args: argparse.Namespace) -> int:
     """``fractalcrush animate DIR --out MOVIE``."""
     out: Path = args.dir
@@ -105,7 +94,12 @@ def _main(args: argparse.Namespace) -> int:
     if not out.is_dir():
         raise CliError(f"{out}: no such folder" if not out.exists() else f"{out} is a file")
     with FolderLock(out, "run"):
-        _read_folder(out)
+        _read_run(out)  # (a run's record, and its checkpoint, before anything is drawn)
+        if not (out / CHECKPOINT).is_file():
+            raise CliError(
+                f"{out} holds no {CHECKPOINT}, from which the movie is drawn: finish the run "
+                f"with `fractalcrush resume {out}`"
+            )
         written = movie.write(
             out,
             args.out,

@@ -64,9 +64,12 @@ def check_pixels(figsize: tuple[float, float], dpi: float, what: str, name: str 
         )
 
 
-def check_extent(extent) -> tuple[float, float, float, float] | None:
+def window(sample: Sample, extent=None) -> tuple[float, float, float, float]:
+    """``(x0, x1, y0, y1)``: `extent` checked, or the whole plane grid (unit: grid of unit
+    area)."""
     if extent is None:
-        return None
+        i, j = sample.grid[:2]
+        return 0.0, i * sample.d0, 0.0, j * sample.d0
     try:
         x0, x1, y0, y1 = (float(v) for v in extent)
     except (TypeError, ValueError):
@@ -74,13 +77,6 @@ def check_extent(extent) -> tuple[float, float, float, float] | None:
     if not all(np.isfinite((x0, x1, y0, y1))) or not (x0 < x1 and y0 < y1):
         raise ValueError(f"extent must be finite with x0 < x1 and y0 < y1, got {extent!r}")
     return x0, x1, y0, y1
-
-
-def window(sample: Sample, extent=None) -> tuple[float, float, float, float]:
-    """``(x0, x1, y0, y1)``: `extent` checked, or the whole plane grid (unit: grid of unit
-    area)."""
-    i, j = sample.grid[:2]
-    return check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
 
 
 def history_of(source: Any) -> tuple[History, dict]:
@@ -126,11 +122,6 @@ def sigma0(history: History) -> float:
         voids = set(p.get("voids", ()))
         return float(min(v for k, v in enumerate(s0) if k not in voids))
     return float(s0)
-
-
-def elements(dimension: int) -> str:
-    """What the grains are called: triangles in the plane, tetrahedra in a block."""
-    return "triangles" if dimension == 2 else "tetrahedra"
 
 
 def model_text(p: dict) -> str:

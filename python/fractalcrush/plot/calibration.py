@@ -29,6 +29,8 @@ def figure_calibration(cal, *, figsize: tuple[float, float] = (13.0, 4.2), stres
     from matplotlib.figure import Figure
     from matplotlib.ticker import NullFormatter
 
+    from ..calibrate import _delta_chi2
+
     fig = Figure(figsize=figsize, layout="constrained")
     ax_e, ax_g, ax_m = fig.subplots(1, 3)
     unit = f" ({stress_unit})" if stress_unit else ""
@@ -124,15 +126,8 @@ def figure_calibration(cal, *, figsize: tuple[float, float] = (13.0, 4.2), stres
     )
     ax_m.set_xlabel("m")
     ax_m.set_ylabel("a")
-    ax_m.set_title(
-        f"(c) Δχ² above the best ({100 * cal.level:g} %: ≤ {_threshold(cal.level):.2f})", fontsize=9
-    )
+    threshold = _delta_chi2(cal.level)
+    ax_m.set_title(f"(c) Δχ² above the best ({100 * cal.level:g} %: ≤ {threshold:.2f})", fontsize=9)
     ax_m.legend(fontsize=7, loc="upper right")
     fig.colorbar(image, ax=ax_m, label="1 + Δχ²")
     return fig
-
-
-def _threshold(level: float) -> float:
-    from ..calibrate import _delta_chi2
-
-    return _delta_chi2(level)

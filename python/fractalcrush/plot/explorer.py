@@ -121,18 +121,15 @@ class Explorer:
         if self.refresh():
             self.ax.figure.canvas.draw_idle()
 
-    def _view(self) -> tuple[tuple[float, float, float, float], tuple[int, int]]:
-        ax = self.ax
-        (x0, x1), (y0, y1) = sorted(ax.get_xlim()), sorted(ax.get_ylim())
-        ax.apply_aspect()  # (the box the next draw gives them, at the equal aspect)
-        box = ax.get_window_extent()
-        size = tuple(int(min(_MAX_SIDE, max(1, round(v)))) for v in (box.width, box.height))
-        return (float(x0), float(x1), float(y0), float(y1)), size  # type: ignore[return-value]
-
     def refresh(self) -> bool:
         """A new picture from the engine if the view or the axes' size has changed since the
         last; whether one was drawn."""
-        window, size = self._view()
+        ax = self.ax
+        (x0, x1), (y0, y1) = sorted(ax.get_xlim()), sorted(ax.get_ylim())
+        window = (float(x0), float(x1), float(y0), float(y1))
+        ax.apply_aspect()  # (the box the next draw gives them, at the equal aspect)
+        box = ax.get_window_extent()
+        size = tuple(int(min(_MAX_SIDE, max(1, round(v)))) for v in (box.width, box.height))
         if window == self.window and size == self.pixels:
             return False
         values = self.sample.raster(self.color_by, pixels=size, extent=window)

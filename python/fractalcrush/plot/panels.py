@@ -120,6 +120,20 @@ def percent_larger_by_number(
     )
 
 
+def _log2_panel(history, ax, curve, ylabel, relative) -> int:
+    """Panels (b) and (c): ``log2`` of a count against ``log2 d``, one curve per snapshot;
+    returns the last snapshot's increment."""
+    for inc, colour, label, populated in _snapshots(history):
+        d, y = curve(inc)
+        x = np.log2(_sizes(history, d, relative))
+        _curve(ax, x[populated], np.log2(y[populated].astype(float)), colour, label)
+    ax.set_xlabel(_size_label(history, relative, log2=True))
+    ax.set_ylabel(ylabel)
+    tk.few_ticks(ax.xaxis, integer=True)
+    tk.few_ticks(ax.yaxis, integer=True)
+    return inc
+
+
 def log_percent_larger(
     history: History,
     ax: Axes | None = None,
@@ -134,12 +148,13 @@ def log_percent_larger(
     no fit line). The line's slope is ``−D`` (eq. (11)); its legend entry reads
     ``D = 1.33 (orders 0..9)``."""
     ax = tk.new_axes(ax)
-    last = None
-    for inc, colour, label, populated in _snapshots(history):
-        d, p = history.percent_larger_by_number(inc)
-        x = np.log2(_sizes(history, d, relative))
-        _curve(ax, x[populated], np.log2(p[populated]), colour, label)
-        last = inc
+    last = _log2_panel(
+        history,
+        ax,
+        history.percent_larger_by_number,
+        "log₂(percentage by number larger than d)",
+        relative,
+    )
     if fit is not False:
         ff = history.fractal_dimension(last, fit=None if fit is True else fit)
         if ff.is_fractal:
@@ -162,17 +177,8 @@ def log_percent_larger(
         else:
             # No line: a slope drawn through a distribution that is not a power law would be
             # read as a dimension. An empty handle carries the reason into the legend.
-            ax.plot(
-                [],
-                [],
-                ls="none",
-                gid=_FIT_GID,
-                label=tk.wrap(f"no fractal range ({ff.reason})", 48),
-            )
-    ax.set_xlabel(_size_label(history, relative, log2=True))
-    ax.set_ylabel("log₂(percentage by number larger than d)")
-    tk.few_ticks(ax.xaxis, integer=True)
-    tk.few_ticks(ax.yaxis, integer=True)
+            label = tk.wrap(f"no fractal range ({ff.reason})", 48)
+            ax.plot([], [], ls="none", gid=_FIT_GID, label=label)
     if legend:
         tk.legend(ax, "lower left")
     return ax
@@ -185,14 +191,7 @@ def log_number_larger(
     against ``log2 d``, one curve per snapshot: the large classes stop changing as only the
     small particles go on fracturing."""
     ax = tk.new_axes(ax)
-    for inc, colour, label, populated in _snapshots(history):
-        d, n = history.number_larger(inc)
-        x = np.log2(_sizes(history, d, relative))
-        _curve(ax, x[populated], np.log2(n[populated].astype(float)), colour, label)
-    ax.set_xlabel(_size_label(history, relative, log2=True))
-    ax.set_ylabel("log₂(number larger than d)")
-    tk.few_ticks(ax.xaxis, integer=True)
-    tk.few_ticks(ax.yaxis, integer=True)
+    _log2_panel(history, ax, history.number_larger, "log₂(number larger than d)", relative)
     if legend:
         tk.legend(ax, "lower left")
     return ax
@@ -296,10 +295,11 @@ def _summary(history: History, k: float, e0: float) -> str:
         sides = " × ".join(str(n) for n in p.get("grid", ("?", "?")))
         lines.append(f"{sides} grid, {tk.model_text(p)}, seed {p.get('seed', '?')}")
     s0 = tk.sigma0(history)
+    grains = "triangles" if history.dimension == 2 else "tetrahedra"
     lines += [
         f"{len(history)} increments, σ/σ0 = {history.stress[0] / s0:.3g} to "
         f"{history.stress[-1] / s0:.3g}",
-        f"{int(history.n_triangles[-1]):,} {tk.elements(history.dimension)} at the end",
+        f"{int(history.n_triangles[-1]):,} {grains} at the end",
     ]
     ff = history.fractal_dimension()
     if ff.is_fractal:

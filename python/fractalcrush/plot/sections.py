@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
     from ..sample import Sample
 
-__all__ = ["EDGE_LIMIT", "figure12_sections", "section_pattern", "write_figure12"]
+__all__ = ["EDGE_LIMIT", "figure12_sections", "section_pattern"]
 
 #: Size of the figure of three sections (inches).
 SECTIONS_SIZE = (16.0, 6.0)
@@ -113,19 +113,6 @@ def figure12_sections(
         fontsize="medium",
     )
     return fig
-
-
-def write_figure12(sample: Sample, fh: Any, *, fmt: str, dpi: int) -> None:
-    """`figure12_sections` of `sample` into the binary file `fh` (``png``, ``pdf`` or
-    ``svg``), as ``fractalcrush run`` writes its Figure 12 for a 3-D grid (a figure outside
-    pyplot; PNG at deflate level 1)."""
-    from matplotlib.figure import Figure
-
-    tk.check_pixels(SECTIONS_SIZE, dpi, "Figure 12's sections")
-    fig = Figure(figsize=SECTIONS_SIZE, layout="constrained")
-    figure12_sections(sample, fig=fig)
-    extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
-    fig.savefig(fh, format=fmt, dpi=dpi, **extra)
 
 
 def _plain(x: Any) -> str:
