@@ -178,13 +178,13 @@ def colour_scale(color_by: str, cmap: Any, lo: int, hi: int, dimension: int = 2)
     import matplotlib
     from matplotlib.colors import BoundaryNorm, LogNorm
 
+    # turbo: neighbouring orders get distinct hues even with 20-30 orders present
+    default = "turbo" if color_by == "size" else "plasma"
+    cm = cmap if hasattr(cmap, "N") else matplotlib.colormaps[cmap or default]
     if color_by == "size":
-        # turbo: neighbouring orders get distinct hues even with 20-30 orders present
-        cm = matplotlib.colormaps[cmap or "turbo"] if not hasattr(cmap, "N") else cmap
         cm = cm.resampled(hi - lo + 1)
         norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), cm.N)
         return cm, norm, f"size order r   (d/d₀ = 2^(−r/{dimension}))"
-    cm = matplotlib.colormaps[cmap or "plasma"] if not hasattr(cmap, "N") else cmap
     return cm, LogNorm(vmin=3, vmax=max(hi, 4)), "co-ordination number C (log scale)"
 
 

@@ -108,12 +108,9 @@ class Explorer:
             fontsize="medium",
         )
         self.refresh()
-        ax.callbacks.connect("xlim_changed", self._changed)
-        ax.callbacks.connect("ylim_changed", self._changed)
+        ax.callbacks.connect("xlim_changed", lambda _ax: self.refresh())
+        ax.callbacks.connect("ylim_changed", lambda _ax: self.refresh())
         ax.figure.canvas.mpl_connect("draw_event", self._drawn)
-
-    def _changed(self, ax) -> None:  # noqa: ARG002
-        self.refresh()
 
     def _drawn(self, event) -> None:  # noqa: ARG002
         # The axes' pixels are known for sure only once drawn: a layout engine may have moved

@@ -176,16 +176,29 @@ def fracture_pattern(
         win = tk.window(sample, extent)
         tk.plane_axes(ax, win)
         if one_path and color_by is None:
-            _edges(
-                sample,
-                ax,
-                0.1 if linewidth is None else linewidth,
-                edgecolor,
-                engine_picture,
-                kwargs,
-            )
+            width = 0.1 if linewidth is None else linewidth
+            _edges(sample, ax, width, edgecolor, engine_picture, kwargs)
         else:
-            lo, hi = _polygons(sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs)
+            from matplotlib.collections import PolyCollection
+
+            width = (0.05 if color_by else 0.15) if linewidth is None else linewidth
+            coll = PolyCollection(
+                sample.vertices(),
+                facecolors=facecolor,
+                edgecolors=edgecolor,
+                linewidths=width,
+                **kwargs,
+            )
+            if color_by is not None:
+                name = "size_orders" if color_by == "size" else "coordination"
+                values = getattr(sample, name)[sample.leaves()].astype(np.int64)
+                if len(values):
+                    lo, hi = int(values.min()), int(values.max())
+                cm, norm, _ = tk.colour_scale(color_by, cmap, lo, hi)
+                coll.set_array(values)
+                coll.set_cmap(cm)
+                coll.set_norm(norm)
+            ax.add_collection(coll, autolim=False)
         void_vertices = sample.vertices(sample.void_elements())
         regions = tk.material_regions(sample, material_names)
     tk.voids(ax, void_vertices, void_color, edgecolor, linewidth)
@@ -244,32 +257,6 @@ def _edges(sample, ax, linewidth, edgecolor, engine_picture, kwargs) -> None:
     # (autolim off: the limits are the grid's; out of the layout, which would measure it)
     coll.set_in_layout(False)
     ax.add_collection(coll, autolim=False)
-
-
-def _polygons(sample, ax, color_by, cmap, linewidth, edgecolor, facecolor, kwargs):
-    from matplotlib.collections import PolyCollection
-
-    if linewidth is None:
-        linewidth = 0.05 if color_by else 0.15
-    coll = PolyCollection(
-        sample.vertices(),
-        facecolors=facecolor,
-        edgecolors=edgecolor,
-        linewidths=linewidth,
-        **kwargs,
-    )
-    lo = hi = 0
-    if color_by is not None:
-        name = "size_orders" if color_by == "size" else "coordination"
-        values = getattr(sample, name)[sample.leaves()].astype(np.int64)
-        if len(values):
-            lo, hi = int(values.min()), int(values.max())
-        cm, norm, _ = tk.colour_scale(color_by, cmap, lo, hi)
-        coll.set_array(values)
-        coll.set_cmap(cm)
-        coll.set_norm(norm)
-    ax.add_collection(coll, autolim=False)
-    return lo, hi
 
 
 def figure12(sample: Sample | Picture, fig: Figure | None = None, **kw: Any) -> Figure:
