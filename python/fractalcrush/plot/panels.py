@@ -213,8 +213,9 @@ def percent_smaller_by_mass(
     )
 
 
-def _against_stress(ax: Axes, history: History, y: np.ndarray, snapshots: bool, **kw) -> None:
-    """A curve against σ/σ0 (log scale), dots at the snapshots of panels (a)-(d)."""
+def _against_stress(history, ax, y, ylabel: str, snapshots: bool, integer=True, **kw) -> Axes:
+    """Panels (e)-(g): a curve against σ/σ0 (log scale), dots at the snapshots of (a)-(d)."""
+    ax = tk.new_axes(ax)
     x = history.stress / tk.sigma0(history)
     ax.plot(x, y, "-", color="black", lw=1.3, **kw)
     if snapshots:
@@ -224,6 +225,9 @@ def _against_stress(ax: Axes, history: History, y: np.ndarray, snapshots: bool, 
     ax.set_xscale("log")
     tk.log_axis(ax.xaxis)
     ax.set_xlabel(_STRESS_LABEL)
+    ax.set_ylabel(ylabel)
+    tk.few_ticks(ax.yaxis, integer=integer)
+    return ax
 
 
 def void_ratio(
@@ -241,9 +245,9 @@ def void_ratio(
     tk.require_increments(history)
     k = default_k(history.dimension) if k is None else k
     e0 = DEFAULT_E0 if e0 is None else e0
-    ax = tk.new_axes(ax)
+    label = f"eq. (10): e₀ = {e0:g}, K = {k:g} σ₀"
     e = history._void_ratio(k, e0)
-    _against_stress(ax, history, e, snapshots, label=f"eq. (10): e₀ = {e0:g}, K = {k:g} σ₀")
+    ax = _against_stress(history, ax, e, "void ratio e", snapshots, integer=False, label=label)
     end = history.void_ratio_exhausted(k=k, e0=e0)
     if end is not None:
         x = history.stress / tk.sigma0(history)
@@ -257,8 +261,6 @@ def void_ratio(
             gid=_VOID_END_GID,
             label=f"e < 0 from σ/σ0 = {x[end]:.3g}: eq. (10) past its end",
         )
-    ax.set_ylabel("void ratio e")
-    tk.few_ticks(ax.yaxis)
     tk.legend(ax, "lower left")
     return ax
 
@@ -269,11 +271,9 @@ def uniformity_coefficient(
     """Figure 13(f): uniformity coefficient ``Uc = d60 / d10`` (by mass) against the stress
     (log scale); it rises to a roughly constant value as the distribution turns fractal."""
     tk.require_increments(history)
-    ax = tk.new_axes(ax)
-    _against_stress(ax, history, history.uniformity_coefficient(), snapshots)
-    ax.set_ylabel("uniformity coefficient Uc = d₆₀/d₁₀")
+    uc = history.uniformity_coefficient()
+    ax = _against_stress(history, ax, uc, "uniformity coefficient Uc = d₆₀/d₁₀", snapshots)
     ax.set_ylim(bottom=0.0)
-    tk.few_ticks(ax.yaxis, integer=True)
     return ax
 
 
@@ -281,11 +281,7 @@ def d10(history: History, ax: Axes | None = None, *, snapshots: bool = True) -> 
     """Figure 13(g): ``log2(d10 / d0)`` against the stress (log scale); d10, the size than which
     10 % by mass is finer, tends to a constant at high stress."""
     tk.require_increments(history)
-    ax = tk.new_axes(ax)
-    _against_stress(ax, history, np.log2(history.d10_ratio()), snapshots)
-    ax.set_ylabel("log₂(d₁₀/d₀)")
-    tk.few_ticks(ax.yaxis, integer=True)
-    return ax
+    return _against_stress(history, ax, np.log2(history.d10_ratio()), "log₂(d₁₀/d₀)", snapshots)
 
 
 def _summary(history: History, k: float, e0: float) -> str:
