@@ -55,9 +55,8 @@ def frame_increments(history: History, frames: int = DEFAULT_FRAMES) -> np.ndarr
     All of 0 … n when ``frames > n``."""
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
         raise ValueError(f"frames must be an integer >= 1, got {frames!r}")
+    tk.require_increments(history)
     n = len(history)
-    if n == 0:
-        raise ValueError("the history has no increments: compress the sample first")
     if frames > n:
         return np.arange(0, n + 1)
     if frames == 1:

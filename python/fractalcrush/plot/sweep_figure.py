@@ -123,6 +123,8 @@ def figure_sweep(
     sweep``) or a ``.csv``/``.parquet`` file of either table; `parameters` the swept columns
     (default: from the store's definition, or the table's columns before ``point``/``seed``).
     `title` replaces the default title (what was swept, over how many points and seeds)."""
+    from matplotlib.ticker import FuncFormatter
+
     summary, parameters = _sweep_of(summary, parameters)
     if not parameters:
         raise ValueError("figure_sweep needs at least one swept parameter (a column of summary)")
@@ -147,11 +149,8 @@ def figure_sweep(
             for i, (q, _, _) in enumerate(SWEEP_PANELS):
                 ax = axes[i, j]
                 mean = g[f"{q}_mean"].to_numpy(dtype=float)
-                err = np.abs(
-                    np.vstack(
-                        [mean - g[f"{q}_lo"].to_numpy(float), g[f"{q}_hi"].to_numpy(float) - mean]
-                    )
-                )
+                lo, hi = g[f"{q}_lo"].to_numpy(float), g[f"{q}_hi"].to_numpy(float)
+                err = np.abs(np.vstack([mean - lo, hi - mean]))
                 ax.errorbar(
                     xv,
                     mean,
@@ -176,8 +175,6 @@ def figure_sweep(
             ax = axes[i, j]
             if log:
                 # plain numbers at the major and minor ticks (not 2×10⁰, 3×10⁰, 6×10⁰)
-                from matplotlib.ticker import FuncFormatter
-
                 ax.set_yscale("log")
                 ax.yaxis.set_major_formatter(FuncFormatter(tk.plain_number))
                 ax.yaxis.set_minor_formatter(FuncFormatter(tk.plain_number))
