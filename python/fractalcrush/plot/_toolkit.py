@@ -365,6 +365,17 @@ def outline_materials(ax: Axes, regions: tuple, tint: bool = False) -> None:
     )
 
 
+def over_picture(ax: Axes, sample: Sample, win: tuple, mappable, color_by: str, lo: int, hi: int):
+    """What lies over and beside the engine's picture of `sample` (the movie's, the
+    explorer's): the initial grid's edges, the voids, the materials' outlines, the axes of
+    `win`, and the colour bar of the whole sample's scale (returned)."""
+    grid_edges(ax, sample_grid_edges(sample))
+    voids(ax, sample.vertices(sample.void_elements()))
+    outline_materials(ax, material_regions(sample))
+    plane_axes(ax, win)
+    return colour_bar(ax, mappable, color_by, colour_scale(color_by, None, lo, hi)[2], lo, hi)
+
+
 def plane_axes(ax: Axes, win: tuple[float, float, float, float]) -> None:
     """Limits, equal aspect and labels of a drawing of the plane grid."""
     ax.set_xlim(win[0], win[1])

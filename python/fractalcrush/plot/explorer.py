@@ -94,14 +94,8 @@ class Explorer:
         # (left out of the layout: between a change of view and the draw that follows it, its
         # old extent reaches far outside the axes, and the layout would shrink them to fit it)
         self.image.set_in_layout(False)
-        tk.grid_edges(ax, tk.sample_grid_edges(sample))
-        tk.voids(ax, sample.vertices(sample.void_elements()))
-        tk.outline_materials(ax, tk.material_regions(sample))
-        tk.plane_axes(ax, whole)
-        # The image follows the view, never the other way round.
-        ax.set_autoscale_on(False)
-        label = tk.colour_scale(color_by, cmap, lo, hi)[2]
-        tk.colour_bar(ax, mappable, color_by, label, lo, hi)
+        tk.over_picture(ax, sample, whole, mappable, color_by, lo, hi)
+        ax.set_autoscale_on(False)  # the image follows the view, never the other way round
         ax.set_title(
             f"{sample.n_in_sample:,} triangles: zoom or pan to look closer (each view "
             "drawn by the engine at full detail)",

@@ -170,12 +170,8 @@ class Movie:
             extent=self.window,
             interpolation="nearest",
         )
-        tk.grid_edges(ax, tk.sample_grid_edges(s))
-        tk.voids(ax, s.vertices(s.void_elements()))
-        tk.outline_materials(ax, tk.material_regions(s))
-        tk.plane_axes(ax, self.window)
-        label = tk.colour_scale(self.color_by, None, self.lo, self.hi)[2]
-        self.colorbar = tk.colour_bar(ax, mappable, self.color_by, label, self.lo, self.hi).ax
+        cb = tk.over_picture(ax, s, self.window, mappable, self.color_by, self.lo, self.hi)
+        self.colorbar = cb.ax
         void_ratio(h, cax, k=k, e0=e0, snapshots=False)
         cax.get_lines()[0].set_color("0.72")
         (self.path,) = cax.plot([], [], "-", color="black", lw=1.8, label="so far")
