@@ -40,16 +40,7 @@ def figure_calibration(cal, *, figsize: tuple[float, float] = (13.0, 4.2), stres
     lo = min(float(cal.stress[0]), float(np.asarray(cal.curves[0]["x"])[0]) * cal.sigma0)
     stress = np.geomspace(lo / 1.2, reach, 400)
     each = cal.predict(stress, seeds=True)
-    ax_e.fill_between(
-        stress,
-        np.nanmin(each, axis=0),
-        np.nanmax(each, axis=0),
-        alpha=0.3,
-        color="C0",
-        lw=0,
-        label=f"model, {len(each)} seeds",
-    )
-    ax_e.plot(stress, np.nanmean(each, axis=0), color="C0", lw=1.2, label="model, seed mean")
+    _band(ax_e, stress, each, "C0", f"model, {len(each)} seeds", np.nanmin, np.nanmax, np.nanmean)
     ax_e.plot(cal.stress, cal.void_ratio, "o", color="k", ms=4, label="data")
     ax_e.set_xscale("log")
     ax_e.xaxis.set_minor_formatter(NullFormatter())
@@ -68,16 +59,7 @@ def figure_calibration(cal, *, figsize: tuple[float, float] = (13.0, 4.2), stres
         d0 = cal.d0 or 1.0
         grid = np.geomspace(min(sizes.min(), d0 / 64) / 1.5, d0 * 1.2, 300)
         model = cal.predict_grading(grid)
-        ax_g.fill_between(
-            grid,
-            model.min(axis=0),
-            model.max(axis=0),
-            alpha=0.3,
-            color="C1",
-            lw=0,
-            label="model, seeds",
-        )
-        ax_g.plot(grid, model.mean(axis=0), color="C1", lw=1.2, label="model, seed mean")
+        _band(ax_g, grid, model, "C1", "model, seeds", np.min, np.max, np.mean)
         ax_g.plot(sizes, finer, "s", color="k", ms=4, label="data")
         ax_g.set_xscale("log")
         ax_g.set_ylim(0, 100)
@@ -131,3 +113,12 @@ def figure_calibration(cal, *, figsize: tuple[float, float] = (13.0, 4.2), stres
     ax_m.legend(fontsize=7, loc="upper right")
     fig.colorbar(image, ax=ax_m, label="1 + Δχ²")
     return fig
+
+
+def _band(ax, x, each, color, label, lowest, highest, mean) -> None:
+    """The model's band over seeds (rows of `each`) from the lowest to the highest, and the
+    seed mean as a line."""
+    ax.fill_between(
+        x, lowest(each, axis=0), highest(each, axis=0), alpha=0.3, color=color, lw=0, label=label
+    )
+    ax.plot(x, mean(each, axis=0), color=color, lw=1.2, label="model, seed mean")
