@@ -109,7 +109,8 @@ def read_run_folder(folder: Sample | str | os.PathLike) -> tuple[Sample, float, 
 class Movie:
     """The frames of a movie of `sample`'s compression, drawn one after another into one
     matplotlib figure (`figure`) by updating its artists: `show` (k) paints the picture for
-    increment ``k`` over the last one and moves the curve's marker and the text.
+    increment ``k`` over the last one and moves the curve's marker and the text; ``values``
+    is then that picture as `Sample.raster` gives it (size order or C per pixel, −1 where none).
 
     Parameters are those of `animate`. ``show`` must be given increments in ascending order
     (as a movie plays); an earlier one starts the picture again from the initial grid."""
@@ -252,7 +253,7 @@ class Movie:
             self._paint_replayed(k)
             values = (keys & np.uint64(0xFFFF_FFFF)).astype(np.int64)
             values[keys == 0] = -1
-        self.values = values  # (the frame's raster, as `Sample.raster` gives it)
+        self.values = values
         self.image.set_data(tk.coloured(self._lut, values))
         self.path.set_data(self.x[:k], self.e[:k])
         self.marker.set_data(self.x[max(k - 1, 0) : k], self.e[max(k - 1, 0) : k])

@@ -3,7 +3,6 @@ grain filled with the colour of its size order, on one scale for the three plane
 
 from __future__ import annotations
 
-import textwrap
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -70,7 +69,7 @@ def section_pattern(
         if ff.is_fractal:
             title += f"\nD = {ff.dimension:.2f} of the grains cut (R² = {ff.r2:.3f})"
         else:
-            title += "\n" + textwrap.fill(f"no fractal range: {ff.reason}", 60)
+            title += "\n" + tk.wrap(f"no fractal range: {ff.reason}", 60)
     ax.set_title(title, fontsize="small")
     if colorbar:
         tk.colour_bar(ax, coll, "size", label, lo, hi)
