@@ -402,6 +402,8 @@ def write(
     Memory: an MP4 streams, one frame at a time; Pillow keeps a GIF's frames (one byte a
     pixel, cropped to what changed) until it writes them, about 60 MB for 240 frames of
     1100 × 500 pixels (docs/howto/movie.md)."""
+    from tqdm import tqdm
+
     from .._files import tmp_name
 
     out = check_out(out)
@@ -411,30 +413,23 @@ def write(
     sample, k, e0 = read_run_folder(sample_or_dir)
     incs = _chosen(sample.history, frames, increments)
     movie = Movie(sample, k=k, e0=e0, color_by=color_by, extent=extent, dpi=dpi)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(incs), unit="frame", desc="animating")
 
     def rendered():
         for inc in incs:
             movie.show(int(inc))
             yield movie.frame()
-            if bar is not None:
-                bar.update()
+            bar.update()
 
     tmp = tmp_name(out)
-    try:
-        if out.suffix.lower() == ".gif":
-            _write_gif(tmp, rendered(), fps, movie._lut)
-        else:
-            _write_mp4(tmp, rendered(), fps)
-        os.replace(tmp, out)
-    finally:
-        if bar is not None:
-            bar.close()
-        tmp.unlink(missing_ok=True)
+    with tqdm(total=len(incs), unit="frame", desc="animating", disable=not progress) as bar:
+        try:
+            if out.suffix.lower() == ".gif":
+                _write_gif(tmp, rendered(), fps, movie._lut)
+            else:
+                _write_mp4(tmp, rendered(), fps)
+            os.replace(tmp, out)
+        finally:
+            tmp.unlink(missing_ok=True)
     return len(incs)
 
 
