@@ -64,9 +64,12 @@ def check_pixels(figsize: tuple[float, float], dpi: float, what: str, name: str 
         )
 
 
-def check_extent(extent) -> tuple[float, float, float, float] | None:
+def window(sample: Sample, extent=None) -> tuple[float, float, float, float]:
+    """``(x0, x1, y0, y1)``: `extent` checked, or the whole plane grid (unit: grid of unit
+    area)."""
     if extent is None:
-        return None
+        i, j = sample.grid[:2]
+        return 0.0, i * sample.d0, 0.0, j * sample.d0
     try:
         x0, x1, y0, y1 = (float(v) for v in extent)
     except (TypeError, ValueError):
@@ -74,13 +77,6 @@ def check_extent(extent) -> tuple[float, float, float, float] | None:
     if not all(np.isfinite((x0, x1, y0, y1))) or not (x0 < x1 and y0 < y1):
         raise ValueError(f"extent must be finite with x0 < x1 and y0 < y1, got {extent!r}")
     return x0, x1, y0, y1
-
-
-def window(sample: Sample, extent=None) -> tuple[float, float, float, float]:
-    """``(x0, x1, y0, y1)``: `extent` checked, or the whole plane grid (unit: grid of unit
-    area)."""
-    i, j = sample.grid[:2]
-    return check_extent(extent) or (0.0, i * sample.d0, 0.0, j * sample.d0)
 
 
 def history_of(source: Any) -> tuple[History, dict]:
@@ -126,11 +122,6 @@ def sigma0(history: History) -> float:
         voids = set(p.get("voids", ()))
         return float(min(v for k, v in enumerate(s0) if k not in voids))
     return float(s0)
-
-
-def elements(dimension: int) -> str:
-    """What the grains are called: triangles in the plane, tetrahedra in a block."""
-    return "triangles" if dimension == 2 else "tetrahedra"
 
 
 def model_text(p: dict) -> str:
@@ -187,13 +178,13 @@ def colour_scale(color_by: str, cmap: Any, lo: int, hi: int, dimension: int = 2)
     import matplotlib
     from matplotlib.colors import BoundaryNorm, LogNorm
 
+    # turbo: neighbouring orders get distinct hues even with 20-30 orders present
+    default = "turbo" if color_by == "size" else "plasma"
+    cm = cmap if hasattr(cmap, "N") else matplotlib.colormaps[cmap or default]
     if color_by == "size":
-        # turbo: neighbouring orders get distinct hues even with 20-30 orders present
-        cm = matplotlib.colormaps[cmap or "turbo"] if not hasattr(cmap, "N") else cmap
         cm = cm.resampled(hi - lo + 1)
         norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), cm.N)
         return cm, norm, f"size order r   (d/d₀ = 2^(−r/{dimension}))"
-    cm = matplotlib.colormaps[cmap or "plasma"] if not hasattr(cmap, "N") else cmap
     return cm, LogNorm(vmin=3, vmax=max(hi, 4)), "co-ordination number C (log scale)"
 
 
@@ -372,6 +363,17 @@ def outline_materials(ax: Axes, regions: tuple, tint: bool = False) -> None:
         title="materials (outlines of their regions)",
         title_fontsize="small",
     )
+
+
+def over_picture(ax: Axes, sample: Sample, win: tuple, mappable, color_by: str, lo: int, hi: int):
+    """What lies over and beside the engine's picture of `sample` (the movie's, the
+    explorer's): the initial grid's edges, the voids, the materials' outlines, the axes of
+    `win`, and the colour bar of the whole sample's scale (returned)."""
+    grid_edges(ax, sample_grid_edges(sample))
+    voids(ax, sample.vertices(sample.void_elements()))
+    outline_materials(ax, material_regions(sample))
+    plane_axes(ax, win)
+    return colour_bar(ax, mappable, color_by, colour_scale(color_by, None, lo, hi)[2], lo, hi)
 
 
 def plane_axes(ax: Axes, win: tuple[float, float, float, float]) -> None:

@@ -94,26 +94,17 @@ class Explorer:
         # (left out of the layout: between a change of view and the draw that follows it, its
         # old extent reaches far outside the axes, and the layout would shrink them to fit it)
         self.image.set_in_layout(False)
-        tk.grid_edges(ax, tk.sample_grid_edges(sample))
-        tk.voids(ax, sample.vertices(sample.void_elements()))
-        tk.outline_materials(ax, tk.material_regions(sample))
-        tk.plane_axes(ax, whole)
-        # The image follows the view, never the other way round.
-        ax.set_autoscale_on(False)
-        label = tk.colour_scale(color_by, cmap, lo, hi)[2]
-        tk.colour_bar(ax, mappable, color_by, label, lo, hi)
+        tk.over_picture(ax, sample, whole, mappable, color_by, lo, hi)
+        ax.set_autoscale_on(False)  # the image follows the view, never the other way round
         ax.set_title(
             f"{sample.n_in_sample:,} triangles: zoom or pan to look closer (each view "
             "drawn by the engine at full detail)",
             fontsize="medium",
         )
         self.refresh()
-        ax.callbacks.connect("xlim_changed", self._changed)
-        ax.callbacks.connect("ylim_changed", self._changed)
+        ax.callbacks.connect("xlim_changed", lambda _ax: self.refresh())
+        ax.callbacks.connect("ylim_changed", lambda _ax: self.refresh())
         ax.figure.canvas.mpl_connect("draw_event", self._drawn)
-
-    def _changed(self, ax) -> None:  # noqa: ARG002
-        self.refresh()
 
     def _drawn(self, event) -> None:  # noqa: ARG002
         # The axes' pixels are known for sure only once drawn: a layout engine may have moved
@@ -121,18 +112,15 @@ class Explorer:
         if self.refresh():
             self.ax.figure.canvas.draw_idle()
 
-    def _view(self) -> tuple[tuple[float, float, float, float], tuple[int, int]]:
-        ax = self.ax
-        (x0, x1), (y0, y1) = sorted(ax.get_xlim()), sorted(ax.get_ylim())
-        ax.apply_aspect()  # (the box the next draw gives them, at the equal aspect)
-        box = ax.get_window_extent()
-        size = tuple(int(min(_MAX_SIDE, max(1, round(v)))) for v in (box.width, box.height))
-        return (float(x0), float(x1), float(y0), float(y1)), size  # type: ignore[return-value]
-
     def refresh(self) -> bool:
         """A new picture from the engine if the view or the axes' size has changed since the
         last; whether one was drawn."""
-        window, size = self._view()
+        ax = self.ax
+        (x0, x1), (y0, y1) = sorted(ax.get_xlim()), sorted(ax.get_ylim())
+        window = (float(x0), float(x1), float(y0), float(y1))
+        ax.apply_aspect()  # (the box the next draw gives them, at the equal aspect)
+        box = ax.get_window_extent()
+        size = tuple(int(min(_MAX_SIDE, max(1, round(v)))) for v in (box.width, box.height))
         if window == self.window and size == self.pixels:
             return False
         values = self.sample.raster(self.color_by, pixels=size, extent=window)

@@ -120,6 +120,20 @@ def percent_larger_by_number(
     )
 
 
+def _log2_panel(history, ax, curve, ylabel, relative) -> int:
+    """Panels (b) and (c): ``log2`` of a count against ``log2 d``, one curve per snapshot;
+    returns the last snapshot's increment."""
+    for inc, colour, label, populated in _snapshots(history):
+        d, y = curve(inc)
+        x = np.log2(_sizes(history, d, relative))
+        _curve(ax, x[populated], np.log2(y[populated].astype(float)), colour, label)
+    ax.set_xlabel(_size_label(history, relative, log2=True))
+    ax.set_ylabel(ylabel)
+    tk.few_ticks(ax.xaxis, integer=True)
+    tk.few_ticks(ax.yaxis, integer=True)
+    return inc
+
+
 def log_percent_larger(
     history: History,
     ax: Axes | None = None,
@@ -134,12 +148,13 @@ def log_percent_larger(
     no fit line). The line's slope is ``−D`` (eq. (11)); its legend entry reads
     ``D = 1.33 (orders 0..9)``."""
     ax = tk.new_axes(ax)
-    last = None
-    for inc, colour, label, populated in _snapshots(history):
-        d, p = history.percent_larger_by_number(inc)
-        x = np.log2(_sizes(history, d, relative))
-        _curve(ax, x[populated], np.log2(p[populated]), colour, label)
-        last = inc
+    last = _log2_panel(
+        history,
+        ax,
+        history.percent_larger_by_number,
+        "log₂(percentage by number larger than d)",
+        relative,
+    )
     if fit is not False:
         ff = history.fractal_dimension(last, fit=None if fit is True else fit)
         if ff.is_fractal:
@@ -162,17 +177,8 @@ def log_percent_larger(
         else:
             # No line: a slope drawn through a distribution that is not a power law would be
             # read as a dimension. An empty handle carries the reason into the legend.
-            ax.plot(
-                [],
-                [],
-                ls="none",
-                gid=_FIT_GID,
-                label=tk.wrap(f"no fractal range ({ff.reason})", 48),
-            )
-    ax.set_xlabel(_size_label(history, relative, log2=True))
-    ax.set_ylabel("log₂(percentage by number larger than d)")
-    tk.few_ticks(ax.xaxis, integer=True)
-    tk.few_ticks(ax.yaxis, integer=True)
+            label = tk.wrap(f"no fractal range ({ff.reason})", 48)
+            ax.plot([], [], ls="none", gid=_FIT_GID, label=label)
     if legend:
         tk.legend(ax, "lower left")
     return ax
@@ -185,14 +191,7 @@ def log_number_larger(
     against ``log2 d``, one curve per snapshot: the large classes stop changing as only the
     small particles go on fracturing."""
     ax = tk.new_axes(ax)
-    for inc, colour, label, populated in _snapshots(history):
-        d, n = history.number_larger(inc)
-        x = np.log2(_sizes(history, d, relative))
-        _curve(ax, x[populated], np.log2(n[populated].astype(float)), colour, label)
-    ax.set_xlabel(_size_label(history, relative, log2=True))
-    ax.set_ylabel("log₂(number larger than d)")
-    tk.few_ticks(ax.xaxis, integer=True)
-    tk.few_ticks(ax.yaxis, integer=True)
+    _log2_panel(history, ax, history.number_larger, "log₂(number larger than d)", relative)
     if legend:
         tk.legend(ax, "lower left")
     return ax
@@ -214,8 +213,9 @@ def percent_smaller_by_mass(
     )
 
 
-def _against_stress(ax: Axes, history: History, y: np.ndarray, snapshots: bool, **kw) -> None:
-    """A curve against σ/σ0 (log scale), dots at the snapshots of panels (a)-(d)."""
+def _against_stress(history, ax, y, ylabel: str, snapshots: bool, integer=True, **kw) -> Axes:
+    """Panels (e)-(g): a curve against σ/σ0 (log scale), dots at the snapshots of (a)-(d)."""
+    ax = tk.new_axes(ax)
     x = history.stress / tk.sigma0(history)
     ax.plot(x, y, "-", color="black", lw=1.3, **kw)
     if snapshots:
@@ -225,6 +225,9 @@ def _against_stress(ax: Axes, history: History, y: np.ndarray, snapshots: bool, 
     ax.set_xscale("log")
     tk.log_axis(ax.xaxis)
     ax.set_xlabel(_STRESS_LABEL)
+    ax.set_ylabel(ylabel)
+    tk.few_ticks(ax.yaxis, integer=integer)
+    return ax
 
 
 def void_ratio(
@@ -242,9 +245,9 @@ def void_ratio(
     tk.require_increments(history)
     k = default_k(history.dimension) if k is None else k
     e0 = DEFAULT_E0 if e0 is None else e0
-    ax = tk.new_axes(ax)
+    label = f"eq. (10): e₀ = {e0:g}, K = {k:g} σ₀"
     e = history._void_ratio(k, e0)
-    _against_stress(ax, history, e, snapshots, label=f"eq. (10): e₀ = {e0:g}, K = {k:g} σ₀")
+    ax = _against_stress(history, ax, e, "void ratio e", snapshots, integer=False, label=label)
     end = history.void_ratio_exhausted(k=k, e0=e0)
     if end is not None:
         x = history.stress / tk.sigma0(history)
@@ -258,8 +261,6 @@ def void_ratio(
             gid=_VOID_END_GID,
             label=f"e < 0 from σ/σ0 = {x[end]:.3g}: eq. (10) past its end",
         )
-    ax.set_ylabel("void ratio e")
-    tk.few_ticks(ax.yaxis)
     tk.legend(ax, "lower left")
     return ax
 
@@ -270,11 +271,9 @@ def uniformity_coefficient(
     """Figure 13(f): uniformity coefficient ``Uc = d60 / d10`` (by mass) against the stress
     (log scale); it rises to a roughly constant value as the distribution turns fractal."""
     tk.require_increments(history)
-    ax = tk.new_axes(ax)
-    _against_stress(ax, history, history.uniformity_coefficient(), snapshots)
-    ax.set_ylabel("uniformity coefficient Uc = d₆₀/d₁₀")
+    uc = history.uniformity_coefficient()
+    ax = _against_stress(history, ax, uc, "uniformity coefficient Uc = d₆₀/d₁₀", snapshots)
     ax.set_ylim(bottom=0.0)
-    tk.few_ticks(ax.yaxis, integer=True)
     return ax
 
 
@@ -282,11 +281,7 @@ def d10(history: History, ax: Axes | None = None, *, snapshots: bool = True) -> 
     """Figure 13(g): ``log2(d10 / d0)`` against the stress (log scale); d10, the size than which
     10 % by mass is finer, tends to a constant at high stress."""
     tk.require_increments(history)
-    ax = tk.new_axes(ax)
-    _against_stress(ax, history, np.log2(history.d10_ratio()), snapshots)
-    ax.set_ylabel("log₂(d₁₀/d₀)")
-    tk.few_ticks(ax.yaxis, integer=True)
-    return ax
+    return _against_stress(history, ax, np.log2(history.d10_ratio()), "log₂(d₁₀/d₀)", snapshots)
 
 
 def _summary(history: History, k: float, e0: float) -> str:
@@ -296,10 +291,11 @@ def _summary(history: History, k: float, e0: float) -> str:
         sides = " × ".join(str(n) for n in p.get("grid", ("?", "?")))
         lines.append(f"{sides} grid, {tk.model_text(p)}, seed {p.get('seed', '?')}")
     s0 = tk.sigma0(history)
+    grains = "triangles" if history.dimension == 2 else "tetrahedra"
     lines += [
         f"{len(history)} increments, σ/σ0 = {history.stress[0] / s0:.3g} to "
         f"{history.stress[-1] / s0:.3g}",
-        f"{int(history.n_triangles[-1]):,} {tk.elements(history.dimension)} at the end",
+        f"{int(history.n_triangles[-1]):,} {grains} at the end",
     ]
     ff = history.fractal_dimension()
     if ff.is_fractal:
