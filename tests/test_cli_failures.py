@@ -524,7 +524,7 @@ def test_special_run_json_is_refused_without_blocking(tmp_path, finished):
 
 
 def test_the_movie_of_a_folder_reads_run_json_by_the_guarded_reader(tmp_path, finished):
-    from fractalcrush import movie
+    from fractalcrush.plot import movie
 
     out = copy_run(finished, tmp_path / "out")
     (out / "run.json").unlink()

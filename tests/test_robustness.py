@@ -82,13 +82,16 @@ def test_a_factor_that_cannot_move_the_stress_is_a_value_error():
     assert s.history.n_triangles[-1:].tolist() in ([], [s.n_in_sample])  # record intact
 
 
-def test_a_second_thread_is_told_the_sample_is_busy(compressing):
+def test_a_second_thread_is_told_the_sample_is_busy(compressing, tmp_path):
+    """While an increment runs, another thread's calls are refused; between increments (the
+    sample shared while the callbacks run) a save may go through, and is then one state."""
     s = Sample(sampler="classes", seed=5)
     errors, histories = [], []
     worker = compressing(s, until_triangles=3_000_000)
     deadline = time.monotonic() + 60
+    saved = tmp_path / "meanwhile.fcs"
     while worker.is_alive() and time.monotonic() < deadline:
-        for action in (lambda: s.compress(increments=1), lambda: s.save("/nonexistent/x")):
+        for action in (lambda: s.compress(increments=1), lambda: s.save(saved)):
             try:
                 action()
             except fc.SampleBusyError as e:
@@ -106,6 +109,9 @@ def test_a_second_thread_is_told_the_sample_is_busy(compressing):
         time.sleep(0.001)
     worker.join()
     assert errors and all("sample is busy" in e for e in errors)
+    if saved.exists():  # a save between increments: a whole state, its history to its last row
+        t = Sample.load(saved)
+        assert t.history.n_triangles[-1] == t.n_in_sample
     for h in histories:  # every history seen meanwhile is whole
         n = len(h)
         assert h.n_triangles.shape == h.stress.shape == h.passes.shape == (n,)

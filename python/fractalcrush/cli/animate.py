@@ -85,10 +85,8 @@ def add_parser(sub, formatter_class) -> None:
 def _main(args: argparse.Namespace) -> int:
     """``fractalcrush animate DIR --out MOVIE``."""
     out: Path = args.dir
-    try:
-        movie.check_out(args.out)
-    except ValueError as e:
-        raise CliError(f"--{e}") from None
+    if args.out.suffix.lower() not in movie.FORMATS:
+        raise CliError(f"--out must end in .gif or .mp4, got {str(args.out)!r}")
     start = time.perf_counter()
     # (the run's record and checkpoint checked, and the lock taken only to write into `out`)
     with _drawing(out, [args.out], "--out") as run:
