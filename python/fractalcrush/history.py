@@ -286,8 +286,8 @@ class History:
     @classmethod
     def _checked(cls, a: dict, name) -> History:
         """The history of the archive's arrays `a`, every field checked (see `load`)."""
-        version = _scalar(a, "version", name, int, 0)
-        kind = _scalar(a, "format", name, str, _NPZ_FORMAT)
+        version = _scalar(a, "version", int, 0)
+        kind = _scalar(a, "format", str, _NPZ_FORMAT)
         if kind != _NPZ_FORMAT:
             raise ValueError(f"{name} is a {kind!r} archive, not a history")
         if version > _NPZ_VERSION:
@@ -295,10 +295,8 @@ class History:
                 f"{name} is a history of format version {version}; this fractalcrush "
                 f"reads up to {_NPZ_VERSION} (upgrade it)"
             )
-        stress, splits = a["stress"], a["splits"]
-        if stress.dtype.kind != "f":
-            raise ValueError(f"{name}: stress must be floating point, got dtype {stress.dtype}")
-        stress = stress.astype(np.float64, copy=False)
+        # (each member's dtype kind and shape were checked from its header, `_read_archive`)
+        stress, splits = a["stress"].astype(np.float64, copy=False), a["splits"]
         if stress.size and not (
             np.all(np.isfinite(stress)) and stress[0] > 0 and np.all(np.diff(stress) >= 0)
         ):
@@ -309,27 +307,23 @@ class History:
         counts = {}
         for key in ("n_triangles", "passes", "splits", "initial_counts"):
             v = a[key]
-            if v.dtype.kind not in "iu":
-                raise ValueError(f"{name}: {key} must be integers, got dtype {v.dtype}")
             if v.size and v.min() < 0:
                 raise ValueError(f"{name}: {key} must be >= 0 (counts), got {v.min()}")
             counts[key] = v.astype(np.int64)
         hit = a["hit_max_passes"]
-        if hit.dtype != np.bool_:
-            raise ValueError(f"{name}: hit_max_passes must be booleans, got dtype {hit.dtype}")
-        d0 = _scalar(a, "d0", name, float)
+        d0 = float(a["d0"].item())
         if not (math.isfinite(d0) and d0 > 0):
             raise ValueError(f"{name}: d0 must be a finite size > 0, got {d0!r}")
-        every = _scalar(a, "snapshot_every", name, int, 35)
+        every = _scalar(a, "snapshot_every", int, 35)
         if every < 1:
             raise ValueError(f"{name}: snapshot_every must be an integer >= 1, got {every}")
-        stopped_by = _scalar(a, "stopped_by", name, str, "")
+        stopped_by = _scalar(a, "stopped_by", str, "")
         if stopped_by not in STOPPED_BY:
             raise ValueError(
                 f"{name}: stopped_by is {stopped_by!r}, not one of "
                 f"{', '.join(repr(w) for w in STOPPED_BY)}"
             )
-        text = _scalar(a, "parameters", name, str, "{}")
+        text = _scalar(a, "parameters", str, "{}")
         try:
             parameters = json.loads(text)
         except (ValueError, RecursionError):
@@ -339,7 +333,7 @@ class History:
                 f"{name}: parameters must be a mapping (JSON object), "
                 f"got {type(parameters).__name__}"
             )
-        void_area = _scalar(a, "void_area", name, float, 0.0)
+        void_area = _scalar(a, "void_area", float, 0.0)
         if not (math.isfinite(void_area) and 0 <= void_area < 1):
             raise ValueError(f"{name}: void_area must be a fraction in [0, 1), got {void_area!r}")
         if splits.shape[1] < 1:
@@ -619,30 +613,23 @@ class History:
         populated = int(np.count_nonzero(counts[sel]))
         if populated < 2:
             # one size order: no line to fit, and nothing to call a dimension
-            return FractalFit(
-                dimension=math.nan,
-                intercept=math.nan,
-                r_min=r_min,
-                r_max=r_max,
-                d_min=float(d[min(r_max, len(d) - 1)]),
-                d_max=float(d[r_min]),
-                points=len(sel),
-                r2=math.nan,
-                populated=populated,
-                embedding=self.dimension,
-            )
-        x, y = np.log(d[sel]), np.log(n[sel].astype(float))
-        slope, intercept = np.polyfit(x, y, 1)
-        resid = y - (slope * x + intercept)
-        ss = float(np.sum((y - y.mean()) ** 2))
-        r2 = 1.0 - float(np.sum(resid**2)) / ss if ss > 0 else 1.0
+            slope = intercept = r2 = math.nan
+            r_last = min(r_max, len(d) - 1)
+        else:
+            x, y = np.log(d[sel]), np.log(n[sel].astype(float))
+            slope, intercept = np.polyfit(x, y, 1)
+            resid = y - (slope * x + intercept)
+            ss = float(np.sum((y - y.mean()) ** 2))
+            r2 = 1.0 - float(np.sum(resid**2)) / ss if ss > 0 else 1.0
+            r_min, r_max = int(sel[0]), int(sel[-1])
+            r_last = r_max
         return FractalFit(
             dimension=float(-slope),
             intercept=float(intercept),
-            r_min=int(sel[0]),
-            r_max=int(sel[-1]),
-            d_min=float(d[sel[-1]]),
-            d_max=float(d[sel[0]]),
+            r_min=r_min,
+            r_max=r_max,
+            d_min=float(d[r_last]),
+            d_max=float(d[r_min]),
             points=len(sel),
             r2=r2,
             populated=populated,
@@ -793,25 +780,23 @@ def _check_shapes(shapes: dict[str, tuple], name) -> None:
             f"{name}: splits of shape {splits} and initial_counts of shape "
             f"{initial} do not make a record of {n} increments"
         )
-    for key in ("d0", "snapshot_every", "stopped_by", "parameters", "void_area", "version"):
+    for key in (
+        "d0",
+        "snapshot_every",
+        "stopped_by",
+        "parameters",
+        "void_area",
+        "version",
+        "format",
+    ):
         if key in shapes and shapes[key] != ():
             raise ValueError(f"{name}: {key} must be a single value, got shape {shapes[key]}")
 
 
-def _scalar(a: dict, key: str, name, kind: type, default=None):
-    """The 0-d member `key` of the archive as a `kind`, or `default` when absent (an older
-    file); a value of another type is a ValueError naming the field."""
-    if key not in a:
-        if default is None:
-            raise ValueError(f"{name} lacks {key}: not a history written by History.save")
-        return default
-    v = a[key]
-    if v.shape != ():
-        raise ValueError(f"{name}: {key} must be a single value, got shape {v.shape}")
-    ok = {str: "U", int: "iu", float: "fiu"}[kind]
-    if v.dtype.kind not in ok:
-        raise ValueError(f"{name}: {key} must be {kind.__name__}, got dtype {v.dtype}")
-    return kind(v.item())
+def _scalar(a: dict, key: str, kind: type, default):
+    """The 0-d member `key` of the archive (its kind and shape checked by `_read_archive`) as
+    a `kind`, or `default` when absent (an older file)."""
+    return kind(a[key].item()) if key in a else default
 
 
 def eq10_fields(derived, where) -> dict:

@@ -4,7 +4,6 @@ extended by a new stopping rule, to the same result as one uninterrupted run."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -15,6 +14,7 @@ from ._common import (
     STOPPING,
     CliError,
     _held_interrupt,
+    _of_run,
     _read_run,
     _remove_stale,
     _Session,
@@ -85,18 +85,9 @@ def _resume(args: argparse.Namespace, session: _Session) -> int:
             # say the run is finished, while its checkpoint holds part of the extension).
             with _held_interrupt():
                 _write_json(out / RUN_JSON, run)
-        session.out = out
         held = [sample]
         del sample  # (held only by `held`, so that `_drive` can release it)
-        return _drive(
-            held,
-            run,
-            out,
-            session,
-            quiet=args.quiet,
-            figures=figures,
-            extended=extend,
-        )
+        return _drive(held, run, out, session, quiet=args.quiet, figures=figures, extended=extend)
 
 
 def _load(out: Path, run: dict):
@@ -114,13 +105,7 @@ def _load(out: Path, run: dict):
             raise CliError(f"cannot read {checkpoint}: {e.strerror or e}") from None
         # A checkpoint of another run (two runs into one folder, before the lock) would be
         # continued with the wrong record: refuse it.
-        saved = json.loads(json.dumps(sample.parameters()))
-        if isinstance(params, dict) and params != saved:
-            differ = sorted(k for k in {*params, *saved} if params.get(k) != saved.get(k))
-            raise CliError(
-                f"{checkpoint} is not the run of {out / RUN_JSON}: they differ in "
-                f"{', '.join(differ)}"
-            )
+        _of_run(checkpoint, sample.parameters(), run, out)
         return sample
     if not isinstance(params, dict):
         raise CliError(f"{out} holds no {CHECKPOINT} and its {RUN_JSON} no parameters")

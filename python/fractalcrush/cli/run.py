@@ -44,18 +44,8 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
         stop["until_triangles"] = DEFAULT_UNTIL_TRIANGLES
     if args.checkpoint_every < 0:
         raise CliError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
-    chosen = {
-        k: v
-        for k, v in {
-            "initial_survival": args.initial_survival,
-            "factor": args.factor,
-            "tolerance": args.tolerance,
-            "sampler": args.sampler,
-            "strength": args.strength,
-            "stepping": args.stepping,
-        }.items()
-        if v is not None
-    }
+    stepping = ("initial_survival", "factor", "tolerance", "sampler", "strength", "stepping")
+    chosen = {k: getattr(args, k) for k in stepping if getattr(args, k) is not None}
     settings = {**(PRESETS[args.preset] if args.preset else {}), **chosen}
     model = {"m": args.m, "a": args.a, "sigma0": args.sigma0}
     if scene is not None:
