@@ -95,29 +95,10 @@ def _material_values(name: str, value: object) -> float | np.ndarray:
 def _squares(i: int, j: int) -> np.ndarray:
     """``(column, row)`` of the square holding each initial triangle, by position (the order
     of `Sample.leaves` on a new sample): from the exact vertices of a new grid."""
-    probe = _core.Engine({**_PROBE, "grid_i": i, "grid_j": j})
-    positions = probe.array("initial_positions").astype(np.int64)
+    probe = Sample(grid=(i, j), a=0.0)  # (a = 0: no co-ordination is computed)
+    positions = probe._engine.array("initial_positions").astype(np.int64)
     centre = probe.vertices(positions).mean(axis=1)
-    d0 = probe.grid_geometry()[3]
-    return np.floor(centre / d0).astype(np.int64)
-
-
-#: A new grid's parameters, for its geometry alone (a = 0: no co-ordination is computed).
-_PROBE = {
-    "m": 5.0,
-    "a": 0.0,
-    "sigma0": 1.0,
-    "seed": 0,
-    "initial_survival": 0.98,
-    "factor": 1.01,
-    "tolerance": 0.02,
-    "max_passes": 1,
-    "snapshot_every": 1,
-    "sampler": "paper",
-    "strength": "paper",
-    "stepping": None,
-    "boundary": "walls",
-}
+    return np.floor(centre / probe.d0).astype(np.int64)
 
 
 def _materials(grid: tuple[int, ...], **values: float | np.ndarray) -> dict:
@@ -1285,11 +1266,11 @@ def _progress_bar(show: bool, until_triangles: int | None, increments: int | Non
 
 
 @contextlib.contextmanager
-def _signals_held() -> Iterator[list]:
-    """In the main thread, SIGINT and SIGTERM only noted (in the list yielded) for the length
-    of the block, so that a Ctrl-C or a polite kill never cuts an increment or its callbacks
-    short: the compression stops after the increment in progress. Elsewhere signals are not
-    delivered, and the list stays empty."""
+def _signals_held(signals=(signal.SIGINT, signal.SIGTERM)) -> Iterator[list]:
+    """In the main thread, `signals` (SIGINT and SIGTERM) only noted (in the list yielded) for
+    the length of the block, so that a Ctrl-C or a polite kill never cuts an increment or its
+    callbacks short: the compression stops after the increment in progress. Elsewhere signals
+    are not delivered, and the list stays empty."""
     signalled: list = []
     if threading.current_thread() is not threading.main_thread():
         yield signalled
@@ -1298,7 +1279,7 @@ def _signals_held() -> Iterator[list]:
     def handler(signum, frame):  # noqa: ARG001
         signalled.append(signum)
 
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, handler) for sig in signals}
     try:
         yield signalled
     finally:

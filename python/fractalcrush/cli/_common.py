@@ -10,7 +10,6 @@ import math
 import os
 import signal
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -22,11 +21,10 @@ EXIT_INTERRUPTED = 130
 CHECKPOINT = "checkpoint.fcs"
 RUN_JSON = "run.json"
 HISTORY = "history.npz"
-LOCK = FolderLock.NAME
-#: The files a run writes (``--force`` removes these, and only these).
 #: Formats of the figures (``--format``).
 FORMATS = ("png", "pdf", "svg")
 FIGURES = ("12", "13")
+#: The files a run writes (``--force`` removes these, and only these).
 OUTPUTS = (
     *(f"figure{f}.{ext}" for f in FIGURES for ext in FORMATS),
     "history.csv",
@@ -153,15 +151,10 @@ def _remove_stale(out: Path) -> None:
 def _held_interrupt():
     """Hold Ctrl-C while files that belong together are written (the checkpoint and run.json,
     say), then act on it: a folder is never left half-written by an interrupt."""
-    if threading.current_thread() is not threading.main_thread():
+    from ..sample import _signals_held
+
+    with _signals_held((signal.SIGINT,)) as hit:
         yield
-        return
-    hit: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: hit.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
     if hit:
         raise KeyboardInterrupt
 
