@@ -203,9 +203,8 @@ class History:
     def __post_init__(self) -> None:
         n = len(self.stress)
         self.splits = np.asarray(self.splits, dtype=np.int64).reshape(n, -1 if n else 0)
-        width = max(self.splits.shape[1], len(self.initial_counts))
         # One more order than any split reached, for the children of the smallest splits.
-        width += 1
+        width = max(self.splits.shape[1], len(self.initial_counts)) + 1
         self.splits = _pad(self.splits, width)
         self.initial_counts = _pad(self.initial_counts.reshape(1, -1), width)[0]
         for name in ("stress", "n_triangles", "passes", "splits", "hit_max_passes"):

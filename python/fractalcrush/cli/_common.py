@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._files import FileInputError, FolderLock, read_bytes, tmp_name
+from .._files import FileInputError, FolderLock, read_bytes, read_json, tmp_name
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -73,11 +73,7 @@ MAX_E0 = 100.0
 def _check_derived(d: dict, where: Path | None = None) -> None:
     """K and e0 of eq. (10), as the options --k and --e0 or, with `where` (the run's
     run.json), as its fields derived.k and derived.e0 (which then may hold nothing else)."""
-    name = (
-        {"k": "--k", "e0": "--e0"}
-        if where is None
-        else {"k": f"{where}: derived.k", "e0": f"{where}: derived.e0"}
-    )
+    name = {k: f"--{k}" if where is None else f"{where}: derived.{k}" for k in ("k", "e0")}
     if where is not None:
         extra = sorted(str(key) for key in d if key not in ("k", "e0"))
         if extra:
@@ -132,10 +128,9 @@ def _finished(out: Path) -> bool:
     """Whether `out` holds a run that says it is complete (a record that cannot be read says
     nothing: such a folder is treated as an unfinished run)."""
     try:
-        run = json.loads(read_bytes(out / RUN_JSON, "the run's record", **_RUN_LIMIT))
+        return read_json(out / RUN_JSON, "the run's record").get("complete") is True
     except (OSError, ValueError):
         return False
-    return isinstance(run, dict) and run.get("complete") is True
 
 
 def _remove_stale(out: Path) -> None:

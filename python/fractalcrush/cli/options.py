@@ -125,14 +125,13 @@ def _apply_scene(
 def _scene_value(action: argparse.Action, value):
     """A scene's `value` for `action`, as the command line would have made it; raises
     `argparse.ArgumentTypeError` or `ValueError` with what is wrong (after the key's name)."""
+    integers = isinstance(value, list) and all(
+        isinstance(v, int) and not isinstance(v, bool) for v in value
+    )
     if action.dest == "grid":
         if isinstance(value, str):
             return _grid(value)
-        if (
-            isinstance(value, list)
-            and len(value) in (2, 3)
-            and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
-        ):
+        if integers and len(value) in (2, 3):
             return tuple(value)
         raise ValueError(f'must be [i, j] or "IxJ" ([i, j, k] or "IxJxK" in 3-D), got {value!r}')
     if action.choices is not None:
@@ -150,9 +149,7 @@ def _scene_value(action: argparse.Action, value):
             raise ValueError(f"must be a number, got {value!r}")
         return float(value)
     if action.type is _positions:
-        if isinstance(value, list) and all(
-            isinstance(v, int) and not isinstance(v, bool) for v in value
-        ):
+        if integers:
             return value
         if isinstance(value, str):
             return _positions(value)
