@@ -76,18 +76,15 @@ def _material_values(name: str, value: object) -> float | np.ndarray:
             f"{name} must be a real number, a 1-d sequence or a 2-d i x j array, got a ragged "
             "sequence"
         ) from None
-    if arr.ndim == 0 and (
-        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
-    ):
+    real = np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
+    if arr.ndim == 0 and real:
         return float(arr)  # a numpy scalar array
     if arr.ndim not in (1, 2) or arr.size == 0:
         raise ValueError(
             f"{name} must be a real number, a 1-d sequence (one per initial triangle) or a 2-d "
             f"i x j array (one per square), got an array of shape {arr.shape}"
         )
-    if arr.dtype == np.bool_ or not (
-        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
-    ):
+    if not real:  # (numpy's bool is neither)
         raise TypeError(f"{name} must hold real numbers, got {arr.dtype} values")
     return arr.astype(np.float64)
 

@@ -343,11 +343,10 @@ def _print_summary(described: str, run: dict, out: Path) -> None:
         "" if end is None else f" (below 0 from stress {end['stress']:.4g}: eq. (10) past its end)"
     )
     t = run.get("timings", {})
-    rest = sum(v for k, v in t.items() if k != "compression_s")
+    others = {k: v for k, v in t.items() if k != "compression_s"}
+    rest = sum(others.values())
     stages = ", ".join(
-        f"{k.removesuffix('_s').replace('_', ' ')} {v:.2f} s"
-        for k, v in t.items()
-        if k != "compression_s"
+        f"{k.removesuffix('_s').replace('_', ' ')} {v:.2f} s" for k, v in others.items()
     )
     print(
         f"{described}\nstopped by {f['stopped_by']} at stress {stress}: "
