@@ -186,13 +186,16 @@ def _checksum(data: mmap.mmap, where: str) -> Iterator[Callable[[], None]]:
     stop = threading.Event()
 
     def digest() -> None:
-        h = hashlib.sha256()
-        with memoryview(data) as view:
-            for start in range(0, body_end, _HASH_CHUNK):
-                if stop.is_set():
-                    return
-                h.update(view[start : min(start + _HASH_CHUNK, body_end)])
-        result["ok"] = h.digest() == data[body_end:]
+        try:
+            h = hashlib.sha256()
+            with memoryview(data) as view:
+                for start in range(0, body_end, _HASH_CHUNK):
+                    if stop.is_set():
+                        return
+                    h.update(view[start : min(start + _HASH_CHUNK, body_end)])
+            result["ok"] = h.digest() == data[body_end:]
+        except BaseException as e:  # (re-raised by verify on the calling thread)
+            result["error"] = e
 
     def verify() -> None:
         if thread is not None:
@@ -205,18 +208,12 @@ def _checksum(data: mmap.mmap, where: str) -> Iterator[Callable[[], None]]:
                 f"{where} is corrupted or truncated (checksum mismatch)"
             ) from None
 
-    def run() -> None:
-        try:
-            digest()
-        except BaseException as e:  # (re-raised by verify on the calling thread)
-            result["error"] = e
-
     thread: threading.Thread | None = None
     if body_end < CHECKSUM_THREAD_BYTES:
         digest()
         verify()
     else:
-        thread = threading.Thread(target=run, name="fractalcrush-checksum")
+        thread = threading.Thread(target=digest, name="fractalcrush-checksum")
         thread.start()
     try:
         yield verify
