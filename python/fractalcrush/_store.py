@@ -59,12 +59,6 @@ _MAX_HEADER = 1 << 20
 _SCHEMA = dict(_core.STATE_ARRAYS)
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def _chunks(engine: _core.Engine, name: str, length: int) -> Iterator[np.ndarray]:
     for start in range(0, length, _CHUNK):
         yield engine.state_chunk(name, start, min(start + _CHUNK, length))
@@ -94,7 +88,9 @@ def _write(path: str | os.PathLike, scalars: dict, arrays: list[tuple[str, int, 
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     try:
         # mkstemp makes the file private (0600); a saved sample is an ordinary file
-        os.fchmod(fd, 0o666 & ~_umask())
+        umask = os.umask(0o022)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, "wb") as fh:
 
             def put(data) -> None:

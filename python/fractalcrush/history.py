@@ -378,10 +378,14 @@ class History:
         ``(n + 1, R)`` with row 0 the initial sample). A split of order r
         removes one triangle of order r and adds two of order r + 1. Computed once from
         `splits` and kept (read-only)."""
-        states = self._states()
+        states, n = self._states(), len(self)
         if increment is None:
             return states
-        return states[_state_index(increment, len(self))]
+        if n == 0 and increment == -1:
+            return states[0]  # the latest state of a history with no increment: the initial one
+        if not -n <= increment < n:
+            raise IndexError(f"increment {increment} out of range for a history of {n} increments")
+        return states[increment % n + 1]
 
     def _states(self) -> np.ndarray:
         cached = self.__dict__.get("_states_cache")
@@ -831,11 +835,3 @@ def _pad(a: np.ndarray, width: int) -> np.ndarray:
     out = np.zeros((a.shape[0], width), dtype=np.int64)
     out[:, : a.shape[1]] = a
     return out
-
-
-def _state_index(increment: int, n: int) -> int:
-    if n == 0 and increment == -1:
-        return 0  # the latest state of a history with no increment: the initial sample
-    if not -n <= increment < n:
-        raise IndexError(f"increment {increment} out of range for a history of {n} increments")
-    return (increment % n) + 1

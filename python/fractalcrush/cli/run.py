@@ -184,15 +184,22 @@ def _compress(sample, stop: dict, derived: dict, out: Path, every: int, quiet: b
     checkpointing every `every` increments; returns what stopped it."""
     done = sample.n_increments  # (the run's --increments counts from its start)
     remaining = None if stop["increments"] is None else max(0, stop["increments"] - done)
-    show = not quiet and sys.stderr.isatty()
-    bar = _bar(show, sample, stop)
+    ut, bar = stop["until_triangles"], None
+    if not quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        if ut:
+            n = min(sample.n_in_sample, ut)
+            bar = tqdm(total=ut, initial=n, unit="tri", unit_scale=True, desc="compressing")
+        else:
+            bar = tqdm(total=stop["increments"], initial=done, unit="incr")
 
     def after_increment(s) -> None:
         n = s.n_increments
         if every and n % every == 0:
             _save(s, out)
         if bar is not None:
-            if stop["until_triangles"]:
+            if ut:
                 bar.update(min(s.n_in_sample, bar.total) - bar.n)
             else:
                 bar.update(1)
@@ -212,22 +219,6 @@ def _compress(sample, stop: dict, derived: dict, out: Path, every: int, quiet: b
     finally:
         if bar is not None:
             bar.close()
-
-
-def _bar(show: bool, sample, stop: dict):
-    if not show:
-        return None
-    from tqdm import tqdm
-
-    if stop["until_triangles"]:
-        return tqdm(
-            total=stop["until_triangles"],
-            initial=min(sample.n_in_sample, stop["until_triangles"]),
-            unit="tri",
-            unit_scale=True,
-            desc="compressing",
-        )
-    return tqdm(total=stop["increments"], initial=sample.n_increments, unit="incr")
 
 
 def _check_stopping(sample, stop: dict, derived: dict) -> None:
