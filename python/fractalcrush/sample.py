@@ -1075,7 +1075,14 @@ class Sample:
             raise TypeError(f"callback must be callable or None, got {callback!r}")
         # (the engine checks every rule's range before it does anything, and runs the
         # compression: this is the Python side of what it calls between two increments)
-        bar = _progress_bar(progress, until_triangles, increments)
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            if until_triangles is not None:
+                bar = tqdm(total=until_triangles, unit="tri", unit_scale=True, desc="compressing")
+            else:
+                bar = tqdm(total=increments, unit="incr", desc="compressing")
         with _signals_held() as signalled:
 
             def between() -> None:
@@ -1250,16 +1257,6 @@ class Sample:
         from . import export
 
         return export.to_meshio(self)
-
-
-def _progress_bar(show: bool, until_triangles: int | None, increments: int | None):
-    if not show:
-        return None
-    from tqdm.auto import tqdm
-
-    if until_triangles is not None:
-        return tqdm(total=until_triangles, unit="tri", unit_scale=True, desc="compressing")
-    return tqdm(total=increments, unit="incr", desc="compressing")
 
 
 @contextlib.contextmanager

@@ -285,6 +285,10 @@ def _final(sample, history, derived: dict, stopped_by: str) -> dict:
     e = history.void_ratio(initial=True, **derived)
     end = history.void_ratio_exhausted(**derived)
     fit = history.fractal_dimension()
+    # Triangles per size order at the end, from the history (its cost does not grow with the
+    # triangles) when it has increments, else from the sample (before any, the grid).
+    counts = history.counts(-1) if len(history) else sample.counts_by_order()
+    last = int(np.flatnonzero(counts)[-1]) + 1 if counts.any() else 1
     return {
         "n_triangles": sample.n_in_sample,
         "n_elements": sample.n_elements,
@@ -292,7 +296,7 @@ def _final(sample, history, derived: dict, stopped_by: str) -> dict:
         "passes": int(history.passes.sum()),
         "stopped_by": stopped_by,
         "stress": float(history.stress[-1]) if n else None,
-        "counts_by_size_order": _final_counts(sample, history),
+        "counts_by_size_order": [int(v) for v in counts[:last]],
         "fractal_dimension": {
             "is_fractal": fit.is_fractal,
             "reason": fit.reason,
@@ -315,14 +319,6 @@ def _final(sample, history, derived: dict, stopped_by: str) -> dict:
         },
         "increments_at_max_passes": int(history.hit_max_passes.sum()),
     }
-
-
-def _final_counts(sample, history) -> list[int]:
-    """Triangles per size order at the end, from the history (its cost does not grow with the
-    triangles) when it has increments, else from the sample (before any, the grid)."""
-    counts = history.counts(-1) if len(history) else sample.counts_by_order()
-    last = int(np.flatnonzero(counts)[-1]) + 1 if counts.any() else 1
-    return [int(v) for v in counts[:last]]
 
 
 def _print_summary(described: str, run: dict, out: Path) -> None:
