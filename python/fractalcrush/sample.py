@@ -462,17 +462,16 @@ class Sample:
         self._engine = engine
         #: The parameters never change: read them once.
         self._params = engine.state_scalars()
-        self._voids = tuple(
-            int(v) for v in engine.state_chunk("voids", 0, engine.state_len("voids"))
+        voids, flat, chosen = (
+            engine.state_chunk(name, 0, engine.state_len(name))
+            for name in ("voids", "materials", "material_map")
         )
+        self._voids = tuple(int(v) for v in voids)
         self._geometry = engine.grid_geometry()
-        flat = engine.state_chunk("materials", 0, engine.state_len("materials"))
         self._material_list = tuple(
             Material(*(float(x) for x in flat[k : k + 3])) for k in range(0, len(flat), 3)
         ) or (Material(self._params["m"], self._params["a"], self._params["sigma0"]),)
-        self._material_map = _read_only(
-            engine.state_chunk("material_map", 0, engine.state_len("material_map"))
-        )
+        self._material_map = _read_only(chosen)
         self._history_cache: tuple[tuple, History] | None = None
 
     @classmethod
