@@ -237,6 +237,14 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 #: Largest sample: element indices are 32-bit, and N(k) = 2(k + z) − 1 elements hold k triangles.
 MAX_TRIANGLES = _core.MAX_TRIANGLES
 
+# The paper's procedure, the base of the presets below.
+_PAPER = {
+    "sampler": "paper",
+    "strength": "paper",
+    "tolerance": 0.02,
+    "factor": 1.01,
+    "initial_survival": 0.98,
+}
 #: Named settings. ``"paper-1997"`` is the paper's procedure exactly (and the defaults of
 #: `Sample`); ``"recommended"`` is what the speed/accuracy study (docs/accuracy.md) recommends
 #: for the paper's formulation: the class sampler, which has the paper's distribution at a
@@ -244,20 +252,8 @@ MAX_TRIANGLES = _core.MAX_TRIANGLES
 #: converge, they change the model's answer); ``"quenched"`` is the exact event-driven
 #: formulation with strengths drawn once.
 PRESETS: dict[str, dict] = {
-    "paper-1997": {
-        "sampler": "paper",
-        "strength": "paper",
-        "tolerance": 0.02,
-        "factor": 1.01,
-        "initial_survival": 0.98,
-    },
-    "recommended": {
-        "sampler": "classes",
-        "strength": "paper",
-        "tolerance": 0.02,
-        "factor": 1.01,
-        "initial_survival": 0.98,
-    },
+    "paper-1997": _PAPER,
+    "recommended": {**_PAPER, "sampler": "classes"},
     "quenched": {"sampler": "paper", "strength": "quenched", "stepping": "continuous"},
 }
 
