@@ -59,12 +59,6 @@ _MAX_HEADER = 1 << 20
 _SCHEMA = dict(_core.STATE_ARRAYS)
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def _chunks(engine: _core.Engine, name: str, length: int) -> Iterator[np.ndarray]:
     for start in range(0, length, _CHUNK):
         yield engine.state_chunk(name, start, min(start + _CHUNK, length))
@@ -94,7 +88,9 @@ def _write(path: str | os.PathLike, scalars: dict, arrays: list[tuple[str, int, 
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     try:
         # mkstemp makes the file private (0600); a saved sample is an ordinary file
-        os.fchmod(fd, 0o666 & ~_umask())
+        umask = os.umask(0o022)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, "wb") as fh:
 
             def put(data) -> None:
@@ -186,13 +182,16 @@ def _checksum(data: mmap.mmap, where: str) -> Iterator[Callable[[], None]]:
     stop = threading.Event()
 
     def digest() -> None:
-        h = hashlib.sha256()
-        with memoryview(data) as view:
-            for start in range(0, body_end, _HASH_CHUNK):
-                if stop.is_set():
-                    return
-                h.update(view[start : min(start + _HASH_CHUNK, body_end)])
-        result["ok"] = h.digest() == data[body_end:]
+        try:
+            h = hashlib.sha256()
+            with memoryview(data) as view:
+                for start in range(0, body_end, _HASH_CHUNK):
+                    if stop.is_set():
+                        return
+                    h.update(view[start : min(start + _HASH_CHUNK, body_end)])
+            result["ok"] = h.digest() == data[body_end:]
+        except BaseException as e:  # (re-raised by verify on the calling thread)
+            result["error"] = e
 
     def verify() -> None:
         if thread is not None:
@@ -205,18 +204,12 @@ def _checksum(data: mmap.mmap, where: str) -> Iterator[Callable[[], None]]:
                 f"{where} is corrupted or truncated (checksum mismatch)"
             ) from None
 
-    def run() -> None:
-        try:
-            digest()
-        except BaseException as e:  # (re-raised by verify on the calling thread)
-            result["error"] = e
-
     thread: threading.Thread | None = None
     if body_end < CHECKSUM_THREAD_BYTES:
         digest()
         verify()
     else:
-        thread = threading.Thread(target=run, name="fractalcrush-checksum")
+        thread = threading.Thread(target=digest, name="fractalcrush-checksum")
         thread.start()
     try:
         yield verify

@@ -76,18 +76,15 @@ def _material_values(name: str, value: object) -> float | np.ndarray:
             f"{name} must be a real number, a 1-d sequence or a 2-d i x j array, got a ragged "
             "sequence"
         ) from None
-    if arr.ndim == 0 and (
-        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
-    ):
+    real = np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
+    if arr.ndim == 0 and real:
         return float(arr)  # a numpy scalar array
     if arr.ndim not in (1, 2) or arr.size == 0:
         raise ValueError(
             f"{name} must be a real number, a 1-d sequence (one per initial triangle) or a 2-d "
             f"i x j array (one per square), got an array of shape {arr.shape}"
         )
-    if arr.dtype == np.bool_ or not (
-        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
-    ):
+    if not real:  # (numpy's bool is neither)
         raise TypeError(f"{name} must hold real numbers, got {arr.dtype} values")
     return arr.astype(np.float64)
 
@@ -95,29 +92,10 @@ def _material_values(name: str, value: object) -> float | np.ndarray:
 def _squares(i: int, j: int) -> np.ndarray:
     """``(column, row)`` of the square holding each initial triangle, by position (the order
     of `Sample.leaves` on a new sample): from the exact vertices of a new grid."""
-    probe = _core.Engine({**_PROBE, "grid_i": i, "grid_j": j})
-    positions = probe.array("initial_positions").astype(np.int64)
+    probe = Sample(grid=(i, j), a=0.0)  # (a = 0: no co-ordination is computed)
+    positions = probe._engine.array("initial_positions").astype(np.int64)
     centre = probe.vertices(positions).mean(axis=1)
-    d0 = probe.grid_geometry()[3]
-    return np.floor(centre / d0).astype(np.int64)
-
-
-#: A new grid's parameters, for its geometry alone (a = 0: no co-ordination is computed).
-_PROBE = {
-    "m": 5.0,
-    "a": 0.0,
-    "sigma0": 1.0,
-    "seed": 0,
-    "initial_survival": 0.98,
-    "factor": 1.01,
-    "tolerance": 0.02,
-    "max_passes": 1,
-    "snapshot_every": 1,
-    "sampler": "paper",
-    "strength": "paper",
-    "stepping": None,
-    "boundary": "walls",
-}
+    return np.floor(centre / probe.d0).astype(np.int64)
 
 
 def _materials(grid: tuple[int, ...], **values: float | np.ndarray) -> dict:
@@ -259,6 +237,14 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 #: Largest sample: element indices are 32-bit, and N(k) = 2(k + z) − 1 elements hold k triangles.
 MAX_TRIANGLES = _core.MAX_TRIANGLES
 
+# The paper's procedure, the base of the presets below.
+_PAPER = {
+    "sampler": "paper",
+    "strength": "paper",
+    "tolerance": 0.02,
+    "factor": 1.01,
+    "initial_survival": 0.98,
+}
 #: Named settings. ``"paper-1997"`` is the paper's procedure exactly (and the defaults of
 #: `Sample`); ``"recommended"`` is what the speed/accuracy study (docs/accuracy.md) recommends
 #: for the paper's formulation: the class sampler, which has the paper's distribution at a
@@ -266,20 +252,8 @@ MAX_TRIANGLES = _core.MAX_TRIANGLES
 #: converge, they change the model's answer); ``"quenched"`` is the exact event-driven
 #: formulation with strengths drawn once.
 PRESETS: dict[str, dict] = {
-    "paper-1997": {
-        "sampler": "paper",
-        "strength": "paper",
-        "tolerance": 0.02,
-        "factor": 1.01,
-        "initial_survival": 0.98,
-    },
-    "recommended": {
-        "sampler": "classes",
-        "strength": "paper",
-        "tolerance": 0.02,
-        "factor": 1.01,
-        "initial_survival": 0.98,
-    },
+    "paper-1997": _PAPER,
+    "recommended": {**_PAPER, "sampler": "classes"},
     "quenched": {"sampler": "paper", "strength": "quenched", "stepping": "continuous"},
 }
 
@@ -484,17 +458,16 @@ class Sample:
         self._engine = engine
         #: The parameters never change: read them once.
         self._params = engine.state_scalars()
-        self._voids = tuple(
-            int(v) for v in engine.state_chunk("voids", 0, engine.state_len("voids"))
+        voids, flat, chosen = (
+            engine.state_chunk(name, 0, engine.state_len(name))
+            for name in ("voids", "materials", "material_map")
         )
+        self._voids = tuple(int(v) for v in voids)
         self._geometry = engine.grid_geometry()
-        flat = engine.state_chunk("materials", 0, engine.state_len("materials"))
         self._material_list = tuple(
             Material(*(float(x) for x in flat[k : k + 3])) for k in range(0, len(flat), 3)
         ) or (Material(self._params["m"], self._params["a"], self._params["sigma0"]),)
-        self._material_map = _read_only(
-            engine.state_chunk("material_map", 0, engine.state_len("material_map"))
-        )
+        self._material_map = _read_only(chosen)
         self._history_cache: tuple[tuple, History] | None = None
 
     @classmethod
@@ -1097,7 +1070,14 @@ class Sample:
             raise TypeError(f"callback must be callable or None, got {callback!r}")
         # (the engine checks every rule's range before it does anything, and runs the
         # compression: this is the Python side of what it calls between two increments)
-        bar = _progress_bar(progress, until_triangles, increments)
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            if until_triangles is not None:
+                bar = tqdm(total=until_triangles, unit="tri", unit_scale=True, desc="compressing")
+            else:
+                bar = tqdm(total=increments, unit="incr", desc="compressing")
         with _signals_held() as signalled:
 
             def between() -> None:
@@ -1274,22 +1254,12 @@ class Sample:
         return export.to_meshio(self)
 
 
-def _progress_bar(show: bool, until_triangles: int | None, increments: int | None):
-    if not show:
-        return None
-    from tqdm.auto import tqdm
-
-    if until_triangles is not None:
-        return tqdm(total=until_triangles, unit="tri", unit_scale=True, desc="compressing")
-    return tqdm(total=increments, unit="incr", desc="compressing")
-
-
 @contextlib.contextmanager
-def _signals_held() -> Iterator[list]:
-    """In the main thread, SIGINT and SIGTERM only noted (in the list yielded) for the length
-    of the block, so that a Ctrl-C or a polite kill never cuts an increment or its callbacks
-    short: the compression stops after the increment in progress. Elsewhere signals are not
-    delivered, and the list stays empty."""
+def _signals_held(signals=(signal.SIGINT, signal.SIGTERM)) -> Iterator[list]:
+    """In the main thread, `signals` (SIGINT and SIGTERM) only noted (in the list yielded) for
+    the length of the block, so that a Ctrl-C or a polite kill never cuts an increment or its
+    callbacks short: the compression stops after the increment in progress. Elsewhere signals
+    are not delivered, and the list stays empty."""
     signalled: list = []
     if threading.current_thread() is not threading.main_thread():
         yield signalled
@@ -1298,7 +1268,7 @@ def _signals_held() -> Iterator[list]:
     def handler(signum, frame):  # noqa: ARG001
         signalled.append(signum)
 
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, handler) for sig in signals}
     try:
         yield signalled
     finally:

@@ -10,23 +10,21 @@ import math
 import os
 import signal
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
 
-from .._files import FileInputError, FolderLock, read_bytes, tmp_name
+from .._files import FileInputError, FolderLock, read_bytes, read_json, tmp_name
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 CHECKPOINT = "checkpoint.fcs"
 RUN_JSON = "run.json"
 HISTORY = "history.npz"
-LOCK = FolderLock.NAME
-#: The files a run writes (``--force`` removes these, and only these).
 #: Formats of the figures (``--format``).
 FORMATS = ("png", "pdf", "svg")
 FIGURES = ("12", "13")
+#: The files a run writes (``--force`` removes these, and only these).
 OUTPUTS = (
     *(f"figure{f}.{ext}" for f in FIGURES for ext in FORMATS),
     "history.csv",
@@ -75,11 +73,7 @@ MAX_E0 = 100.0
 def _check_derived(d: dict, where: Path | None = None) -> None:
     """K and e0 of eq. (10), as the options --k and --e0 or, with `where` (the run's
     run.json), as its fields derived.k and derived.e0 (which then may hold nothing else)."""
-    name = (
-        {"k": "--k", "e0": "--e0"}
-        if where is None
-        else {"k": f"{where}: derived.k", "e0": f"{where}: derived.e0"}
-    )
+    name = {k: f"--{k}" if where is None else f"{where}: derived.{k}" for k in ("k", "e0")}
     if where is not None:
         extra = sorted(str(key) for key in d if key not in ("k", "e0"))
         if extra:
@@ -134,10 +128,9 @@ def _finished(out: Path) -> bool:
     """Whether `out` holds a run that says it is complete (a record that cannot be read says
     nothing: such a folder is treated as an unfinished run)."""
     try:
-        run = json.loads(read_bytes(out / RUN_JSON, "the run's record", **_RUN_LIMIT))
+        return read_json(out / RUN_JSON, "the run's record").get("complete") is True
     except (OSError, ValueError):
         return False
-    return isinstance(run, dict) and run.get("complete") is True
 
 
 def _remove_stale(out: Path) -> None:
@@ -153,15 +146,10 @@ def _remove_stale(out: Path) -> None:
 def _held_interrupt():
     """Hold Ctrl-C while files that belong together are written (the checkpoint and run.json,
     say), then act on it: a folder is never left half-written by an interrupt."""
-    if threading.current_thread() is not threading.main_thread():
+    from ..sample import _signals_held
+
+    with _signals_held((signal.SIGINT,)) as hit:
         yield
-        return
-    hit: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: hit.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
     if hit:
         raise KeyboardInterrupt
 

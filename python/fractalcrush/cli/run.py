@@ -44,18 +44,8 @@ def _run(args: argparse.Namespace, session: _Session, scene: dict | None = None)
         stop["until_triangles"] = DEFAULT_UNTIL_TRIANGLES
     if args.checkpoint_every < 0:
         raise CliError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
-    chosen = {
-        k: v
-        for k, v in {
-            "initial_survival": args.initial_survival,
-            "factor": args.factor,
-            "tolerance": args.tolerance,
-            "sampler": args.sampler,
-            "strength": args.strength,
-            "stepping": args.stepping,
-        }.items()
-        if v is not None
-    }
+    stepping = ("initial_survival", "factor", "tolerance", "sampler", "strength", "stepping")
+    chosen = {k: getattr(args, k) for k in stepping if getattr(args, k) is not None}
     settings = {**(PRESETS[args.preset] if args.preset else {}), **chosen}
     model = {"m": args.m, "a": args.a, "sigma0": args.sigma0}
     if scene is not None:
@@ -194,15 +184,22 @@ def _compress(sample, stop: dict, derived: dict, out: Path, every: int, quiet: b
     checkpointing every `every` increments; returns what stopped it."""
     done = sample.n_increments  # (the run's --increments counts from its start)
     remaining = None if stop["increments"] is None else max(0, stop["increments"] - done)
-    show = not quiet and sys.stderr.isatty()
-    bar = _bar(show, sample, stop)
+    ut, bar = stop["until_triangles"], None
+    if not quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        if ut:
+            n = min(sample.n_in_sample, ut)
+            bar = tqdm(total=ut, initial=n, unit="tri", unit_scale=True, desc="compressing")
+        else:
+            bar = tqdm(total=stop["increments"], initial=done, unit="incr")
 
     def after_increment(s) -> None:
         n = s.n_increments
         if every and n % every == 0:
             _save(s, out)
         if bar is not None:
-            if stop["until_triangles"]:
+            if ut:
                 bar.update(min(s.n_in_sample, bar.total) - bar.n)
             else:
                 bar.update(1)
@@ -222,22 +219,6 @@ def _compress(sample, stop: dict, derived: dict, out: Path, every: int, quiet: b
     finally:
         if bar is not None:
             bar.close()
-
-
-def _bar(show: bool, sample, stop: dict):
-    if not show:
-        return None
-    from tqdm import tqdm
-
-    if stop["until_triangles"]:
-        return tqdm(
-            total=stop["until_triangles"],
-            initial=min(sample.n_in_sample, stop["until_triangles"]),
-            unit="tri",
-            unit_scale=True,
-            desc="compressing",
-        )
-    return tqdm(total=stop["increments"], initial=sample.n_increments, unit="incr")
 
 
 def _check_stopping(sample, stop: dict, derived: dict) -> None:
@@ -304,6 +285,10 @@ def _final(sample, history, derived: dict, stopped_by: str) -> dict:
     e = history.void_ratio(initial=True, **derived)
     end = history.void_ratio_exhausted(**derived)
     fit = history.fractal_dimension()
+    # Triangles per size order at the end, from the history (its cost does not grow with the
+    # triangles) when it has increments, else from the sample (before any, the grid).
+    counts = history.counts(-1) if len(history) else sample.counts_by_order()
+    last = int(np.flatnonzero(counts)[-1]) + 1 if counts.any() else 1
     return {
         "n_triangles": sample.n_in_sample,
         "n_elements": sample.n_elements,
@@ -311,7 +296,7 @@ def _final(sample, history, derived: dict, stopped_by: str) -> dict:
         "passes": int(history.passes.sum()),
         "stopped_by": stopped_by,
         "stress": float(history.stress[-1]) if n else None,
-        "counts_by_size_order": _final_counts(sample, history),
+        "counts_by_size_order": [int(v) for v in counts[:last]],
         "fractal_dimension": {
             "is_fractal": fit.is_fractal,
             "reason": fit.reason,
@@ -336,14 +321,6 @@ def _final(sample, history, derived: dict, stopped_by: str) -> dict:
     }
 
 
-def _final_counts(sample, history) -> list[int]:
-    """Triangles per size order at the end, from the history (its cost does not grow with the
-    triangles) when it has increments, else from the sample (before any, the grid)."""
-    counts = history.counts(-1) if len(history) else sample.counts_by_order()
-    last = int(np.flatnonzero(counts)[-1]) + 1 if counts.any() else 1
-    return [int(v) for v in counts[:last]]
-
-
 def _print_summary(described: str, run: dict, out: Path) -> None:
     f = run["final"]
     grains = "tetrahedra" if run.get("parameters", {}).get("dimension") == 3 else "triangles"
@@ -353,11 +330,10 @@ def _print_summary(described: str, run: dict, out: Path) -> None:
         "" if end is None else f" (below 0 from stress {end['stress']:.4g}: eq. (10) past its end)"
     )
     t = run.get("timings", {})
-    rest = sum(v for k, v in t.items() if k != "compression_s")
+    others = {k: v for k, v in t.items() if k != "compression_s"}
+    rest = sum(others.values())
     stages = ", ".join(
-        f"{k.removesuffix('_s').replace('_', ' ')} {v:.2f} s"
-        for k, v in t.items()
-        if k != "compression_s"
+        f"{k.removesuffix('_s').replace('_', ' ')} {v:.2f} s" for k, v in others.items()
     )
     print(
         f"{described}\nstopped by {f['stopped_by']} at stress {stress}: "
