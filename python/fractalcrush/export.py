@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from ._files import tmp_name
+from .history import check_increments
 
 if TYPE_CHECKING:
     import meshio
@@ -342,25 +343,6 @@ def _is_frame(name: str) -> bool:
     return name.startswith("increment_") and name.endswith(".vtu") and stem.isdigit()
 
 
-def _increments(sample: Sample, increments: Iterable[int]) -> np.ndarray:
-    n = sample.n_increments
-    given = list(increments)
-    incs = np.asarray(given)
-    if (
-        incs.ndim != 1
-        or not len(incs)
-        or not np.issubdtype(incs.dtype, np.integer)
-        or incs.min() < 0
-        or incs.max() > n
-        or np.any(np.diff(incs) <= 0)
-    ):
-        raise ValueError(
-            f"increments must be ascending integers in [0, {n}] (the states after them), "
-            f"got {given!r}"
-        )
-    return incs.astype(np.int64)
-
-
 def write_series(
     sample: Sample, path: str | os.PathLike, increments: Iterable[int], *, progress: bool = False
 ) -> int:
@@ -397,7 +379,7 @@ def write_series(
         meshio or h5py missing (the ``fractalcrush[vtk]`` extra).
     """
     path = check_series_output(path)
-    incs = _increments(sample, increments)
+    incs = check_increments(increments, sample.n_increments)
     writer = _VtkHdf(path) if path.suffix.lower() == ".vtkhdf" else _Pvd(path)
     bar = None
     if progress:

@@ -835,3 +835,26 @@ def _pad(a: np.ndarray, width: int) -> np.ndarray:
     out = np.zeros((a.shape[0], width), dtype=np.int64)
     out[:, : a.shape[1]] = a
     return out
+
+
+def check_increments(increments, n: int):
+    """`increments` as states of a compression of `n` increments (``k``: the state after
+    ``k`` of them, 0 the grid before any), checked: ascending integers in ``[0, n]``, at least
+    one; an int64 array. What a movie's frames and an export's time steps are chosen by."""
+    import numpy as np
+
+    given = list(increments)
+    incs = np.asarray(given)
+    if (
+        incs.ndim != 1
+        or not len(incs)
+        or not np.issubdtype(incs.dtype, np.integer)
+        or incs.min() < 0
+        or incs.max() > n
+        or np.any(np.diff(incs) <= 0)
+    ):
+        raise ValueError(
+            f"increments must be ascending integers in [0, {n}] (the states after them), "
+            f"got {given!r}"
+        )
+    return incs.astype(np.int64)

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..history import DEFAULT_E0, default_k
+from ..history import DEFAULT_E0, check_increments, default_k
 from . import _toolkit as tk
 from .panels import void_ratio
 
@@ -339,21 +339,7 @@ def animate(
 def _chosen(history: History, frames: int, increments: Any) -> np.ndarray:
     if increments is None:
         return frame_increments(history, frames)
-    incs = np.asarray(increments)
-    n = len(history)
-    if (
-        incs.ndim != 1
-        or not len(incs)
-        or not np.issubdtype(incs.dtype, np.integer)
-        or incs.min() < 0
-        or incs.max() > n
-        or np.any(np.diff(incs) <= 0)
-    ):
-        raise ValueError(
-            f"increments must be ascending integers in [0, {n}] (the states after them), "
-            f"got {increments!r}"
-        )
-    return incs.astype(np.int64)
+    return check_increments(increments, len(history))
 
 
 def _fps(fps: Any) -> float:
